@@ -1,0 +1,204 @@
+//! One level of the pipeline (cloud → neighbours → operators → assembly → solve → errors)
+//! and the least-squares rate fit $\log e = \log C + \alpha \log h$.
+
+use crate::analysis::norms::{relative_l2, relative_max};
+use crate::assembly::{assemble, LinearSystem};
+use crate::cloud::{lattice, Distribution, ParticleCloud};
+use crate::error::Result;
+use crate::geometry::{Aabb, Vector};
+use crate::kernel::{Kernel, KernelKind};
+use crate::linalg::{LinearSolver, SolveInfo, SolverKind};
+use crate::neighbours::cell_grid;
+use crate::operators::SphOperators;
+use crate::problem::Problem;
+use crate::scheme::{SchemeContext, SchemeKind};
+use std::time::Instant;
+
+/// Everything that defines a run except the resolution.
+#[derive(Clone, Debug)]
+pub struct Setup<const D: usize> {
+    /// The domain box.
+    pub domain: Aabb<D>,
+    /// Particle distribution.
+    pub distribution: Distribution,
+    /// $\kappa = h/\Delta x$.
+    pub kappa: f64,
+    /// Kernel.
+    pub kernel: KernelKind,
+    /// Scheme.
+    pub scheme: SchemeKind,
+    /// Linear solver.
+    pub solver: SolverKind,
+    /// The problem.
+    pub problem: Problem<D>,
+}
+
+/// Errors and sizes of one level.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LevelResult {
+    /// Cells per (longest) side.
+    pub n: usize,
+    /// Smoothing length $h = \kappa\Delta x$.
+    pub h: f64,
+    /// Particle spacing $\Delta x$.
+    pub dx: f64,
+    /// Number of particles.
+    pub particles: usize,
+    /// Number of unknowns.
+    pub unknowns: usize,
+    /// Non-zeros of $A$.
+    pub nnz: usize,
+    /// Mean neighbours per particle.
+    pub neighbours: f64,
+    /// Relative discrete $L^2$ error of $p$ over interior particles (NaN without exact solution).
+    pub err_p: f64,
+    /// Relative discrete $L^2$ error of $u$.
+    pub err_u: f64,
+    /// Relative max error of $p$.
+    pub err_p_max: f64,
+    /// Relative max error of $u$.
+    pub err_u_max: f64,
+    /// The linear solve.
+    pub solve: SolveInfo,
+    /// Wall time of the whole level, seconds.
+    pub seconds: f64,
+}
+
+/// The fields of one solve.
+#[derive(Clone, Debug)]
+pub struct Solution<const D: usize> {
+    /// The cloud.
+    pub cloud: ParticleCloud<D>,
+    /// $p_h$ at every particle (Dirichlet values at Dirichlet particles).
+    pub pressure: Vec<f64>,
+    /// $u_h = -M\langle\nabla p_h\rangle^*$ at every particle.
+    pub velocity: Vec<Vector<D>>,
+    /// The assembled system.
+    pub system: LinearSystem,
+}
+
+/// Runs one level: builds the cloud with `n` cells per side, assembles, solves, and measures
+/// the errors against the exact solution when there is one.
+///
+/// # Errors
+/// Any input error (tensor not SPD at a particle, …) or numerical failure on the way.
+pub fn run_level<const D: usize>(setup: &Setup<D>, n: usize) -> Result<(LevelResult, Solution<D>)> {
+    let t0 = Instant::now();
+    let cloud = lattice(&setup.domain, n, setup.kappa, setup.distribution)?;
+    let sampled = setup.problem.sample(&cloud)?;
+    let nl = cell_grid(
+        &cloud.positions,
+        setup.kernel.support() * cloud.smoothing_length,
+    );
+    let ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
+    let ctx = SchemeContext::new(&ops, &sampled.mobility)?;
+    let system = assemble(
+        &setup.scheme,
+        &ctx,
+        &cloud,
+        &sampled.source,
+        &sampled.dirichlet,
+    )?;
+    let (x, solve) = setup.solver.solve(&system.matrix, &system.rhs)?;
+    let pressure = system.scatter(&x, &sampled.dirichlet);
+    let grad = ops.gradient(&pressure);
+    let velocity: Vec<Vector<D>> = grad
+        .iter()
+        .zip(&sampled.mobility)
+        .map(|(g, m)| {
+            let u = m.apply(g);
+            std::array::from_fn(|k| -u[k])
+        })
+        .collect();
+    let interior = &system.unknowns;
+    let (err_p, err_p_max, err_u, err_u_max) =
+        match (&sampled.exact_pressure, &sampled.exact_velocity) {
+            (Some(pe), Some(ue)) => {
+                let uh: Vec<f64> = velocity.iter().flatten().copied().collect();
+                let ux: Vec<f64> = ue.iter().flatten().copied().collect();
+                (
+                    relative_l2(&pressure, pe, &cloud.volumes, interior, 1),
+                    relative_max(&pressure, pe, interior, 1),
+                    relative_l2(&uh, &ux, &cloud.volumes, interior, D),
+                    relative_max(&uh, &ux, interior, D),
+                )
+            }
+            _ => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+        };
+    let result = LevelResult {
+        n,
+        h: cloud.smoothing_length,
+        dx: cloud.spacing,
+        particles: cloud.len(),
+        unknowns: system.unknowns.len(),
+        nnz: system.matrix.nnz(),
+        neighbours: nl.mean_count(),
+        err_p,
+        err_u,
+        err_p_max,
+        err_u_max,
+        solve,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    drop(ctx);
+    drop(ops);
+    Ok((
+        result,
+        Solution {
+            cloud,
+            pressure,
+            velocity,
+            system,
+        },
+    ))
+}
+
+/// A fitted error model $e \approx C h^\alpha$.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct RateFit {
+    /// $C$.
+    pub constant: f64,
+    /// $\alpha$.
+    pub order: f64,
+}
+
+/// Least-squares fit of $\log e$ against $\log h$; `None` with fewer than two usable points
+/// (positive, finite errors).
+pub fn fit_rate(h: &[f64], e: &[f64]) -> Option<RateFit> {
+    let pts: Vec<(f64, f64)> = h
+        .iter()
+        .zip(e)
+        .filter(|(h, e)| **h > 0.0 && **e > 0.0 && e.is_finite())
+        .map(|(h, e)| (h.ln(), e.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    if sxx == 0.0 {
+        return None;
+    }
+    let order = sxy / sxx;
+    Some(RateFit {
+        constant: (my - order * mx).exp(),
+        order,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fit_recovers_a_power_law() {
+        let h = [0.1, 0.05, 0.025, 0.0125];
+        let e: Vec<f64> = h.iter().map(|h: &f64| 0.35 * h.powf(1.9)).collect();
+        let f = fit_rate(&h, &e).unwrap();
+        assert!((f.order - 1.9).abs() < 1e-12 && (f.constant - 0.35).abs() < 1e-12);
+        assert!(fit_rate(&h[..1], &e[..1]).is_none());
+    }
+}

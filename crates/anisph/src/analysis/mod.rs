@@ -1,0 +1,7 @@
+//! Errors, convergence studies and the deck's reference set-up.
+
+pub mod convergence;
+pub mod deck;
+pub mod norms;
+
+pub use convergence::{fit_rate, run_level, LevelResult, RateFit, Setup, Solution};

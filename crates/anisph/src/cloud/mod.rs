@@ -1,0 +1,72 @@
+//! Particle clouds: positions, volumes, kinds and boundary tags, as a struct of arrays.
+
+mod generate;
+
+pub use generate::{lattice, Distribution};
+
+use crate::geometry::{Aabb, Point};
+
+/// The role of a particle in the linear system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParticleKind {
+    /// Unknown pressure, the PDE holds here.
+    Interior,
+    /// Pressure prescribed (Dirichlet data).
+    Dirichlet,
+}
+
+/// A particle cloud in `D` dimensions.
+///
+/// Face tags are bit masks: bit `2k` is the face `x_k = min_k`, bit `2k + 1` the face
+/// `x_k = max_k` of the domain box; interior particles have tag 0.
+#[derive(Clone, Debug)]
+pub struct ParticleCloud<const D: usize> {
+    /// Positions $r_I$.
+    pub positions: Vec<Point<D>>,
+    /// Volumes $V_I$.
+    pub volumes: Vec<f64>,
+    /// Kinds (interior or Dirichlet).
+    pub kinds: Vec<ParticleKind>,
+    /// Boundary face bit masks.
+    pub faces: Vec<u8>,
+    /// The domain box.
+    pub domain: Aabb<D>,
+    /// Mean particle spacing $\Delta x$.
+    pub spacing: f64,
+    /// Smoothing length $h = \kappa \Delta x$.
+    pub smoothing_length: f64,
+}
+
+impl<const D: usize> ParticleCloud<D> {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// True if there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// True if particle `i` is an unknown of the linear system.
+    #[inline]
+    pub fn is_unknown(&self, i: usize) -> bool {
+        self.kinds[i] == ParticleKind::Interior
+    }
+
+    /// Indices of the interior particles, ascending.
+    pub fn interior(&self) -> Vec<usize> {
+        (0..self.len()).filter(|&i| self.is_unknown(i)).collect()
+    }
+
+    /// $\kappa = h / \Delta x$.
+    pub fn kappa(&self) -> f64 {
+        self.smoothing_length / self.spacing
+    }
+}
+
+/// Names of the faces of a box, in tag-bit order: 2D `left right bottom top`, 3D adds
+/// `back front` (z), 1D `left right`.
+pub fn face_name(bit: usize) -> &'static str {
+    ["left", "right", "bottom", "top", "back", "front"][bit]
+}

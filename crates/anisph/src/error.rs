@@ -1,0 +1,181 @@
+//! The library's one error type.
+
+use std::fmt::Write as _;
+
+/// Result alias used throughout anisph.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Formats a point as `[x, y, z]` with enough digits to find it.
+pub(crate) fn fmt_point(p: &[f64]) -> String {
+    let mut s = String::from("[");
+    for (k, v) in p.iter().enumerate() {
+        if k > 0 {
+            s.push_str(", ");
+        }
+        let _ = write!(s, "{v:.6}");
+    }
+    s.push(']');
+    s
+}
+
+fn fmt_values(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.6e}")).collect();
+    parts.join(", ")
+}
+
+/// Everything that can go wrong in anisph.
+///
+/// Input errors (a bad case file, a bad formula, a tensor that is not SPD) and numerical
+/// failures (a singular matrix, a particle without enough neighbours) are told apart by
+/// [`Error::is_input_error`], which the CLI maps to exit codes 2 and 1.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A formula string does not parse.
+    #[error("formula `{formula}`: {message} at character {}", position + 1)]
+    Formula {
+        /// The formula as given.
+        formula: String,
+        /// Byte offset of the problem (0-based).
+        position: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A case file (or other configuration) is invalid.
+    #[error("{location}: {message}")]
+    Config {
+        /// Where: a file name with line and column, or a key path.
+        location: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A parameter is out of its valid range.
+    #[error("invalid parameter `{name}`: {message}")]
+    InvalidParameter {
+        /// Parameter name.
+        name: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The mobility tensor is not symmetric at a particle.
+    #[error(
+        "mobility tensor at particle {particle} {} is not symmetric: M[{row}][{col}] = {upper} but M[{col}][{row}] = {lower}",
+        fmt_point(position)
+    )]
+    TensorNotSymmetric {
+        /// Particle index.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// Row of the offending entry.
+        row: usize,
+        /// Column of the offending entry.
+        col: usize,
+        /// `M[row][col]`.
+        upper: f64,
+        /// `M[col][row]`.
+        lower: f64,
+    },
+    /// The mobility tensor is not positive definite (or not finite) at a particle.
+    #[error(
+        "mobility tensor at particle {particle} {} is not positive definite: eigenvalues {}",
+        fmt_point(position),
+        fmt_values(eigenvalues)
+    )]
+    TensorNotSpd {
+        /// Particle index.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// Eigenvalues, ascending.
+        eigenvalues: Vec<f64>,
+    },
+    /// A scalar field is not finite at a particle.
+    #[error(
+        "{field} is not finite at particle {particle} {}: {value}",
+        fmt_point(position)
+    )]
+    NotFinite {
+        /// Which field.
+        field: String,
+        /// Particle index.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// The value found.
+        value: f64,
+    },
+    /// The renormalisation matrix $B_I$ of a particle is singular: its neighbours do not span
+    /// $\mathbb{R}^D$.
+    #[error(
+        "renormalisation matrix of particle {particle} {} is singular ({neighbours} neighbours): its neighbours do not span the space; increase kappa",
+        fmt_point(position)
+    )]
+    SingularRenormalisation {
+        /// Particle index.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// How many neighbours it has.
+        neighbours: usize,
+    },
+    /// There is no Dirichlet particle: the problem has no unique solution.
+    #[error("no Dirichlet particle: the pressure is fixed only up to a constant")]
+    NoDirichlet,
+    /// The linear solver failed.
+    #[error("linear solver `{solver}` failed: {message}")]
+    Solver {
+        /// Solver name.
+        solver: String,
+        /// What happened.
+        message: String,
+    },
+    /// An iterative solver did not reach its tolerance.
+    #[error(
+        "solver did not converge: relative residual {residual:.3e} after {iterations} iterations"
+    )]
+    NoConvergence {
+        /// Iterations done.
+        iterations: usize,
+        /// Relative residual reached.
+        residual: f64,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    /// True for errors caused by the input (case, formulas, tensors, parameters, files), false
+    /// for numerical failures.
+    pub fn is_input_error(&self) -> bool {
+        !matches!(
+            self,
+            Error::SingularRenormalisation { .. }
+                | Error::Solver { .. }
+                | Error::NoConvergence { .. }
+        )
+    }
+
+    /// A configuration error at `location`.
+    pub(crate) fn config(location: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Config {
+            location: location.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An invalid parameter.
+    pub(crate) fn parameter(name: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::InvalidParameter {
+            name: name.into(),
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Input and output: case files (TOML) and study results (JSON).

@@ -1,0 +1,101 @@
+//! Sparse direct LU (faer, partial pivoting, fill-reducing ordering).
+
+use super::solver::relative_residual;
+use super::{CsrMatrix, LinearSolver, SolveInfo};
+use crate::error::{Error, Result};
+use faer::prelude::Solve;
+use faer::sparse::{SparseColMat, Triplet};
+use std::time::Instant;
+
+/// Sparse LU; the reference solver for verification.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DirectLu;
+
+impl LinearSolver for DirectLu {
+    fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
+        let fail = |message: String| Error::Solver {
+            solver: "direct".into(),
+            message,
+        };
+        if a.nrows() != a.ncols() || b.len() != a.nrows() {
+            return Err(fail(format!(
+                "matrix is {}x{} and right-hand side has {} entries",
+                a.nrows(),
+                a.ncols(),
+                b.len()
+            )));
+        }
+        let t0 = Instant::now();
+        let triplets: Vec<Triplet<usize, usize, f64>> = a
+            .triplets()
+            .map(|(i, j, v)| Triplet::new(i, j, v))
+            .collect();
+        let m = SparseColMat::<usize, f64>::try_new_from_triplets(a.nrows(), a.ncols(), &triplets)
+            .map_err(|e| fail(format!("cannot build the matrix: {e:?}")))?;
+        let lu = m
+            .sp_lu()
+            .map_err(|e| fail(format!("factorisation failed (singular matrix?): {e:?}")))?;
+        let setup_seconds = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let rhs = faer::Mat::<f64>::from_fn(b.len(), 1, |i, _| b[i]);
+        let sol = lu.solve(&rhs);
+        let x: Vec<f64> = (0..b.len()).map(|i| sol[(i, 0)]).collect();
+        let solve_seconds = t1.elapsed().as_secs_f64();
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(fail(format!(
+                "solution is not finite at unknown {i}: the matrix is singular"
+            )));
+        }
+        let residual = relative_residual(a, &x, b);
+        if residual > 1e-6 {
+            return Err(fail(format!(
+                "relative residual {residual:.3e} after LU: the matrix is singular or badly conditioned"
+            )));
+        }
+        Ok((
+            x,
+            SolveInfo {
+                solver: "direct".into(),
+                iterations: 1,
+                residual,
+                setup_seconds,
+                solve_seconds,
+            },
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_a_small_nonsymmetric_system() {
+        // [[4, -1, 0], [-2, 4, -1], [0, -1, 3]] x = [1, 2, 3]
+        let a = CsrMatrix::from_parts(
+            3,
+            3,
+            vec![0, 2, 5, 7],
+            vec![0, 1, 0, 1, 2, 1, 2],
+            vec![4.0, -1.0, -2.0, 4.0, -1.0, -1.0, 3.0],
+        );
+        let (x, info) = DirectLu.solve(&a, &[1.0, 2.0, 3.0]).unwrap();
+        assert!(info.residual < 1e-14);
+        let ax = a.mul_vec(&x);
+        for (p, q) in ax.iter().zip([1.0, 2.0, 3.0]) {
+            assert!((p - q).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn singular_matrix_is_an_error() {
+        let a = CsrMatrix::from_parts(
+            2,
+            2,
+            vec![0, 2, 4],
+            vec![0, 1, 0, 1],
+            vec![1.0, 1.0, 1.0, 1.0],
+        );
+        assert!(DirectLu.solve(&a, &[1.0, 2.0]).is_err());
+    }
+}

@@ -1,0 +1,10 @@
+//! Sparse matrices and linear solvers. The only module that names the sparse-matrix crate
+//! (faer).
+
+mod csr;
+mod direct;
+mod solver;
+
+pub use csr::CsrMatrix;
+pub use direct::DirectLu;
+pub use solver::{LinearSolver, SolveInfo, SolverKind};

@@ -1,0 +1,138 @@
+//! Neighbour lists in CSR form: row `i` holds the sorted indices `j != i` with
+//! $|r_j - r_i| < R$.
+//!
+//! The list is also the sparsity pattern of the two-point operators.
+
+mod brute_force;
+mod cell_grid;
+
+pub use brute_force::brute_force;
+pub use cell_grid::cell_grid;
+
+/// A neighbour list in compressed sparse row form (rows sorted, no self entries).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NeighbourList {
+    offsets: Vec<usize>,
+    indices: Vec<u32>,
+    radius_bits: u64,
+}
+
+impl NeighbourList {
+    /// Builds a list from per-row vectors (each sorted, without the row itself).
+    pub(crate) fn from_rows(rows: Vec<Vec<u32>>, radius: f64) -> Self {
+        let mut offsets = Vec::with_capacity(rows.len() + 1);
+        offsets.push(0);
+        let total: usize = rows.iter().map(Vec::len).sum();
+        let mut indices = Vec::with_capacity(total);
+        for r in rows {
+            indices.extend_from_slice(&r);
+            offsets.push(indices.len());
+        }
+        Self {
+            offsets,
+            indices,
+            radius_bits: radius.to_bits(),
+        }
+    }
+
+    /// Number of rows (particles).
+    pub fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// True if there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The search radius.
+    pub fn radius(&self) -> f64 {
+        f64::from_bits(self.radius_bits)
+    }
+
+    /// Neighbours of `i`, ascending.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[u32] {
+        &self.indices[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// The range of pair slots of row `i` (for arrays aligned with the pairs).
+    #[inline]
+    pub fn range(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i]..self.offsets[i + 1]
+    }
+
+    /// Total number of ordered pairs.
+    pub fn pairs(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// Mean neighbours per particle.
+    pub fn mean_count(&self) -> f64 {
+        self.pairs() as f64 / self.len().max(1) as f64
+    }
+
+    /// Smallest row length and the row that has it.
+    pub fn min_count(&self) -> (usize, usize) {
+        (0..self.len())
+            .map(|i| (self.row(i).len(), i))
+            .min()
+            .unwrap_or((0, 0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn points2(max: usize) -> impl Strategy<Value = Vec<[f64; 2]>> {
+        prop::collection::vec(prop::array::uniform2(-1.0f64..1.0), 0..max)
+    }
+    fn points3(max: usize) -> impl Strategy<Value = Vec<[f64; 3]>> {
+        prop::collection::vec(prop::array::uniform3(-1.0f64..1.0), 0..max)
+    }
+
+    proptest! {
+        #[test]
+        fn cell_grid_equals_brute_force_2d(p in points2(300), r in 0.01f64..0.6) {
+            prop_assert_eq!(cell_grid(&p, r), brute_force(&p, r));
+        }
+
+        #[test]
+        fn cell_grid_equals_brute_force_3d(p in points3(300), r in 0.01f64..0.6) {
+            prop_assert_eq!(cell_grid(&p, r), brute_force(&p, r));
+        }
+
+        #[test]
+        fn cell_grid_equals_brute_force_1d(p in prop::collection::vec(prop::array::uniform1(-1.0f64..1.0), 0..100), r in 0.001f64..0.3) {
+            prop_assert_eq!(cell_grid(&p, r), brute_force(&p, r));
+        }
+    }
+
+    #[test]
+    fn duplicate_points_are_neighbours_at_distance_zero() {
+        let p = vec![[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]];
+        let l = cell_grid(&p, 0.5);
+        assert_eq!(l.row(0), &[1]);
+        assert_eq!(l.row(1), &[0]);
+        assert!(l.row(2).is_empty());
+    }
+
+    #[test]
+    fn parallel_search_equals_serial() {
+        let p: Vec<[f64; 2]> = (0..5000)
+            .map(|i| {
+                let t = i as f64 * 0.618_034;
+                [t.fract(), (t * 7.3).fract()]
+            })
+            .collect();
+        let par = cell_grid(&p, 0.03);
+        let ser = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| cell_grid(&p, 0.03));
+        assert_eq!(par, ser);
+    }
+}

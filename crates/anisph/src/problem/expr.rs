@@ -1,0 +1,581 @@
+//! Formula strings in `x`, `y`, `z`: parsing (with error positions), evaluation and exact
+//! symbolic differentiation.
+//!
+//! Grammar: `+ - * / ^` (power binds tightest and is right-associative; `-x^2 = -(x^2)`),
+//! parentheses, numbers (`2`, `0.5`, `1e-3`), constants `pi` and `e`, and the functions
+//! `sin cos tan exp log sqrt sinh cosh tanh abs` (`log` is the natural logarithm).
+//!
+//! Derivatives are symbolic (a new [`Expr`]), so the manufactured source
+//! $g = -\nabla\cdot(M \nabla p)$ is exact to rounding.
+
+use crate::error::{Error, Result};
+
+/// A unary function.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[allow(missing_docs)]
+pub enum Func {
+    Sin,
+    Cos,
+    Tan,
+    Exp,
+    Log,
+    Sqrt,
+    Sinh,
+    Cosh,
+    Tanh,
+    Abs,
+    /// `sign(u)`, produced by differentiating `abs`; not parseable.
+    Sign,
+}
+
+impl Func {
+    const NAMED: [(&'static str, Func); 10] = [
+        ("sin", Func::Sin),
+        ("cos", Func::Cos),
+        ("tan", Func::Tan),
+        ("exp", Func::Exp),
+        ("log", Func::Log),
+        ("sqrt", Func::Sqrt),
+        ("sinh", Func::Sinh),
+        ("cosh", Func::Cosh),
+        ("tanh", Func::Tanh),
+        ("abs", Func::Abs),
+    ];
+
+    fn apply(self, v: f64) -> f64 {
+        match self {
+            Func::Sin => v.sin(),
+            Func::Cos => v.cos(),
+            Func::Tan => v.tan(),
+            Func::Exp => v.exp(),
+            Func::Log => v.ln(),
+            Func::Sqrt => v.sqrt(),
+            Func::Sinh => v.sinh(),
+            Func::Cosh => v.cosh(),
+            Func::Tanh => v.tanh(),
+            Func::Abs => v.abs(),
+            Func::Sign => {
+                if v > 0.0 {
+                    1.0
+                } else if v < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    fn name(self) -> &'static str {
+        Func::NAMED
+            .iter()
+            .find(|(_, f)| *f == self)
+            .map(|(n, _)| *n)
+            .unwrap_or("sign")
+    }
+}
+
+/// An expression tree.
+#[derive(Clone, Debug, PartialEq)]
+#[allow(missing_docs)]
+pub enum Expr {
+    Num(f64),
+    /// Coordinate `0 = x`, `1 = y`, `2 = z`.
+    Var(usize),
+    Neg(Box<Expr>),
+    Add(Box<Expr>, Box<Expr>),
+    Sub(Box<Expr>, Box<Expr>),
+    Mul(Box<Expr>, Box<Expr>),
+    Div(Box<Expr>, Box<Expr>),
+    Pow(Box<Expr>, Box<Expr>),
+    Call(Func, Box<Expr>),
+}
+
+// Smart constructors with light simplification (keeps derivative trees small).
+fn num(v: f64) -> Expr {
+    Expr::Num(v)
+}
+fn neg(a: Expr) -> Expr {
+    match a {
+        Expr::Num(v) => num(-v),
+        Expr::Neg(inner) => *inner,
+        a => Expr::Neg(Box::new(a)),
+    }
+}
+fn add(a: Expr, b: Expr) -> Expr {
+    match (a, b) {
+        (Expr::Num(x), Expr::Num(y)) => num(x + y),
+        (Expr::Num(z), b) if z == 0.0 => b,
+        (a, Expr::Num(z)) if z == 0.0 => a,
+        (a, Expr::Neg(b)) => sub(a, *b),
+        (a, b) => Expr::Add(Box::new(a), Box::new(b)),
+    }
+}
+fn sub(a: Expr, b: Expr) -> Expr {
+    match (a, b) {
+        (Expr::Num(x), Expr::Num(y)) => num(x - y),
+        (a, Expr::Num(z)) if z == 0.0 => a,
+        (Expr::Num(z), b) if z == 0.0 => neg(b),
+        (a, b) => Expr::Sub(Box::new(a), Box::new(b)),
+    }
+}
+fn mul(a: Expr, b: Expr) -> Expr {
+    match (a, b) {
+        (Expr::Num(x), Expr::Num(y)) => num(x * y),
+        (Expr::Num(z), _) | (_, Expr::Num(z)) if z == 0.0 => num(0.0),
+        (Expr::Num(o), b) if o == 1.0 => b,
+        (a, Expr::Num(o)) if o == 1.0 => a,
+        (Expr::Num(m), b) if m == -1.0 => neg(b),
+        (a, Expr::Num(m)) if m == -1.0 => neg(a),
+        (a, b) => Expr::Mul(Box::new(a), Box::new(b)),
+    }
+}
+fn div(a: Expr, b: Expr) -> Expr {
+    match (a, b) {
+        (Expr::Num(z), _) if z == 0.0 => num(0.0),
+        (a, Expr::Num(o)) if o == 1.0 => a,
+        (a, b) => Expr::Div(Box::new(a), Box::new(b)),
+    }
+}
+fn pow(a: Expr, b: Expr) -> Expr {
+    match (a, b) {
+        (_, Expr::Num(z)) if z == 0.0 => num(1.0),
+        (a, Expr::Num(o)) if o == 1.0 => a,
+        (a, b) => Expr::Pow(Box::new(a), Box::new(b)),
+    }
+}
+fn call(f: Func, a: Expr) -> Expr {
+    Expr::Call(f, Box::new(a))
+}
+
+impl Expr {
+    /// Parses a formula.
+    ///
+    /// # Errors
+    /// [`Error::Formula`] with the character position of the problem.
+    pub fn parse(src: &str) -> Result<Expr> {
+        let mut p = Parser {
+            src,
+            bytes: src.as_bytes(),
+            pos: 0,
+        };
+        p.skip_ws();
+        if p.pos == p.bytes.len() {
+            return Err(p.error("empty formula"));
+        }
+        let e = p.expr()?;
+        p.skip_ws();
+        if p.pos < p.bytes.len() {
+            return Err(p.error(format!("unexpected `{}`", p.peek_char())));
+        }
+        Ok(e)
+    }
+
+    /// Evaluates at a point (missing coordinates are 0).
+    pub fn eval(&self, x: &[f64]) -> f64 {
+        match self {
+            Expr::Num(v) => *v,
+            Expr::Var(k) => x.get(*k).copied().unwrap_or(0.0),
+            Expr::Neg(a) => -a.eval(x),
+            Expr::Add(a, b) => a.eval(x) + b.eval(x),
+            Expr::Sub(a, b) => a.eval(x) - b.eval(x),
+            Expr::Mul(a, b) => a.eval(x) * b.eval(x),
+            Expr::Div(a, b) => a.eval(x) / b.eval(x),
+            Expr::Pow(a, b) => {
+                let base = a.eval(x);
+                match **b {
+                    Expr::Num(n) if n == n.trunc() && n.abs() < 64.0 => base.powi(n as i32),
+                    _ => base.powf(b.eval(x)),
+                }
+            }
+            Expr::Call(f, a) => f.apply(a.eval(x)),
+        }
+    }
+
+    /// The largest coordinate index used plus one (0 for a constant).
+    pub fn dimension_used(&self) -> usize {
+        match self {
+            Expr::Num(_) => 0,
+            Expr::Var(k) => k + 1,
+            Expr::Neg(a) | Expr::Call(_, a) => a.dimension_used(),
+            Expr::Add(a, b)
+            | Expr::Sub(a, b)
+            | Expr::Mul(a, b)
+            | Expr::Div(a, b)
+            | Expr::Pow(a, b) => a.dimension_used().max(b.dimension_used()),
+        }
+    }
+
+    /// True if the expression does not depend on the coordinates.
+    pub fn is_constant(&self) -> bool {
+        self.dimension_used() == 0
+    }
+
+    /// The partial derivative $\partial / \partial x_k$, symbolically.
+    pub fn derivative(&self, k: usize) -> Expr {
+        match self {
+            Expr::Num(_) => num(0.0),
+            Expr::Var(j) => num(if *j == k { 1.0 } else { 0.0 }),
+            Expr::Neg(a) => neg(a.derivative(k)),
+            Expr::Add(a, b) => add(a.derivative(k), b.derivative(k)),
+            Expr::Sub(a, b) => sub(a.derivative(k), b.derivative(k)),
+            Expr::Mul(a, b) => add(
+                mul(a.derivative(k), (**b).clone()),
+                mul((**a).clone(), b.derivative(k)),
+            ),
+            Expr::Div(a, b) => {
+                let (da, db) = (a.derivative(k), b.derivative(k));
+                if db == num(0.0) {
+                    div(da, (**b).clone())
+                } else {
+                    div(
+                        sub(mul(da, (**b).clone()), mul((**a).clone(), db)),
+                        pow((**b).clone(), num(2.0)),
+                    )
+                }
+            }
+            Expr::Pow(a, b) => {
+                let da = a.derivative(k);
+                if b.is_constant() {
+                    // d(u^c) = c u^(c-1) u'
+                    let c = (**b).clone();
+                    mul(mul(c.clone(), pow((**a).clone(), sub(c, num(1.0)))), da)
+                } else {
+                    // d(u^v) = u^v (v' ln u + v u'/u)
+                    let db = b.derivative(k);
+                    mul(
+                        self.clone(),
+                        add(
+                            mul(db, call(Func::Log, (**a).clone())),
+                            div(mul((**b).clone(), da), (**a).clone()),
+                        ),
+                    )
+                }
+            }
+            Expr::Call(f, a) => {
+                let u = (**a).clone();
+                let du = a.derivative(k);
+                if du == num(0.0) {
+                    return num(0.0);
+                }
+                let outer = match f {
+                    Func::Sin => call(Func::Cos, u),
+                    Func::Cos => neg(call(Func::Sin, u)),
+                    Func::Tan => div(num(1.0), pow(call(Func::Cos, u), num(2.0))),
+                    Func::Exp => call(Func::Exp, u),
+                    Func::Log => div(num(1.0), u),
+                    Func::Sqrt => div(num(0.5), call(Func::Sqrt, u)),
+                    Func::Sinh => call(Func::Cosh, u),
+                    Func::Cosh => call(Func::Sinh, u),
+                    Func::Tanh => sub(num(1.0), pow(call(Func::Tanh, u), num(2.0))),
+                    Func::Abs => call(Func::Sign, u),
+                    Func::Sign => num(0.0),
+                };
+                mul(outer, du)
+            }
+        }
+    }
+
+    /// $\sum$ of expressions.
+    pub fn sum(terms: impl IntoIterator<Item = Expr>) -> Expr {
+        terms.into_iter().fold(num(0.0), add)
+    }
+
+    /// Product of two expressions (simplifying).
+    pub fn product(a: Expr, b: Expr) -> Expr {
+        mul(a, b)
+    }
+
+    /// Negation (simplifying).
+    pub fn negated(self) -> Expr {
+        neg(self)
+    }
+}
+
+impl std::fmt::Display for Expr {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Expr::Num(v) => write!(f, "{v}"),
+            Expr::Var(k) => write!(f, "{}", ["x", "y", "z"].get(*k).unwrap_or(&"?")),
+            Expr::Neg(a) => write!(f, "(-{a})"),
+            Expr::Add(a, b) => write!(f, "({a} + {b})"),
+            Expr::Sub(a, b) => write!(f, "({a} - {b})"),
+            Expr::Mul(a, b) => write!(f, "({a}*{b})"),
+            Expr::Div(a, b) => write!(f, "({a}/{b})"),
+            Expr::Pow(a, b) => write!(f, "({a}^{b})"),
+            Expr::Call(func, a) => write!(f, "{}({a})", func.name()),
+        }
+    }
+}
+
+struct Parser<'a> {
+    src: &'a str,
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl Parser<'_> {
+    fn error(&self, message: impl Into<String>) -> Error {
+        Error::Formula {
+            formula: self.src.to_string(),
+            position: self.pos,
+            message: message.into(),
+        }
+    }
+    fn skip_ws(&mut self) {
+        while self.pos < self.bytes.len() && self.bytes[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+    }
+    fn peek(&self) -> Option<u8> {
+        self.bytes.get(self.pos).copied()
+    }
+    fn peek_char(&self) -> char {
+        self.src[self.pos..].chars().next().unwrap_or(' ')
+    }
+    fn eat(&mut self, c: u8) -> bool {
+        self.skip_ws();
+        if self.peek() == Some(c) {
+            self.pos += 1;
+            true
+        } else {
+            false
+        }
+    }
+
+    fn expr(&mut self) -> Result<Expr> {
+        let mut lhs = self.term()?;
+        loop {
+            if self.eat(b'+') {
+                lhs = Expr::Add(Box::new(lhs), Box::new(self.term()?));
+            } else if self.eat(b'-') {
+                lhs = Expr::Sub(Box::new(lhs), Box::new(self.term()?));
+            } else {
+                return Ok(lhs);
+            }
+        }
+    }
+
+    fn term(&mut self) -> Result<Expr> {
+        let mut lhs = self.unary()?;
+        loop {
+            if self.eat(b'*') {
+                lhs = Expr::Mul(Box::new(lhs), Box::new(self.unary()?));
+            } else if self.eat(b'/') {
+                lhs = Expr::Div(Box::new(lhs), Box::new(self.unary()?));
+            } else {
+                return Ok(lhs);
+            }
+        }
+    }
+
+    fn unary(&mut self) -> Result<Expr> {
+        if self.eat(b'-') {
+            return Ok(Expr::Neg(Box::new(self.unary()?)));
+        }
+        if self.eat(b'+') {
+            return self.unary();
+        }
+        self.power()
+    }
+
+    fn power(&mut self) -> Result<Expr> {
+        let base = self.atom()?;
+        if self.eat(b'^') {
+            let exp = self.unary()?;
+            return Ok(Expr::Pow(Box::new(base), Box::new(exp)));
+        }
+        Ok(base)
+    }
+
+    fn atom(&mut self) -> Result<Expr> {
+        self.skip_ws();
+        let start = self.pos;
+        match self.peek() {
+            None => Err(self.error("formula ends where a value was expected")),
+            Some(b'(') => {
+                self.pos += 1;
+                let e = self.expr()?;
+                if !self.eat(b')') {
+                    return Err(self.error("missing `)`"));
+                }
+                Ok(e)
+            }
+            Some(c) if c.is_ascii_digit() || c == b'.' => {
+                while matches!(self.peek(), Some(c) if c.is_ascii_digit() || c == b'.') {
+                    self.pos += 1;
+                }
+                if matches!(self.peek(), Some(b'e' | b'E')) {
+                    let save = self.pos;
+                    self.pos += 1;
+                    if matches!(self.peek(), Some(b'+' | b'-')) {
+                        self.pos += 1;
+                    }
+                    if matches!(self.peek(), Some(c) if c.is_ascii_digit()) {
+                        while matches!(self.peek(), Some(c) if c.is_ascii_digit()) {
+                            self.pos += 1;
+                        }
+                    } else {
+                        self.pos = save;
+                    }
+                }
+                let text = &self.src[start..self.pos];
+                text.parse::<f64>()
+                    .map(Expr::Num)
+                    .map_err(|_| Error::Formula {
+                        formula: self.src.to_string(),
+                        position: start,
+                        message: format!("`{text}` is not a number"),
+                    })
+            }
+            Some(c) if c.is_ascii_alphabetic() || c == b'_' => {
+                while matches!(self.peek(), Some(c) if c.is_ascii_alphanumeric() || c == b'_') {
+                    self.pos += 1;
+                }
+                let name = &self.src[start..self.pos];
+                match name {
+                    "x" => return Ok(Expr::Var(0)),
+                    "y" => return Ok(Expr::Var(1)),
+                    "z" => return Ok(Expr::Var(2)),
+                    "pi" => return Ok(Expr::Num(std::f64::consts::PI)),
+                    "e" => return Ok(Expr::Num(std::f64::consts::E)),
+                    _ => {}
+                }
+                let Some(&(_, f)) = Func::NAMED.iter().find(|(n, _)| *n == name) else {
+                    return Err(Error::Formula {
+                        formula: self.src.to_string(),
+                        position: start,
+                        message: format!(
+                            "unknown name `{name}` (variables x y z; constants pi e; functions sin cos tan exp log sqrt sinh cosh tanh abs)"
+                        ),
+                    });
+                };
+                if !self.eat(b'(') {
+                    return Err(self.error(format!("function `{name}` needs `(`")));
+                }
+                let arg = self.expr()?;
+                if !self.eat(b')') {
+                    return Err(self.error("missing `)`"));
+                }
+                Ok(Expr::Call(f, Box::new(arg)))
+            }
+            Some(_) => Err(self.error(format!("unexpected `{}`", self.peek_char()))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ev(s: &str, x: &[f64]) -> f64 {
+        Expr::parse(s).unwrap().eval(x)
+    }
+
+    #[test]
+    fn precedence_and_associativity() {
+        assert_eq!(ev("1 + 2*3", &[]), 7.0);
+        assert_eq!(ev("-2^2", &[]), -4.0);
+        assert_eq!(ev("2^3^2", &[]), 512.0);
+        assert_eq!(ev("2^-1", &[]), 0.5);
+        assert_eq!(ev("(1+2)*3", &[]), 9.0);
+        assert_eq!(ev("8/4/2", &[]), 1.0);
+        assert_eq!(ev("1 - 2 - 3", &[]), -4.0);
+        assert_eq!(ev("1.5e-3*1E3", &[]), 1.5);
+        assert!((ev("13/16", &[]) - 0.8125).abs() < 1e-16);
+        assert!((ev("3*sqrt(3)/16", &[]) - 3.0 * 3f64.sqrt() / 16.0).abs() < 1e-16);
+        assert!(
+            (ev("sin(pi*x)*cosh(y) + x*y^2", &[0.3, 0.7])
+                - ((std::f64::consts::PI * 0.3).sin() * 0.7f64.cosh() + 0.3 * 0.49))
+                .abs()
+                < 1e-15
+        );
+        assert!((ev("log(e)", &[]) - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn errors_name_the_position() {
+        let e = Expr::parse("sin(x) + * 2").unwrap_err().to_string();
+        assert!(e.contains("character 10"), "{e}");
+        let e = Expr::parse("foo(x)").unwrap_err().to_string();
+        assert!(
+            e.contains("unknown name `foo`") && e.contains("character 1"),
+            "{e}"
+        );
+        let e = Expr::parse("(x + 1").unwrap_err().to_string();
+        assert!(e.contains("missing `)`"), "{e}");
+        let e = Expr::parse("x y").unwrap_err().to_string();
+        assert!(
+            e.contains("unexpected `y`") && e.contains("character 3"),
+            "{e}"
+        );
+        assert!(Expr::parse("").is_err());
+        assert!(Expr::parse("1..2").is_err());
+        assert!(Expr::parse("sin x").is_err());
+    }
+
+    /// Hand-derived derivatives of the deck's exact solution and of a heterogeneous tensor entry.
+    #[test]
+    fn derivatives_match_hand_derivations() {
+        use std::f64::consts::PI;
+        let p = Expr::parse("sin(pi*x)*cosh(y) + x*y^2").unwrap();
+        for &(x, y) in &[(0.3f64, 0.7f64), (0.9, 0.1), (0.0, 1.0)] {
+            let pt = [x, y];
+            let px = PI * (PI * x).cos() * y.cosh() + y * y;
+            let py = (PI * x).sin() * y.sinh() + 2.0 * x * y;
+            let pxx = -PI * PI * (PI * x).sin() * y.cosh();
+            let pxy = PI * (PI * x).cos() * y.sinh() + 2.0 * y;
+            let pyy = (PI * x).sin() * y.cosh() + 2.0 * x;
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-14 * (1.0 + b.abs());
+            assert!(close(p.derivative(0).eval(&pt), px));
+            assert!(close(p.derivative(1).eval(&pt), py));
+            assert!(close(p.derivative(0).derivative(0).eval(&pt), pxx));
+            assert!(close(p.derivative(0).derivative(1).eval(&pt), pxy));
+            assert!(close(p.derivative(1).derivative(0).eval(&pt), pxy));
+            assert!(close(p.derivative(1).derivative(1).eval(&pt), pyy));
+        }
+        let k = Expr::parse("1 + 0.5*sin(2*x + y)").unwrap();
+        let pt = [0.2, 0.4];
+        assert!((k.derivative(0).eval(&pt) - (0.8f64).cos()).abs() < 1e-15);
+        assert!((k.derivative(1).eval(&pt) - 0.5 * (0.8f64).cos()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn derivative_rules_against_finite_differences() {
+        let fs = [
+            "tan(x*y)",
+            "exp(-x^2)*log(1+y)",
+            "sqrt(1 + x^2 + y^2)",
+            "sinh(x)/cosh(y)",
+            "tanh(x - y)",
+            "abs(x - 0.3)*y",
+            "x^y",
+            "(x+2)^(1/3)",
+            "-z*x + z^2",
+        ];
+        let pt = [0.7, 0.45, 0.2];
+        for f in fs {
+            let e = Expr::parse(f).unwrap();
+            for k in 0..3 {
+                let h = 1e-6;
+                let mut a = pt;
+                let mut b = pt;
+                a[k] += h;
+                b[k] -= h;
+                let fd = (e.eval(&a) - e.eval(&b)) / (2.0 * h);
+                let an = e.derivative(k).eval(&pt);
+                assert!(
+                    (fd - an).abs() < 1e-7 * (1.0 + an.abs()),
+                    "{f} d{k}: {fd} vs {an}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn dimension_and_constants() {
+        assert!(Expr::parse("3*sqrt(3)/16").unwrap().is_constant());
+        assert_eq!(Expr::parse("x + z").unwrap().dimension_used(), 3);
+        assert_eq!(Expr::parse("y").unwrap().dimension_used(), 2);
+    }
+}

@@ -1,0 +1,117 @@
+//! Scalar and tensor fields: constants, per-particle arrays, or formulas in `x, y, z`.
+
+use super::expr::Expr;
+use crate::error::{Error, Result};
+use crate::geometry::{Matrix, Point, SymTensor};
+
+/// A scalar field.
+#[derive(Clone, Debug)]
+pub enum ScalarField {
+    /// The same value everywhere.
+    Constant(f64),
+    /// A formula in the coordinates.
+    Formula(Expr),
+    /// One value per particle.
+    Values(Vec<f64>),
+}
+
+impl ScalarField {
+    /// Values at `points`, checked finite.
+    ///
+    /// # Errors
+    /// [`Error::NotFinite`] naming `what` and the particle; [`Error::InvalidParameter`] if a
+    /// per-particle array has the wrong length.
+    pub fn sample<const D: usize>(&self, points: &[Point<D>], what: &str) -> Result<Vec<f64>> {
+        let values: Vec<f64> = match self {
+            ScalarField::Constant(c) => vec![*c; points.len()],
+            ScalarField::Formula(e) => points.iter().map(|p| e.eval(p)).collect(),
+            ScalarField::Values(v) => {
+                if v.len() != points.len() {
+                    return Err(Error::parameter(
+                        what,
+                        format!("{} values for {} particles", v.len(), points.len()),
+                    ));
+                }
+                v.clone()
+            }
+        };
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NotFinite {
+                field: what.to_string(),
+                particle: i,
+                position: points[i].to_vec(),
+                value: values[i],
+            });
+        }
+        Ok(values)
+    }
+}
+
+/// A symmetric positive-definite tensor field $M(r)$.
+#[derive(Clone, Debug)]
+pub enum TensorField<const D: usize> {
+    /// The same tensor everywhere.
+    Constant(SymTensor<D>),
+    /// Entry formulas (row-major; must be symmetric and SPD at every particle).
+    Formula(Box<[[Expr; D]; D]>),
+    /// One tensor per particle.
+    Values(Vec<SymTensor<D>>),
+}
+
+impl<const D: usize> TensorField<D> {
+    /// Tensors at `points`, each validated symmetric positive definite.
+    ///
+    /// # Errors
+    /// [`Error::TensorNotSpd`] / [`Error::TensorNotSymmetric`] naming the particle.
+    pub fn sample(&self, points: &[Point<D>]) -> Result<Vec<SymTensor<D>>> {
+        match self {
+            TensorField::Constant(t) => Ok(vec![*t; points.len()]),
+            TensorField::Values(v) => {
+                if v.len() != points.len() {
+                    return Err(Error::parameter(
+                        "tensor",
+                        format!("{} tensors for {} particles", v.len(), points.len()),
+                    ));
+                }
+                Ok(v.clone())
+            }
+            TensorField::Formula(e) => points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let m: Matrix<D> =
+                        std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].eval(p)));
+                    SymTensor::new(m, i, p)
+                })
+                .collect(),
+        }
+    }
+
+    /// True if the field is constant and isotropic ($M = sI$).
+    pub fn is_isotropic(&self) -> bool {
+        let iso = |m: &Matrix<D>| {
+            (0..D).all(|i| {
+                (0..D).all(|j| {
+                    if i == j {
+                        m[i][i] == m[0][0]
+                    } else {
+                        m[i][j] == 0.0
+                    }
+                })
+            })
+        };
+        match self {
+            TensorField::Constant(t) => iso(t.matrix()),
+            TensorField::Values(v) => v.iter().all(|t| iso(t.matrix())),
+            TensorField::Formula(e) => (0..D).all(|i| {
+                (0..D).all(|j| {
+                    if i == j {
+                        e[i][i] == e[0][0]
+                    } else {
+                        e[i][j] == Expr::Num(0.0)
+                    }
+                })
+            }),
+        }
+    }
+}

@@ -1,0 +1,131 @@
+//! The boundary-value problem $-\nabla\cdot(M(r)\nabla p) = g$ in $\Omega$, $p = p_D$ on the
+//! Dirichlet particles, and its values sampled at a cloud.
+
+pub mod expr;
+mod field;
+mod manufactured;
+
+pub use field::{ScalarField, TensorField};
+pub use manufactured::ManufacturedSolution;
+
+use crate::cloud::ParticleCloud;
+use crate::error::{Error, Result};
+use crate::geometry::{SymTensor, Vector};
+use expr::Expr;
+
+/// A generalised Laplace problem.
+#[derive(Clone, Debug)]
+pub struct Problem<const D: usize> {
+    /// The mobility $M(r)$.
+    pub mobility: TensorField<D>,
+    /// The source $g(r)$.
+    pub source: ScalarField,
+    /// The Dirichlet data $p_D(r)$.
+    pub dirichlet: ScalarField,
+    /// The exact solution, when known (for errors).
+    pub exact: Option<ManufacturedSolution<D>>,
+}
+
+impl<const D: usize> Problem<D> {
+    /// A manufactured problem: `pressure` and the entries of `mobility` as formulas; the
+    /// source, the Dirichlet data and the exact velocity follow from them.
+    ///
+    /// # Errors
+    /// [`Error::Formula`] if a formula does not parse; [`Error::InvalidParameter`] if a formula
+    /// uses a coordinate the dimension does not have.
+    pub fn manufactured(pressure: &str, mobility: &[[&str; D]; D]) -> Result<Self> {
+        let p = parse_in::<D>(pressure, "exact")?;
+        let mut m: [[Expr; D]; D] =
+            std::array::from_fn(|_| std::array::from_fn(|_| Expr::Num(0.0)));
+        for (r, row) in mobility.iter().enumerate() {
+            for (c, s) in row.iter().enumerate() {
+                m[r][c] = parse_in::<D>(s, &format!("tensor[{r}][{c}]"))?;
+            }
+        }
+        Ok(Self::from_expressions(p, m))
+    }
+
+    /// As [`Problem::manufactured`], from parsed expressions.
+    pub fn from_expressions(pressure: Expr, mobility: [[Expr; D]; D]) -> Self {
+        let exact = ManufacturedSolution::new(pressure.clone(), &mobility);
+        let all_constant = mobility.iter().flatten().all(Expr::is_constant);
+        let tensor = if all_constant {
+            let m = std::array::from_fn(|r| std::array::from_fn(|c| mobility[r][c].eval(&[])));
+            // validated when sampled (so the error names a particle)
+            match SymTensor::new(m, 0, &[0.0; D]) {
+                Ok(t) => TensorField::Constant(t),
+                Err(_) => TensorField::Formula(Box::new(mobility)),
+            }
+        } else {
+            TensorField::Formula(Box::new(mobility))
+        };
+        Self {
+            mobility: tensor,
+            source: ScalarField::Formula(exact.source.clone()),
+            dirichlet: ScalarField::Formula(pressure),
+            exact: Some(exact),
+        }
+    }
+
+    /// Samples the problem at every particle of `cloud`.
+    ///
+    /// # Errors
+    /// Tensor validation errors and non-finite values, naming the particle.
+    pub fn sample(&self, cloud: &ParticleCloud<D>) -> Result<SampledProblem<D>> {
+        let x = &cloud.positions;
+        let mobility = self.mobility.sample(x)?;
+        let source = self.source.sample(x, "source")?;
+        let dirichlet = self.dirichlet.sample(x, "Dirichlet data")?;
+        let (exact_pressure, exact_velocity) = match &self.exact {
+            Some(ex) => {
+                let p = ScalarField::Formula(ex.pressure.clone()).sample(x, "exact pressure")?;
+                let u = x
+                    .iter()
+                    .map(|pt| std::array::from_fn(|k| ex.velocity[k].eval(pt)))
+                    .collect();
+                (Some(p), Some(u))
+            }
+            None => (None, None),
+        };
+        Ok(SampledProblem {
+            mobility,
+            source,
+            dirichlet,
+            exact_pressure,
+            exact_velocity,
+        })
+    }
+}
+
+/// Parses a formula and checks it uses only the first `D` coordinates.
+///
+/// # Errors
+/// [`Error::Formula`] or [`Error::InvalidParameter`] naming `what`.
+pub fn parse_in<const D: usize>(src: &str, what: &str) -> Result<Expr> {
+    let e = Expr::parse(src)?;
+    if e.dimension_used() > D {
+        return Err(Error::parameter(
+            what,
+            format!(
+                "formula `{src}` uses `{}` but the case is {D}-dimensional",
+                ["x", "y", "z"][e.dimension_used() - 1]
+            ),
+        ));
+    }
+    Ok(e)
+}
+
+/// A problem's values at the particles of one cloud.
+#[derive(Clone, Debug)]
+pub struct SampledProblem<const D: usize> {
+    /// $M(r_I)$, validated SPD.
+    pub mobility: Vec<SymTensor<D>>,
+    /// $g(r_I)$.
+    pub source: Vec<f64>,
+    /// $p_D(r_I)$ (used at Dirichlet particles).
+    pub dirichlet: Vec<f64>,
+    /// $p(r_I)$ if the exact solution is known.
+    pub exact_pressure: Option<Vec<f64>>,
+    /// $u(r_I)$ if the exact solution is known.
+    pub exact_velocity: Option<Vec<Vector<D>>>,
+}

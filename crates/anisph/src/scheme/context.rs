@@ -1,0 +1,125 @@
+//! Per-particle data shared by the schemes, and the row accumulator.
+
+use crate::error::{Error, Result};
+use crate::geometry::{Matrix, SymTensor, Vector};
+use crate::operators::SphOperators;
+use rayon::prelude::*;
+
+/// What the schemes read: the operators, the mobility split $M = m_S I + M_D$, and
+/// Schwaiger's corrected moments $F^*_{IJ}$, $N^*_I$, $\tau_I$ (SPEC §2.5).
+#[derive(Debug)]
+pub struct SchemeContext<'a, const D: usize> {
+    /// Kernel weights and corrected gradients.
+    pub ops: &'a SphOperators<'a, D>,
+    /// $m_S(r_I) = \operatorname{tr} M / D$.
+    pub spherical: Vec<f64>,
+    /// $M_D(r_I) = M - m_S I$.
+    pub deviatoric: Vec<Matrix<D>>,
+    /// $F^*_{IJ} = F_{IJ}\, e_{IJ}\cdot A_I e_{IJ}$, aligned with the pairs.
+    pub corrected_weight: Vec<f64>,
+    /// $N^*_I$.
+    pub boundary_vector: Vec<Vector<D>>,
+    /// $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
+    pub normalisation: Vec<f64>,
+    anisotropic: bool,
+}
+
+impl<'a, const D: usize> SchemeContext<'a, D> {
+    /// Splits the mobility and computes the corrected moments; parallel over particles.
+    ///
+    /// # Errors
+    /// [`Error::SingularRenormalisation`] if $\Gamma^*_I$ is singular at a particle.
+    pub fn new(ops: &'a SphOperators<'a, D>, mobility: &[SymTensor<D>]) -> Result<Self> {
+        assert_eq!(mobility.len(), ops.len(), "one tensor per particle");
+        let spherical: Vec<f64> = mobility.iter().map(SymTensor::spherical).collect();
+        let deviatoric: Vec<Matrix<D>> = mobility.iter().map(SymTensor::deviatoric).collect();
+        let anisotropic = deviatoric
+            .iter()
+            .zip(&spherical)
+            .any(|(d, s)| d.iter().flatten().any(|v| v.abs() > 1e-14 * s));
+        let per_particle: Vec<(Vec<f64>, Vector<D>, Option<f64>)> = (0..ops.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut fs = Vec::new();
+                let (n, tau) = ops.corrected_moments(i, &mut fs);
+                (fs, n, tau)
+            })
+            .collect();
+        let mut corrected_weight = Vec::with_capacity(ops.neighbours.pairs());
+        let mut boundary_vector = Vec::with_capacity(ops.len());
+        let mut normalisation = Vec::with_capacity(ops.len());
+        for (i, (fs, n, tau)) in per_particle.into_iter().enumerate() {
+            corrected_weight.extend_from_slice(&fs);
+            boundary_vector.push(n);
+            normalisation.push(tau.ok_or_else(|| Error::SingularRenormalisation {
+                particle: i,
+                position: ops.cloud.positions[i].to_vec(),
+                neighbours: ops.neighbours.row(i).len(),
+            })?);
+        }
+        Ok(Self {
+            ops,
+            spherical,
+            deviatoric,
+            corrected_weight,
+            boundary_vector,
+            normalisation,
+            anisotropic,
+        })
+    }
+
+    /// True if $M_D \ne 0$ somewhere.
+    pub fn is_anisotropic(&self) -> bool {
+        self.anisotropic
+    }
+
+    /// Harmonic effective spherical mobility $M^{\rm eff}_S = m_I m_J / (m_I + m_J)$ (deck).
+    #[inline]
+    pub fn effective_spherical(&self, i: usize, j: usize) -> f64 {
+        let (a, b) = (self.spherical[i], self.spherical[j]);
+        a * b / (a + b)
+    }
+}
+
+/// Accumulates one row of a sparse matrix: a dense value buffer plus the list of touched
+/// columns, so rows reaching neighbours of neighbours are summed without hashing.
+#[derive(Debug)]
+pub struct StencilRow {
+    values: Vec<f64>,
+    touched: Vec<u32>,
+    marked: Vec<bool>,
+}
+
+impl StencilRow {
+    /// A buffer for rows with `n` columns.
+    pub fn new(n: usize) -> Self {
+        Self {
+            values: vec![0.0; n],
+            touched: Vec::new(),
+            marked: vec![false; n],
+        }
+    }
+
+    /// Adds `v` to column `j`.
+    #[inline]
+    pub fn add(&mut self, j: usize, v: f64) {
+        if !self.marked[j] {
+            self.marked[j] = true;
+            self.touched.push(j as u32);
+        }
+        self.values[j] += v;
+    }
+
+    /// Moves the row out as sorted `(columns, values)` and clears the buffer.
+    pub fn drain_sorted(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
+        self.touched.sort_unstable();
+        for &j in &self.touched {
+            let j = j as usize;
+            cols.push(j as u32);
+            vals.push(self.values[j]);
+            self.values[j] = 0.0;
+            self.marked[j] = false;
+        }
+        self.touched.clear();
+    }
+}

@@ -1,0 +1,120 @@
+//! Discretisation schemes for $\nabla\cdot(M\nabla p)$: the trait [`Scheme`], the
+//! configuration enum [`SchemeKind`], and the shared per-particle data [`SchemeContext`].
+//!
+//! A scheme produces, for a row particle $I$, the coefficients $\mathcal{L}_{IJ}$ of
+//! $(\mathcal{L}p)_I \approx \nabla\cdot(M\nabla p)(r_I)$ over all particles $J$ (unknown or
+//! Dirichlet). Assembly then forms $A = -\mathcal{L}$ on the unknowns.
+//!
+//! Following the deck, $M = m_S I + M_D$ with $m_S = \operatorname{tr}M/D$. Every scheme
+//! discretises the spherical part its own way; all but `lv-spherical` add the deck's two-step
+//! deviatoric part $\mathrm{Div}\cdot M_D\cdot\mathrm{Grad}$ when $M$ is anisotropic.
+
+mod context;
+pub mod sph;
+
+pub use context::{SchemeContext, StencilRow};
+
+use crate::error::{Error, Result};
+
+/// A discretisation of $\nabla\cdot(M\nabla p)$, one row at a time.
+pub trait Scheme<const D: usize>: Sync {
+    /// Adds the coefficients of row `i` of $\mathcal{L}$ to `row` (columns are particle
+    /// indices). Must be deterministic: the same inputs give the same bits.
+    fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow);
+}
+
+/// The schemes anisph offers, by their names in case files and on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SchemeKind {
+    /// Brookshaw (1985): uncorrected, arithmetic mean (SPEC §3.1) + two-step deviatoric part.
+    Brookshaw,
+    /// Cleary & Monaghan (1999): uncorrected, harmonic mean (SPEC §3.2) + deviatoric part.
+    ClearyMonaghan,
+    /// Schwaiger (2008): corrected, arithmetic mean, boundary term (SPEC §3.3) + deviatoric.
+    Schwaiger,
+    /// Lukyanov–Vuik spherical part alone (SPEC §3.4): exact operator only for isotropic $M$.
+    LvSpherical,
+    /// The deck's full scheme: `lv-spherical` + two-step deviatoric part (SPEC §3.5).
+    #[default]
+    LukyanovVuik,
+}
+
+impl SchemeKind {
+    /// All schemes, in listing order.
+    pub const ALL: [SchemeKind; 5] = [
+        SchemeKind::Brookshaw,
+        SchemeKind::ClearyMonaghan,
+        SchemeKind::Schwaiger,
+        SchemeKind::LvSpherical,
+        SchemeKind::LukyanovVuik,
+    ];
+
+    /// The name used in case files.
+    pub fn name(self) -> &'static str {
+        match self {
+            SchemeKind::Brookshaw => "brookshaw",
+            SchemeKind::ClearyMonaghan => "cleary-monaghan",
+            SchemeKind::Schwaiger => "schwaiger",
+            SchemeKind::LvSpherical => "lv-spherical",
+            SchemeKind::LukyanovVuik => "lukyanov-vuik",
+        }
+    }
+
+    /// One line describing the scheme.
+    pub fn summary(self) -> &'static str {
+        match self {
+            SchemeKind::Brookshaw => "Brookshaw 1985: uncorrected kernel, arithmetic mean of m_S, + two-step deviatoric; M-matrix spherical part, inconsistent at boundaries (SPEC 3.1)",
+            SchemeKind::ClearyMonaghan => "Cleary-Monaghan 1999: uncorrected kernel, harmonic mean of m_S, + two-step deviatoric; M-matrix spherical part (SPEC 3.2)",
+            SchemeKind::Schwaiger => "Schwaiger 2008: corrected gradient, arithmetic mean, boundary term N*, tr(G^-1)/D normalisation, + two-step deviatoric (SPEC 3.3)",
+            SchemeKind::LvSpherical => "Lukyanov-Vuik spherical part only: corrected, harmonic M_S^eff, boundary term; ignores M_D, so exact only for isotropic M (SPEC 3.4)",
+            SchemeKind::LukyanovVuik => "Lukyanov-Vuik full scheme (default): lv-spherical + two-step deviatoric Div(M_D Grad p) with corrected gradients (SPEC 3.5)",
+        }
+    }
+
+    /// True if the scheme adds the two-step deviatoric part.
+    pub fn has_deviatoric(self) -> bool {
+        !matches!(self, SchemeKind::LvSpherical)
+    }
+}
+
+impl std::fmt::Display for SchemeKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for SchemeKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+                Error::parameter(
+                    "scheme",
+                    format!(
+                        "unknown scheme `{s}` (expected one of {})",
+                        names.join(", ")
+                    ),
+                )
+            })
+    }
+}
+
+impl<const D: usize> Scheme<D> for SchemeKind {
+    fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
+        match self {
+            SchemeKind::Brookshaw => sph::Brookshaw.add_row(ctx, i, row),
+            SchemeKind::ClearyMonaghan => sph::ClearyMonaghan.add_row(ctx, i, row),
+            SchemeKind::Schwaiger => sph::Schwaiger.add_row(ctx, i, row),
+            SchemeKind::LvSpherical | SchemeKind::LukyanovVuik => {
+                sph::LvSpherical.add_row(ctx, i, row)
+            }
+        }
+        if self.has_deviatoric() && ctx.is_anisotropic() {
+            sph::TwoStepDeviatoric.add_row(ctx, i, row);
+        }
+    }
+}

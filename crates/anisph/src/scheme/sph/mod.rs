@@ -1,0 +1,31 @@
+//! SPH schemes: two-point spherical parts and the two-step deviatoric part.
+
+mod brookshaw;
+mod cleary_monaghan;
+mod deviatoric;
+mod lv_spherical;
+mod schwaiger;
+
+pub use brookshaw::Brookshaw;
+pub use cleary_monaghan::ClearyMonaghan;
+pub use deviatoric::TwoStepDeviatoric;
+pub use lv_spherical::LvSpherical;
+pub use schwaiger::Schwaiger;
+
+use super::StencilRow;
+
+/// Adds a two-point row $\sum_J a_{IJ}(p_J - p_I)$ given the coefficients in row order.
+#[inline]
+pub(crate) fn add_two_point(
+    i: usize,
+    neighbours: &[u32],
+    a: impl Iterator<Item = f64>,
+    row: &mut StencilRow,
+) {
+    let mut diag = 0.0;
+    for (&j, a_ij) in neighbours.iter().zip(a) {
+        row.add(j as usize, a_ij);
+        diag += a_ij;
+    }
+    row.add(i, -diag);
+}
