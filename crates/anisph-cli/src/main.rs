@@ -1,1 +1,51 @@
-fn main() {}
+//! `anisph`: meshless solver for $-\nabla\cdot(M\nabla p) = g$ on particle clouds.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "anisph",
+    version,
+    about = "Meshless SPH solver for -div(M grad p) = g in anisotropic heterogeneous media"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Convergence study: `deck` (the Lukyanov-Vuik table) or a case file.
+    Study(commands::study::StudyArgs),
+    /// List the discretisation schemes.
+    Schemes,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Study(args) => commands::study::run(&args),
+        Command::Schemes => {
+            commands::schemes::run();
+            Ok(())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(exit_code(&e))
+        }
+    }
+}
+
+/// 2 for bad input, 1 for numerical failures.
+fn exit_code(e: &anyhow::Error) -> u8 {
+    match e.downcast_ref::<anisph::Error>() {
+        Some(err) if !err.is_input_error() => 1,
+        _ => 2,
+    }
+}

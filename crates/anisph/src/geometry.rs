@@ -318,7 +318,7 @@ impl<const D: usize> Aabb<D> {
         Ok(Self { min, max })
     }
 
-    /// The unit box $[0,1]^D$.
+    /// The unit box $\[0,1\]^D$.
     pub fn unit() -> Self {
         Self {
             min: [0.0; D],

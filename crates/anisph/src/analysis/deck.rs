@@ -4,7 +4,7 @@
 //! distorted particles.
 //!
 //! The deck does not state its distortion model, amplitudes, κ or norm: the values here are
-//! SPEC's reproduction set-up [INF], and the study prints them.
+//! SPEC's reproduction set-up (tag INF), and the study prints them.
 
 use super::Setup;
 use crate::cloud::Distribution;

@@ -8,6 +8,9 @@
 //! Derivatives are symbolic (a new [`Expr`]), so the manufactured source
 //! $g = -\nabla\cdot(M \nabla p)$ is exact to rounding.
 
+// The simplifying constructors use guards `z == 0.0`: clearer than float patterns.
+#![allow(clippy::redundant_guards)]
+
 use crate::error::{Error, Result};
 
 /// A unary function.

@@ -1,0 +1,4 @@
+//! The subcommands.
+
+pub mod schemes;
+pub mod study;

@@ -1,0 +1,295 @@
+//! `anisph study deck|CASE.toml`: convergence studies with the deck's table beside ours.
+
+use anisph::analysis::deck::{self, DeckParams};
+use anisph::analysis::study::{run_levels, StudyReport, StudyRow};
+use anisph::analysis::{LevelResult, Setup};
+use anisph::io::{write_atomic, Case};
+use anisph::kernel::KernelKind;
+use anisph::scheme::SchemeKind;
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+/// Arguments of `anisph study`.
+#[derive(clap::Args)]
+pub struct StudyArgs {
+    /// `deck` for the deck's table (SPEC §5.3 set-up), or a case file (TOML).
+    target: String,
+    /// Scheme (see `anisph schemes`); default lukyanov-vuik, or the case's.
+    #[arg(long)]
+    scheme: Option<SchemeKind>,
+    /// Kernel: cubic-spline (default) or wendland-c2.
+    #[arg(long)]
+    kernel: Option<KernelKind>,
+    /// kappa = h/dx; default 1.3, or the case's.
+    #[arg(long, allow_negative_numbers = true)]
+    kappa: Option<f64>,
+    /// Levels n (cells per side), comma separated; default 20,40,80,160 for deck.
+    #[arg(long, value_delimiter = ',')]
+    levels: Option<Vec<usize>>,
+    /// Seed of the jitter (deck study; default 7).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write the results as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn progress(total: usize, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(total as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} solves  {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+/// Runs the study.
+pub fn run(args: &StudyArgs) -> Result<()> {
+    if let Some(k) = args.kappa {
+        if !(k.is_finite() && k > 0.0) {
+            bail!(anisph::Error::InvalidParameter {
+                name: "kappa".into(),
+                message: format!("must be positive, got {k}")
+            });
+        }
+    }
+    if let Some(l) = &args.levels {
+        if l.is_empty() || l.iter().any(|&n| n < 2) {
+            bail!(anisph::Error::InvalidParameter {
+                name: "levels".into(),
+                message: "need at least one level, each n >= 2".into()
+            });
+        }
+    }
+    let report = if args.target == "deck" {
+        run_deck(args)?
+    } else {
+        run_case(args)?
+    };
+    print_table(&report);
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report).context("serialising the report")?;
+        write_atomic(path, text.as_bytes())?;
+        println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn run_rows<const D: usize>(
+    rows: Vec<(String, String, Option<deck::DeckRow>, Setup<D>)>,
+    levels: &[usize],
+    quiet: bool,
+) -> Result<Vec<StudyRow>> {
+    let pb = progress(rows.len() * levels.len(), quiet);
+    let mut out = Vec::new();
+    for (tensor, distribution, deck_row, setup) in rows {
+        pb.set_message(format!("{tensor} {distribution}"));
+        let results: Vec<LevelResult> = run_levels(&setup, levels, |r| {
+            pb.inc(1);
+            pb.set_message(format!(
+                "{tensor} {distribution}: n={} e_p={:.2e} ({:.1}s)",
+                r.n, r.err_p, r.seconds
+            ));
+        })?;
+        let mut row = StudyRow::new(tensor, distribution, results);
+        row.deck = deck_row;
+        out.push(row);
+    }
+    pb.finish_and_clear();
+    Ok(out)
+}
+
+fn run_deck(args: &StudyArgs) -> Result<StudyReport> {
+    let defaults = DeckParams::default();
+    let params = DeckParams {
+        kappa: args.kappa.unwrap_or(defaults.kappa),
+        seed: args.seed.unwrap_or(defaults.seed),
+        scheme: args.scheme.unwrap_or(defaults.scheme),
+        kernel: args.kernel.unwrap_or(defaults.kernel),
+        ..defaults
+    };
+    let levels = args.levels.clone().unwrap_or_else(|| vec![20, 40, 80, 160]);
+    let lv: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
+    println!("anisph study deck: the Lukyanov-Vuik table on SPEC 5.3's set-up");
+    println!(
+        "  domain (0,1)^2, Dirichlet on all faces, p = {}",
+        deck::EXACT
+    );
+    println!("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T = [[13/16, 3*sqrt(3)/16], [3*sqrt(3)/16, 7/16]]");
+    println!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed);
+    println!(
+        "  scheme {}, kernel {}, kappa {} (h = kappa*dx), levels n = {}",
+        params.scheme,
+        params.kernel,
+        params.kappa,
+        lv.join(",")
+    );
+    println!("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log\n");
+    let rows = deck::setups(&params)?
+        .into_iter()
+        .map(|(row, setup)| {
+            (
+                row.tensor.to_string(),
+                row.distribution.to_string(),
+                Some(row),
+                setup,
+            )
+        })
+        .collect();
+    Ok(StudyReport {
+        scheme: params.scheme.to_string(),
+        kernel: params.kernel.to_string(),
+        kappa: params.kappa,
+        h_definition: "smoothing length h = kappa * dx",
+        parameters: serde_json::json!({
+            "study": "deck", "exact": deck::EXACT, "levels": levels,
+            "weak_jitter": params.weak, "high_jitter": params.high, "seed": params.seed,
+            "solver": "direct",
+        }),
+        rows: run_rows::<2>(rows, &levels, args.quiet)?,
+    })
+}
+
+fn run_case(args: &StudyArgs) -> Result<StudyReport> {
+    let mut case = Case::from_path(&PathBuf::from(&args.target))?;
+    if let Some(s) = args.scheme {
+        case.scheme = s;
+    }
+    if let Some(k) = args.kernel {
+        case.kernel = k;
+    }
+    if let Some(k) = args.kappa {
+        case.kappa = k;
+    }
+    if let Some(l) = &args.levels {
+        case.levels = l.clone();
+    }
+    if case.levels.is_empty() {
+        bail!(anisph::Error::InvalidParameter {
+            name: "levels".into(),
+            message: format!("{} has no `levels`; give --levels", case.source)
+        });
+    }
+    let lv: Vec<String> = case.levels.iter().map(|n| n.to_string()).collect();
+    println!("anisph study {}", case.source);
+    println!(
+        "  {}D, tensor {}, particles {}",
+        case.dimension,
+        case.tensor_label(),
+        case.distribution
+    );
+    println!(
+        "  scheme {}, kernel {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
+        case.scheme,
+        case.kernel,
+        case.kappa,
+        case.solver.name(),
+        lv.join(",")
+    );
+    println!("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log\n");
+    let label = (case.tensor_label(), case.distribution.to_string());
+    let rows = match case.dimension {
+        1 => run_rows::<1>(
+            vec![(label.0, label.1, None, case.setup::<1>()?)],
+            &case.levels,
+            args.quiet,
+        )?,
+        2 => run_rows::<2>(
+            vec![(label.0, label.1, None, case.setup::<2>()?)],
+            &case.levels,
+            args.quiet,
+        )?,
+        _ => run_rows::<3>(
+            vec![(label.0, label.1, None, case.setup::<3>()?)],
+            &case.levels,
+            args.quiet,
+        )?,
+    };
+    Ok(StudyReport {
+        scheme: case.scheme.to_string(),
+        kernel: case.kernel.to_string(),
+        kappa: case.kappa,
+        h_definition: "smoothing length h = kappa * dx",
+        parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.name() }),
+        rows,
+    })
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_string(), |x| format!("{x:.3}"))
+}
+
+fn print_table(report: &StudyReport) {
+    let has_deck = report.rows.iter().any(|r| r.deck.is_some());
+    let w = report
+        .rows
+        .iter()
+        .map(|r| r.tensor.len())
+        .max()
+        .unwrap_or(6)
+        .max(6);
+    let wd = report
+        .rows
+        .iter()
+        .map(|r| r.distribution.len())
+        .max()
+        .unwrap_or(12)
+        .max(12);
+    print!(
+        "{:<w$}  {:<wd$}  {:>7} {:>7} {:>7} {:>7}",
+        "Tensor", "Distribution", "C_p", "alpha_p", "C_u", "alpha_u"
+    );
+    if has_deck {
+        print!(
+            "   | deck: {:>6} {:>7} {:>6} {:>7}",
+            "C_p", "alpha_p", "C_u", "alpha_u"
+        );
+    }
+    println!();
+    for r in &report.rows {
+        print!(
+            "{:<w$}  {:<wd$}  {:>7} {:>7} {:>7} {:>7}",
+            r.tensor,
+            r.distribution,
+            fmt(r.c_p),
+            fmt(r.alpha_p),
+            fmt(r.c_u),
+            fmt(r.alpha_u)
+        );
+        if let Some(d) = &r.deck {
+            print!(
+                "   |       {:>6.3} {:>7.3} {:>6.3} {:>7.3}",
+                d.c_p, d.alpha_p, d.c_u, d.alpha_u
+            );
+        }
+        println!();
+    }
+    println!("\nErrors per level (e_p / e_u, relative discrete L2; time per level):");
+    for r in &report.rows {
+        let cells: Vec<String> = r
+            .levels
+            .iter()
+            .map(|l| {
+                format!(
+                    "n={}: {:.2e} / {:.2e} ({:.1}s)",
+                    l.n, l.err_p, l.err_u, l.seconds
+                )
+            })
+            .collect();
+        println!(
+            "  {:<w$} {:<wd$}  {}",
+            r.tensor,
+            r.distribution,
+            cells.join("  ")
+        );
+    }
+}

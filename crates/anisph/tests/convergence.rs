@@ -1,0 +1,151 @@
+//! Manufactured-solution convergence: observed orders of the deck study, Brookshaw's boundary
+//! inconsistency, 3D, and agreement with SPEC's independent prototype (Table P1).
+
+use anisph::analysis::deck::{self, DeckParams};
+use anisph::analysis::study::{run_levels, StudyRow};
+use anisph::analysis::Setup;
+use anisph::io::Case;
+use anisph::scheme::SchemeKind;
+
+fn study<const D: usize>(setup: &Setup<D>, levels: &[usize]) -> StudyRow {
+    StudyRow::new(
+        String::new(),
+        String::new(),
+        run_levels(setup, levels, |_| {}).unwrap(),
+    )
+}
+
+fn deck_row(params: &DeckParams, index: usize) -> Setup<2> {
+    deck::setups(params).unwrap().swap_remove(index).1
+}
+
+#[test]
+fn deck_uniform_rows_converge_at_second_order() {
+    let params = DeckParams::default();
+    for index in [0, 3] {
+        let r = study(&deck_row(&params, index), &[20, 40, 80]);
+        let (ap, au) = (r.alpha_p.unwrap(), r.alpha_u.unwrap());
+        assert!((1.85..=2.15).contains(&ap), "row {index}: alpha_p = {ap}");
+        assert!((1.75..=2.1).contains(&au), "row {index}: alpha_u = {au}");
+    }
+}
+
+#[test]
+fn deck_uniform_errors_match_the_spec_prototype() {
+    let text = include_str!("reference/spec_table_p1.json");
+    let reference: serde_json::Value = serde_json::from_str(text).unwrap();
+    let params = DeckParams::default();
+    for (row, index) in reference["rows"].as_array().unwrap().iter().zip([0, 3]) {
+        let levels: Vec<usize> = row["n"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect();
+        let r = study(&deck_row(&params, index), &levels);
+        for (k, l) in r.levels.iter().enumerate() {
+            let (ep, eu) = (
+                row["err_p"][k].as_f64().unwrap(),
+                row["err_u"][k].as_f64().unwrap(),
+            );
+            // the reference has three significant digits
+            assert!(
+                (l.err_p / ep - 1.0).abs() < 0.01,
+                "{} n={}: e_p {} vs {ep}",
+                row["tensor"],
+                l.n,
+                l.err_p
+            );
+            assert!(
+                (l.err_u / eu - 1.0).abs() < 0.01,
+                "{} n={}: e_u {} vs {eu}",
+                row["tensor"],
+                l.n,
+                l.err_u
+            );
+        }
+    }
+}
+
+#[test]
+fn deck_weakly_distorted_rows_on_three_levels() {
+    let params = DeckParams::default();
+    for index in [1, 4] {
+        let r = study(&deck_row(&params, index), &[20, 40, 80]);
+        let ap = r.alpha_p.unwrap();
+        assert!(ap >= 1.4, "row {index}: alpha_p = {ap}");
+    }
+}
+
+#[test]
+fn brookshaw_is_limited_by_its_boundary_inconsistency() {
+    let params = DeckParams {
+        scheme: SchemeKind::Brookshaw,
+        ..DeckParams::default()
+    };
+    for index in [0, 3] {
+        let r = study(&deck_row(&params, index), &[20, 40, 80]);
+        let ap = r.alpha_p.unwrap();
+        assert!(ap < 1.3, "row {index}: brookshaw alpha_p = {ap}");
+    }
+}
+
+#[test]
+fn isotropic_heterogeneous_mobility_converges_at_second_order() {
+    let case = Case::from_toml(
+        r#"
+dimension = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[particles]
+levels = [20, 40, 80]
+[problem]
+exact = "sin(pi*x)*cosh(y) + x*y^2"
+tensor = [["1 + 0.5*sin(2*x + y)", "0"], ["0", "1 + 0.5*sin(2*x + y)"]]
+"#,
+        "het.toml",
+    )
+    .unwrap();
+    for scheme in [SchemeKind::LvSpherical, SchemeKind::LukyanovVuik] {
+        let mut s = case.setup::<2>().unwrap();
+        s.scheme = scheme;
+        let ap = study(&s, &case.levels).alpha_p.unwrap();
+        assert!(ap >= 1.85, "{scheme}: alpha_p = {ap}");
+    }
+}
+
+fn cube(levels: &[usize]) -> f64 {
+    let case = Case::from_path(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../cases/cube_3d.toml"
+    )))
+    .unwrap();
+    study(&case.setup::<3>().unwrap(), levels).alpha_p.unwrap()
+}
+
+#[test]
+fn cube_3d_converges_at_second_order_on_small_levels() {
+    let ap = cube(&[8, 12, 16]);
+    assert!(ap >= 1.8, "alpha_p = {ap}");
+}
+
+#[test]
+#[ignore = "slow (about 30 s in release)"]
+fn cube_3d_converges_at_second_order_on_the_acceptance_levels() {
+    let ap = cube(&[8, 12, 16, 24]);
+    assert!(ap >= 1.8, "alpha_p = {ap}");
+}
+
+#[test]
+fn one_dimensional_problem_converges() {
+    let case = Case::from_toml(
+        "dimension = 1\n[domain]\nmin = [0.0]\nmax = [2.0]\n[particles]\nlevels = [20, 40, 80]\n[problem]\nexact = \"exp(x)*sin(3*x)\"\ntensor = [[\"1 + x^2\"]]\n",
+        "line.toml",
+    )
+    .unwrap();
+    let ap = study(&case.setup::<1>().unwrap(), &case.levels)
+        .alpha_p
+        .unwrap();
+    assert!(ap >= 1.8, "alpha_p = {ap}");
+}

@@ -1,0 +1,152 @@
+//! Polynomial exactness and zero row sums of every scheme (SPEC §7.4 items 1–2).
+
+mod common;
+
+use anisph::assembly::operator;
+use anisph::cloud::Distribution;
+use anisph::geometry::dot;
+use anisph::kernel::KernelKind;
+use anisph::operators::SphOperators;
+use anisph::scheme::{SchemeContext, SchemeKind};
+use common::{cloud, tensor};
+
+const DISTS: [Distribution; 3] = [
+    Distribution::Uniform,
+    Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 11,
+    },
+    Distribution::Smooth { amplitude: 0.05 },
+];
+
+/// Row sums vanish for every scheme (exact on constants), and the corrected schemes give
+/// $\mathcal{L} p = 0$ for linear $p$ with constant $M$ at every particle, boundary included.
+fn check_linear<const D: usize>(n: usize) {
+    for dist in DISTS {
+        let (c, nl) = cloud::<D>(n, dist);
+        let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
+        let m = vec![tensor::<D>(); c.len()];
+        let ctx = SchemeContext::new(&ops, &m).unwrap();
+        let a: [f64; D] = std::array::from_fn(|k| 0.4 + 0.9 * k as f64);
+        let p: Vec<f64> = c.positions.iter().map(|x| 1.5 + dot(&a, x)).collect();
+        for kind in SchemeKind::ALL {
+            let l = operator(&kind, &ctx);
+            let lp = l.mul_vec(&p);
+            for i in 0..c.len() {
+                let (_, vals) = l.row(i);
+                let scale: f64 = vals.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                let rowsum: f64 = vals.iter().sum();
+                assert!(
+                    rowsum.abs() <= 1e-12 * scale,
+                    "{kind} {dist} D={D}: row sum {rowsum:e} at particle {i}"
+                );
+                if kind != SchemeKind::Brookshaw && kind != SchemeKind::ClearyMonaghan {
+                    // |L p| relative to the size of the terms it sums
+                    let size: f64 = l
+                        .row(i)
+                        .1
+                        .iter()
+                        .zip(l.row(i).0)
+                        .map(|(v, &j)| (v * p[j as usize]).abs())
+                        .sum();
+                    assert!(
+                        lp[i].abs() <= 1e-10 * size,
+                        "{kind} {dist} D={D}: L p = {:e} (terms {size:e}) at particle {i} {:?}",
+                        lp[i],
+                        c.positions[i]
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn corrected_schemes_are_exact_for_linear_fields_at_every_particle_1d() {
+    check_linear::<1>(30);
+}
+
+#[test]
+fn corrected_schemes_are_exact_for_linear_fields_at_every_particle_2d() {
+    check_linear::<2>(14);
+}
+
+#[test]
+fn corrected_schemes_are_exact_for_linear_fields_at_every_particle_3d() {
+    check_linear::<3>(7);
+}
+
+/// The full scheme reproduces $M : H$ for quadratic $p$ with constant $M$ at interior particles
+/// whose two-ring neighbourhood is complete (distance to the boundary at least twice the
+/// support radius), on the uniform lattice.
+fn check_quadratic<const D: usize>(n: usize) {
+    let (c, nl) = cloud::<D>(n, Distribution::Uniform);
+    let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
+    let t = tensor::<D>();
+    let ctx = SchemeContext::new(&ops, &vec![t; c.len()]).unwrap();
+    // p = 1/2 x^T H x + b.x, H symmetric
+    let h: [[f64; D]; D] = std::array::from_fn(|i| {
+        std::array::from_fn(|j| if i == j { 2.0 + i as f64 } else { -0.7 })
+    });
+    let p: Vec<f64> = c
+        .positions
+        .iter()
+        .map(|x| {
+            let hx = anisph::geometry::mat_vec(&h, x);
+            0.5 * dot(x, &hx) + 0.3 * x[0]
+        })
+        .collect();
+    let exact: f64 = (0..D)
+        .flat_map(|i| (0..D).map(move |j| (i, j)))
+        .map(|(i, j)| t.matrix()[i][j] * h[i][j])
+        .sum();
+    let l = operator(&SchemeKind::LukyanovVuik, &ctx).mul_vec(&p);
+    let reach = 2.0 * nl.radius();
+    let mut checked = 0;
+    for i in 0..c.len() {
+        if c.domain.distance_to_boundary(&c.positions[i]) >= reach - 1e-12 {
+            assert!(
+                (l[i] - exact).abs() <= 1e-9 * exact.abs(),
+                "D={D} particle {i}: {} vs {exact}",
+                l[i]
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "no particle with complete two-ring support");
+}
+
+#[test]
+fn full_scheme_is_exact_for_quadratics_with_complete_support() {
+    check_quadratic::<1>(40);
+    check_quadratic::<2>(24);
+    check_quadratic::<3>(14);
+}
+
+/// Brookshaw and Cleary–Monaghan give Z-matrices (M-matrix structure, SPEC §7.2).
+#[test]
+fn two_point_uncorrected_schemes_have_nonnegative_couplings() {
+    let (c, nl) = cloud::<2>(
+        12,
+        Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 2,
+        },
+    );
+    let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
+    let m: Vec<_> = (0..c.len())
+        .map(|i| anisph::geometry::SymTensor::isotropic(1.0 + 0.5 * c.positions[i][0]))
+        .collect();
+    let ctx = SchemeContext::new(&ops, &m).unwrap();
+    for kind in [SchemeKind::Brookshaw, SchemeKind::ClearyMonaghan] {
+        let l = operator(&kind, &ctx);
+        for i in 0..c.len() {
+            let (cols, vals) = l.row(i);
+            for (&j, &v) in cols.iter().zip(vals) {
+                if j as usize != i {
+                    assert!(v > 0.0, "{kind}: L[{i}][{j}] = {v}");
+                }
+            }
+        }
+    }
+}

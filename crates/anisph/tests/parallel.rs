@@ -1,0 +1,78 @@
+//! Parallel results equal serial results bit for bit; direct solve residuals.
+
+mod common;
+
+use anisph::assembly::assemble;
+use anisph::cloud::Distribution;
+use anisph::kernel::KernelKind;
+use anisph::linalg::{LinearSolver, SolverKind};
+use anisph::operators::SphOperators;
+use anisph::problem::Problem;
+use anisph::scheme::{SchemeContext, SchemeKind};
+use common::cloud;
+
+fn system<const D: usize>(
+    n: usize,
+    tensor: &[[&str; D]; D],
+) -> (anisph::linalg::CsrMatrix, Vec<f64>) {
+    let (c, nl) = cloud::<D>(
+        n,
+        Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 5,
+        },
+    );
+    let problem = Problem::<D>::manufactured("sin(x)*exp(y) + x*y", tensor).unwrap();
+    let s = problem.sample(&c).unwrap();
+    let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
+    let ctx = SchemeContext::new(&ops, &s.mobility).unwrap();
+    let sys = assemble(&SchemeKind::LukyanovVuik, &ctx, &c, &s.source, &s.dirichlet).unwrap();
+    (sys.matrix, sys.rhs)
+}
+
+fn serial<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+#[test]
+fn assembly_is_bitwise_independent_of_thread_count() {
+    let t2 = [["1 + 0.3*x", "0.2"], ["0.2", "0.5"]];
+    let par = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(|| system::<2>(30, &t2));
+    let ser = serial(|| system::<2>(30, &t2));
+    assert_eq!(par, ser);
+    let t3 = [
+        ["1", "0.1", "0"],
+        ["0.1", "0.5", "0"],
+        ["0", "0", "0.25 + 0.1*z"],
+    ];
+    let par = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(|| system::<3>(8, &t3));
+    let ser = serial(|| system::<3>(8, &t3));
+    assert_eq!(par, ser);
+}
+
+#[test]
+fn direct_solve_reaches_a_small_true_residual() {
+    let (a, b) = system::<2>(30, &[["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]]);
+    let (x, info) = SolverKind::Direct.solve(&a, &b).unwrap();
+    assert!(info.residual < 1e-12, "{}", info.residual);
+    let ax = a.mul_vec(&x);
+    let err: f64 = ax
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max);
+    let scale: f64 = b.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(err <= 1e-10 * scale);
+}
