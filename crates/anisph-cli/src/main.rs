@@ -18,8 +18,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Convergence study: `deck` (the Lukyanov-Vuik table) or a case file.
+    /// Studies: `deck` (the Lukyanov-Vuik table), `monotone` (rotated test and anisotropy sweep), or a case file.
     Study(commands::study::StudyArgs),
+    /// Solve a case at one level and print a summary (with the monotonicity line).
+    Solve(commands::solve::SolveArgs),
+    /// Monotonicity report (M-matrix, inverse sign, DMP, Bouchon) of a case's system.
+    Monotone(commands::monotone::MonotoneArgs),
     /// List the discretisation schemes.
     Schemes,
 }
@@ -28,6 +32,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Study(args) => commands::study::run(&args),
+        Command::Monotone(args) => commands::monotone::run(&args),
+        Command::Solve(args) => commands::solve::run(&args),
         Command::Schemes => {
             commands::schemes::run();
             Ok(())

@@ -111,7 +111,7 @@ fn missing_case_file_is_an_input_error() {
 }
 
 #[test]
-fn schemes_lists_all_five() {
+fn schemes_lists_all_six() {
     let out = anisph(&["schemes"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
@@ -127,7 +127,7 @@ fn schemes_lists_all_five() {
             "{name} missing:\n{text}"
         );
     }
-    assert_eq!(text.lines().count(), 5);
+    assert_eq!(text.lines().count(), 6);
 }
 
 #[test]
@@ -204,4 +204,55 @@ fn bad_flags_are_input_errors() {
     let out = anisph(&["study", "deck", "--kappa", "-1"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("kappa"));
+}
+
+#[test]
+fn monotone_command_writes_the_documented_json() {
+    let d = scratch("monotone");
+    let j = d.join("m.json");
+    let case = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../cases/rotated_aniso_2d.toml"
+    );
+    let out = anisph(&["monotone", case, "--n", "12", "--json", j.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("NOT monotone"));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    for key in [
+        "scheme",
+        "unknowns",
+        "positive_offdiagonals",
+        "rows_not_diagonally_dominant",
+        "z_matrix",
+        "m_matrix_certificate",
+        "inverse_negative_entries",
+        "dmp_max_violation",
+        "infeasible_rows",
+        "widened_rows",
+    ] {
+        assert!(v.get(key).is_some(), "{key} missing");
+    }
+    assert_eq!(v["z_matrix"], false);
+    assert!(v["m_matrix_certificate"].is_null());
+    assert!(v["inverse_negative_entries"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn solve_prints_the_monotonicity_line() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/deck_2d.toml");
+    let out = anisph(&["solve", case, "--n", "16", "--scheme", "brookshaw"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("monotonicity:") && text.contains("errors (relative, interior)"),
+        "{text}"
+    );
 }

@@ -31,6 +31,7 @@
 //!     kernel: Default::default(),  // cubic spline
 //!     scheme: Default::default(),  // lukyanov-vuik
 //!     solver: Default::default(),  // sparse LU
+//!     seibold: Default::default(), // parameters of the `seibold` scheme
 //!     problem,
 //! };
 //! let (level, solution) = run_level(&setup, 20)?;

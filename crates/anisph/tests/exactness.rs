@@ -29,7 +29,11 @@ fn check_linear<const D: usize>(n: usize) {
         let ctx = SchemeContext::new(&ops, &m).unwrap();
         let a: [f64; D] = std::array::from_fn(|k| 0.4 + 0.9 * k as f64);
         let p: Vec<f64> = c.positions.iter().map(|x| 1.5 + dot(&a, x)).collect();
-        for kind in SchemeKind::ALL {
+        // seibold (rows of unknowns only, built by LP) has its own exactness test in monotone.rs
+        for kind in SchemeKind::ALL
+            .into_iter()
+            .filter(|k| *k != SchemeKind::Seibold)
+        {
             let l = operator(&kind, &ctx);
             let lp = l.mul_vec(&p);
             for i in 0..c.len() {

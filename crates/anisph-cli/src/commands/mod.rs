@@ -1,4 +1,6 @@
 //! The subcommands.
 
+pub mod monotone;
 pub mod schemes;
+pub mod solve;
 pub mod study;

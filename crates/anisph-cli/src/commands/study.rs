@@ -13,7 +13,8 @@ use std::path::PathBuf;
 /// Arguments of `anisph study`.
 #[derive(clap::Args)]
 pub struct StudyArgs {
-    /// `deck` for the deck's table (SPEC §5.3 set-up), or a case file (TOML).
+    /// `deck` for the deck's table (SPEC §5.3 set-up), `monotone` for the monotonicity
+    /// studies, or a case file (TOML).
     target: String,
     /// Scheme (see `anisph schemes`); default lukyanov-vuik, or the case's.
     #[arg(long)]
@@ -27,6 +28,12 @@ pub struct StudyArgs {
     /// Levels n (cells per side), comma separated; default 20,40,80,160 for deck.
     #[arg(long, value_delimiter = ',')]
     levels: Option<Vec<usize>>,
+    /// monotone: cells per side of the sweep's monotonicity checks (default 16).
+    #[arg(long, default_value_t = 16)]
+    n_check: usize,
+    /// monotone: cells per side of the rotated test (default 40).
+    #[arg(long, default_value_t = 40)]
+    n_rotated: usize,
     /// Seed of the jitter (deck study; default 7).
     #[arg(long)]
     seed: Option<u64>,
@@ -69,6 +76,18 @@ pub fn run(args: &StudyArgs) -> Result<()> {
                 message: "need at least one level, each n >= 2".into()
             });
         }
+    }
+    if args.target == "monotone" {
+        return crate::commands::monotone::study(&crate::commands::monotone::StudyOptions {
+            levels: args.levels.clone().unwrap_or_else(|| vec![20, 40, 80]),
+            n_check: args.n_check,
+            n_rotated: args.n_rotated,
+            schemes: args
+                .scheme
+                .map_or_else(|| SchemeKind::ALL.to_vec(), |s| vec![s]),
+            json: args.json.clone(),
+            quiet: args.quiet,
+        });
     }
     let report = if args.target == "deck" {
         run_deck(args)?

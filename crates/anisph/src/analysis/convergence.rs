@@ -10,7 +10,8 @@ use crate::kernel::{Kernel, KernelKind};
 use crate::linalg::{LinearSolver, SolveInfo, SolverKind};
 use crate::neighbours::cell_grid;
 use crate::operators::SphOperators;
-use crate::problem::Problem;
+use crate::problem::{Problem, SampledProblem};
+use crate::scheme::mfd::SeiboldParams;
 use crate::scheme::{SchemeContext, SchemeKind};
 use std::time::Instant;
 
@@ -29,8 +30,69 @@ pub struct Setup<const D: usize> {
     pub scheme: SchemeKind,
     /// Linear solver.
     pub solver: SolverKind,
+    /// Parameters of the `seibold` scheme (ignored by the others).
+    pub seibold: SeiboldParams,
     /// The problem.
     pub problem: Problem<D>,
+}
+
+/// A discretised problem at one level: what assembly and the analyses read.
+#[derive(Debug)]
+pub struct Discretisation<'a, const D: usize> {
+    /// The cloud.
+    pub cloud: &'a ParticleCloud<D>,
+    /// The problem sampled at the particles.
+    pub problem: &'a SampledProblem<D>,
+    /// Operators, moments and (for `seibold`) stencils.
+    pub ctx: &'a SchemeContext<'a, D>,
+    /// The scheme.
+    pub scheme: SchemeKind,
+}
+
+/// Builds the cloud with `n` cells per side and everything the scheme needs, then calls `f`.
+///
+/// # Errors
+/// Any input or numerical error on the way, or `f`'s.
+pub fn with_discretisation<const D: usize, T>(
+    setup: &Setup<D>,
+    n: usize,
+    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
+) -> Result<T> {
+    let cloud = lattice(&setup.domain, n, setup.kappa, setup.distribution)?;
+    let sampled = setup.problem.sample(&cloud)?;
+    let nl = cell_grid(
+        &cloud.positions,
+        setup.kernel.support() * cloud.smoothing_length,
+    );
+    let ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
+    let mut ctx = SchemeContext::new(&ops, &sampled.mobility)?;
+    if setup.scheme == SchemeKind::Seibold {
+        let divergence = match setup.problem.mobility.divergence(&cloud.positions) {
+            Some(d) => d,
+            None => {
+                // per-particle tensors: corrected divergence of each column of M
+                let mut d = vec![[0.0; D]; cloud.len()];
+                for j in 0..D {
+                    let col: Vec<Vector<D>> = sampled
+                        .mobility
+                        .iter()
+                        .map(|m| std::array::from_fn(|i| m.matrix()[i][j]))
+                        .collect();
+                    for (dk, v) in d.iter_mut().zip(ops.divergence(&col)) {
+                        dk[j] = v;
+                    }
+                }
+                d
+            }
+        };
+        ctx.prepare(setup.scheme, &sampled.mobility, &divergence, setup.seibold)?;
+    }
+    f(&Discretisation {
+        cloud: &cloud,
+        problem: &sampled,
+        ctx: &ctx,
+        scheme: setup.scheme,
+    })
 }
 
 /// Errors and sizes of one level.
@@ -84,73 +146,74 @@ pub struct Solution<const D: usize> {
 /// Any input error (tensor not SPD at a particle, …) or numerical failure on the way.
 pub fn run_level<const D: usize>(setup: &Setup<D>, n: usize) -> Result<(LevelResult, Solution<D>)> {
     let t0 = Instant::now();
-    let cloud = lattice(&setup.domain, n, setup.kappa, setup.distribution)?;
-    let sampled = setup.problem.sample(&cloud)?;
-    let nl = cell_grid(
-        &cloud.positions,
-        setup.kernel.support() * cloud.smoothing_length,
-    );
-    let ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
-    let ctx = SchemeContext::new(&ops, &sampled.mobility)?;
-    let system = assemble(
-        &setup.scheme,
-        &ctx,
-        &cloud,
-        &sampled.source,
-        &sampled.dirichlet,
-    )?;
-    let (x, solve) = setup.solver.solve(&system.matrix, &system.rhs)?;
-    let pressure = system.scatter(&x, &sampled.dirichlet);
-    let grad = ops.gradient(&pressure);
-    let velocity: Vec<Vector<D>> = grad
-        .iter()
-        .zip(&sampled.mobility)
-        .map(|(g, m)| {
-            let u = m.apply(g);
-            std::array::from_fn(|k| -u[k])
-        })
-        .collect();
-    let interior = &system.unknowns;
-    let (err_p, err_p_max, err_u, err_u_max) =
-        match (&sampled.exact_pressure, &sampled.exact_velocity) {
-            (Some(pe), Some(ue)) => {
-                let uh: Vec<f64> = velocity.iter().flatten().copied().collect();
-                let ux: Vec<f64> = ue.iter().flatten().copied().collect();
-                (
-                    relative_l2(&pressure, pe, &cloud.volumes, interior, 1),
-                    relative_max(&pressure, pe, interior, 1),
-                    relative_l2(&uh, &ux, &cloud.volumes, interior, D),
-                    relative_max(&uh, &ux, interior, D),
-                )
-            }
-            _ => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+    with_discretisation(setup, n, |d| solve_discretisation(d, setup.solver, n, t0))
+}
+
+/// Assembles and solves a discretisation, computes the velocity and the errors; `t0` is when
+/// the level started (for its wall time).
+///
+/// # Errors
+/// Assembly or solver failures.
+pub fn solve_discretisation<const D: usize>(
+    d: &Discretisation<'_, D>,
+    solver: SolverKind,
+    n: usize,
+    t0: Instant,
+) -> Result<(LevelResult, Solution<D>)> {
+    {
+        let (cloud, sampled, ops) = (d.cloud, d.problem, d.ctx.ops);
+        let system = assemble(&d.scheme, d.ctx, cloud, &sampled.source, &sampled.dirichlet)?;
+        let (x, solve) = solver.solve(&system.matrix, &system.rhs)?;
+        let pressure = system.scatter(&x, &sampled.dirichlet);
+        let velocity: Vec<Vector<D>> = ops
+            .gradient(&pressure)
+            .iter()
+            .zip(&sampled.mobility)
+            .map(|(g, m)| {
+                let u = m.apply(g);
+                std::array::from_fn(|k| -u[k])
+            })
+            .collect();
+        let interior = &system.unknowns;
+        let (err_p, err_p_max, err_u, err_u_max) =
+            match (&sampled.exact_pressure, &sampled.exact_velocity) {
+                (Some(pe), Some(ue)) => {
+                    let uh: Vec<f64> = velocity.iter().flatten().copied().collect();
+                    let ux: Vec<f64> = ue.iter().flatten().copied().collect();
+                    (
+                        relative_l2(&pressure, pe, &cloud.volumes, interior, 1),
+                        relative_max(&pressure, pe, interior, 1),
+                        relative_l2(&uh, &ux, &cloud.volumes, interior, D),
+                        relative_max(&uh, &ux, interior, D),
+                    )
+                }
+                _ => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+            };
+        let result = LevelResult {
+            n,
+            h: cloud.smoothing_length,
+            dx: cloud.spacing,
+            particles: cloud.len(),
+            unknowns: system.unknowns.len(),
+            nnz: system.matrix.nnz(),
+            neighbours: ops.neighbours.mean_count(),
+            err_p,
+            err_u,
+            err_p_max,
+            err_u_max,
+            solve,
+            seconds: t0.elapsed().as_secs_f64(),
         };
-    let result = LevelResult {
-        n,
-        h: cloud.smoothing_length,
-        dx: cloud.spacing,
-        particles: cloud.len(),
-        unknowns: system.unknowns.len(),
-        nnz: system.matrix.nnz(),
-        neighbours: nl.mean_count(),
-        err_p,
-        err_u,
-        err_p_max,
-        err_u_max,
-        solve,
-        seconds: t0.elapsed().as_secs_f64(),
-    };
-    drop(ctx);
-    drop(ops);
-    Ok((
-        result,
-        Solution {
-            cloud,
-            pressure,
-            velocity,
-            system,
-        },
-    ))
+        Ok((
+            result,
+            Solution {
+                cloud: cloud.clone(),
+                pressure,
+                velocity,
+                system,
+            },
+        ))
+    }
 }
 
 /// A fitted error model $e \approx C h^\alpha$.

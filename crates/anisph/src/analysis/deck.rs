@@ -154,6 +154,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
                     kernel: params.kernel,
                     scheme: params.scheme,
                     solver: SolverKind::Direct,
+                    seibold: Default::default(),
                     problem,
                 },
             ))

@@ -2,7 +2,12 @@
 
 pub mod convergence;
 pub mod deck;
+pub mod monotone;
 pub mod norms;
 pub mod study;
+pub mod sweep;
 
-pub use convergence::{fit_rate, run_level, LevelResult, RateFit, Setup, Solution};
+pub use convergence::{
+    fit_rate, run_level, solve_discretisation, with_discretisation, Discretisation, LevelResult,
+    RateFit, Setup, Solution,
+};

@@ -12,7 +12,7 @@
 //! kappa = 1.3
 //! levels = [20, 40, 80]       # n: dx = (max - min)/n on the longest side
 //! [problem]
-//! exact = "sin(pi*x)*cosh(y) + x*y^2"
+//! exact = "sin(pi*x)*cosh(y) + x*y^2"   # or: source = "..." and dirichlet = "..." (default 0)
 //! tensor = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]]
 //! [scheme]
 //! name = "lukyanov-vuik"
@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{Aabb, SymTensor};
 use crate::kernel::KernelKind;
 use crate::linalg::SolverKind;
-use crate::problem::{expr::Expr, parse_in, Problem};
+use crate::problem::{expr::Expr, parse_in, Problem, ScalarField};
 use crate::scheme::SchemeKind;
 use serde::Deserialize;
 use std::path::Path;
@@ -95,7 +95,9 @@ enum Entry {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ProblemSpec {
-    exact: String,
+    exact: Option<String>,
+    source: Option<String>,
+    dirichlet: Option<String>,
     tensor: Vec<Vec<Entry>>,
 }
 
@@ -138,7 +140,9 @@ pub struct Case {
     pub distribution: Distribution,
     min: Vec<f64>,
     max: Vec<f64>,
-    exact: Expr,
+    exact: Option<Expr>,
+    source_expr: Option<Expr>,
+    dirichlet_expr: Option<Expr>,
     tensor: Vec<Vec<Expr>>,
     tensor_text: Vec<Vec<String>>,
 }
@@ -274,7 +278,18 @@ impl Case {
             }
             .map_err(|e| Error::config(at(&key), e.to_string()))
         };
-        let exact = formula("problem.exact".into(), &raw.problem.exact)?;
+        let opt =
+            |key: &str, v: &Option<String>| v.as_ref().map(|s| formula(key.into(), s)).transpose();
+        let exact = opt("problem.exact", &raw.problem.exact)?;
+        let source_expr = opt("problem.source", &raw.problem.source)?;
+        let dirichlet_expr = opt("problem.dirichlet", &raw.problem.dirichlet)?;
+        match (&exact, &source_expr, &dirichlet_expr) {
+            (Some(_), None, None) | (None, Some(_), _) => {}
+            (Some(_), _, _) => {
+                return Err(Error::config(at("problem"), "give either `exact` (source and Dirichlet data are derived from it) or `source` (and `dirichlet`, default 0), not both"))
+            }
+            (None, None, _) => return Err(Error::config(at("problem"), "missing field `exact` (or `source` for a problem without exact solution)")),
+        }
         if raw.problem.tensor.len() != d || raw.problem.tensor.iter().any(|r| r.len() != d) {
             return Err(Error::config(
                 at("problem.tensor"),
@@ -310,6 +325,8 @@ impl Case {
             min: raw.domain.min,
             max: raw.domain.max,
             exact,
+            source_expr,
+            dirichlet_expr,
             tensor,
             tensor_text,
         };
@@ -369,7 +386,21 @@ impl Case {
             kernel: self.kernel,
             scheme: self.scheme,
             solver: self.solver,
-            problem: Problem::from_expressions(self.exact.clone(), tensor),
+            seibold: Default::default(),
+            problem: match &self.exact {
+                Some(e) => Problem::from_expressions(e.clone(), tensor),
+                None => {
+                    let source =
+                        ScalarField::Formula(self.source_expr.clone().unwrap_or(Expr::Num(0.0)));
+                    let dirichlet =
+                        ScalarField::Formula(self.dirichlet_expr.clone().unwrap_or(Expr::Num(0.0)));
+                    let mut p = Problem::from_expressions(Expr::Num(0.0), tensor);
+                    p.source = source;
+                    p.dirichlet = dirichlet;
+                    p.exact = None;
+                    p
+                }
+            },
         })
     }
 
@@ -440,6 +471,17 @@ kernel = "cubic-spline"
         );
         let e = err(&GOOD.replace("exact = \"sin(pi*x)*cosh(y) + x*y^2\"\n", ""));
         assert!(e.contains("missing field `exact`"), "{e}");
+        let e = err(&GOOD.replace("[problem]\n", "[problem]\nsource = \"1\"\n"));
+        assert!(e.contains("not both"), "{e}");
+        let c = Case::from_toml(
+            &GOOD.replace(
+                "exact = \"sin(pi*x)*cosh(y) + x*y^2\"",
+                "source = \"step(x - 0.5)\"",
+            ),
+            "s.toml",
+        )
+        .unwrap();
+        assert!(c.setup::<2>().unwrap().problem.exact.is_none());
         let e = err(&GOOD.replace("7/16\"]]", "-7/16\"]]"));
         assert!(
             e.contains("problem.tensor") && e.contains("not positive definite"),

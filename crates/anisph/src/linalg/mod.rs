@@ -2,6 +2,7 @@
 //! (faer).
 
 mod csr;
+pub mod dense;
 mod direct;
 mod solver;
 

@@ -3,7 +3,8 @@
 //!
 //! Grammar: `+ - * / ^` (power binds tightest and is right-associative; `-x^2 = -(x^2)`),
 //! parentheses, numbers (`2`, `0.5`, `1e-3`), constants `pi` and `e`, and the functions
-//! `sin cos tan exp log sqrt sinh cosh tanh abs` (`log` is the natural logarithm).
+//! `sin cos tan exp log sqrt sinh cosh tanh abs step` (`log` is the natural logarithm;
+//! `step` is the Heaviside function, 1/2 at 0, with derivative 0).
 //!
 //! Derivatives are symbolic (a new [`Expr`]), so the manufactured source
 //! $g = -\nabla\cdot(M \nabla p)$ is exact to rounding.
@@ -27,12 +28,14 @@ pub enum Func {
     Cosh,
     Tanh,
     Abs,
+    /// Heaviside step: 1 for u > 0, 0 for u < 0, 1/2 at 0 (derivative 0).
+    Step,
     /// `sign(u)`, produced by differentiating `abs`; not parseable.
     Sign,
 }
 
 impl Func {
-    const NAMED: [(&'static str, Func); 10] = [
+    const NAMED: [(&'static str, Func); 11] = [
         ("sin", Func::Sin),
         ("cos", Func::Cos),
         ("tan", Func::Tan),
@@ -43,6 +46,7 @@ impl Func {
         ("cosh", Func::Cosh),
         ("tanh", Func::Tanh),
         ("abs", Func::Abs),
+        ("step", Func::Step),
     ];
 
     fn apply(self, v: f64) -> f64 {
@@ -57,6 +61,15 @@ impl Func {
             Func::Cosh => v.cosh(),
             Func::Tanh => v.tanh(),
             Func::Abs => v.abs(),
+            Func::Step => {
+                if v > 0.0 {
+                    1.0
+                } else if v < 0.0 {
+                    0.0
+                } else {
+                    0.5
+                }
+            }
             Func::Sign => {
                 if v > 0.0 {
                     1.0
@@ -272,7 +285,7 @@ impl Expr {
                     Func::Cosh => call(Func::Sinh, u),
                     Func::Tanh => sub(num(1.0), pow(call(Func::Tanh, u), num(2.0))),
                     Func::Abs => call(Func::Sign, u),
-                    Func::Sign => num(0.0),
+                    Func::Sign | Func::Step => return num(0.0),
                 };
                 mul(outer, du)
             }
@@ -449,7 +462,7 @@ impl Parser<'_> {
                         formula: self.src.to_string(),
                         position: start,
                         message: format!(
-                            "unknown name `{name}` (variables x y z; constants pi e; functions sin cos tan exp log sqrt sinh cosh tanh abs)"
+                            "unknown name `{name}` (variables x y z; constants pi e; functions sin cos tan exp log sqrt sinh cosh tanh abs step)"
                         ),
                     });
                 };
@@ -494,6 +507,12 @@ mod tests {
                 < 1e-15
         );
         assert!((ev("log(e)", &[]) - 1.0).abs() < 1e-15);
+        assert_eq!(ev("step(x - 0.5)", &[0.7]), 1.0);
+        assert_eq!(ev("step(x - 0.5)", &[0.2]), 0.0);
+        assert_eq!(
+            Expr::parse("step(x)").unwrap().derivative(0),
+            Expr::Num(0.0)
+        );
     }
 
     #[test]

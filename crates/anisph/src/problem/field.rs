@@ -87,6 +87,26 @@ impl<const D: usize> TensorField<D> {
         }
     }
 
+    /// $(\nabla\cdot M)_j = \sum_i \partial_i M_{ij}$ at `points`: symbolic for formulas, zero for
+    /// constants, `None` for per-particle values (the caller differentiates numerically).
+    pub fn divergence(&self, points: &[Point<D>]) -> Option<Vec<[f64; D]>> {
+        match self {
+            TensorField::Constant(_) => Some(vec![[0.0; D]; points.len()]),
+            TensorField::Values(_) => None,
+            TensorField::Formula(e) => {
+                let div: Vec<Expr> = (0..D)
+                    .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))))
+                    .collect();
+                Some(
+                    points
+                        .iter()
+                        .map(|p| std::array::from_fn(|j| div[j].eval(p)))
+                        .collect(),
+                )
+            }
+        }
+    }
+
     /// True if the field is constant and isotropic ($M = sI$).
     pub fn is_isotropic(&self) -> bool {
         let iso = |m: &Matrix<D>| {

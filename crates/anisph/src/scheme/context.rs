@@ -21,6 +21,8 @@ pub struct SchemeContext<'a, const D: usize> {
     pub boundary_vector: Vec<Vector<D>>,
     /// $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
     pub normalisation: Vec<f64>,
+    /// Seibold's stencils, when the scheme is `seibold` (see [`SchemeContext::prepare`]).
+    pub seibold: Option<super::mfd::Seibold>,
     anisotropic: bool,
 }
 
@@ -64,8 +66,29 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             corrected_weight,
             boundary_vector,
             normalisation,
+            seibold: None,
             anisotropic,
         })
+    }
+
+    /// Builds what `kind` needs beyond the SPH moments (Seibold's stencils, from the mobility
+    /// and its divergence $\nabla\cdot M$ per particle).
+    ///
+    /// # Errors
+    /// As [`super::mfd::Seibold::new`].
+    pub fn prepare(
+        &mut self,
+        kind: super::SchemeKind,
+        mobility: &[SymTensor<D>],
+        divergence: &[Vector<D>],
+        params: super::mfd::SeiboldParams,
+    ) -> Result<()> {
+        if kind == super::SchemeKind::Seibold && self.seibold.is_none() {
+            self.seibold = Some(super::mfd::Seibold::new(
+                self.ops, mobility, divergence, params,
+            )?);
+        }
+        Ok(())
     }
 
     /// True if $M_D \ne 0$ somewhere.

@@ -10,6 +10,7 @@
 //! deviatoric part $\mathrm{Div}\cdot M_D\cdot\mathrm{Grad}$ when $M$ is anisotropic.
 
 mod context;
+pub mod mfd;
 pub mod sph;
 
 pub use context::{SchemeContext, StencilRow};
@@ -38,16 +39,19 @@ pub enum SchemeKind {
     /// The deck's full scheme: `lv-spherical` + two-step deviatoric part (SPEC §3.5).
     #[default]
     LukyanovVuik,
+    /// Seibold's monotone meshless finite differences: positive stencils by LP (SPEC §3.8).
+    Seibold,
 }
 
 impl SchemeKind {
     /// All schemes, in listing order.
-    pub const ALL: [SchemeKind; 5] = [
+    pub const ALL: [SchemeKind; 6] = [
         SchemeKind::Brookshaw,
         SchemeKind::ClearyMonaghan,
         SchemeKind::Schwaiger,
         SchemeKind::LvSpherical,
         SchemeKind::LukyanovVuik,
+        SchemeKind::Seibold,
     ];
 
     /// The name used in case files.
@@ -58,6 +62,7 @@ impl SchemeKind {
             SchemeKind::Schwaiger => "schwaiger",
             SchemeKind::LvSpherical => "lv-spherical",
             SchemeKind::LukyanovVuik => "lukyanov-vuik",
+            SchemeKind::Seibold => "seibold",
         }
     }
 
@@ -69,12 +74,13 @@ impl SchemeKind {
             SchemeKind::Schwaiger => "Schwaiger 2008: corrected gradient, arithmetic mean, boundary term N*, tr(G^-1)/D normalisation, + two-step deviatoric (SPEC 3.3)",
             SchemeKind::LvSpherical => "Lukyanov-Vuik spherical part only: corrected, harmonic M_S^eff, boundary term; ignores M_D, so exact only for isotropic M (SPEC 3.4)",
             SchemeKind::LukyanovVuik => "Lukyanov-Vuik full scheme (default): lv-spherical + two-step deviatoric Div(M_D Grad p) with corrected gradients (SPEC 3.5)",
+            SchemeKind::Seibold => "Seibold 2008 monotone meshless FD: positive stencils by LP on the moments of 2M, widened or least-squares (flagged) where infeasible (SPEC 3.8)",
         }
     }
 
     /// True if the scheme adds the two-step deviatoric part.
     pub fn has_deviatoric(self) -> bool {
-        !matches!(self, SchemeKind::LvSpherical)
+        !matches!(self, SchemeKind::LvSpherical | SchemeKind::Seibold)
     }
 }
 
@@ -103,16 +109,34 @@ impl std::str::FromStr for SchemeKind {
     }
 }
 
-impl<const D: usize> Scheme<D> for SchemeKind {
+/// Only the spherical (two-point) part of a scheme: $A_S$ of the monotonicity analysis.
+#[derive(Clone, Copy, Debug)]
+pub struct SphericalPart(pub SchemeKind);
+
+impl<const D: usize> Scheme<D> for SphericalPart {
     fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
-        match self {
+        match self.0 {
             SchemeKind::Brookshaw => sph::Brookshaw.add_row(ctx, i, row),
             SchemeKind::ClearyMonaghan => sph::ClearyMonaghan.add_row(ctx, i, row),
             SchemeKind::Schwaiger => sph::Schwaiger.add_row(ctx, i, row),
             SchemeKind::LvSpherical | SchemeKind::LukyanovVuik => {
                 sph::LvSpherical.add_row(ctx, i, row)
             }
+            SchemeKind::Seibold => ctx
+                .seibold
+                .as_ref()
+                .expect("seibold stencils missing: prepare the context with SchemeContext::prepare")
+                .add_row(ctx, i, row),
         }
+    }
+}
+
+/// # Panics
+/// For [`SchemeKind::Seibold`] if the context was not prepared for it
+/// ([`SchemeContext::prepare`]).
+impl<const D: usize> Scheme<D> for SchemeKind {
+    fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
+        SphericalPart(*self).add_row(ctx, i, row);
         if self.has_deviatoric() && ctx.is_anisotropic() {
             sph::TwoStepDeviatoric.add_row(ctx, i, row);
         }

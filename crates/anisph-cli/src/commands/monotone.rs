@@ -1,0 +1,297 @@
+//! `anisph monotone CASE.toml` and `anisph study monotone`: the monotonicity report and the
+//! monotonicity studies (rotated anisotropy test, anisotropy sweep).
+
+use anisph::analysis::monotone::{analyse, MonotoneParams, MonotoneReport};
+use anisph::analysis::sweep::{rotated_test, sweep_point, RotatedRow, SweepRow};
+use anisph::analysis::with_discretisation;
+use anisph::cloud::Distribution;
+use anisph::io::{write_atomic, Case};
+use anisph::scheme::SchemeKind;
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+/// Arguments of `anisph monotone`.
+#[derive(clap::Args)]
+pub struct MonotoneArgs {
+    /// The case file (TOML); its `n`, else its first level, is analysed.
+    case: PathBuf,
+    /// Scheme (default: the case's).
+    #[arg(long)]
+    scheme: Option<SchemeKind>,
+    /// Cells per side (default: the case's `n` or first level).
+    #[arg(long)]
+    n: Option<usize>,
+    /// Write the report as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+/// Prints a report in full.
+pub fn print_report(r: &MonotoneReport) {
+    let opt =
+        |v: Option<usize>| v.map_or("not computed (too large)".to_string(), |n| n.to_string());
+    println!("  unknowns                         {}", r.unknowns);
+    println!("  max |row sum| / max |diagonal|   {:.2e}", r.max_row_sum);
+    if let Some(l) = r.linear_residual {
+        println!("  linear-field residual (relative) {l:.2e}");
+    }
+    println!(
+        "  positive off-diagonals           {} in {} rows; worst A_IJ/A_II = {:.3e}{}",
+        r.positive_offdiagonals,
+        r.positive_offdiagonal_rows,
+        r.worst_positive_ratio,
+        r.worst_positive_particle
+            .map_or(String::new(), |p| format!(" (particle {p})"))
+    );
+    println!(
+        "  rows not diagonally dominant     {} (strictly dominant: {})",
+        r.rows_not_diagonally_dominant, r.strictly_dominant_rows
+    );
+    println!(
+        "  unknowns not connected to Γ_D    {}",
+        r.unknowns_not_connected
+    );
+    println!("  Z-matrix                         {}", r.z_matrix);
+    println!(
+        "  M-matrix certificate (A u = 1)   {}",
+        match r.m_matrix_certificate {
+            Some(true) => "u > 0: nonsingular M-matrix",
+            Some(false) => "FAILS",
+            None => "n/a (not a Z-matrix)",
+        }
+    );
+    println!(
+        "  negative entries of A^-1         {}{}",
+        opt(r.inverse_negative_entries),
+        r.inverse_min_over_max
+            .map_or(String::new(), |m| format!(" (min/max = {m:.2e})"))
+    );
+    println!("  DMP test (g = 0, p_D in [0,1])   overshoot {:.2e}, undershoot {:.2e} (0: within the data range)", r.dmp_overshoot.max(0.0), r.dmp_undershoot.max(0.0));
+    println!("  point source at the centre       undershoot {:.2e} of max p (p_D = 0; negative p violates g >= 0 => p >= 0)", r.source_undershoot);
+    println!(
+        "  Dirichlet couplings < 0          {}",
+        r.negative_boundary_couplings
+    );
+    if let Some(b) = &r.bouchon {
+        println!(
+            "  Bouchon: m(A_S) = {:.3e}, eta(A_S) = {:.3e} raw / {:.3e} (couplings < 1e-3 a_ii ignored), ||A~||_inf = {:.3e}, ||A~||/m = {:.3}",
+            b.m_spherical, b.eta_raw, b.eta_thresholded, b.perturbation_norm, b.ratio
+        );
+        println!(
+            "  spherical part A_S               {} positive off-diagonals; {}",
+            b.spherical_positive_offdiagonals,
+            match b.spherical_m_matrix {
+                Some(true) => "M-matrix (certificate passes)",
+                Some(false) => "Z-matrix, certificate FAILS",
+                None => "not a Z-matrix",
+            }
+        );
+    }
+    if r.infeasible_rows + r.widened_rows > 0 || r.scheme == "seibold" {
+        println!(
+            "  seibold stencils                 {} widened, {} infeasible (least squares, flagged)",
+            r.widened_rows, r.infeasible_rows
+        );
+    }
+    println!(
+        "  => {}",
+        if r.is_monotone() {
+            "monotone"
+        } else {
+            "NOT monotone"
+        }
+    );
+}
+
+/// `anisph monotone CASE.toml`.
+pub fn run(args: &MonotoneArgs) -> Result<()> {
+    let mut case = Case::from_path(&args.case)?;
+    if let Some(s) = args.scheme {
+        case.scheme = s;
+    }
+    let n = args.n.unwrap_or(case.n);
+    println!(
+        "anisph monotone {}: scheme {}, n = {n}, kappa {}, {}",
+        case.source, case.scheme, case.kappa, case.distribution
+    );
+    let params = MonotoneParams::default();
+    println!(
+        "  (dense inverse up to {} unknowns; DMP seed {}; eta threshold {:.0e}; tolerance {:.0e})",
+        params.inverse_limit, params.dmp_seed, params.eta_threshold, params.tolerance
+    );
+    let report = match case.dimension {
+        1 => with_discretisation(&case.setup::<1>()?, n, |d| analyse(d, &params))?,
+        2 => with_discretisation(&case.setup::<2>()?, n, |d| analyse(d, &params))?,
+        _ => with_discretisation(&case.setup::<3>()?, n, |d| analyse(d, &params))?,
+    };
+    print_report(&report);
+    if let Some(path) = &args.json {
+        write_atomic(
+            path,
+            serde_json::to_string_pretty(&report)
+                .context("serialising")?
+                .as_bytes(),
+        )?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Options of `anisph study monotone`.
+pub struct StudyOptions {
+    /// Convergence levels of the sweep.
+    pub levels: Vec<usize>,
+    /// Cells per side of the monotonicity checks of the sweep.
+    pub n_check: usize,
+    /// Cells per side of the rotated test.
+    pub n_rotated: usize,
+    /// Schemes.
+    pub schemes: Vec<SchemeKind>,
+    /// JSON output.
+    pub json: Option<PathBuf>,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+fn yes(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "NO"
+    }
+}
+
+/// `anisph study monotone`.
+pub fn study(o: &StudyOptions) -> Result<()> {
+    let ratios = [1.0, 2.0, 4.0, 10.0, 100.0, 1000.0];
+    let angles = [0.0, 30.0, 45.0];
+    let jitter = Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 7,
+    };
+    let lv: Vec<String> = o.levels.iter().map(|n| n.to_string()).collect();
+    println!("anisph study monotone");
+    println!("  rotated test: unit square, M = R(30deg) diag(1, 1e-3) R^T, p = 0 on the boundary, g = 1 on |x-1/2|,|y-1/2| < 0.1; n = {}; uniform and jitter eps 0.3", o.n_rotated);
+    println!("  sweep: M = R(angle) diag(1, 1/ratio) R^T, ratios 1 2 4 10 100 1000, angles 0 30 45; monotonicity on n = {} (uniform);", o.n_check);
+    println!(
+        "         convergence on SPEC 5.3's problem, uniform, levels {}; kappa 1.3, cubic spline",
+        lv.join(",")
+    );
+    let total = o.schemes.len() * (2 + ratios.len() * angles.len());
+    let pb = if o.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total as u64)
+    };
+    pb.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len}  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut rotated: Vec<RotatedRow> = Vec::new();
+    for &s in &o.schemes {
+        for dist in [Distribution::Uniform, jitter] {
+            pb.set_message(format!("rotated test, {s}, {dist}"));
+            rotated.push(rotated_test(s, dist, o.n_rotated, 1000.0)?);
+            pb.inc(1);
+        }
+    }
+    let mut sweep: Vec<SweepRow> = Vec::new();
+    for &s in &o.schemes {
+        for &ratio in &ratios {
+            for &angle in &angles {
+                pb.set_message(format!("sweep, {s}, ratio {ratio} at {angle} deg"));
+                sweep.push(sweep_point(
+                    s,
+                    ratio,
+                    angle,
+                    o.n_check,
+                    &o.levels,
+                    Distribution::Uniform,
+                )?);
+                pb.inc(1);
+            }
+        }
+    }
+    pb.finish_and_clear();
+
+    println!(
+        "\nRotated anisotropy test (1000:1 at 30 deg), n = {}:",
+        o.n_rotated
+    );
+    println!(
+        "{:<16} {:<24} {:>10} {:>10} {:>12} {:>9} {:>12} {:>10}",
+        "scheme", "distribution", "min p", "max p", "undershoot", "p<0", "DMP over", "monotone"
+    );
+    for r in &rotated {
+        println!(
+            "{:<16} {:<24} {:>10.3e} {:>10.3e} {:>11.2}% {:>9} {:>12.2e} {:>10}",
+            r.scheme,
+            r.distribution,
+            r.min_p,
+            r.max_p,
+            100.0 * r.undershoot_relative,
+            r.negative_particles,
+            r.report.dmp_overshoot.max(0.0),
+            yes(r.report.is_monotone())
+        );
+    }
+    println!(
+        "\nAnisotropy sweep (monotonicity on n = {}, convergence over n = {}):",
+        o.n_check,
+        lv.join(",")
+    );
+    println!(
+        "{:<16} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>7} {:>7}",
+        "scheme",
+        "ratio",
+        "angle",
+        "Z",
+        "M-cert",
+        "A^-1 < 0",
+        "DMP viol",
+        "pt-src u",
+        "A_S Z",
+        "||A~||/m",
+        "infeas.",
+        "alpha_p",
+        "alpha_u"
+    );
+    for r in &sweep {
+        let m = &r.report;
+        println!(
+            "{:<16} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9.1e} {:>9.1e} {:>7} {:>9} {:>8} {:>7} {:>7}",
+            r.scheme,
+            r.ratio,
+            r.angle,
+            yes(m.z_matrix),
+            m.m_matrix_certificate.map_or("-", yes),
+            m.inverse_negative_entries
+                .map_or("-".to_string(), |n| n.to_string()),
+            m.dmp_max_violation,
+            m.source_undershoot,
+            m.bouchon
+                .map_or("-", |b| yes(b.spherical_positive_offdiagonals == 0)),
+            m.bouchon
+                .map_or("-".to_string(), |b| format!("{:.3}", b.ratio)),
+            m.infeasible_rows,
+            r.convergence
+                .alpha_p
+                .map_or("-".to_string(), |a| format!("{a:.2}")),
+            r.convergence
+                .alpha_u
+                .map_or("-".to_string(), |a| format!("{a:.2}")),
+        );
+    }
+    if let Some(path) = &o.json {
+        let v = serde_json::json!({ "rotated": rotated, "sweep": sweep, "levels": o.levels, "n_check": o.n_check, "n_rotated": o.n_rotated });
+        write_atomic(
+            path,
+            serde_json::to_string_pretty(&v)
+                .context("serialising")?
+                .as_bytes(),
+        )?;
+        println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}

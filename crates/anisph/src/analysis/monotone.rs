@@ -1,0 +1,482 @@
+//! Monotonicity analysis of an assembled system (SPEC §7.4 items 1–8): sign pattern, diagonal
+//! dominance, connection to the Dirichlet boundary, the M-matrix certificate, the sign of
+//! $A^{-1}$ on small systems, a discrete-maximum-principle test, and Bouchon's quantities for
+//! schemes with a deviatoric part.
+
+use super::Discretisation;
+use crate::assembly::{assemble, operator_rows};
+use crate::error::Result;
+use crate::geometry::dot;
+use crate::linalg::dense::dense_inverse;
+use crate::linalg::{CsrMatrix, LinearSolver, SolverKind};
+use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SchemeKind, SphericalPart};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+/// Parameters of the analysis (SPEC tag INF: choices no source fixes).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct MonotoneParams {
+    /// Largest system whose dense inverse is computed (default 3000 unknowns).
+    pub inverse_limit: usize,
+    /// Seed of the random Dirichlet data of the DMP test (default 1).
+    pub dmp_seed: u64,
+    /// Couplings below this fraction of the diagonal are ignored in the thresholded
+    /// $\eta(A_S)$ (default 1e-3).
+    pub eta_threshold: f64,
+    /// Relative tolerance for signs and dominance (default 1e-12).
+    pub tolerance: f64,
+}
+
+impl Default for MonotoneParams {
+    fn default() -> Self {
+        Self {
+            inverse_limit: 3000,
+            dmp_seed: 1,
+            eta_threshold: 1e-3,
+            tolerance: 1e-12,
+        }
+    }
+}
+
+/// Bouchon's perturbation quantities for $A = A_S + \tilde A$ (spherical + deviatoric).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Bouchon {
+    /// $m(A_S) = \min_i |a_{ii}|$.
+    pub m_spherical: f64,
+    /// $\eta(A_S) = \max_{i \ne j, a_{ij} \ne 0} |a_{ii}|/|a_{ij}|$.
+    pub eta_raw: f64,
+    /// $\eta(A_S)$ ignoring couplings below `eta_threshold` $\cdot |a_{ii}|$.
+    pub eta_thresholded: f64,
+    /// $\|\tilde A\|_\infty$.
+    pub perturbation_norm: f64,
+    /// $\|\tilde A\|_\infty / m(A_S)$.
+    pub ratio: f64,
+    /// Positive off-diagonal entries of $A_S$ (the deck claims $A_S$ is an M-matrix).
+    pub spherical_positive_offdiagonals: usize,
+    /// For a Z-matrix $A_S$: does $A_S u = 1$ have $u > 0$? Null if $A_S$ is not a Z-matrix.
+    pub spherical_m_matrix: Option<bool>,
+}
+
+/// Per-particle flags (particle-indexed; false at Dirichlet particles).
+#[derive(Clone, Debug, Default)]
+pub struct ParticleFlags {
+    /// The row has a positive off-diagonal entry.
+    pub positive_offdiagonal: Vec<bool>,
+    /// Seibold found no positive stencil (least-squares fallback).
+    pub infeasible_stencil: Vec<bool>,
+    /// The DMP test's solution leaves $[\min p_D, \max p_D]$ here.
+    pub dmp_violation: Vec<bool>,
+}
+
+/// The report; field names are the JSON keys of `anisph monotone --json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct MonotoneReport {
+    /// Scheme name.
+    pub scheme: String,
+    /// Number of unknowns.
+    pub unknowns: usize,
+    /// Item 1: $\max_I |\sum_J \mathcal{L}_{IJ}| / \max_I |\mathcal{L}_{II}|$.
+    pub max_row_sum: f64,
+    /// Item 2: $\max_I |(\mathcal{L}p)_I| / \sum_J |\mathcal{L}_{IJ} p_J|$ for a linear $p$ (only
+    /// for constant $M$, else null).
+    pub linear_residual: Option<f64>,
+    /// Item 3: positive off-diagonal entries of $A$.
+    pub positive_offdiagonals: usize,
+    /// Rows with at least one positive off-diagonal.
+    pub positive_offdiagonal_rows: usize,
+    /// $\max_{J \ne I} A_{IJ}/A_{II}$ over positive entries (0 if none).
+    pub worst_positive_ratio: f64,
+    /// The particle of that row.
+    pub worst_positive_particle: Option<usize>,
+    /// Item 4: rows with $A_{II} < \sum_{J\ne I} |A_{IJ}|$.
+    pub rows_not_diagonally_dominant: usize,
+    /// Rows strictly diagonally dominant.
+    pub strictly_dominant_rows: usize,
+    /// Unknowns from which no path in the graph of $A$ reaches a Dirichlet-coupled row.
+    pub unknowns_not_connected: usize,
+    /// Item 3: no positive off-diagonal.
+    pub z_matrix: bool,
+    /// Item 5: for a Z-matrix, $A u = 1$ has $u > 0$; null when not a Z-matrix.
+    pub m_matrix_certificate: Option<bool>,
+    /// Item 6: entries of $A^{-1}$ below $-10^{-14}\max A^{-1}$ (null above `inverse_limit`).
+    pub inverse_negative_entries: Option<usize>,
+    /// $\min A^{-1} / \max A^{-1}$.
+    pub inverse_min_over_max: Option<f64>,
+    /// Item 7: $\max(\max_I p_I - \max p_D,\ \min p_D - \min_I p_I, 0)$ with $g = 0$ and random
+    /// $p_D \in \[0,1\]$.
+    pub dmp_max_violation: f64,
+    /// $\max_I p_I - \max p_D$ (positive: overshoot).
+    pub dmp_overshoot: f64,
+    /// $\min p_D - \min_I p_I$ (positive: undershoot).
+    pub dmp_undershoot: f64,
+    /// Item 7, second test ($g \ge 0 \Rightarrow p \ge \min p_D$): a unit source at the unknown
+    /// nearest the centre, $p_D = 0$; $\max(-\min_I p_I, 0)/\max_I p_I$ (a column of $A^{-1}$).
+    pub source_undershoot: f64,
+    /// Dirichlet couplings of the wrong sign ($\mathcal{L}_{IB} < 0$).
+    pub negative_boundary_couplings: usize,
+    /// Item 8 (schemes with a deviatoric part, anisotropic $M$).
+    pub bouchon: Option<Bouchon>,
+    /// Seibold rows without a positive stencil.
+    pub infeasible_rows: usize,
+    /// Seibold rows that needed a wider neighbourhood.
+    pub widened_rows: usize,
+    /// Per-particle flags.
+    #[serde(skip)]
+    pub flags: ParticleFlags,
+}
+
+impl MonotoneReport {
+    /// True if every check says monotone: an M-matrix (when Z), no negative inverse entries
+    /// (when computed) and no DMP violation.
+    pub fn is_monotone(&self) -> bool {
+        self.m_matrix_certificate != Some(false)
+            && self.inverse_negative_entries.is_none_or(|n| n == 0)
+            && self.dmp_max_violation <= 1e-10
+            && self.source_undershoot <= 1e-10
+    }
+
+    /// One line for `anisph solve`/`study`.
+    pub fn summary(&self) -> String {
+        let inv = match self.inverse_negative_entries {
+            Some(n) => format!("{n} negative entries of A^-1"),
+            None => "A^-1 not computed".into(),
+        };
+        let mm = match self.m_matrix_certificate {
+            Some(true) => "M-matrix",
+            Some(false) => "Z-matrix, certificate FAILS",
+            None => "not a Z-matrix",
+        };
+        format!(
+            "monotonicity: {} ({} positive off-diagonals in {} rows, worst {:.2e} of the diagonal); {}; DMP violation {:.2e}, point-source undershoot {:.2e}{}",
+            mm,
+            self.positive_offdiagonals,
+            self.positive_offdiagonal_rows,
+            self.worst_positive_ratio,
+            inv,
+            self.dmp_max_violation,
+            self.source_undershoot,
+            if self.infeasible_rows + self.widened_rows > 0 {
+                format!("; seibold: {} widened, {} infeasible (least squares) rows", self.widened_rows, self.infeasible_rows)
+            } else {
+                String::new()
+            }
+        )
+    }
+}
+
+/// Analyses the system of `d` (its scheme, its cloud).
+///
+/// # Errors
+/// Numerical failures of the solves involved.
+pub fn analyse<const D: usize>(
+    d: &Discretisation<'_, D>,
+    params: &MonotoneParams,
+) -> Result<MonotoneReport> {
+    let cloud = d.cloud;
+    let n_all = cloud.len();
+    let unknowns = cloud.interior();
+    let tol = params.tolerance;
+
+    // items 1-2 on the operator rows (all columns)
+    let l = operator_rows(&d.scheme, d.ctx, &unknowns);
+    let mut max_row_sum = 0.0_f64;
+    let mut max_diag = 0.0_f64;
+    let mut negative_boundary_couplings = 0;
+    for (r, &i) in unknowns.iter().enumerate() {
+        let (c, v) = l.row(r);
+        max_row_sum = max_row_sum.max(v.iter().sum::<f64>().abs());
+        for (&j, &x) in c.iter().zip(v) {
+            if j as usize == i {
+                max_diag = max_diag.max(x.abs());
+            } else if !cloud.is_unknown(j as usize)
+                && x < -tol * v.iter().map(|a| a.abs()).fold(0.0, f64::max)
+            {
+                negative_boundary_couplings += 1;
+            }
+        }
+    }
+    let constant_m = d.problem.mobility.windows(2).all(|w| w[0] == w[1]);
+    let linear_residual = constant_m.then(|| {
+        let c: [f64; D] = std::array::from_fn(|k| 0.7 + 0.3 * k as f64);
+        let p: Vec<f64> = cloud.positions.iter().map(|x| 1.0 + dot(&c, x)).collect();
+        (0..unknowns.len())
+            .map(|r| {
+                let (cols, vals) = l.row(r);
+                let s: f64 = cols
+                    .iter()
+                    .zip(vals)
+                    .map(|(&j, &a)| a * p[j as usize])
+                    .sum();
+                let size: f64 = cols
+                    .iter()
+                    .zip(vals)
+                    .map(|(&j, &a)| (a * p[j as usize]).abs())
+                    .sum();
+                s.abs() / size.max(f64::MIN_POSITIVE)
+            })
+            .fold(0.0, f64::max)
+    });
+
+    // the DMP system: g = 0, random Dirichlet data in [0, 1]
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.dmp_seed);
+    let pd: Vec<f64> = (0..n_all).map(|_| rng.random_range(0.0..=1.0)).collect();
+    let zero = vec![0.0; n_all];
+    let sys = assemble(&d.scheme, d.ctx, cloud, &zero, &pd)?;
+    let a = &sys.matrix;
+
+    // items 3-4
+    let mut flags = ParticleFlags {
+        positive_offdiagonal: vec![false; n_all],
+        infeasible_stencil: vec![false; n_all],
+        dmp_violation: vec![false; n_all],
+    };
+    let (mut positive, mut positive_rows, mut not_dd, mut strict) = (0, 0, 0, 0);
+    let mut worst = (0.0_f64, None);
+    for r in 0..a.nrows() {
+        let (c, v) = a.row(r);
+        let diag = a.get(r, r);
+        let mut off = 0.0;
+        let mut row_positive = false;
+        for (&j, &x) in c.iter().zip(v) {
+            if j as usize == r {
+                continue;
+            }
+            off += x.abs();
+            if x > tol * diag.abs() {
+                positive += 1;
+                row_positive = true;
+                if x / diag > worst.0 {
+                    worst = (x / diag, Some(sys.unknowns[r]));
+                }
+            }
+        }
+        if row_positive {
+            positive_rows += 1;
+            flags.positive_offdiagonal[sys.unknowns[r]] = true;
+        }
+        if diag < off - tol * diag.abs() {
+            not_dd += 1;
+        } else if diag > off + tol * diag.abs() {
+            strict += 1;
+        }
+    }
+    let unknowns_not_connected = unconnected(a, &l, |j| cloud.is_unknown(j));
+    let z_matrix = positive == 0;
+
+    // item 5
+    let m_matrix_certificate = if z_matrix {
+        let ones = vec![1.0; a.nrows()];
+        Some(match SolverKind::Direct.solve(a, &ones) {
+            Ok((u, _)) => u.iter().all(|&x| x > 0.0),
+            Err(_) => false,
+        })
+    } else {
+        None
+    };
+
+    // item 6
+    let (inverse_negative_entries, inverse_min_over_max) =
+        if a.nrows() <= params.inverse_limit && a.nrows() > 0 {
+            match dense_inverse(a) {
+                Some(inv) => {
+                    let max = inv.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                    let min = inv.iter().cloned().fold(f64::INFINITY, f64::min);
+                    (
+                        Some(inv.iter().filter(|&&x| x < -1e-14 * max).count()),
+                        Some(min / max),
+                    )
+                }
+                None => (None, None),
+            }
+        } else {
+            (None, None)
+        };
+
+    // item 7
+    let (x, _) = SolverKind::Direct.solve(a, &sys.rhs)?;
+    let bmax = (0..n_all)
+        .filter(|&j| !cloud.is_unknown(j))
+        .map(|j| pd[j])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let bmin = (0..n_all)
+        .filter(|&j| !cloud.is_unknown(j))
+        .map(|j| pd[j])
+        .fold(f64::INFINITY, f64::min);
+    let (mut over, mut under) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for (r, &p) in x.iter().enumerate() {
+        over = over.max(p - bmax);
+        under = under.max(bmin - p);
+        if p > bmax + 1e-10 || p < bmin - 1e-10 {
+            flags.dmp_violation[sys.unknowns[r]] = true;
+        }
+    }
+    let dmp_max_violation = over.max(under).max(0.0);
+    let source_undershoot = if a.nrows() > 0 {
+        let centre: [f64; D] =
+            std::array::from_fn(|k| 0.5 * (cloud.domain.min[k] + cloud.domain.max[k]));
+        let c = (0..a.nrows())
+            .min_by(|&r, &q| {
+                let dr = crate::geometry::norm(&crate::geometry::sub(
+                    &cloud.positions[sys.unknowns[r]],
+                    &centre,
+                ));
+                let dq = crate::geometry::norm(&crate::geometry::sub(
+                    &cloud.positions[sys.unknowns[q]],
+                    &centre,
+                ));
+                dr.total_cmp(&dq)
+            })
+            .unwrap_or(0);
+        let mut e = vec![0.0; a.nrows()];
+        e[c] = 1.0;
+        let (y, _) = SolverKind::Direct.solve(a, &e)?;
+        let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
+        for (r, &v) in y.iter().enumerate() {
+            if v < -1e-10 * ymax.abs() {
+                flags.dmp_violation[sys.unknowns[r]] = true;
+            }
+        }
+        (-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE)
+    } else {
+        0.0
+    };
+
+    // item 8
+    let bouchon = (d.scheme.has_deviatoric() && d.ctx.is_anisotropic())
+        .then(|| bouchon(d, &pd, &zero, params.eta_threshold))
+        .transpose()?;
+
+    let (mut infeasible_rows, mut widened_rows) = (0, 0);
+    if let Some(s) = &d.ctx.seibold {
+        infeasible_rows = s.infeasible_rows();
+        widened_rows = s.widened_rows();
+        for (i, st) in s.status.iter().enumerate() {
+            flags.infeasible_stencil[i] = *st == crate::scheme::mfd::StencilStatus::LeastSquares;
+        }
+    }
+
+    Ok(MonotoneReport {
+        scheme: d.scheme.to_string(),
+        unknowns: a.nrows(),
+        max_row_sum: max_row_sum / max_diag.max(f64::MIN_POSITIVE),
+        linear_residual,
+        positive_offdiagonals: positive,
+        positive_offdiagonal_rows: positive_rows,
+        worst_positive_ratio: worst.0,
+        worst_positive_particle: worst.1,
+        rows_not_diagonally_dominant: not_dd,
+        strictly_dominant_rows: strict,
+        unknowns_not_connected,
+        z_matrix,
+        m_matrix_certificate,
+        inverse_negative_entries,
+        inverse_min_over_max,
+        dmp_max_violation,
+        dmp_overshoot: over,
+        dmp_undershoot: under,
+        source_undershoot,
+        negative_boundary_couplings,
+        bouchon,
+        infeasible_rows,
+        widened_rows,
+        flags,
+    })
+}
+
+/// Unknowns that cannot reach, along the directed graph of $A$, a row coupled to a Dirichlet
+/// particle (reverse breadth-first search from those rows).
+fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool) -> usize {
+    let n = a.nrows();
+    let mut reverse: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for r in 0..n {
+        for &j in a.row(r).0 {
+            if j as usize != r {
+                reverse[j as usize].push(r as u32);
+            }
+        }
+    }
+    let mut seen = vec![false; n];
+    let mut queue: Vec<usize> = (0..n)
+        .filter(|&r| {
+            let (c, v) = l.row(r);
+            c.iter()
+                .zip(v)
+                .any(|(&j, &x)| !is_unknown(j as usize) && x != 0.0)
+        })
+        .collect();
+    for &r in &queue {
+        seen[r] = true;
+    }
+    while let Some(r) = queue.pop() {
+        for &p in &reverse[r] {
+            if !seen[p as usize] {
+                seen[p as usize] = true;
+                queue.push(p as usize);
+            }
+        }
+    }
+    seen.iter().filter(|s| !**s).count()
+}
+
+fn bouchon<const D: usize>(
+    d: &Discretisation<'_, D>,
+    pd: &[f64],
+    zero: &[f64],
+    threshold: f64,
+) -> Result<Bouchon> {
+    fn assemble_part<const D: usize, S: Scheme<D>>(
+        s: &S,
+        d: &Discretisation<'_, D>,
+        pd: &[f64],
+        zero: &[f64],
+    ) -> Result<CsrMatrix> {
+        Ok(assemble(s, d.ctx, d.cloud, zero, pd)?.matrix)
+    }
+    let kind: SchemeKind = d.scheme;
+    let a_s = assemble_part(&SphericalPart(kind), d, pd, zero)?;
+    let a_d = assemble_part(&TwoStepDeviatoric, d, pd, zero)?;
+    let mut m = f64::INFINITY;
+    let (mut eta_raw, mut eta_thr) = (1.0_f64, 1.0_f64);
+    for r in 0..a_s.nrows() {
+        let diag = a_s.get(r, r).abs();
+        m = m.min(diag);
+        let (c, v) = a_s.row(r);
+        for (&j, &x) in c.iter().zip(v) {
+            if j as usize != r && x != 0.0 {
+                eta_raw = eta_raw.max(diag / x.abs());
+                if x.abs() >= threshold * diag {
+                    eta_thr = eta_thr.max(diag / x.abs());
+                }
+            }
+        }
+    }
+    let norm = (0..a_d.nrows())
+        .map(|r| a_d.row(r).1.iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let spherical_positive_offdiagonals = (0..a_s.nrows())
+        .map(|r| {
+            let diag = a_s.get(r, r).abs();
+            let (c, v) = a_s.row(r);
+            c.iter()
+                .zip(v)
+                .filter(|(&j, &x)| j as usize != r && x > 1e-12 * diag)
+                .count()
+        })
+        .sum();
+    let spherical_m_matrix = (spherical_positive_offdiagonals == 0).then(|| {
+        let ones = vec![1.0; a_s.nrows()];
+        SolverKind::Direct
+            .solve(&a_s, &ones)
+            .is_ok_and(|(u, _)| u.iter().all(|&x| x > 0.0))
+    });
+    Ok(Bouchon {
+        m_spherical: m,
+        eta_raw,
+        eta_thresholded: eta_thr,
+        perturbation_norm: norm,
+        ratio: norm / m,
+        spherical_positive_offdiagonals,
+        spherical_m_matrix,
+    })
+}

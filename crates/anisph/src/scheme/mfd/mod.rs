@@ -1,0 +1,5 @@
+//! Meshless finite differences.
+
+mod seibold;
+
+pub use seibold::{Seibold, SeiboldParams, StencilStatus};

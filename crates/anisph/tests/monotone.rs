@@ -1,0 +1,198 @@
+//! Monotonicity: M-matrix schemes are recognised, the full scheme's loss of monotonicity at
+//! strong anisotropy is measured, and Seibold's stencils are positive, exact and convergent.
+
+use anisph::analysis::deck::{self, DeckParams};
+use anisph::analysis::monotone::{analyse, MonotoneParams};
+use anisph::analysis::study::{run_levels, StudyRow};
+use anisph::analysis::sweep::{rotated, rotated_test};
+use anisph::analysis::{with_discretisation, Setup};
+use anisph::assembly::operator;
+use anisph::cloud::Distribution;
+use anisph::geometry::Aabb;
+use anisph::problem::Problem;
+use anisph::scheme::SchemeKind;
+
+fn setup(problem: Problem<2>, scheme: SchemeKind, distribution: Distribution) -> Setup<2> {
+    Setup {
+        domain: Aabb::unit(),
+        distribution,
+        kappa: 1.3,
+        kernel: Default::default(),
+        scheme,
+        solver: Default::default(),
+        seibold: Default::default(),
+        problem,
+    }
+}
+
+fn tensor_strings(m: [[f64; 2]; 2]) -> [[String; 2]; 2] {
+    std::array::from_fn(|r| std::array::from_fn(|c| format!("{:.17e}", m[r][c])))
+}
+
+fn problem(m: [[f64; 2]; 2]) -> Problem<2> {
+    let t = tensor_strings(m);
+    let refs: [[&str; 2]; 2] = std::array::from_fn(|r| std::array::from_fn(|c| t[r][c].as_str()));
+    Problem::manufactured(deck::EXACT, &refs).unwrap()
+}
+
+#[test]
+fn brookshaw_and_cleary_monaghan_are_m_matrices_for_scalar_mobility() {
+    let p = Problem::manufactured(
+        deck::EXACT,
+        &[["1 + 0.5*sin(2*x + y)", "0"], ["0", "1 + 0.5*sin(2*x + y)"]],
+    )
+    .unwrap();
+    for scheme in [SchemeKind::Brookshaw, SchemeKind::ClearyMonaghan] {
+        for dist in [
+            Distribution::Uniform,
+            Distribution::Jitter {
+                amplitude: 0.3,
+                seed: 3,
+            },
+        ] {
+            let s = setup(p.clone(), scheme, dist);
+            let r =
+                with_discretisation(&s, 16, |d| analyse(d, &MonotoneParams::default())).unwrap();
+            assert!(
+                r.z_matrix,
+                "{scheme} {dist}: {} positive off-diagonals",
+                r.positive_offdiagonals
+            );
+            assert_eq!(r.m_matrix_certificate, Some(true), "{scheme} {dist}");
+            assert_eq!(r.inverse_negative_entries, Some(0), "{scheme} {dist}");
+            assert_eq!(r.rows_not_diagonally_dominant, 0, "{scheme} {dist}");
+            assert_eq!(r.unknowns_not_connected, 0);
+            assert!(
+                r.dmp_max_violation == 0.0 && r.source_undershoot == 0.0,
+                "{scheme} {dist}"
+            );
+            assert!(r.is_monotone());
+        }
+    }
+}
+
+#[test]
+fn full_scheme_is_flagged_non_monotone_at_1000_to_1_with_the_undershoot_measured() {
+    let r = rotated_test(SchemeKind::LukyanovVuik, Distribution::Uniform, 20, 1000.0).unwrap();
+    assert!(!r.report.is_monotone());
+    assert!(!r.report.z_matrix);
+    assert!(r.report.inverse_negative_entries.unwrap() > 0);
+    assert!(
+        r.min_p < 0.0 && r.undershoot_relative > 1e-3,
+        "min p = {}, relative {}",
+        r.min_p,
+        r.undershoot_relative
+    );
+    assert!(r.report.source_undershoot > 1e-3);
+    let b = r.report.bouchon.unwrap();
+    assert!(b.ratio > 0.3, "||A~||/m = {}", b.ratio);
+    // the same analysis at ratio 2 finds no negative entry of the inverse (SPEC §7.5)
+    let s = setup(
+        problem(rotated(2.0, 30.0)),
+        SchemeKind::LukyanovVuik,
+        Distribution::Uniform,
+    );
+    let mild = with_discretisation(&s, 16, |d| analyse(d, &MonotoneParams::default())).unwrap();
+    assert_eq!(mild.inverse_negative_entries, Some(0));
+    assert!(mild.bouchon.unwrap().ratio < 0.2);
+}
+
+#[test]
+fn seibold_is_an_m_matrix_wherever_its_lp_is_feasible() {
+    let mut feasible_cases = 0;
+    for ratio in [1.0, 4.0, 10.0, 100.0] {
+        for angle in [0.0, 30.0, 45.0] {
+            let s = setup(
+                problem(rotated(ratio, angle)),
+                SchemeKind::Seibold,
+                Distribution::Uniform,
+            );
+            let r =
+                with_discretisation(&s, 16, |d| analyse(d, &MonotoneParams::default())).unwrap();
+            if r.infeasible_rows == 0 {
+                feasible_cases += 1;
+                assert!(
+                    r.z_matrix && r.m_matrix_certificate == Some(true),
+                    "ratio {ratio} at {angle}"
+                );
+                assert_eq!(r.inverse_negative_entries, Some(0));
+                assert!(r.dmp_max_violation == 0.0 && r.source_undershoot == 0.0);
+            } else {
+                assert!(
+                    r.flags.infeasible_stencil.iter().filter(|f| **f).count() == r.infeasible_rows
+                );
+            }
+        }
+    }
+    assert!(feasible_cases >= 10, "{feasible_cases}");
+}
+
+#[test]
+fn seibold_stencils_are_exact_for_quadratics_at_every_interior_particle() {
+    let m = rotated(4.0, 30.0);
+    let s = setup(
+        problem(m),
+        SchemeKind::Seibold,
+        Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 9,
+        },
+    );
+    with_discretisation(&s, 12, |d| {
+        let l = operator(&d.scheme, d.ctx);
+        // p = x^2 - 3xy + 2y^2: M : H = 2 m_xx - 6 m_xy + 4 m_yy
+        let p: Vec<f64> = d
+            .cloud
+            .positions
+            .iter()
+            .map(|x| x[0] * x[0] - 3.0 * x[0] * x[1] + 2.0 * x[1] * x[1])
+            .collect();
+        let exact = 2.0 * m[0][0] - 6.0 * m[0][1] + 4.0 * m[1][1];
+        let lp = l.mul_vec(&p);
+        for i in d.cloud.interior() {
+            assert!(
+                (lp[i] - exact).abs() < 1e-6 * exact.abs(),
+                "particle {i}: {} vs {exact}",
+                lp[i]
+            );
+        }
+        Ok(())
+    })
+    .unwrap();
+}
+
+#[test]
+fn seibold_converges_at_second_order_up_to_ratio_4() {
+    let params = DeckParams {
+        scheme: SchemeKind::Seibold,
+        ..DeckParams::default()
+    };
+    // deck rows: D and N (ratio 4) on uniform and highly distorted (jitter 0.3) particles
+    for index in [0, 2, 3, 5] {
+        let (_, s) = deck::setups(&params).unwrap().swap_remove(index);
+        let r = StudyRow::new(
+            String::new(),
+            String::new(),
+            run_levels(&s, &[20, 40, 80], |_| {}).unwrap(),
+        );
+        assert!(
+            r.alpha_p.unwrap() >= 1.8,
+            "row {index}: alpha_p = {:?}",
+            r.alpha_p
+        );
+    }
+    let s = setup(
+        problem(rotated(2.0, 45.0)),
+        SchemeKind::Seibold,
+        Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 7,
+        },
+    );
+    let r = StudyRow::new(
+        String::new(),
+        String::new(),
+        run_levels(&s, &[20, 40, 80], |_| {}).unwrap(),
+    );
+    assert!(r.alpha_p.unwrap() >= 1.8, "ratio 2 at 45: {:?}", r.alpha_p);
+}
