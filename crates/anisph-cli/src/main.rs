@@ -1,6 +1,8 @@
 //! `anisph`: meshless solver for $-\nabla\cdot(M\nabla p) = g$ on particle clouds.
 
 mod commands;
+mod plot;
+mod report;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -24,6 +26,8 @@ enum Command {
     Solve(commands::solve::SolveArgs),
     /// Monotonicity report (M-matrix, inverse sign, DMP, Bouchon) of a case's system.
     Monotone(commands::monotone::MonotoneArgs),
+    /// Draw the particles of a result CSV coloured by a field (PNG).
+    Plot(commands::plot::PlotArgs),
     /// List the discretisation schemes.
     Schemes,
 }
@@ -34,6 +38,7 @@ fn main() -> ExitCode {
         Command::Study(args) => commands::study::run(&args),
         Command::Monotone(args) => commands::monotone::run(&args),
         Command::Solve(args) => commands::solve::run(&args),
+        Command::Plot(args) => commands::plot::run(&args),
         Command::Schemes => {
             commands::schemes::run();
             Ok(())

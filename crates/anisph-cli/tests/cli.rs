@@ -256,3 +256,255 @@ fn solve_prints_the_monotonicity_line() {
         "{text}"
     );
 }
+
+/// Runs `solve` on a case (and optional point file) in a scratch folder: (exit code, stderr).
+fn solve_case(name: &str, case: &str, points: Option<&str>, extra: &[&str]) -> (i32, String) {
+    let d = scratch(name);
+    std::fs::write(d.join("case.toml"), case).unwrap();
+    if let Some(p) = points {
+        std::fs::write(d.join("points.csv"), p).unwrap();
+    }
+    let c = d.join("case.toml");
+    let mut args = vec!["solve", c.to_str().unwrap(), "-q", "--no-monotone"];
+    args.extend_from_slice(extra);
+    let out = anisph(&args);
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+const POINTS_CASE: &str = r#"dimension = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[particles]
+file = "points.csv"
+kappa = 1.3
+[problem]
+exact = "x + y"
+tensor = [["1", "0"], ["0", "1"]]
+"#;
+
+fn lattice_csv(n: usize, extra: &str, kind: bool) -> String {
+    let mut s = String::from(if kind { "x,y,kind\n" } else { "x,y\n" });
+    for j in 0..=n {
+        for i in 0..=n {
+            let k = if kind { ",0" } else { "" };
+            s.push_str(&format!(
+                "{},{}{k}\n",
+                i as f64 / n as f64,
+                j as f64 / n as f64
+            ));
+        }
+    }
+    s.push_str(extra);
+    s
+}
+
+/// (name, case, point file, extra arguments, exit code, expected texts)
+type BadInput = (
+    &'static str,
+    String,
+    Option<String>,
+    Vec<&'static str>,
+    i32,
+    Vec<&'static str>,
+);
+
+#[test]
+fn bad_inputs_of_solve_fail_clearly() {
+    // (name, case, points, extra args, exit code, expected text)
+    let bicg = GOOD.replace(
+        "[scheme]",
+        "[solver]\nname = \"bicgstab\"\nmax_iterations = 1\n[scheme]",
+    );
+    let cases: Vec<BadInput> = vec![
+        (
+            "wrong-type",
+            GOOD.replace("kappa = 1.3", "kappa = \"big\""),
+            None,
+            vec![],
+            2,
+            vec!["case.toml:9:", "invalid type"],
+        ),
+        (
+            "formula-position",
+            GOOD.replace("x*y^2", "x*y^^2"),
+            None,
+            vec![],
+            2,
+            vec!["problem.exact", "character 25"],
+        ),
+        (
+            "spd-eigenvalues",
+            GOOD.replace("\"7/16\"]]", "\"-7/16\"]]"),
+            None,
+            vec![],
+            2,
+            vec!["not positive definite", "eigenvalues"],
+        ),
+        (
+            "nan-in-points",
+            POINTS_CASE.into(),
+            Some(lattice_csv(4, "0.5,nan\n", false)),
+            vec![],
+            2,
+            vec!["points.csv:27", "not finite"],
+        ),
+        (
+            "inf-in-points",
+            POINTS_CASE.into(),
+            Some(lattice_csv(4, "inf,0.5\n", false)),
+            vec![],
+            2,
+            vec!["points.csv:27", "not finite"],
+        ),
+        (
+            "duplicate-points",
+            POINTS_CASE.into(),
+            Some(lattice_csv(4, "0.5,0.5\n", false)),
+            vec![],
+            2,
+            vec!["points.csv:27", "duplicate", "line 14"],
+        ),
+        (
+            "isolated-particle",
+            POINTS_CASE.into(),
+            Some(lattice_csv(8, "0.5,1.6\n", false)),
+            vec![],
+            2,
+            vec!["particle 81", "0 neighbours", "needs at least 2"],
+        ),
+        (
+            "collinear-neighbours",
+            POINTS_CASE.into(),
+            Some(lattice_csv(8, "0.3,1.6\n0.35,1.6\n0.4,1.6\n", false)),
+            vec![],
+            1,
+            vec![
+                "renormalisation matrix of particle 81",
+                "singular",
+                "2 neighbours",
+            ],
+        ),
+        (
+            "no-dirichlet",
+            POINTS_CASE.into(),
+            Some(lattice_csv(6, "", true)),
+            vec![],
+            2,
+            vec!["no Dirichlet particle"],
+        ),
+        (
+            "no-convergence",
+            bicg,
+            None,
+            vec![],
+            1,
+            vec!["did not converge", "after 1 iterations"],
+        ),
+        (
+            "unwritable-output",
+            GOOD.into(),
+            None,
+            vec!["--out", "/proc/anisph-cannot-write"],
+            2,
+            vec!["/proc/anisph-cannot-write"],
+        ),
+    ];
+    for (name, case, points, extra, code, expect) in cases {
+        let (got, err) = solve_case(name, &case, points.as_deref(), &extra);
+        assert_eq!(got, code, "{name}: exit code {got}, stderr {err}");
+        for e in expect {
+            assert!(err.contains(e), "{name}: `{e}` not in: {err}");
+        }
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{name}: not one line: {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+}
+
+#[test]
+fn failed_outputs_leave_no_partial_files() {
+    let d = scratch("partial");
+    std::fs::write(d.join("case.toml"), GOOD).unwrap();
+    // the output folder exists but the vtu name is taken by a folder: the write fails
+    let out = d.join("out");
+    std::fs::create_dir_all(out.join("case.vtu")).unwrap();
+    let r = anisph(&[
+        "solve",
+        d.join("case.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+        "--no-monotone",
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        vec!["case.vtu".to_string()],
+        "left behind: {names:?}"
+    );
+}
+
+#[test]
+fn points_from_a_file_with_tensor_columns_solve() {
+    let mut pts = String::from("x,y,m_xx,m_xy,m_yy\n");
+    for j in 0..=16 {
+        for i in 0..=16 {
+            pts.push_str(&format!(
+                "{},{},1,0.2,0.5\n",
+                i as f64 / 16.0,
+                j as f64 / 16.0
+            ));
+        }
+    }
+    let case = POINTS_CASE
+        .replace("exact = \"x + y\"", "source = \"1\"")
+        .replace(
+            "tensor = [[\"1\", \"0\"], [\"0\", \"1\"]]",
+            "tensor = \"file\"",
+        );
+    let d = scratch("file-tensor");
+    std::fs::write(d.join("case.toml"), &case).unwrap();
+    std::fs::write(d.join("points.csv"), &pts).unwrap();
+    let r = anisph(&[
+        "solve",
+        d.join("case.toml").to_str().unwrap(),
+        "--out",
+        d.join("out").to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        text.contains("289 particles") && text.contains("225 unknowns"),
+        "{text}"
+    );
+    let csv = std::fs::read_to_string(d.join("out").join("case.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 290);
+}
+
+#[test]
+fn help_in_the_readme_matches_the_binary() {
+    let out = anisph(&["--help"]);
+    let help = String::from_utf8_lossy(&out.stdout);
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    assert!(
+        readme.contains(help.trim()),
+        "README's CLI reference differs from `anisph --help`:\n{help}"
+    );
+}

@@ -119,6 +119,21 @@ pub enum Error {
         /// How many neighbours it has.
         neighbours: usize,
     },
+    /// A particle has fewer neighbours than the corrected gradient needs ($D$).
+    #[error(
+        "particle {particle} {} has {neighbours} neighbours within the kernel support; the corrected gradient needs at least {needed}: increase kappa or fix the cloud",
+        fmt_point(position)
+    )]
+    TooFewNeighbours {
+        /// Particle index.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// How many neighbours it has.
+        neighbours: usize,
+        /// How many are needed.
+        needed: usize,
+    },
     /// There is no Dirichlet particle: the problem has no unique solution.
     #[error("no Dirichlet particle: the pressure is fixed only up to a constant")]
     NoDirichlet,

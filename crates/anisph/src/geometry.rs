@@ -103,7 +103,14 @@ pub fn inverse<const D: usize>(m: &Matrix<D>) -> Option<Matrix<D>> {
 
 /// Eigenvalues of a symmetric matrix, ascending (cyclic Jacobi rotations).
 pub fn symmetric_eigenvalues<const D: usize>(m: &Matrix<D>) -> [f64; D] {
+    symmetric_eigen(m).0
+}
+
+/// Eigenvalues (ascending) and unit eigenvectors (`vectors[k]` belongs to `values[k]`) of a
+/// symmetric matrix, by cyclic Jacobi rotations.
+pub fn symmetric_eigen<const D: usize>(m: &Matrix<D>) -> ([f64; D], [Vector<D>; D]) {
     let mut a = *m;
+    let mut v = identity::<D>(); // columns are eigenvectors
     for _sweep in 0..64 {
         let off: f64 = (0..D)
             .flat_map(|i| (0..D).filter(move |&j| j != i).map(move |j| (i, j)))
@@ -119,28 +126,36 @@ pub fn symmetric_eigenvalues<const D: usize>(m: &Matrix<D>) -> [f64; D] {
                     continue;
                 }
                 let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
+                let t = if theta == 0.0 {
+                    1.0
+                } else {
+                    theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
+                };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
                 for k in 0..D {
-                    let akp = a[k][p];
-                    let akq = a[k][q];
+                    let (akp, akq) = (a[k][p], a[k][q]);
                     a[k][p] = c * akp - s * akq;
                     a[k][q] = s * akp + c * akq;
                 }
                 for k in 0..D {
-                    let apk = a[p][k];
-                    let aqk = a[q][k];
+                    let (apk, aqk) = (a[p][k], a[q][k]);
                     a[p][k] = c * apk - s * aqk;
                     a[q][k] = s * apk + c * aqk;
+                }
+                for k in 0..D {
+                    let (vkp, vkq) = (v[k][p], v[k][q]);
+                    v[k][p] = c * vkp - s * vkq;
+                    v[k][q] = s * vkp + c * vkq;
                 }
             }
         }
     }
-    let mut ev: [f64; D] = std::array::from_fn(|i| a[i][i]);
-    ev.sort_by(f64::total_cmp);
-    ev
+    let mut order: [usize; D] = std::array::from_fn(|i| i);
+    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let values = std::array::from_fn(|k| a[order[k]][order[k]]);
+    let vectors = std::array::from_fn(|k| std::array::from_fn(|r| v[r][order[k]]));
+    (values, vectors)
 }
 
 /// A symmetric positive-definite $D \times D$ tensor (the mobility $M$), validated on
@@ -269,6 +284,10 @@ mod tests {
         assert!((ev[0] - 0.25).abs() < 1e-14 && (ev[1] - 1.0).abs() < 1e-14);
         assert!((m[0][0] - 13.0 / 16.0).abs() < 1e-15);
         assert!((m[0][1] - 3f64.sqrt() * 3.0 / 16.0).abs() < 1e-15);
+        let (_, vecs) = symmetric_eigen(&m);
+        // principal direction of the largest eigenvalue is (cos 30, sin 30) up to sign
+        assert!((vecs[1][0].abs() - c).abs() < 1e-14 && (vecs[1][1].abs() - s).abs() < 1e-14);
+        assert!(vecs[1][0] * vecs[1][1] > 0.0);
     }
 
     #[test]

@@ -32,6 +32,7 @@
 //!     scheme: Default::default(),  // lukyanov-vuik
 //!     solver: Default::default(),  // sparse LU
 //!     seibold: Default::default(), // parameters of the `seibold` scheme
+//!     cloud: None,                 // or a cloud read from a file
 //!     problem,
 //! };
 //! let (level, solution) = run_level(&setup, 20)?;

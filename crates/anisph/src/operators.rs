@@ -38,8 +38,9 @@ impl<'a, const D: usize> SphOperators<'a, D> {
     /// Computes the weights; parallel over particles.
     ///
     /// # Errors
-    /// [`Error::SingularRenormalisation`] for the first particle whose neighbours do not span
-    /// $\mathbb{R}^D$ (too few, or all on a line).
+    /// [`Error::TooFewNeighbours`] for the first particle with fewer than $D$ neighbours;
+    /// [`Error::SingularRenormalisation`] for the first whose neighbours do not span
+    /// $\mathbb{R}^D$ (all on a line or a plane).
     pub fn new<K: Kernel>(
         cloud: &'a ParticleCloud<D>,
         neighbours: &'a NeighbourList,
@@ -47,6 +48,14 @@ impl<'a, const D: usize> SphOperators<'a, D> {
     ) -> Result<Self> {
         let h = cloud.smoothing_length;
         let x = &cloud.positions;
+        if let Some(i) = (0..cloud.len()).find(|&i| neighbours.row(i).len() < D) {
+            return Err(Error::TooFewNeighbours {
+                particle: i,
+                position: x[i].to_vec(),
+                neighbours: neighbours.row(i).len(),
+                needed: D,
+            });
+        }
         let v = &cloud.volumes;
         let weight: Vec<f64> = (0..cloud.len())
             .into_par_iter()
@@ -299,6 +308,10 @@ mod tests {
         cloud.faces.push(0);
         let nl = cell_grid(&cloud.positions, 2.0 * cloud.smoothing_length);
         let e = SphOperators::new(&cloud, &nl, &KernelKind::CubicSpline).unwrap_err();
-        assert!(e.to_string().contains("particle 25"), "{e}");
+        assert!(
+            e.to_string().contains("particle 25") && e.to_string().contains("0 neighbours"),
+            "{e}"
+        );
+        assert!(e.is_input_error());
     }
 }

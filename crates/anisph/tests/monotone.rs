@@ -21,6 +21,7 @@ fn setup(problem: Problem<2>, scheme: SchemeKind, distribution: Distribution) ->
         scheme,
         solver: Default::default(),
         seibold: Default::default(),
+        cloud: None,
         problem,
     }
 }

@@ -1,44 +1,155 @@
-//! `anisph solve CASE.toml`: one solve at one level, with a summary and the monotonicity line.
+//! `anisph solve CASE.toml`: one solve at one level, a summary, the monotonicity line, and the
+//! outputs (`.vtu`, `.csv`, MatrixMarket).
 
 use anisph::analysis::monotone::{analyse, MonotoneParams};
-use anisph::analysis::{solve_discretisation, with_discretisation, LevelResult, Setup};
-use anisph::io::Case;
+use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
+use anisph::io::case::OutputOptions;
+use anisph::io::{csv, mtx, output, vtk, Case};
 use anisph::scheme::SchemeKind;
 use anyhow::Result;
-use std::path::PathBuf;
-use std::time::Instant;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 /// Arguments of `anisph solve`.
 #[derive(clap::Args)]
 pub struct SolveArgs {
     /// The case file (TOML).
     case: PathBuf,
+    /// Write outputs to DIR (default: the case's [output] directory; none: no files).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Also write the assembled system: <case>_A.mtx, <case>_b.mtx and the solution <case>_x.mtx.
+    #[arg(long)]
+    export_matrix: bool,
     /// Cells per side (default: the case's `n`, else its first level).
     #[arg(long)]
     n: Option<usize>,
     /// Scheme (default: the case's).
     #[arg(long)]
     scheme: Option<SchemeKind>,
-    /// Skip the monotonicity analysis (it costs two extra solves, and a dense inverse up to 3000 unknowns).
+    /// Skip the monotonicity analysis (two extra solves, and a dense inverse up to 3000 unknowns).
     #[arg(long)]
     no_monotone: bool,
+    /// Only errors.
+    #[arg(long, short)]
+    quiet: bool,
+    /// More detail (the full monotonicity report).
+    #[arg(long, short)]
+    verbose: bool,
 }
 
+struct Phases {
+    bar: ProgressBar,
+    start: Instant,
+    lines: Vec<(String, f64)>,
+}
+
+impl Phases {
+    fn new(quiet: bool) -> Self {
+        let bar = if quiet {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new_spinner()
+        };
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
+        bar.enable_steady_tick(Duration::from_millis(200));
+        Self {
+            bar,
+            start: Instant::now(),
+            lines: Vec::new(),
+        }
+    }
+    fn phase(&mut self, name: &str) {
+        let t = self.start.elapsed().as_secs_f64();
+        self.lines.push((name.to_string(), t));
+        self.bar.set_message(name.to_string());
+    }
+    /// `(name, seconds)` for every phase.
+    fn finish(self) -> Vec<(String, f64)> {
+        self.bar.finish_and_clear();
+        let end = self.start.elapsed().as_secs_f64();
+        let mut out = Vec::new();
+        for (k, (name, t)) in self.lines.iter().enumerate() {
+            let next = self.lines.get(k + 1).map_or(end, |l| l.1);
+            out.push((name.clone(), next - t));
+        }
+        out
+    }
+}
+
+struct Written(Vec<PathBuf>);
+
+fn stem(case: &Path) -> String {
+    case.file_stem()
+        .map_or_else(|| "case".to_string(), |s| s.to_string_lossy().into_owned())
+}
+
+#[allow(clippy::too_many_arguments)]
 fn solve<const D: usize>(
     setup: &Setup<D>,
     n: usize,
-    monotone: bool,
-) -> Result<(LevelResult, Option<String>, f64)> {
+    args: &SolveArgs,
+    out: Option<&Path>,
+    opts: &OutputOptions,
+    name: &str,
+    phases: &mut Phases,
+) -> Result<(
+    anisph::analysis::LevelResult,
+    Option<anisph::analysis::monotone::MonotoneReport>,
+    Written,
+)> {
+    phases.phase("cloud, neighbours, operators");
     let t0 = Instant::now();
     Ok(with_discretisation(setup, n, |d| {
-        let setup_seconds = t0.elapsed().as_secs_f64();
-        let (r, _) = solve_discretisation(d, setup.solver, n, t0)?;
-        let m = if monotone {
-            Some(analyse(d, &MonotoneParams::default())?.summary())
-        } else {
+        phases.phase("assembly and solve");
+        let (r, sol) = solve_discretisation(d, setup.solver, n, t0)?;
+        let report = if args.no_monotone {
             None
+        } else {
+            phases.phase("monotonicity analysis");
+            Some(analyse(d, &MonotoneParams::default())?)
         };
-        Ok((r, m, setup_seconds))
+        let mut written = Vec::new();
+        if let Some(dir) = out {
+            phases.phase("writing outputs");
+            std::fs::create_dir_all(dir).map_err(|source| anisph::Error::Io {
+                path: dir.display().to_string(),
+                source,
+            })?;
+            let data = output::solution_fields(d, &sol, report.as_ref().map(|m| &m.flags));
+            if opts.vtu {
+                let p = dir.join(format!("{name}.vtu"));
+                vtk::write_vtu(&p, &data)?;
+                written.push(p);
+            }
+            if opts.csv {
+                let p = dir.join(format!("{name}.csv"));
+                csv::write_csv(&p, &data, D)?;
+                written.push(p);
+            }
+            if opts.matrix || args.export_matrix {
+                let comment = format!("anisph {}: A p = b on the {} unknowns (interior particles, ascending index), scheme {}", name, sol.system.unknowns.len(), setup.scheme);
+                let (pa, pb, px) = (
+                    dir.join(format!("{name}_A.mtx")),
+                    dir.join(format!("{name}_b.mtx")),
+                    dir.join(format!("{name}_x.mtx")),
+                );
+                mtx::write_system(&pa, &pb, &sol.system.matrix, &sol.system.rhs, &comment)?;
+                let x: Vec<f64> = sol
+                    .system
+                    .unknowns
+                    .iter()
+                    .map(|&i| sol.pressure[i])
+                    .collect();
+                anisph::io::write_atomic(&px, mtx::vector_to_mtx(&x, &comment).as_bytes())?;
+                written.extend([pa, pb, px]);
+            }
+        }
+        Ok((r, report, Written(written)))
     })?)
 }
 
@@ -49,31 +160,74 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         case.scheme = s;
     }
     let n = args.n.unwrap_or(case.n);
-    let (r, mono, prep) = match case.dimension {
-        1 => solve::<1>(&case.setup::<1>()?, n, !args.no_monotone)?,
-        2 => solve::<2>(&case.setup::<2>()?, n, !args.no_monotone)?,
-        _ => solve::<3>(&case.setup::<3>()?, n, !args.no_monotone)?,
+    if case.points.is_none() && n < 2 {
+        anyhow::bail!(anisph::Error::InvalidParameter {
+            name: "n".into(),
+            message: format!("{} has no `n` or `levels`; give --n", case.source)
+        });
+    }
+    let out = args.out.clone().or_else(|| case.output.directory.clone());
+    let name = stem(&args.case);
+    let mut phases = Phases::new(args.quiet);
+    let (r, mono, written) = match case.dimension {
+        1 => solve::<1>(
+            &case.setup::<1>()?,
+            n,
+            args,
+            out.as_deref(),
+            &case.output,
+            &name,
+            &mut phases,
+        )?,
+        2 => solve::<2>(
+            &case.setup::<2>()?,
+            n,
+            args,
+            out.as_deref(),
+            &case.output,
+            &name,
+            &mut phases,
+        )?,
+        _ => solve::<3>(
+            &case.setup::<3>()?,
+            n,
+            args,
+            out.as_deref(),
+            &case.output,
+            &name,
+            &mut phases,
+        )?,
     };
+    let times = phases.finish();
+    if args.quiet {
+        return Ok(());
+    }
     println!("anisph solve {}", case.source);
+    let particles = match &case.points {
+        Some(p) => format!("read from {}", p.display()),
+        None => format!("{}, n = {n}", case.distribution),
+    };
     println!(
-        "  {}D, tensor {}, particles {}, kappa {}, kernel {}",
+        "  {}D, tensor {}, particles {particles}, kappa {}, kernel {}",
         case.dimension,
         case.tensor_label(),
-        case.distribution,
         case.kappa,
         case.kernel
     );
     println!(
-        "  n = {n}: {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros",
+        "  {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros",
         r.particles, r.unknowns, r.neighbours, r.nnz
     );
     println!(
-        "  scheme {}, solver {}: relative residual {:.2e}",
-        case.scheme, r.solve.solver, r.solve.residual
+        "  scheme {}, solver {}: {} iteration(s), relative residual {:.2e}",
+        case.scheme, r.solve.solver, r.solve.iterations, r.solve.residual
     );
+    let t: Vec<String> = times.iter().map(|(n, s)| format!("{n} {s:.3} s")).collect();
     println!(
-        "  time: cloud + neighbours + operators {:.3} s, factorisation {:.3} s, solve {:.3} s, level total {:.3} s",
-        prep, r.solve.setup_seconds, r.solve.solve_seconds, r.seconds
+        "  time: {} (factorisation {:.3} s, solve {:.3} s)",
+        t.join(", "),
+        r.solve.setup_seconds,
+        r.solve.solve_seconds
     );
     if r.err_p.is_finite() {
         println!(
@@ -81,8 +235,20 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             r.err_p, r.err_p_max, r.err_u, r.err_u_max
         );
     }
-    if let Some(m) = mono {
-        println!("  {m}");
+    if let Some(m) = &mono {
+        println!("  {}", m.summary());
+        if args.verbose {
+            crate::commands::monotone::print_report(m);
+        }
+    }
+    if written.0.is_empty() {
+        if out.is_none() {
+            println!("  (no outputs: give --out DIR or [output] directory)");
+        }
+    } else {
+        for p in &written.0 {
+            println!("  wrote {}", p.display());
+        }
     }
     Ok(())
 }

@@ -40,6 +40,9 @@ pub struct StudyArgs {
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Write an HTML report with convergence plots (PNG and SVG) to DIR.
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
@@ -89,12 +92,16 @@ pub fn run(args: &StudyArgs) -> Result<()> {
             quiet: args.quiet,
         });
     }
-    let report = if args.target == "deck" {
+    let (report, header, monotone) = if args.target == "deck" {
         run_deck(args)?
     } else {
         run_case(args)?
     };
     print_table(&report);
+    if let Some(dir) = &args.report {
+        crate::report::write(dir, &report, &header, &monotone)?;
+        println!("\nwrote the report {}", dir.join("index.html").display());
+    }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report).context("serialising the report")?;
         write_atomic(path, text.as_bytes())?;
@@ -103,11 +110,15 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     Ok(())
 }
 
+type Summaries = Vec<(String, String)>;
+
 fn run_rows<const D: usize>(
     rows: Vec<(String, String, Option<deck::DeckRow>, Setup<D>)>,
     levels: &[usize],
     quiet: bool,
-) -> Result<Vec<StudyRow>> {
+    monotone: bool,
+) -> Result<(Vec<StudyRow>, Summaries)> {
+    let mut summaries = Vec::new();
     let pb = progress(rows.len() * levels.len(), quiet);
     let mut out = Vec::new();
     for (tensor, distribution, deck_row, setup) in rows {
@@ -119,15 +130,29 @@ fn run_rows<const D: usize>(
                 r.n, r.err_p, r.seconds
             ));
         })?;
+        if monotone {
+            pb.set_message(format!(
+                "{tensor} {distribution}: monotonicity at n={}",
+                levels[0]
+            ));
+            let params = anisph::analysis::monotone::MonotoneParams::default();
+            let m = anisph::analysis::with_discretisation(&setup, levels[0], |d| {
+                anisph::analysis::monotone::analyse(d, &params)
+            })?;
+            summaries.push((
+                format!("{tensor} {distribution}, n = {}", levels[0]),
+                m.summary(),
+            ));
+        }
         let mut row = StudyRow::new(tensor, distribution, results);
         row.deck = deck_row;
         out.push(row);
     }
     pb.finish_and_clear();
-    Ok(out)
+    Ok((out, summaries))
 }
 
-fn run_deck(args: &StudyArgs) -> Result<StudyReport> {
+fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     let defaults = DeckParams::default();
     let params = DeckParams {
         kappa: args.kappa.unwrap_or(defaults.kappa),
@@ -138,21 +163,23 @@ fn run_deck(args: &StudyArgs) -> Result<StudyReport> {
     };
     let levels = args.levels.clone().unwrap_or_else(|| vec![20, 40, 80, 160]);
     let lv: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
-    println!("anisph study deck: the Lukyanov-Vuik table on SPEC 5.3's set-up");
-    println!(
+    let mut header = Vec::new();
+    header.push("anisph study deck: the Lukyanov-Vuik table on SPEC 5.3's set-up".to_string());
+    header.push(format!(
         "  domain (0,1)^2, Dirichlet on all faces, p = {}",
         deck::EXACT
-    );
-    println!("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T = [[13/16, 3*sqrt(3)/16], [3*sqrt(3)/16, 7/16]]");
-    println!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed);
-    println!(
+    ));
+    header.push("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T = [[13/16, 3*sqrt(3)/16], [3*sqrt(3)/16, 7/16]]".to_string());
+    header.push(format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed));
+    header.push(format!(
         "  scheme {}, kernel {}, kappa {} (h = kappa*dx), levels n = {}",
         params.scheme,
         params.kernel,
         params.kappa,
         lv.join(",")
-    );
-    println!("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log\n");
+    ));
+    header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
+    print_header(&header);
     let rows = deck::setups(&params)?
         .into_iter()
         .map(|(row, setup)| {
@@ -164,7 +191,7 @@ fn run_deck(args: &StudyArgs) -> Result<StudyReport> {
             )
         })
         .collect();
-    Ok(StudyReport {
+    let report = StudyReport {
         scheme: params.scheme.to_string(),
         kernel: params.kernel.to_string(),
         kappa: params.kappa,
@@ -174,11 +201,13 @@ fn run_deck(args: &StudyArgs) -> Result<StudyReport> {
             "weak_jitter": params.weak, "high_jitter": params.high, "seed": params.seed,
             "solver": "direct",
         }),
-        rows: run_rows::<2>(rows, &levels, args.quiet)?,
-    })
+        rows: Vec::new(),
+    };
+    let (rows, summaries) = run_rows::<2>(rows, &levels, args.quiet, args.report.is_some())?;
+    Ok((StudyReport { rows, ..report }, header, summaries))
 }
 
-fn run_case(args: &StudyArgs) -> Result<StudyReport> {
+fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     let mut case = Case::from_path(&PathBuf::from(&args.target))?;
     if let Some(s) = args.scheme {
         case.scheme = s;
@@ -199,48 +228,62 @@ fn run_case(args: &StudyArgs) -> Result<StudyReport> {
         });
     }
     let lv: Vec<String> = case.levels.iter().map(|n| n.to_string()).collect();
-    println!("anisph study {}", case.source);
-    println!(
+    let mut header = Vec::new();
+    header.push(format!("anisph study {}", case.source));
+    header.push(format!(
         "  {}D, tensor {}, particles {}",
         case.dimension,
         case.tensor_label(),
         case.distribution
-    );
-    println!(
+    ));
+    header.push(format!(
         "  scheme {}, kernel {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
         case.scheme,
         case.kernel,
         case.kappa,
         case.solver.name(),
         lv.join(",")
-    );
-    println!("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log\n");
+    ));
+    header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
+    print_header(&header);
     let label = (case.tensor_label(), case.distribution.to_string());
-    let rows = match case.dimension {
+    let mono = args.report.is_some();
+    let (rows, summaries) = match case.dimension {
         1 => run_rows::<1>(
             vec![(label.0, label.1, None, case.setup::<1>()?)],
             &case.levels,
             args.quiet,
+            mono,
         )?,
         2 => run_rows::<2>(
             vec![(label.0, label.1, None, case.setup::<2>()?)],
             &case.levels,
             args.quiet,
+            mono,
         )?,
         _ => run_rows::<3>(
             vec![(label.0, label.1, None, case.setup::<3>()?)],
             &case.levels,
             args.quiet,
+            mono,
         )?,
     };
-    Ok(StudyReport {
+    let report = StudyReport {
         scheme: case.scheme.to_string(),
         kernel: case.kernel.to_string(),
         kappa: case.kappa,
         h_definition: "smoothing length h = kappa * dx",
         parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.name() }),
         rows,
-    })
+    };
+    Ok((report, header, summaries))
+}
+
+fn print_header(header: &[String]) {
+    for l in header {
+        println!("{l}");
+    }
+    println!();
 }
 
 fn fmt(v: Option<f64>) -> String {

@@ -32,6 +32,9 @@ pub struct Setup<const D: usize> {
     pub solver: SolverKind,
     /// Parameters of the `seibold` scheme (ignored by the others).
     pub seibold: SeiboldParams,
+    /// A given cloud (read from a file) instead of the lattice of `domain` and
+    /// `distribution`; its smoothing length is $\kappa\,\Delta x$ and `n` is ignored.
+    pub cloud: Option<std::sync::Arc<ParticleCloud<D>>>,
     /// The problem.
     pub problem: Problem<D>,
 }
@@ -58,7 +61,14 @@ pub fn with_discretisation<const D: usize, T>(
     n: usize,
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
-    let cloud = lattice(&setup.domain, n, setup.kappa, setup.distribution)?;
+    let cloud = match &setup.cloud {
+        Some(c) => {
+            let mut c = (**c).clone();
+            c.smoothing_length = setup.kappa * c.spacing;
+            c
+        }
+        None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
+    };
     let sampled = setup.problem.sample(&cloud)?;
     let nl = cell_grid(
         &cloud.positions,

@@ -155,6 +155,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
                     scheme: params.scheme,
                     solver: SolverKind::Direct,
                     seibold: Default::default(),
+                    cloud: None,
                     problem,
                 },
             ))

@@ -75,6 +75,7 @@ fn setup(
         scheme,
         solver: SolverKind::Direct,
         seibold: Default::default(),
+        cloud: None,
         problem,
     }
 }

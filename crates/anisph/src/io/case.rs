@@ -44,6 +44,8 @@ struct CaseFile {
     scheme: SchemeSpec,
     #[serde(default)]
     solver: SolverSpec,
+    #[serde(default)]
+    output: OutputSpec,
 }
 
 #[derive(Debug, Deserialize)]
@@ -73,6 +75,7 @@ struct ParticlesSpec {
     kappa: f64,
     levels: Option<Vec<usize>>,
     n: Option<usize>,
+    file: Option<String>,
 }
 
 fn default_distribution() -> DistributionName {
@@ -98,7 +101,7 @@ struct ProblemSpec {
     exact: Option<String>,
     source: Option<String>,
     dirichlet: Option<String>,
-    tensor: Vec<Vec<Entry>>,
+    tensor: TensorSpec,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -110,11 +113,86 @@ struct SchemeSpec {
     kernel: KernelKind,
 }
 
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SolverSpec {
+    #[serde(default = "default_solver")]
+    name: String,
+    tolerance: Option<f64>,
+    max_iterations: Option<usize>,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        Self {
+            name: default_solver(),
+            tolerance: None,
+            max_iterations: None,
+        }
+    }
+}
+
+fn default_solver() -> String {
+    "direct".into()
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OutputSpec {
+    directory: Option<String>,
+    #[serde(default = "yes")]
+    vtu: bool,
+    #[serde(default = "yes")]
+    csv: bool,
     #[serde(default)]
-    name: SolverKind,
+    matrix: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self {
+            directory: None,
+            vtu: true,
+            csv: true,
+            matrix: false,
+        }
+    }
+}
+
+/// What `anisph solve` writes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct OutputOptions {
+    /// Output folder (relative to the working directory), if the case names one.
+    pub directory: Option<std::path::PathBuf>,
+    /// Write `<case>.vtu`.
+    pub vtu: bool,
+    /// Write `<case>.csv`.
+    pub csv: bool,
+    /// Write the system as MatrixMarket.
+    pub matrix: bool,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "a DxD array of numbers or formulas, a table { eigenvalues = [...], angle = degrees } (2D) / { eigenvalues = [...], angles = [z, y, x] } (3D), or \"file\" (columns of the point file)"
+)]
+enum TensorSpec {
+    Matrix(Vec<Vec<Entry>>),
+    Eigen(EigenSpec),
+    File(String),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EigenSpec {
+    eigenvalues: Vec<f64>,
+    angle: Option<f64>,
+    angles: Option<Vec<f64>>,
 }
 
 /// A validated case, dimension known only at run time.
@@ -138,6 +216,11 @@ pub struct Case {
     pub kappa: f64,
     /// The distribution.
     pub distribution: Distribution,
+    /// A point file to read instead of generating a lattice (path resolved against the case).
+    pub points: Option<std::path::PathBuf>,
+    /// Outputs of `anisph solve`.
+    pub output: OutputOptions,
+    tensor_from_file: bool,
     min: Vec<f64>,
     max: Vec<f64>,
     exact: Option<Expr>,
@@ -221,7 +304,7 @@ impl Case {
                 "is empty: list at least one level, e.g. [20, 40, 80]",
             ));
         }
-        if p.levels.is_none() && p.n.is_none() {
+        if p.levels.is_none() && p.n.is_none() && p.file.is_none() {
             return Err(Error::config(
                 at("particles"),
                 "needs `levels` (for a study) or `n` (for one solve)",
@@ -281,6 +364,10 @@ impl Case {
         let opt =
             |key: &str, v: &Option<String>| v.as_ref().map(|s| formula(key.into(), s)).transpose();
         let exact = opt("problem.exact", &raw.problem.exact)?;
+        let base = std::path::Path::new(source)
+            .parent()
+            .unwrap_or(std::path::Path::new(""));
+        let points = p.file.as_ref().map(|f| base.join(f));
         let source_expr = opt("problem.source", &raw.problem.source)?;
         let dirichlet_expr = opt("problem.dirichlet", &raw.problem.dirichlet)?;
         match (&exact, &source_expr, &dirichlet_expr) {
@@ -290,38 +377,84 @@ impl Case {
             }
             (None, None, _) => return Err(Error::config(at("problem"), "missing field `exact` (or `source` for a problem without exact solution)")),
         }
-        if raw.problem.tensor.len() != d || raw.problem.tensor.iter().any(|r| r.len() != d) {
-            return Err(Error::config(
-                at("problem.tensor"),
-                format!("must be a {d}x{d} array of numbers or formulas"),
-            ));
-        }
         let mut tensor = Vec::new();
         let mut tensor_text = Vec::new();
-        for (r, row) in raw.problem.tensor.iter().enumerate() {
-            let mut er = Vec::new();
-            let mut tr = Vec::new();
-            for (c, entry) in row.iter().enumerate() {
-                let text = match entry {
-                    Entry::Number(v) => format!("{v}"),
-                    Entry::Formula(s) => s.clone(),
-                };
-                er.push(formula(format!("problem.tensor[{r}][{c}]"), &text)?);
-                tr.push(text);
+        let mut tensor_from_file = false;
+        match &raw.problem.tensor {
+            TensorSpec::Matrix(rows) => {
+                if rows.len() != d || rows.iter().any(|r| r.len() != d) {
+                    return Err(Error::config(
+                        at("problem.tensor"),
+                        format!("must be a {d}x{d} array of numbers or formulas"),
+                    ));
+                }
+                for (r, row) in rows.iter().enumerate() {
+                    let mut er = Vec::new();
+                    let mut tr = Vec::new();
+                    for (c, entry) in row.iter().enumerate() {
+                        let text = match entry {
+                            Entry::Number(v) => format!("{v}"),
+                            Entry::Formula(s) => s.clone(),
+                        };
+                        er.push(formula(format!("problem.tensor[{r}][{c}]"), &text)?);
+                        tr.push(text);
+                    }
+                    tensor.push(er);
+                    tensor_text.push(tr);
+                }
             }
-            tensor.push(er);
-            tensor_text.push(tr);
+            TensorSpec::Eigen(e) => {
+                let m =
+                    eigen_tensor(d, e).map_err(|msg| Error::config(at("problem.tensor"), msg))?;
+                for row in &m {
+                    tensor.push(row.iter().map(|&v| Expr::Num(v)).collect());
+                    tensor_text.push(row.iter().map(|v| format!("{v:.6}")).collect());
+                }
+            }
+            TensorSpec::File(word) => {
+                if word != "file" {
+                    return Err(Error::config(at("problem.tensor"), format!("`{word}`: the only string value is \"file\" (tensor columns of the point file)")));
+                }
+                if points.is_none() {
+                    return Err(Error::config(
+                        at("problem.tensor"),
+                        "\"file\" needs [particles] file = \"...\" with tensor columns",
+                    ));
+                }
+                if exact.is_some() {
+                    return Err(Error::config(at("problem"), "an exact solution needs the tensor as formulas (its source is derived symbolically); give `source` instead"));
+                }
+                tensor_from_file = true;
+                for _ in 0..d {
+                    tensor.push(vec![Expr::Num(0.0); d]);
+                    tensor_text.push(vec!["file".into(); d]);
+                }
+            }
         }
+        let solver = SolverKind::from_name(
+            &raw.solver.name,
+            raw.solver.tolerance,
+            raw.solver.max_iterations,
+        )
+        .map_err(|e| Error::config(at("solver"), e.to_string()))?;
         let case = Case {
             source: source.to_string(),
             dimension: d,
-            n: p.n.unwrap_or_else(|| levels[0]),
+            n: p.n.or_else(|| levels.first().copied()).unwrap_or(0),
             levels,
             scheme: raw.scheme.name,
             kernel: raw.scheme.kernel,
-            solver: raw.solver.name,
+            solver,
             kappa: p.kappa,
             distribution,
+            points,
+            output: OutputOptions {
+                directory: raw.output.directory.map(std::path::PathBuf::from),
+                vtu: raw.output.vtu,
+                csv: raw.output.csv,
+                matrix: raw.output.matrix,
+            },
+            tensor_from_file,
             min: raw.domain.min,
             max: raw.domain.max,
             exact,
@@ -336,7 +469,7 @@ impl Case {
 
     /// A constant tensor is validated at load time, so the error names the key.
     fn check_constant_tensor(&self) -> Result<()> {
-        if !self.tensor.iter().flatten().all(Expr::is_constant) {
+        if self.tensor_from_file || !self.tensor.iter().flatten().all(Expr::is_constant) {
             return Ok(());
         }
         let d = self.dimension;
@@ -375,11 +508,15 @@ impl Case {
     /// [`Error::InvalidParameter`] for an invalid domain.
     pub fn setup<const D: usize>(&self) -> Result<Setup<D>> {
         assert_eq!(D, self.dimension, "Case::setup: wrong dimension");
+        let file = match &self.points {
+            Some(path) => Some(super::csv::read_points::<D>(path, self.kappa)?),
+            None => None,
+        };
         let min: [f64; D] = std::array::from_fn(|k| self.min[k]);
         let max: [f64; D] = std::array::from_fn(|k| self.max[k]);
         let tensor: [[Expr; D]; D] =
             std::array::from_fn(|r| std::array::from_fn(|c| self.tensor[r][c].clone()));
-        Ok(Setup {
+        let mut setup = Setup {
             domain: Aabb::new(min, max)?,
             distribution: self.distribution,
             kappa: self.kappa,
@@ -387,21 +524,30 @@ impl Case {
             scheme: self.scheme,
             solver: self.solver,
             seibold: Default::default(),
+            cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),
             problem: match &self.exact {
                 Some(e) => Problem::from_expressions(e.clone(), tensor),
                 None => {
-                    let source =
-                        ScalarField::Formula(self.source_expr.clone().unwrap_or(Expr::Num(0.0)));
-                    let dirichlet =
-                        ScalarField::Formula(self.dirichlet_expr.clone().unwrap_or(Expr::Num(0.0)));
                     let mut p = Problem::from_expressions(Expr::Num(0.0), tensor);
-                    p.source = source;
-                    p.dirichlet = dirichlet;
+                    p.source =
+                        ScalarField::Formula(self.source_expr.clone().unwrap_or(Expr::Num(0.0)));
+                    p.dirichlet =
+                        ScalarField::Formula(self.dirichlet_expr.clone().unwrap_or(Expr::Num(0.0)));
                     p.exact = None;
                     p
                 }
             },
-        })
+        };
+        if self.tensor_from_file {
+            let tensors = file.and_then(|f| f.tensors).ok_or_else(|| {
+                Error::config(
+                    format!("{}: problem.tensor", self.source),
+                    "the point file has no tensor columns (m_xx, m_xy, ...)",
+                )
+            })?;
+            setup.problem.mobility = crate::problem::TensorField::Values(tensors);
+        }
+        Ok(setup)
     }
 
     /// The tensor as written, e.g. `[[1, 0], [0, 1/4]]`.
@@ -413,6 +559,70 @@ impl Case {
             .collect();
         format!("[{}]", rows.join(", "))
     }
+}
+
+/// $R\,\mathrm{diag}(\lambda)\,R^T$: 2D $R$ = rotation by `angle` degrees; 3D
+/// $R = R_z(\alpha) R_y(\beta) R_x(\gamma)$ with `angles = [alpha, beta, gamma]` degrees.
+fn eigen_tensor(d: usize, e: &EigenSpec) -> std::result::Result<Vec<Vec<f64>>, String> {
+    if e.eigenvalues.len() != d {
+        return Err(format!(
+            "needs {d} eigenvalues, got {}",
+            e.eigenvalues.len()
+        ));
+    }
+    if let Some(bad) = e.eigenvalues.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        return Err(format!(
+            "eigenvalue {bad} is not positive: the tensor must be positive definite"
+        ));
+    }
+    let rot: Vec<Vec<f64>> = match d {
+        1 => vec![vec![1.0]],
+        2 => {
+            if e.angles.is_some() {
+                return Err("2D takes `angle` (degrees), not `angles`".into());
+            }
+            let (s, c) = e.angle.unwrap_or(0.0).to_radians().sin_cos();
+            vec![vec![c, -s], vec![s, c]]
+        }
+        _ => {
+            if e.angle.is_some() {
+                return Err("3D takes `angles = [z, y, x]` (degrees), not `angle`".into());
+            }
+            let a = e.angles.clone().unwrap_or_else(|| vec![0.0; 3]);
+            if a.len() != 3 {
+                return Err(format!(
+                    "`angles` needs 3 values (z, y, x rotations in degrees), got {}",
+                    a.len()
+                ));
+            }
+            let (sa, ca) = a[0].to_radians().sin_cos();
+            let (sb, cb) = a[1].to_radians().sin_cos();
+            let (sg, cg) = a[2].to_radians().sin_cos();
+            let rz = [[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]];
+            let ry = [[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]];
+            let rx = [[1.0, 0.0, 0.0], [0.0, cg, -sg], [0.0, sg, cg]];
+            let mul = |p: &[[f64; 3]; 3], q: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
+                std::array::from_fn(|i| {
+                    std::array::from_fn(|j| (0..3).map(|k| p[i][k] * q[k][j]).sum())
+                })
+            };
+            mul(&mul(&rz, &ry), &rx)
+                .iter()
+                .map(|r| r.to_vec())
+                .collect()
+        }
+    };
+    Ok((0..d)
+        .map(|i| {
+            (0..d)
+                .map(|j| {
+                    (0..d)
+                        .map(|k| rot[i][k] * e.eigenvalues[k] * rot[j][k])
+                        .sum()
+                })
+                .collect()
+        })
+        .collect())
 }
 
 #[cfg(test)]
@@ -460,6 +670,50 @@ kernel = "cubic-spline"
         );
         let s = c.setup::<2>().unwrap();
         assert_eq!(s.scheme, SchemeKind::LukyanovVuik);
+    }
+
+    #[test]
+    fn tensor_by_eigenvalues_and_angle() {
+        let c = Case::from_toml(
+            &GOOD.replace(
+                "tensor = [[\"13/16\", \"3*sqrt(3)/16\"], [\"3*sqrt(3)/16\", \"7/16\"]]",
+                "tensor = { eigenvalues = [1.0, 0.25], angle = 30.0 }",
+            ),
+            "e.toml",
+        )
+        .unwrap();
+        let s = c.setup::<2>().unwrap();
+        match s.problem.mobility {
+            crate::problem::TensorField::Constant(t) => {
+                let m = t.matrix();
+                assert!(
+                    (m[0][0] - 13.0 / 16.0).abs() < 1e-15
+                        && (m[0][1] - 3f64.sqrt() * 3.0 / 16.0).abs() < 1e-15
+                );
+            }
+            _ => panic!("expected a constant tensor"),
+        }
+        let e = Case::from_toml(
+            &GOOD.replace(
+                "tensor = [[\"13/16\", \"3*sqrt(3)/16\"], [\"3*sqrt(3)/16\", \"7/16\"]]",
+                "tensor = { eigenvalues = [1.0, -0.25], angle = 30.0 }",
+            ),
+            "e.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("not positive"), "{e}");
+        let m = eigen_tensor(
+            3,
+            &EigenSpec {
+                eigenvalues: vec![1.0, 0.5, 0.25],
+                angle: None,
+                angles: Some(vec![30.0, 20.0, 10.0]),
+            },
+        )
+        .unwrap();
+        let tr: f64 = (0..3).map(|k| m[k][k]).sum();
+        assert!((tr - 1.75).abs() < 1e-14 && (m[0][1] - m[1][0]).abs() < 1e-16);
     }
 
     #[test]

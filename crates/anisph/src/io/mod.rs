@@ -1,6 +1,12 @@
-//! Input and output: case files (TOML) and study results (JSON).
+//! Input and output: case files (TOML), point files and per-particle output (CSV), VTK XML
+//! (`.vtu`), MatrixMarket, and atomic file writes.
 
 pub mod case;
+pub mod csv;
+pub mod fields;
+pub mod mtx;
+pub mod output;
+pub mod vtk;
 
 pub use case::Case;
 

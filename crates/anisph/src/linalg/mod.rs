@@ -4,6 +4,7 @@
 mod csr;
 pub mod dense;
 mod direct;
+pub mod krylov;
 mod solver;
 
 pub use csr::CsrMatrix;

@@ -29,12 +29,18 @@ pub trait LinearSolver {
 }
 
 /// The solvers anisph offers, by name.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum SolverKind {
     /// Sparse LU with partial pivoting (faer).
     #[default]
     Direct,
+    /// BiCGStab with a Jacobi preconditioner.
+    Bicgstab {
+        /// Relative residual to reach.
+        tolerance: f64,
+        /// Iteration limit.
+        max_iterations: usize,
+    },
 }
 
 impl SolverKind {
@@ -42,6 +48,38 @@ impl SolverKind {
     pub fn name(self) -> &'static str {
         match self {
             SolverKind::Direct => "direct",
+            SolverKind::Bicgstab { .. } => "bicgstab",
+        }
+    }
+
+    /// A solver by name, with the iterative parameters (defaults 1e-10 and 10 000).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an unknown name or a bad parameter.
+    pub fn from_name(
+        name: &str,
+        tolerance: Option<f64>,
+        max_iterations: Option<usize>,
+    ) -> Result<Self> {
+        match name {
+            "direct" => Ok(SolverKind::Direct),
+            "bicgstab" => {
+                let tolerance = tolerance.unwrap_or(1e-10);
+                if !(tolerance > 0.0 && tolerance < 1.0) {
+                    return Err(Error::parameter(
+                        "solver.tolerance",
+                        format!("must be in (0, 1), got {tolerance}"),
+                    ));
+                }
+                Ok(SolverKind::Bicgstab {
+                    tolerance,
+                    max_iterations: max_iterations.unwrap_or(10_000).max(1),
+                })
+            }
+            _ => Err(Error::parameter(
+                "solver",
+                format!("unknown solver `{name}` (expected direct or bicgstab)"),
+            )),
         }
     }
 }
@@ -49,20 +87,18 @@ impl SolverKind {
 impl std::str::FromStr for SolverKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "direct" => Ok(SolverKind::Direct),
-            _ => Err(Error::parameter(
-                "solver",
-                format!("unknown solver `{s}` (expected direct)"),
-            )),
-        }
+        Self::from_name(s, None, None)
     }
 }
 
 impl LinearSolver for SolverKind {
     fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
-        match self {
+        match *self {
             SolverKind::Direct => DirectLu.solve(a, b),
+            SolverKind::Bicgstab {
+                tolerance,
+                max_iterations,
+            } => super::krylov::bicgstab(a, b, tolerance, max_iterations),
         }
     }
 }

@@ -1,0 +1,196 @@
+//! Plots (plotters): log-log convergence plots of studies, and particles coloured by a field.
+
+use anisph::analysis::study::StudyRow;
+use anyhow::{anyhow, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Which error a convergence plot shows.
+#[derive(Clone, Copy)]
+pub enum Quantity {
+    /// $e_p$.
+    Pressure,
+    /// $e_u$.
+    Velocity,
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("plotting failed: {e:?}")
+}
+
+fn draw_convergence<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    rows: &[StudyRow],
+    q: Quantity,
+    title: &str,
+) -> Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let series: Vec<(String, Vec<(f64, f64)>)> = rows
+        .iter()
+        .map(|r| {
+            let pts: Vec<(f64, f64)> = r
+                .levels
+                .iter()
+                .map(|l| {
+                    (
+                        l.h,
+                        match q {
+                            Quantity::Pressure => l.err_p,
+                            Quantity::Velocity => l.err_u,
+                        },
+                    )
+                })
+                .filter(|(h, e)| *h > 0.0 && *e > 0.0 && e.is_finite())
+                .collect();
+            let (c, a) = match q {
+                Quantity::Pressure => (r.c_p, r.alpha_p),
+                Quantity::Velocity => (r.c_u, r.alpha_u),
+            };
+            let fit = match (c, a) {
+                (Some(c), Some(a)) => format!(" (C = {c:.3}, alpha = {a:.2})"),
+                _ => String::new(),
+            };
+            (format!("{} {}{fit}", r.tensor, r.distribution), pts)
+        })
+        .collect();
+    let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.1.iter().copied()).collect();
+    if all.is_empty() {
+        return Err(anyhow!("nothing to plot: no finite errors"));
+    }
+    let (mut x0, mut x1) = (f64::INFINITY, 0.0_f64);
+    let (mut y0, mut y1) = (f64::INFINITY, 0.0_f64);
+    for (x, y) in &all {
+        x0 = x0.min(*x);
+        x1 = x1.max(*x);
+        y0 = y0.min(*y);
+        y1 = y1.max(*y);
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            (x0 / 1.3..x1 * 1.3).log_scale(),
+            (y0 / 2.0..y1 * 2.0).log_scale(),
+        )
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("h (smoothing length)")
+        .y_desc(match q {
+            Quantity::Pressure => "relative L2 error of p",
+            Quantity::Velocity => "relative L2 error of u",
+        })
+        .x_label_formatter(&|v| format!("{v:.1e}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .draw()
+        .map_err(err)?;
+    for (i, (label, pts)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+            .map_err(err)?
+            .label(label.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes `stem.png` and `stem.svg` with the errors of every row against h.
+///
+/// # Errors
+/// If drawing or writing fails.
+pub fn convergence(
+    dir: &Path,
+    stem: &str,
+    rows: &[StudyRow],
+    q: Quantity,
+    title: &str,
+) -> Result<()> {
+    let png = dir.join(format!("{stem}.png"));
+    let svg = dir.join(format!("{stem}.svg"));
+    draw_convergence(
+        BitMapBackend::new(&png, (1000, 700)).into_drawing_area(),
+        rows,
+        q,
+        title,
+    )?;
+    draw_convergence(
+        SVGBackend::new(&svg, (1000, 700)).into_drawing_area(),
+        rows,
+        q,
+        title,
+    )?;
+    Ok(())
+}
+
+/// Particles of a 2D (or the x–y projection of a 3D) result coloured by `values` (blue = low,
+/// red = high), written as PNG.
+///
+/// # Errors
+/// If drawing or writing fails.
+pub fn field(path: &Path, points: &[(f64, f64)], values: &[f64], title: &str) -> Result<()> {
+    let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in points {
+        x0 = x0.min(*x);
+        x1 = x1.max(*x);
+        y0 = y0.min(*y);
+        y1 = y1.max(*y);
+    }
+    let (v0, v1) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let pad = 0.03 * (x1 - x0).max(y1 - y0).max(1e-300);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{title}   [min {v0:.3e}, max {v1:.3e}]"),
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0 - pad..x1 + pad, y0 - pad..y1 + pad)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x")
+        .y_desc("y")
+        .draw()
+        .map_err(err)?;
+    let span = (v1 - v0).max(1e-300);
+    let size = ((600.0 / (points.len() as f64).sqrt()) * 0.35).clamp(1.0, 8.0) as i32;
+    chart
+        .draw_series(points.iter().zip(values).map(|(p, v)| {
+            let t = ((v - v0) / span).clamp(0.0, 1.0);
+            Circle::new(*p, size, HSLColor(0.66 * (1.0 - t), 0.85, 0.5).filled())
+        }))
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

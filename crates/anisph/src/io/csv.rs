@@ -1,0 +1,329 @@
+//! CSV: per-particle output, and point clouds read from files.
+//!
+//! A point file has a header row. Columns: `x` (and `y`, `z` by dimension), optional `volume`,
+//! optional `kind` (`interior`/`dirichlet`, or 0/1), and optional tensor columns (`m_xx`;
+//! 2D `m_xx, m_xy, m_yy`; 3D `m_xx, m_xy, m_xz, m_yy, m_yz, m_zz`). Without `kind`, particles on
+//! the faces of the bounding box are Dirichlet. Without `volume`, every particle gets
+//! $V = |\text{box}|/N$.
+
+use super::fields::PointData;
+use super::write_atomic;
+use crate::cloud::{ParticleCloud, ParticleKind};
+use crate::error::{Error, Result};
+use crate::geometry::{Aabb, Matrix, SymTensor};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The CSV text of `data`: `x,y,z` then one column per component (`name` for scalars,
+/// `name_x, name_y, name_z` for 3-vectors, `name_0 ...` otherwise).
+pub fn to_csv(data: &PointData, dimension: usize) -> String {
+    let mut s = String::new();
+    let axes = ["x", "y", "z"];
+    let mut header: Vec<String> = axes[..dimension].iter().map(|a| a.to_string()).collect();
+    for f in &data.fields {
+        match f.components {
+            1 => header.push(f.name.clone()),
+            3 => header.extend(axes.iter().map(|a| format!("{}_{a}", f.name))),
+            c => header.extend((0..c).map(|k| format!("{}_{k}", f.name))),
+        }
+    }
+    s.push_str(&header.join(","));
+    s.push('\n');
+    for (i, p) in data.points.iter().enumerate() {
+        let mut row: Vec<String> = p[..dimension].iter().map(|v| format!("{v:e}")).collect();
+        for f in &data.fields {
+            for k in 0..f.components {
+                let v = f.values[i * f.components + k];
+                row.push(if f.integer {
+                    format!("{}", v as i64)
+                } else {
+                    format!("{v:e}")
+                });
+            }
+        }
+        let _ = writeln!(s, "{}", row.join(","));
+    }
+    s
+}
+
+/// Writes `data` as CSV (atomically).
+///
+/// # Errors
+/// [`Error::Io`] naming the path.
+pub fn write_csv(path: &Path, data: &PointData, dimension: usize) -> Result<()> {
+    write_atomic(path, to_csv(data, dimension).as_bytes())
+}
+
+/// A point cloud read from a file, before $h$ is chosen.
+#[derive(Clone, Debug)]
+pub struct PointFile<const D: usize> {
+    /// The cloud (smoothing length still to be set from $\kappa$).
+    pub cloud: ParticleCloud<D>,
+    /// Per-particle tensors, if the file has tensor columns.
+    pub tensors: Option<Vec<SymTensor<D>>>,
+}
+
+fn tensor_columns(d: usize) -> &'static [&'static str] {
+    match d {
+        1 => &["m_xx"],
+        2 => &["m_xx", "m_xy", "m_yy"],
+        _ => &["m_xx", "m_xy", "m_xz", "m_yy", "m_yz", "m_zz"],
+    }
+}
+
+/// Reads a point file; `kappa` sets $h = \kappa\,\Delta x$ with $\Delta x = (|\text{box}|/N)^{1/D}$.
+///
+/// # Errors
+/// [`Error::Config`] naming the file and line: missing columns, values that are not numbers,
+/// NaN or infinite values, duplicate coordinates, bad kinds, tensors that are not SPD; and a
+/// cloud with fewer than two particles or a flat bounding box.
+pub fn read_points<const D: usize>(path: &Path, kappa: f64) -> Result<PointFile<D>> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: name.clone(),
+        source,
+    })?;
+    read_points_str(&text, &name, kappa)
+}
+
+/// As [`read_points`], from text; `name` labels errors.
+///
+/// # Errors
+/// As [`read_points`].
+pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Result<PointFile<D>> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let headers = rdr
+        .headers()
+        .map_err(|e| Error::config(format!("{name}:1"), e.to_string()))?
+        .clone();
+    let col = |c: &str| headers.iter().position(|h| h == c);
+    let axes = ["x", "y", "z"];
+    let mut coord = [0usize; D];
+    for k in 0..D {
+        coord[k] = col(axes[k]).ok_or_else(|| {
+            Error::config(
+                format!("{name}:1"),
+                format!(
+                    "missing column `{}` (header: {})",
+                    axes[k],
+                    headers.iter().collect::<Vec<_>>().join(",")
+                ),
+            )
+        })?;
+    }
+    let vol = col("volume");
+    let kind = col("kind");
+    let tcols: Option<Vec<usize>> = tensor_columns(D).iter().map(|c| col(c)).collect();
+    if tcols.is_none() && tensor_columns(D).iter().any(|c| col(c).is_some()) {
+        return Err(Error::config(
+            format!("{name}:1"),
+            format!(
+                "tensor columns need all of {}",
+                tensor_columns(D).join(", ")
+            ),
+        ));
+    }
+    let mut positions = Vec::new();
+    let mut volumes = Vec::new();
+    let mut kinds: Vec<Option<ParticleKind>> = Vec::new();
+    let mut tensors = Vec::new();
+    for (row, rec) in rdr.records().enumerate() {
+        let line = row + 2;
+        let rec = rec.map_err(|e| Error::config(format!("{name}:{line}"), e.to_string()))?;
+        let num = |c: usize, what: &str| -> Result<f64> {
+            let s = rec.get(c).unwrap_or("");
+            let v: f64 = s.parse().map_err(|_| {
+                Error::config(
+                    format!("{name}:{line}"),
+                    format!("{what} = `{s}` is not a number"),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(Error::config(
+                    format!("{name}:{line}"),
+                    format!("{what} = {v} is not finite"),
+                ));
+            }
+            Ok(v)
+        };
+        let mut p = [0.0; D];
+        for k in 0..D {
+            p[k] = num(coord[k], axes[k])?;
+        }
+        positions.push(p);
+        volumes.push(match vol {
+            Some(c) => {
+                let v = num(c, "volume")?;
+                if v <= 0.0 {
+                    return Err(Error::config(
+                        format!("{name}:{line}"),
+                        format!("volume = {v} must be positive"),
+                    ));
+                }
+                Some(v)
+            }
+            None => None,
+        });
+        kinds.push(match kind {
+            Some(c) => Some(match rec.get(c).unwrap_or("") {
+                "interior" | "0" => ParticleKind::Interior,
+                "dirichlet" | "1" => ParticleKind::Dirichlet,
+                other => {
+                    return Err(Error::config(
+                        format!("{name}:{line}"),
+                        format!("kind = `{other}`: expected interior/dirichlet or 0/1"),
+                    ))
+                }
+            }),
+            None => None,
+        });
+        if let Some(tc) = &tcols {
+            let v: Vec<f64> = tc
+                .iter()
+                .zip(tensor_columns(D))
+                .map(|(&c, n)| num(c, n))
+                .collect::<Result<_>>()?;
+            let mut m: Matrix<D> = [[0.0; D]; D];
+            let mut k = 0;
+            for r in 0..D {
+                for c in r..D {
+                    m[r][c] = v[k];
+                    m[c][r] = v[k];
+                    k += 1;
+                }
+            }
+            let t = SymTensor::new(m, row, &p)
+                .map_err(|e| Error::config(format!("{name}:{line}"), e.to_string()))?;
+            tensors.push(t);
+        }
+    }
+    let n = positions.len();
+    if n < 2 {
+        return Err(Error::config(
+            name.to_string(),
+            format!("needs at least 2 particles, found {n}"),
+        ));
+    }
+    // duplicates: sort by coordinates, compare neighbours
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| {
+        positions[a]
+            .iter()
+            .zip(&positions[b])
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    for w in order.windows(2) {
+        if positions[w[0]] == positions[w[1]] {
+            let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
+            return Err(Error::config(
+                format!("{name}:{}", b + 2),
+                format!("duplicate coordinates: same point as line {}", a + 2),
+            ));
+        }
+    }
+    let mut lo = [f64::INFINITY; D];
+    let mut hi = [f64::NEG_INFINITY; D];
+    for p in &positions {
+        for k in 0..D {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let domain = Aabb::new(lo, hi)
+        .map_err(|e| Error::config(name.to_string(), format!("flat bounding box: {e}")))?;
+    let lengths = domain.lengths();
+    let box_volume: f64 = lengths.iter().product();
+    let spacing = (box_volume / n as f64).powf(1.0 / D as f64);
+    let tol = 1e-9 * lengths.iter().cloned().fold(0.0, f64::max);
+    let mut faces = Vec::with_capacity(n);
+    let mut kind_out = Vec::with_capacity(n);
+    for (i, p) in positions.iter().enumerate() {
+        let mut tag = 0u8;
+        for k in 0..D {
+            if (p[k] - lo[k]).abs() <= tol {
+                tag |= 1 << (2 * k);
+            }
+            if (hi[k] - p[k]).abs() <= tol {
+                tag |= 1 << (2 * k + 1);
+            }
+        }
+        faces.push(tag);
+        kind_out.push(kinds[i].unwrap_or(if tag != 0 {
+            ParticleKind::Dirichlet
+        } else {
+            ParticleKind::Interior
+        }));
+    }
+    let default_volume = box_volume / n as f64;
+    Ok(PointFile {
+        cloud: ParticleCloud {
+            positions,
+            volumes: volumes
+                .into_iter()
+                .map(|v| v.unwrap_or(default_volume))
+                .collect(),
+            kinds: kind_out,
+            faces,
+            domain,
+            spacing,
+            smoothing_length: kappa * spacing,
+        },
+        tensors: tcols.map(|_| tensors),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_points_and_tags_the_box_faces() {
+        let text = "x,y\n0,0\n1,0\n0,1\n1,1\n0.5,0.5\n";
+        let f = read_points_str::<2>(text, "p.csv", 1.3).unwrap();
+        assert_eq!(f.cloud.len(), 5);
+        assert_eq!(f.cloud.interior(), vec![4]);
+        assert!((f.cloud.volumes[0] - 0.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn bad_point_files_name_the_line() {
+        let e = read_points_str::<2>("x,y\n0,0\n1,nan\n", "p.csv", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("p.csv:3") && e.contains("not finite"), "{e}");
+        let e = read_points_str::<2>("x,y\n0,0\n1,1\n0.5,0.5\n1,1\n", "p.csv", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("p.csv:5") && e.contains("line 3"), "{e}");
+        let e = read_points_str::<2>("x,z\n0,0\n", "p.csv", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing column `y`"), "{e}");
+        let e = read_points_str::<2>("x,y,m_xx,m_xy,m_yy\n0,0,1,2,1\n1,1,1,0,1\n", "p.csv", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("p.csv:2") && e.contains("not positive definite"),
+            "{e}"
+        );
+        let e = read_points_str::<2>("x,y\n0,0\n1,abc\n", "p.csv", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("p.csv:3") && e.contains("not a number"), "{e}");
+    }
+
+    #[test]
+    fn csv_output_has_component_columns() {
+        let mut d = PointData::new(&[[0.0, 1.0], [2.0, 3.0]]);
+        d.scalar("p", vec![1.0, 2.0])
+            .vector("u", &[[1.0, 0.0], [0.0, 1.0]])
+            .integer("tag", [0, 5]);
+        let s = to_csv(&d, 2);
+        assert_eq!(s.lines().next(), Some("x,y,p,u_x,u_y,u_z,tag"));
+        assert_eq!(s.lines().nth(2).unwrap().split(',').next_back(), Some("5"));
+    }
+}
