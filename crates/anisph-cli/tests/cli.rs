@@ -508,3 +508,31 @@ fn help_in_the_readme_matches_the_binary() {
         "README's CLI reference differs from `anisph --help`:\n{help}"
     );
 }
+
+#[test]
+fn a_written_vtu_can_be_read_back_as_the_particles_of_a_case() {
+    let d = scratch("vtu-in");
+    std::fs::write(d.join("first.toml"), GOOD).unwrap();
+    let out = d.join("out");
+    let r = anisph(&[
+        "solve",
+        d.join("first.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+        "--no-monotone",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let case = POINTS_CASE.replace("points.csv", "out/first.vtu");
+    std::fs::write(d.join("second.toml"), case).unwrap();
+    let r = anisph(&[
+        "solve",
+        d.join("second.toml").to_str().unwrap(),
+        "--no-monotone",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = String::from_utf8_lossy(&r.stdout);
+    // 11x11 jittered lattice, 81 unknowns; p = x + y is reproduced by the corrected scheme
+    assert!(text.contains("121 particles, 81 unknowns"), "{text}");
+    assert!(text.contains("p L2"), "{text}");
+}

@@ -4,7 +4,8 @@
 //! optional `kind` (`interior`/`dirichlet`, or 0/1), and optional tensor columns (`m_xx`;
 //! 2D `m_xx, m_xy, m_yy`; 3D `m_xx, m_xy, m_xz, m_yy, m_yz, m_zz`). Without `kind`, particles on
 //! the faces of the bounding box are Dirichlet. Without `volume`, every particle gets
-//! $V = |\text{box}|/N$.
+//! $V = |\text{box}|/N$. A `.vtu` file (ASCII, as anisph writes it) is read the same way: its
+//! points, and its `volume` and `kind` point data if present.
 
 use super::fields::PointData;
 use super::write_atomic;
@@ -83,6 +84,10 @@ pub fn read_points<const D: usize>(path: &Path, kappa: f64) -> Result<PointFile<
         path: name.clone(),
         source,
     })?;
+    if path.extension().is_some_and(|e| e == "vtu") {
+        let csv = super::vtk::vtu_points_as_csv(&text, &name, D)?;
+        return read_points_str(&csv, &name, kappa);
+    }
     read_points_str(&text, &name, kappa)
 }
 

@@ -75,3 +75,105 @@ fn push_range(s: &mut String, r: std::ops::Range<usize>) {
 pub fn write_vtu(path: &Path, data: &PointData) -> Result<()> {
     write_atomic(path, to_vtu(data).as_bytes())
 }
+
+/// The ASCII data of the `DataArray` that follows `from` in `text` (its attributes and values).
+fn data_array(text: &str, from: usize) -> Option<(&str, &str)> {
+    let start = from + text[from..].find("<DataArray")?;
+    let open_end = start + text[start..].find('>')?;
+    let close = open_end + text[open_end..].find("</DataArray>")?;
+    Some((&text[start..open_end], &text[open_end + 1..close]))
+}
+
+/// Reads the points (and `volume`, `kind` point data) of an ASCII `.vtu` file and returns them
+/// as the CSV text of a point file, so both formats share one validation (line numbers refer
+/// to the point's index + 2).
+///
+/// # Errors
+/// [`crate::Error::Config`] for a file without ASCII points, binary or appended data, or
+/// values that are not numbers.
+pub fn vtu_points_as_csv(text: &str, name: &str, dimension: usize) -> Result<String> {
+    let bad = |m: &str| crate::Error::Config {
+        location: name.to_string(),
+        message: m.to_string(),
+    };
+    let pts_at = text
+        .find("<Points>")
+        .ok_or_else(|| bad("no <Points> element: not a VTK unstructured grid"))?;
+    let (attrs, body) = data_array(text, pts_at).ok_or_else(|| bad("<Points> has no DataArray"))?;
+    if !attrs.contains("format=\"ascii\"") {
+        return Err(bad("only ASCII DataArrays are read (format=\"ascii\"); convert binary or appended files first"));
+    }
+    let nums = |body: &str| -> Result<Vec<String>> {
+        body.split_whitespace()
+            .map(|t| {
+                t.parse::<f64>()
+                    .map(|_| t.to_string())
+                    .map_err(|_| bad(&format!("`{t}` is not a number")))
+            })
+            .collect()
+    };
+    let coords = nums(body)?;
+    if coords.len() % 3 != 0 {
+        return Err(bad("the Points array does not have 3 components per point"));
+    }
+    let n = coords.len() / 3;
+    let mut extra: Vec<(&str, Vec<String>)> = Vec::new();
+    for field in ["volume", "kind"] {
+        let key = format!("Name=\"{field}\"");
+        if let Some(pos) = text.find(&key) {
+            let start = text[..pos].rfind("<DataArray").unwrap_or(pos);
+            if let Some((_, body)) = data_array(text, start) {
+                let v = nums(body)?;
+                if v.len() != n {
+                    return Err(bad(&format!(
+                        "point data `{field}` has {} values for {n} points",
+                        v.len()
+                    )));
+                }
+                extra.push((field, v));
+            }
+        }
+    }
+    let axes = ["x", "y", "z"];
+    let mut header: Vec<&str> = axes[..dimension].to_vec();
+    header.extend(extra.iter().map(|e| e.0));
+    let mut out = header.join(",");
+    out.push('\n');
+    for i in 0..n {
+        let mut row: Vec<&str> = (0..dimension).map(|k| coords[3 * i + k].as_str()).collect();
+        row.extend(extra.iter().map(|e| e.1[i].as_str()));
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::fields::PointData;
+
+    #[test]
+    fn vtu_round_trips_points_volume_and_kind() {
+        let mut d = PointData::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 0.25]]);
+        d.scalar("volume", vec![0.1, 0.1, 0.1, 0.1, 0.6])
+            .integer("kind", [1, 1, 1, 1, 0]);
+        let text = to_vtu(&d);
+        let f = crate::io::csv::read_points_str::<2>(
+            &vtu_points_as_csv(&text, "a.vtu", 2).unwrap(),
+            "a.vtu",
+            1.3,
+        )
+        .unwrap();
+        assert_eq!(f.cloud.positions[4], [0.5, 0.25]);
+        assert_eq!(f.cloud.volumes[4], 0.6);
+        assert_eq!(f.cloud.interior(), vec![4]);
+        let e = vtu_points_as_csv(
+            &text.replace("format=\"ascii\"", "format=\"binary\""),
+            "a.vtu",
+            2,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("only ASCII"), "{e}");
+    }
+}
