@@ -4,7 +4,7 @@
 
 use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
 use anisph::cloud::Distribution;
-use anisph::geometry::{Aabb, SymTensor};
+use anisph::geometry::SymTensor;
 use anisph::io::{output, vtk};
 use anisph::problem::{expr::Expr, Problem, ScalarField, TensorField};
 use std::time::Instant;
@@ -26,18 +26,11 @@ fn main() -> anisph::Result<()> {
         exact: None,
     };
     let setup = Setup {
-        domain: Aabb::unit(),
         distribution: Distribution::Jitter {
             amplitude: 0.2,
             seed: 1,
         },
-        kappa: 1.3,
-        kernel: Default::default(),
-        scheme: Default::default(),
-        solver: Default::default(),
-        seibold: Default::default(),
-        cloud: None,
-        problem,
+        ..Setup::new(problem)
     };
     with_discretisation(&setup, 60, |d| {
         let (level, solution) = solve_discretisation(d, setup.solver, 60, Instant::now())?;

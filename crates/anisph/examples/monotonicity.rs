@@ -6,8 +6,6 @@
 use anisph::analysis::monotone::{analyse, MonotoneParams};
 use anisph::analysis::sweep::rotated;
 use anisph::analysis::{deck, with_discretisation, Setup};
-use anisph::cloud::Distribution;
-use anisph::geometry::Aabb;
 use anisph::problem::Problem;
 use anisph::scheme::SchemeKind;
 
@@ -24,15 +22,8 @@ fn main() -> anisph::Result<()> {
                 [m[1][0].as_str(), m[1][1].as_str()],
             ];
             let setup = Setup {
-                domain: Aabb::unit(),
-                distribution: Distribution::Uniform,
-                kappa: 1.3,
-                kernel: Default::default(),
                 scheme,
-                solver: Default::default(),
-                seibold: Default::default(),
-                cloud: None,
-                problem: Problem::manufactured(deck::EXACT, &refs)?,
+                ..Setup::new(Problem::manufactured(deck::EXACT, &refs)?)
             };
             let r = with_discretisation(&setup, 16, |d| analyse(d, &MonotoneParams::default()))?;
             let ratio_text = r

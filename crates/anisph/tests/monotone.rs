@@ -8,21 +8,14 @@ use anisph::analysis::sweep::{rotated, rotated_test};
 use anisph::analysis::{with_discretisation, Setup};
 use anisph::assembly::operator;
 use anisph::cloud::Distribution;
-use anisph::geometry::Aabb;
 use anisph::problem::Problem;
 use anisph::scheme::SchemeKind;
 
 fn setup(problem: Problem<2>, scheme: SchemeKind, distribution: Distribution) -> Setup<2> {
     Setup {
-        domain: Aabb::unit(),
-        distribution,
-        kappa: 1.3,
-        kernel: Default::default(),
         scheme,
-        solver: Default::default(),
-        seibold: Default::default(),
-        cloud: None,
-        problem,
+        distribution,
+        ..Setup::new(problem)
     }
 }
 

@@ -39,6 +39,25 @@ pub struct Setup<const D: usize> {
     pub problem: Problem<D>,
 }
 
+impl<const D: usize> Setup<D> {
+    /// `problem` on the unit box with the defaults: uniform lattice, $\kappa = 1.3$, cubic
+    /// spline, `lukyanov-vuik`, sparse LU. Change fields with struct update syntax:
+    /// `Setup { scheme: SchemeKind::Seibold, ..Setup::new(problem) }`.
+    pub fn new(problem: Problem<D>) -> Self {
+        Self {
+            domain: Aabb::unit(),
+            distribution: Distribution::Uniform,
+            kappa: 1.3,
+            kernel: KernelKind::default(),
+            scheme: SchemeKind::default(),
+            solver: SolverKind::default(),
+            seibold: SeiboldParams::default(),
+            cloud: None,
+            problem,
+        }
+    }
+}
+
 /// A discretised problem at one level: what assembly and the analyses read.
 #[derive(Debug)]
 pub struct Discretisation<'a, const D: usize> {

@@ -6,7 +6,7 @@ use super::study::{run_levels, StudyRow};
 use super::{deck, with_discretisation, Setup};
 use crate::cloud::Distribution;
 use crate::error::Result;
-use crate::geometry::{Aabb, SymTensor};
+use crate::geometry::SymTensor;
 use crate::linalg::{LinearSolver, SolverKind};
 use crate::problem::{expr::Expr, Problem, ScalarField, TensorField};
 use crate::scheme::SchemeKind;
@@ -68,15 +68,10 @@ fn setup(
     kappa: f64,
 ) -> Setup<2> {
     Setup {
-        domain: Aabb::unit(),
+        scheme,
         distribution,
         kappa,
-        kernel: Default::default(),
-        scheme,
-        solver: SolverKind::Direct,
-        seibold: Default::default(),
-        cloud: None,
-        problem,
+        ..Setup::new(problem)
     }
 }
 

@@ -222,7 +222,7 @@ fn moments<const D: usize>(
     m: &SymTensor<D>,
     div: &Vector<D>,
     dx: f64,
-) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+) -> Moments<D> {
     let y: Vec<Vector<D>> = cand
         .iter()
         .map(|&j| {
@@ -243,7 +243,20 @@ fn moments<const D: usize>(
         }
     }
     let radius: Vec<f64> = y.iter().map(norm).collect();
-    (rows, rhs, radius)
+    Moments {
+        rows,
+        rhs,
+        radius,
+        offsets: y,
+    }
+}
+
+/// The moment constraints of one particle's candidates (in units of $\Delta x$).
+struct Moments<const D: usize> {
+    rows: Vec<Vec<f64>>,
+    rhs: Vec<f64>,
+    radius: Vec<f64>,
+    offsets: Vec<Vector<D>>,
 }
 
 /// Checks the moments of `t` (in $T'$ units) to a relative `1e-7`.
@@ -266,7 +279,12 @@ fn positive_stencil<const D: usize>(
     if cand.is_empty() {
         return None;
     }
-    let (rows, rhs, radius) = moments(ops, i, cand, m, div, dx);
+    let Moments {
+        rows,
+        rhs,
+        radius,
+        offsets: y,
+    } = moments(ops, i, cand, m, div, dx);
     let mut lp = Problem::new(OptimizationDirection::Minimize);
     let vars: Vec<_> = radius
         .iter()
@@ -279,13 +297,6 @@ fn positive_stencil<const D: usize>(
     }
     if params.third_moment_penalty > 0.0 {
         // sum_S T_S y_a y_b y_c - s+ + s- = 0 for a <= b <= c, penalising s+ + s-
-        let y: Vec<Vector<D>> = cand
-            .iter()
-            .map(|&j| {
-                let x = ops.offset(i, j as usize);
-                std::array::from_fn(|k| x[k] / dx)
-            })
-            .collect();
         for a in 0..D {
             for b in a..D {
                 for c in b..D {
@@ -342,7 +353,9 @@ fn least_squares_stencil<const D: usize>(
     dx: f64,
     q: f64,
 ) -> Result<(Vec<u32>, Vec<f64>)> {
-    let (rows, rhs, radius) = moments(ops, i, cand, m, div, dx);
+    let Moments {
+        rows, rhs, radius, ..
+    } = moments(ops, i, cand, m, div, dx);
     // minimise sum w T^2 s.t. C T = r:  T = W^-1 C^T (C W^-1 C^T)^-1 r
     let winv: Vec<f64> = radius.iter().map(|r| 1.0 / r.powf(q).max(1e-300)).collect();
     let k = rows.len();
