@@ -111,7 +111,7 @@ fn missing_case_file_is_an_input_error() {
 }
 
 #[test]
-fn schemes_lists_all_six() {
+fn schemes_lists_all_seven() {
     let out = anisph(&["schemes"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
@@ -127,7 +127,7 @@ fn schemes_lists_all_six() {
             "{name} missing:\n{text}"
         );
     }
-    assert_eq!(text.lines().count(), 6);
+    assert_eq!(text.lines().count(), 7);
 }
 
 #[test]

@@ -149,3 +149,16 @@ fn one_dimensional_problem_converges() {
         .unwrap();
     assert!(ap >= 1.8, "alpha_p = {ap}");
 }
+
+#[test]
+fn lv_tensor_removes_the_stall_on_weakly_distorted_particles() {
+    let params = DeckParams {
+        scheme: SchemeKind::LvTensor,
+        ..DeckParams::default()
+    };
+    for index in [0, 1, 3, 4] {
+        let r = study(&deck_row(&params, index), &[20, 40, 80]);
+        let ap = r.alpha_p.unwrap();
+        assert!(ap >= 1.9, "row {index}: lv-tensor alpha_p = {ap}");
+    }
+}

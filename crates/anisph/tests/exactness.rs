@@ -26,7 +26,9 @@ fn check_linear<const D: usize>(n: usize) {
         let (c, nl) = cloud::<D>(n, dist);
         let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
         let m = vec![tensor::<D>(); c.len()];
-        let ctx = SchemeContext::new(&ops, &m).unwrap();
+        let mut ctx = SchemeContext::new(&ops, &m).unwrap();
+        ctx.prepare(SchemeKind::LvTensor, &m, &[], Default::default())
+            .unwrap();
         let a: [f64; D] = std::array::from_fn(|k| 0.4 + 0.9 * k as f64);
         let p: Vec<f64> = c.positions.iter().map(|x| 1.5 + dot(&a, x)).collect();
         // seibold (rows of unknowns only, built by LP) has its own exactness test in monotone.rs
@@ -152,5 +154,63 @@ fn two_point_uncorrected_schemes_have_nonnegative_couplings() {
                 }
             }
         }
+    }
+}
+
+/// `lv-tensor` (SPEC §3.6) reproduces $m\,\mathrm{tr}H$ for quadratic $p$ and constant isotropic
+/// $M$ at every interior particle of distorted clouds, where `lv-spherical` does not.
+#[test]
+fn lv_tensor_is_exact_for_quadratics_on_distorted_clouds() {
+    use anisph::analysis::{with_discretisation, Setup};
+    for dist in [
+        Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 4,
+        },
+        Distribution::Smooth { amplitude: 0.1 },
+    ] {
+        let problem = anisph::problem::Problem::<2>::manufactured(
+            "x^2 - x*y + 2*y^2",
+            &[["0.7", "0"], ["0", "0.7"]],
+        )
+        .unwrap();
+        let mut worst = [0.0f64; 2];
+        for (k, scheme) in [SchemeKind::LvTensor, SchemeKind::LvSpherical]
+            .into_iter()
+            .enumerate()
+        {
+            let setup = Setup {
+                scheme,
+                distribution: dist,
+                ..Setup::new(problem.clone())
+            };
+            with_discretisation(&setup, 14, |d| {
+                let l = operator(&d.scheme, d.ctx);
+                let p = d.problem.dirichlet.clone();
+                let lp = l.mul_vec(&p);
+                // div(M grad p) = 0.7 * (2 + 4) = 4.2
+                for i in d.cloud.interior() {
+                    worst[k] = worst[k].max((lp[i] - 4.2).abs() / 4.2);
+                }
+                if k == 0 {
+                    assert_eq!(
+                        d.ctx.tensor_normalisation.as_ref().unwrap().fallback_rows(),
+                        0
+                    );
+                }
+                Ok(())
+            })
+            .unwrap();
+        }
+        assert!(
+            worst[0] < 1e-9,
+            "{dist}: lv-tensor relative error {:e}",
+            worst[0]
+        );
+        assert!(
+            worst[1] > 1e-3,
+            "{dist}: lv-spherical should not be exact here ({:e})",
+            worst[1]
+        );
     }
 }

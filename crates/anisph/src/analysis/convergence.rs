@@ -95,6 +95,9 @@ pub fn with_discretisation<const D: usize, T>(
     );
     let ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
     let mut ctx = SchemeContext::new(&ops, &sampled.mobility)?;
+    if setup.scheme == SchemeKind::LvTensor {
+        ctx.prepare(setup.scheme, &sampled.mobility, &[], setup.seibold)?;
+    }
     if setup.scheme == SchemeKind::Seibold {
         let divergence = match setup.problem.mobility.divergence(&cloud.positions) {
             Some(d) => d,

@@ -23,6 +23,8 @@ pub struct SchemeContext<'a, const D: usize> {
     pub normalisation: Vec<f64>,
     /// Seibold's stencils, when the scheme is `seibold` (see [`SchemeContext::prepare`]).
     pub seibold: Option<super::mfd::Seibold>,
+    /// The tensor normalisation of `lv-tensor` (see [`SchemeContext::prepare`]).
+    pub tensor_normalisation: Option<super::sph::TensorNormalisation<D>>,
     anisotropic: bool,
 }
 
@@ -67,6 +69,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             boundary_vector,
             normalisation,
             seibold: None,
+            tensor_normalisation: None,
             anisotropic,
         })
     }
@@ -87,6 +90,9 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             self.seibold = Some(super::mfd::Seibold::new(
                 self.ops, mobility, divergence, params,
             )?);
+        }
+        if kind == super::SchemeKind::LvTensor && self.tensor_normalisation.is_none() {
+            self.tensor_normalisation = Some(super::sph::TensorNormalisation::new(self));
         }
         Ok(())
     }

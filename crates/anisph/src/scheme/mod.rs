@@ -41,17 +41,21 @@ pub enum SchemeKind {
     LukyanovVuik,
     /// Seibold's monotone meshless finite differences: positive stencils by LP (SPEC §3.8).
     Seibold,
+    /// Tensor-normalised spherical part, exact for quadratics on any cloud (SPEC §3.6), +
+    /// two-step deviatoric part.
+    LvTensor,
 }
 
 impl SchemeKind {
     /// All schemes, in listing order.
-    pub const ALL: [SchemeKind; 6] = [
+    pub const ALL: [SchemeKind; 7] = [
         SchemeKind::Brookshaw,
         SchemeKind::ClearyMonaghan,
         SchemeKind::Schwaiger,
         SchemeKind::LvSpherical,
         SchemeKind::LukyanovVuik,
         SchemeKind::Seibold,
+        SchemeKind::LvTensor,
     ];
 
     /// The name used in case files.
@@ -63,6 +67,7 @@ impl SchemeKind {
             SchemeKind::LvSpherical => "lv-spherical",
             SchemeKind::LukyanovVuik => "lukyanov-vuik",
             SchemeKind::Seibold => "seibold",
+            SchemeKind::LvTensor => "lv-tensor",
         }
     }
 
@@ -75,6 +80,7 @@ impl SchemeKind {
             SchemeKind::LvSpherical => "Lukyanov-Vuik spherical part only: corrected, harmonic M_S^eff, boundary term; ignores M_D, so exact only for isotropic M (SPEC 3.4)",
             SchemeKind::LukyanovVuik => "Lukyanov-Vuik full scheme (default): lv-spherical + two-step deviatoric Div(M_D Grad p) with corrected gradients (SPEC 3.5)",
             SchemeKind::Seibold => "Seibold 2008 monotone meshless FD: positive stencils by LP on the moments of 2M, widened or least-squares (flagged) where infeasible (SPEC 3.8)",
+            SchemeKind::LvTensor => "spherical part normalised by a per-particle tensor C_I, exact for quadratics on any cloud (SPEC 3.6, not in the deck), + two-step deviatoric",
         }
     }
 
@@ -122,6 +128,7 @@ impl<const D: usize> Scheme<D> for SphericalPart {
             SchemeKind::LvSpherical | SchemeKind::LukyanovVuik => {
                 sph::LvSpherical.add_row(ctx, i, row)
             }
+            SchemeKind::LvTensor => sph::LvTensor.add_row(ctx, i, row),
             SchemeKind::Seibold => ctx
                 .seibold
                 .as_ref()

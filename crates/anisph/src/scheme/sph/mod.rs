@@ -4,12 +4,14 @@ mod brookshaw;
 mod cleary_monaghan;
 mod deviatoric;
 mod lv_spherical;
+mod lv_tensor;
 mod schwaiger;
 
 pub use brookshaw::Brookshaw;
 pub use cleary_monaghan::ClearyMonaghan;
 pub use deviatoric::TwoStepDeviatoric;
 pub use lv_spherical::LvSpherical;
+pub use lv_tensor::{LvTensor, TensorNormalisation};
 pub use schwaiger::Schwaiger;
 
 use super::StencilRow;

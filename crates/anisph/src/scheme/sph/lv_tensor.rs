@@ -1,0 +1,160 @@
+//! The spherical part with a quadratic-exact tensor normalisation (SPEC §3.6, not in the deck).
+//!
+//! Schwaiger's scalar $\tau_I$ is inconsistent where the discrete second moments are
+//! anisotropic (every distorted cloud). Here a per-particle symmetric tensor $C_I$ replaces it:
+//! with $c_{IJ}(C) = 2 V_J F_{IJ}\, e_{IJ}\cdot C e_{IJ}$ and $b_I(C) = \sum_J c_{IJ}(C) x_{IJ}$,
+//! $C_I$ solves the $D(D+1)/2$ linear equations
+//!
+//! $$\sum_J \big[c_{IJ}(C_I) - b_I(C_I)\cdot V_J\nabla^*W_{IJ}\big]\,\tfrac12 x_{IJ}\otimes x_{IJ} = I,$$
+//!
+//! and $a_{IJ} = 4 V_J M^{\rm eff}_S F_{IJ}\,(e_{IJ}\cdot C_I e_{IJ}) - m_S(I)\, b_I(C_I)\cdot V_J\nabla^*W_{IJ}$.
+//! Exact for constants, linears and quadratics on any cloud (constant $m_S$); reduces to the
+//! harmonic Brookshaw form on a regular interior ($C_I \approx I$). Not a guaranteed M-matrix.
+//! Where the system is singular or ill-conditioned (reciprocal condition estimate below
+//! `1e-10`), the row falls back to the `lv-spherical` row and is counted.
+//!
+//! # References
+//! Fatehi & Manzari, Comput. Math. Appl. 61 (2011) (fully consistent SPH Laplacians), in spirit.
+
+use super::LvSpherical;
+use crate::geometry::{dot, Matrix, Vector};
+use crate::linalg::dense::solve_small;
+use crate::scheme::{Scheme, SchemeContext, StencilRow};
+use rayon::prelude::*;
+
+/// Per-particle $C_I$ and $b_I(C_I)$, or `None` where the row falls back.
+#[derive(Clone, Debug)]
+pub struct TensorNormalisation<const D: usize> {
+    /// $(C_I, b_I)$ per particle.
+    pub per_particle: Vec<Option<(Matrix<D>, Vector<D>)>>,
+}
+
+impl<const D: usize> TensorNormalisation<D> {
+    /// Solves for $C_I$ at every particle (parallel).
+    pub fn new(ctx: &SchemeContext<'_, D>) -> Self {
+        let basis: Vec<(usize, usize)> = (0..D).flat_map(|k| (k..D).map(move |l| (k, l))).collect();
+        let per_particle = (0..ctx.ops.len())
+            .into_par_iter()
+            .map(|i| {
+                let ops = ctx.ops;
+                let nb = ops.neighbours.row(i);
+                let range = ops.neighbours.range(i);
+                let v = &ops.cloud.volumes;
+                let (f, g) = (&ops.weight[range.clone()], &ops.gradient_weight[range]);
+                // column e of the system: the upper-triangle entries of L(E_e)
+                let mut a = vec![vec![0.0; basis.len()]; basis.len()];
+                for (e, &(k, l)) in basis.iter().enumerate() {
+                    let mut c = [[0.0; D]; D];
+                    c[k][l] = 1.0;
+                    c[l][k] = 1.0;
+                    let (lhs, _) = moments(ops, i, nb, f, g, v, &c);
+                    for (row, &(p, q)) in basis.iter().enumerate() {
+                        a[row][e] = lhs[p][q];
+                    }
+                }
+                let rhs: Vec<f64> = basis
+                    .iter()
+                    .map(|&(p, q)| if p == q { 1.0 } else { 0.0 })
+                    .collect();
+                let scale = a.iter().flatten().fold(0.0_f64, |m, x| m.max(x.abs()));
+                let sol = solve_small(a.clone(), rhs)?;
+                let mut cmat = [[0.0; D]; D];
+                for (e, &(k, l)) in basis.iter().enumerate() {
+                    cmat[k][l] = sol[e];
+                    cmat[l][k] = sol[e];
+                }
+                // a crude conditioning check: the solution must not be huge relative to 1/scale
+                let big = sol.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+                if !(big.is_finite() && big * scale < 1e10) {
+                    return None;
+                }
+                let (_, b) = moments(ops, i, nb, f, g, v, &cmat);
+                Some((cmat, b))
+            })
+            .collect();
+        Self { per_particle }
+    }
+
+    /// Rows that fell back to the scalar normalisation.
+    pub fn fallback_rows(&self) -> usize {
+        self.per_particle.iter().filter(|p| p.is_none()).count()
+    }
+}
+
+/// For a symmetric $C$: the left-hand side tensor of the exactness condition and $b_I(C)$.
+fn moments<const D: usize>(
+    ops: &crate::operators::SphOperators<'_, D>,
+    i: usize,
+    nb: &[u32],
+    f: &[f64],
+    g: &[Vector<D>],
+    v: &[f64],
+    c: &Matrix<D>,
+) -> (Matrix<D>, Vector<D>) {
+    let mut b = [0.0; D];
+    let cij: Vec<f64> = nb
+        .iter()
+        .zip(f)
+        .map(|(&j, &fij)| {
+            let x = ops.offset(i, j as usize);
+            let r2 = dot(&x, &x);
+            let ece = if r2 > 0.0 {
+                dot(&x, &crate::geometry::mat_vec(c, &x)) / r2
+            } else {
+                0.0
+            };
+            let cv = 2.0 * v[j as usize] * fij * ece;
+            for k in 0..D {
+                b[k] += cv * x[k];
+            }
+            cv
+        })
+        .collect();
+    let mut lhs = [[0.0; D]; D];
+    for ((&j, &cv), gij) in nb.iter().zip(&cij).zip(g) {
+        let x = ops.offset(i, j as usize);
+        let w = 0.5 * (cv - dot(&b, gij));
+        for p in 0..D {
+            for q in 0..D {
+                lhs[p][q] += w * x[p] * x[q];
+            }
+        }
+    }
+    (lhs, b)
+}
+
+/// The tensor-normalised spherical part.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LvTensor;
+
+impl<const D: usize> Scheme<D> for LvTensor {
+    fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
+        let norm = ctx.tensor_normalisation.as_ref().expect(
+            "lv-tensor normalisation missing: prepare the context with SchemeContext::prepare",
+        );
+        let Some((c, b)) = &norm.per_particle[i] else {
+            return LvSpherical.add_row(ctx, i, row);
+        };
+        let ops = ctx.ops;
+        let nb = ops.neighbours.row(i);
+        let range = ops.neighbours.range(i);
+        let v = &ops.cloud.volumes;
+        let m_i = ctx.spherical[i];
+        let a = nb
+            .iter()
+            .zip(&ops.weight[range.clone()])
+            .zip(&ops.gradient_weight[range])
+            .map(|((&j, &fij), gij)| {
+                let j = j as usize;
+                let x = ops.offset(i, j);
+                let r2 = dot(&x, &x);
+                let ece = if r2 > 0.0 {
+                    dot(&x, &crate::geometry::mat_vec(c, &x)) / r2
+                } else {
+                    0.0
+                };
+                4.0 * v[j] * ctx.effective_spherical(i, j) * fij * ece - m_i * dot(b, gij)
+            });
+        super::add_two_point(i, nb, a, row);
+    }
+}
