@@ -16,25 +16,17 @@
 //!
 //! ```
 //! use anisph::analysis::{run_level, Setup};
+//! # #[allow(unused_imports)]
 //! use anisph::cloud::Distribution;
-//! use anisph::geometry::Aabb;
 //! use anisph::problem::Problem;
 //!
 //! let problem = Problem::<2>::manufactured(
 //!     "sin(pi*x)*cosh(y) + x*y^2",
 //!     &[["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]],
 //! )?;
-//! let setup = Setup {
-//!     domain: Aabb::unit(),
-//!     distribution: Distribution::Uniform,
-//!     kappa: 1.3,
-//!     kernel: Default::default(),  // cubic spline
-//!     scheme: Default::default(),  // lukyanov-vuik
-//!     solver: Default::default(),  // sparse LU
-//!     seibold: Default::default(), // parameters of the `seibold` scheme
-//!     cloud: None,                 // or a cloud read from a file
-//!     problem,
-//! };
+//! // unit square, uniform lattice, kappa 1.3, cubic spline, lukyanov-vuik, sparse LU
+//! let setup = Setup::new(problem);
+//! // or, e.g.: Setup { distribution: Distribution::Jitter { amplitude: 0.1, seed: 7 }, ..Setup::new(problem) }
 //! let (level, solution) = run_level(&setup, 20)?;
 //! assert!(level.err_p < 5e-3);
 //! assert_eq!(solution.pressure.len(), 21 * 21);

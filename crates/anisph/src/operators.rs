@@ -32,6 +32,47 @@ pub struct SphOperators<'a, const D: usize> {
     pub gradient_weight: Vec<Vector<D>>,
     /// $\sum_J V_J \nabla^* W_{IJ}$ per particle.
     pub gradient_weight_sum: Vec<Vector<D>>,
+    /// Weights of the quadratic-exact gradient (see [`SphOperators::with_quadratic_gradient`]),
+    /// aligned with the pairs; `None` unless requested.
+    pub quadratic_gradient_weight: Option<Vec<Vector<D>>>,
+    /// Particles where the quadratic fit was singular and the corrected gradient is used.
+    pub quadratic_gradient_fallbacks: usize,
+}
+
+/// Which discrete gradient the velocity and the deviatoric part use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GradientKind {
+    /// The corrected gradient $\langle\nabla f\rangle^*$: exact for linear fields (default).
+    #[default]
+    Corrected,
+    /// Local weighted least squares with a quadratic basis on the SPH neighbourhood: exact for
+    /// quadratic fields on any cloud.
+    Quadratic,
+}
+
+impl GradientKind {
+    /// The name used in case files.
+    pub fn name(self) -> &'static str {
+        match self {
+            GradientKind::Corrected => "corrected",
+            GradientKind::Quadratic => "quadratic",
+        }
+    }
+}
+
+impl std::str::FromStr for GradientKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "corrected" => Ok(GradientKind::Corrected),
+            "quadratic" => Ok(GradientKind::Quadratic),
+            _ => Err(Error::parameter(
+                "gradient",
+                format!("unknown gradient `{s}` (expected corrected or quadratic)"),
+            )),
+        }
+    }
 }
 
 impl<'a, const D: usize> SphOperators<'a, D> {
@@ -118,7 +159,96 @@ impl<'a, const D: usize> SphOperators<'a, D> {
             renormalisation,
             gradient_weight,
             gradient_weight_sum,
+            quadratic_gradient_weight: None,
+            quadratic_gradient_fallbacks: 0,
         })
+    }
+
+    /// Adds the quadratic-exact gradient: at each particle, the weighted least-squares fit
+    /// $f_J - f_I \approx g\cdot x_{IJ} + \tfrac12 x_{IJ}\cdot H x_{IJ}$ with weights
+    /// $V_J F_{IJ}$; $g$ is exact for quadratic $f$ wherever the fit is well posed. Elsewhere
+    /// (fewer than $D(D+3)/2$ independent neighbours) the corrected gradient is kept and counted.
+    pub fn with_quadratic_gradient(mut self) -> Self {
+        let basis: Vec<(usize, usize)> = (0..D).flat_map(|k| (k..D).map(move |l| (k, l))).collect();
+        let m = D + basis.len();
+        let rows: Vec<Option<Vec<Vector<D>>>> = (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                let nb = self.neighbours.row(i);
+                let f = &self.weight[self.neighbours.range(i)];
+                let h = self.cloud.smoothing_length;
+                let p: Vec<Vec<f64>> = nb
+                    .iter()
+                    .map(|&j| {
+                        let x = self.offset(i, j as usize);
+                        let mut r: Vec<f64> = x.iter().map(|v| v / h).collect();
+                        r.extend(basis.iter().map(|&(k, l)| if k == l { 0.5 * x[k] * x[k] } else { x[k] * x[l] } / (h * h)));
+                        r
+                    })
+                    .collect();
+                let w: Vec<f64> = nb.iter().zip(f).map(|(&j, &fij)| self.cloud.volumes[j as usize] * fij).collect();
+                let normal: Vec<Vec<f64>> = (0..m)
+                    .map(|a| (0..m).map(|b| p.iter().zip(&w).map(|(r, wj)| wj * r[a] * r[b]).sum()).collect())
+                    .collect();
+                // gradient weights: row k of (P^T W P)^-1 P^T W, scaled back by 1/h
+                let mut out = vec![[0.0; D]; nb.len()];
+                for k in 0..D {
+                    let mut e = vec![0.0; m];
+                    e[k] = 1.0;
+                    let z = crate::linalg::dense::solve_small(normal.clone(), e)?; // (P^T W P)^-1 is symmetric
+                    for (jj, (r, wj)) in p.iter().zip(&w).enumerate() {
+                        out[jj][k] = wj * dot_dyn(&z, r) / h;
+                    }
+                }
+                out.iter().all(|g| g.iter().all(|v| v.is_finite())).then_some(out)
+            })
+            .collect();
+        let mut weights = Vec::with_capacity(self.gradient_weight.len());
+        let mut fallbacks = 0;
+        for (i, r) in rows.into_iter().enumerate() {
+            match r {
+                Some(w) => weights.extend(w),
+                None => {
+                    fallbacks += 1;
+                    weights.extend_from_slice(&self.gradient_weight[self.neighbours.range(i)]);
+                }
+            }
+        }
+        self.quadratic_gradient_weight = Some(weights);
+        self.quadratic_gradient_fallbacks = fallbacks;
+        self
+    }
+
+    /// The weights of the gradient of `kind` (the corrected ones if the quadratic ones were not
+    /// built).
+    pub fn gradient_weights(&self, kind: GradientKind) -> &[Vector<D>] {
+        match (kind, &self.quadratic_gradient_weight) {
+            (GradientKind::Quadratic, Some(w)) => w,
+            _ => &self.gradient_weight,
+        }
+    }
+
+    /// The gradient of `kind` at every particle.
+    pub fn gradient_of_kind(&self, f: &[f64], kind: GradientKind) -> Vec<Vector<D>> {
+        let w = self.gradient_weights(kind);
+        (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut g = [0.0; D];
+                for (&j, wj) in self
+                    .neighbours
+                    .row(i)
+                    .iter()
+                    .zip(&w[self.neighbours.range(i)])
+                {
+                    let df = f[j as usize] - f[i];
+                    for k in 0..D {
+                        g[k] += wj[k] * df;
+                    }
+                }
+                g
+            })
+            .collect()
     }
 
     /// Number of particles.
@@ -220,6 +350,10 @@ impl<'a, const D: usize> SphOperators<'a, D> {
     }
 }
 
+fn dot_dyn(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,6 +407,45 @@ mod tests {
                 check_linear_exactness::<3>(dist, 6, kernel);
             }
         }
+    }
+
+    #[test]
+    fn quadratic_gradient_is_exact_for_quadratics_on_distorted_clouds() {
+        let cloud = lattice::<2>(
+            &Aabb::unit(),
+            14,
+            1.3,
+            Distribution::Jitter {
+                amplitude: 0.3,
+                seed: 2,
+            },
+        )
+        .unwrap();
+        let nl = cell_grid(&cloud.positions, 2.0 * cloud.smoothing_length);
+        let ops = SphOperators::new(&cloud, &nl, &KernelKind::CubicSpline)
+            .unwrap()
+            .with_quadratic_gradient();
+        let f: Vec<f64> = cloud
+            .positions
+            .iter()
+            .map(|p| 1.0 + p[0] - 2.0 * p[1] + p[0] * p[0] - 3.0 * p[0] * p[1] + 0.5 * p[1] * p[1])
+            .collect();
+        let g = ops.gradient_of_kind(&f, GradientKind::Quadratic);
+        let g1 = ops.gradient(&f);
+        let (mut worst, mut worst1) = (0.0f64, 0.0f64);
+        for (i, p) in cloud.positions.iter().enumerate() {
+            let exact = [1.0 + 2.0 * p[0] - 3.0 * p[1], -2.0 - 3.0 * p[0] + p[1]];
+            for k in 0..2 {
+                worst = worst.max((g[i][k] - exact[k]).abs());
+                worst1 = worst1.max((g1[i][k] - exact[k]).abs());
+            }
+        }
+        assert_eq!(ops.quadratic_gradient_fallbacks, 0);
+        assert!(worst < 1e-9, "quadratic gradient error {worst:e}");
+        assert!(
+            worst1 > 1e-3,
+            "corrected gradient should not be exact here ({worst1:e})"
+        );
     }
 
     #[test]

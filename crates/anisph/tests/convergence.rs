@@ -162,3 +162,18 @@ fn lv_tensor_removes_the_stall_on_weakly_distorted_particles() {
         assert!(ap >= 1.9, "row {index}: lv-tensor alpha_p = {ap}");
     }
 }
+
+#[test]
+fn lv_tensor_with_quadratic_gradient_converges_at_second_order_on_highly_distorted_particles() {
+    let params = DeckParams {
+        scheme: SchemeKind::LvTensor,
+        gradient: anisph::operators::GradientKind::Quadratic,
+        ..DeckParams::default()
+    };
+    for index in [0, 2, 3, 5] {
+        let r = study(&deck_row(&params, index), &[20, 40, 80]);
+        let (ap, au) = (r.alpha_p.unwrap(), r.alpha_u.unwrap());
+        assert!(ap >= 1.8, "row {index}: alpha_p = {ap}");
+        assert!(au >= 1.5, "row {index}: alpha_u = {au}");
+    }
+}

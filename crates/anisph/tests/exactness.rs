@@ -214,3 +214,46 @@ fn lv_tensor_is_exact_for_quadratics_on_distorted_clouds() {
         );
     }
 }
+
+/// With the quadratic gradient in its deviatoric part, `lv-tensor` is exact for quadratics with a
+/// constant anisotropic $M$ at every interior particle of a distorted cloud.
+#[test]
+fn lv_tensor_with_quadratic_gradient_is_exact_for_quadratics_with_anisotropic_m() {
+    use anisph::analysis::{with_discretisation, Setup};
+    use anisph::operators::GradientKind;
+    let problem = anisph::problem::Problem::<2>::manufactured(
+        "x^2 - x*y + 2*y^2",
+        &[["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]],
+    )
+    .unwrap();
+    // M : H = 13/16 * 2 + 2 * (3 sqrt 3/16) * (-1) + 7/16 * 4
+    let exact = 13.0 / 8.0 - 3.0 * 3f64.sqrt() / 8.0 + 7.0 / 4.0;
+    for gradient in [GradientKind::Quadratic, GradientKind::Corrected] {
+        let setup = Setup {
+            scheme: SchemeKind::LvTensor,
+            gradient,
+            distribution: Distribution::Jitter {
+                amplitude: 0.3,
+                seed: 4,
+            },
+            ..Setup::new(problem.clone())
+        };
+        let worst = with_discretisation(&setup, 14, |d| {
+            assert_eq!(d.ctx.ops.quadratic_gradient_fallbacks, 0);
+            let lp = operator(&d.scheme, d.ctx).mul_vec(&d.problem.dirichlet);
+            Ok(d.cloud
+                .interior()
+                .iter()
+                .map(|&i| (lp[i] - exact).abs() / exact)
+                .fold(0.0, f64::max))
+        })
+        .unwrap();
+        match gradient {
+            GradientKind::Quadratic => assert!(worst < 1e-9, "quadratic gradient: {worst:e}"),
+            GradientKind::Corrected => assert!(
+                worst > 1e-3,
+                "corrected gradient should not be exact: {worst:e}"
+            ),
+        }
+    }
+}

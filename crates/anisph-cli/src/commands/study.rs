@@ -22,6 +22,9 @@ pub struct StudyArgs {
     /// Kernel: cubic-spline (default) or wendland-c2.
     #[arg(long)]
     kernel: Option<KernelKind>,
+    /// Gradient of the velocity and the deviatoric part: corrected (default) or quadratic.
+    #[arg(long)]
+    gradient: Option<anisph::operators::GradientKind>,
     /// kappa = h/dx; default 1.3, or the case's.
     #[arg(long, allow_negative_numbers = true)]
     kappa: Option<f64>,
@@ -159,6 +162,7 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         seed: args.seed.unwrap_or(defaults.seed),
         scheme: args.scheme.unwrap_or(defaults.scheme),
         kernel: args.kernel.unwrap_or(defaults.kernel),
+        gradient: args.gradient.unwrap_or(defaults.gradient),
         ..defaults
     };
     let levels = args.levels.clone().unwrap_or_else(|| vec![20, 40, 80, 160]);
@@ -172,9 +176,10 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     header.push("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T = [[13/16, 3*sqrt(3)/16], [3*sqrt(3)/16, 7/16]]".to_string());
     header.push(format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed));
     header.push(format!(
-        "  scheme {}, kernel {}, kappa {} (h = kappa*dx), levels n = {}",
+        "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), levels n = {}",
         params.scheme,
         params.kernel,
+        params.gradient.name(),
         params.kappa,
         lv.join(",")
     ));
@@ -215,6 +220,9 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     if let Some(k) = args.kernel {
         case.kernel = k;
     }
+    if let Some(g) = args.gradient {
+        case.gradient = g;
+    }
     if let Some(k) = args.kappa {
         case.kappa = k;
     }
@@ -237,9 +245,10 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         case.distribution
     ));
     header.push(format!(
-        "  scheme {}, kernel {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
+        "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
         case.scheme,
         case.kernel,
+        case.gradient.name(),
         case.kappa,
         case.solver.name(),
         lv.join(",")

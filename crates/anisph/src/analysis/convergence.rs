@@ -9,7 +9,7 @@ use crate::geometry::{Aabb, Vector};
 use crate::kernel::{Kernel, KernelKind};
 use crate::linalg::{LinearSolver, SolveInfo, SolverKind};
 use crate::neighbours::cell_grid;
-use crate::operators::SphOperators;
+use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
 use crate::scheme::mfd::SeiboldParams;
 use crate::scheme::{SchemeContext, SchemeKind};
@@ -32,6 +32,8 @@ pub struct Setup<const D: usize> {
     pub solver: SolverKind,
     /// Parameters of the `seibold` scheme (ignored by the others).
     pub seibold: SeiboldParams,
+    /// The gradient used for the velocity and inside the deviatoric part.
+    pub gradient: GradientKind,
     /// A given cloud (read from a file) instead of the lattice of `domain` and
     /// `distribution`; its smoothing length is $\kappa\,\Delta x$ and `n` is ignored.
     pub cloud: Option<std::sync::Arc<ParticleCloud<D>>>,
@@ -52,6 +54,7 @@ impl<const D: usize> Setup<D> {
             scheme: SchemeKind::default(),
             solver: SolverKind::default(),
             seibold: SeiboldParams::default(),
+            gradient: GradientKind::default(),
             cloud: None,
             problem,
         }
@@ -93,8 +96,12 @@ pub fn with_discretisation<const D: usize, T>(
         &cloud.positions,
         setup.kernel.support() * cloud.smoothing_length,
     );
-    let ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
+    let mut ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
+    if setup.gradient == GradientKind::Quadratic {
+        ops = ops.with_quadratic_gradient();
+    }
     let mut ctx = SchemeContext::new(&ops, &sampled.mobility)?;
+    ctx.gradient = setup.gradient;
     if setup.scheme == SchemeKind::LvTensor {
         ctx.prepare(setup.scheme, &sampled.mobility, &[], setup.seibold)?;
     }
@@ -198,7 +205,7 @@ pub fn solve_discretisation<const D: usize>(
         let (x, solve) = solver.solve(&system.matrix, &system.rhs)?;
         let pressure = system.scatter(&x, &sampled.dirichlet);
         let velocity: Vec<Vector<D>> = ops
-            .gradient(&pressure)
+            .gradient_of_kind(&pressure, d.ctx.gradient)
             .iter()
             .zip(&sampled.mobility)
             .map(|(g, m)| {

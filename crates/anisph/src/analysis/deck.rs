@@ -102,6 +102,8 @@ pub struct DeckParams {
     pub scheme: SchemeKind,
     /// Kernel (default cubic spline).
     pub kernel: KernelKind,
+    /// Gradient of the velocity and the deviatoric part (default corrected).
+    pub gradient: crate::operators::GradientKind,
 }
 
 impl Default for DeckParams {
@@ -113,6 +115,7 @@ impl Default for DeckParams {
             seed: 7,
             scheme: SchemeKind::LukyanovVuik,
             kernel: KernelKind::CubicSpline,
+            gradient: Default::default(),
         }
     }
 }
@@ -155,6 +158,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
                     scheme: params.scheme,
                     solver: SolverKind::Direct,
                     seibold: Default::default(),
+                    gradient: params.gradient,
                     cloud: None,
                     problem,
                 },

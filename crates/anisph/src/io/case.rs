@@ -111,6 +111,8 @@ struct SchemeSpec {
     name: SchemeKind,
     #[serde(default)]
     kernel: KernelKind,
+    #[serde(default)]
+    gradient: crate::operators::GradientKind,
 }
 
 #[derive(Debug, Deserialize)]
@@ -210,6 +212,8 @@ pub struct Case {
     pub scheme: SchemeKind,
     /// Kernel.
     pub kernel: KernelKind,
+    /// Gradient of the velocity and the deviatoric part.
+    pub gradient: crate::operators::GradientKind,
     /// Solver.
     pub solver: SolverKind,
     /// $\kappa$.
@@ -444,6 +448,7 @@ impl Case {
             levels,
             scheme: raw.scheme.name,
             kernel: raw.scheme.kernel,
+            gradient: raw.scheme.gradient,
             solver,
             kappa: p.kappa,
             distribution,
@@ -524,6 +529,7 @@ impl Case {
             scheme: self.scheme,
             solver: self.solver,
             seibold: Default::default(),
+            gradient: self.gradient,
             cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),
             problem: match &self.exact {
                 Some(e) => Problem::from_expressions(e.clone(), tensor),

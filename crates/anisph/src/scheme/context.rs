@@ -25,6 +25,8 @@ pub struct SchemeContext<'a, const D: usize> {
     pub seibold: Option<super::mfd::Seibold>,
     /// The tensor normalisation of `lv-tensor` (see [`SchemeContext::prepare`]).
     pub tensor_normalisation: Option<super::sph::TensorNormalisation<D>>,
+    /// The gradient of the deviatoric part's first step (default: corrected).
+    pub gradient: crate::operators::GradientKind,
     anisotropic: bool,
 }
 
@@ -70,6 +72,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             normalisation,
             seibold: None,
             tensor_normalisation: None,
+            gradient: crate::operators::GradientKind::default(),
             anisotropic,
         })
     }

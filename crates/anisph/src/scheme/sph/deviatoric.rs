@@ -5,7 +5,9 @@
 //! $(\mathcal{L}_D p)_I = \sum_J V_J (q_J - q_I)\cdot\nabla^* W_{IJ}$. As a matrix,
 //! $\mathrm{Div}\cdot\mathrm{blockdiag}(M_D)\cdot\mathrm{Grad}$, reaching neighbours of
 //! neighbours (about 3× the non-zeros of a two-point row). Exact for quadratic $p$ with
-//! constant $M_D$ where both neighbourhoods are complete; sign-indefinite.
+//! constant $M_D$ where both neighbourhoods are complete; with the quadratic gradient in step 1
+//! (`gradient = "quadratic"`) exact for quadratics with constant $M_D$ at interior particles of
+//! any cloud. Sign-indefinite.
 //!
 //! # References
 //! A. Lukyanov (2010, 2012); Lukyanov & Vuik slide deck, "Deviatoric Part".
@@ -27,8 +29,9 @@ impl TwoStepDeviatoric {
         row: &mut StencilRow,
     ) {
         let nl = ctx.ops.neighbours;
+        let grad = ctx.ops.gradient_weights(ctx.gradient);
         let mut diag = 0.0;
-        for (&l, g) in nl.row(k).iter().zip(&ctx.ops.gradient_weight[nl.range(k)]) {
+        for (&l, g) in nl.row(k).iter().zip(&grad[nl.range(k)]) {
             let w = dot(c, g);
             row.add(l as usize, w);
             diag += w;
