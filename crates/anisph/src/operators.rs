@@ -230,6 +230,7 @@ impl<'a, const D: usize> SphOperators<'a, D> {
 
     /// The gradient of `kind` at every particle.
     pub fn gradient_of_kind(&self, f: &[f64], kind: GradientKind) -> Vec<Vector<D>> {
+        assert_eq!(f.len(), self.len(), "gradient: field length");
         let w = self.gradient_weights(kind);
         (0..self.len())
             .into_par_iter()
@@ -269,25 +270,7 @@ impl<'a, const D: usize> SphOperators<'a, D> {
 
     /// The corrected gradient $\langle\nabla f\rangle^*$ at every particle.
     pub fn gradient(&self, f: &[f64]) -> Vec<Vector<D>> {
-        assert_eq!(f.len(), self.len(), "gradient: field length");
-        (0..self.len())
-            .into_par_iter()
-            .map(|i| {
-                let mut g = [0.0; D];
-                for (&j, w) in self
-                    .neighbours
-                    .row(i)
-                    .iter()
-                    .zip(&self.gradient_weight[self.neighbours.range(i)])
-                {
-                    let df = f[j as usize] - f[i];
-                    for k in 0..D {
-                        g[k] += w[k] * df;
-                    }
-                }
-                g
-            })
-            .collect()
+        self.gradient_of_kind(f, GradientKind::Corrected)
     }
 
     /// The corrected divergence $\langle\nabla\cdot q\rangle^*$ at every particle.
