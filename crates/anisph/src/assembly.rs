@@ -84,11 +84,32 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
     if unknowns.len() == cloud.len() {
         return Err(Error::NoDirichlet);
     }
+    let l = operator_rows(scheme, ctx, &unknowns);
+    Ok(restrict(&l, cloud, source, dirichlet))
+}
+
+/// Forms $A p = b$ from the operator rows `l` of the interior particles of `cloud` (as built
+/// by [`operator_rows`] for `cloud.interior()`): $A = -\mathcal{L}$ on the unknown columns,
+/// $b = g + \mathcal{L}_{ID}\, p_D$.
+///
+/// # Panics
+/// If `l` does not have one row per interior particle.
+pub fn restrict<const D: usize>(
+    l: &CsrMatrix,
+    cloud: &ParticleCloud<D>,
+    source: &[f64],
+    dirichlet: &[f64],
+) -> LinearSystem {
+    let unknowns = cloud.interior();
+    assert_eq!(
+        l.nrows(),
+        unknowns.len(),
+        "restrict: one operator row per unknown"
+    );
     let mut index = vec![u32::MAX; cloud.len()];
     for (k, &i) in unknowns.iter().enumerate() {
         index[i] = k as u32;
     }
-    let l = operator_rows(scheme, ctx, &unknowns);
     let parts: Vec<(Vec<u32>, Vec<f64>, f64)> = (0..unknowns.len())
         .into_par_iter()
         .map(|r| {
@@ -118,9 +139,9 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
         rhs.push(b);
     }
     let n = unknowns.len();
-    Ok(LinearSystem {
+    LinearSystem {
         matrix: CsrMatrix::from_parts(n, n, row_ptr, cols, vals),
         rhs,
         unknowns,
-    })
+    }
 }

@@ -102,30 +102,13 @@ pub fn with_discretisation<const D: usize, T>(
     }
     let mut ctx = SchemeContext::new(&ops, &sampled.mobility)?;
     ctx.gradient = setup.gradient;
-    if setup.scheme == SchemeKind::LvTensor {
-        ctx.prepare(setup.scheme, &sampled.mobility, &[], setup.seibold)?;
-    }
-    if setup.scheme == SchemeKind::Seibold {
-        let divergence = match setup.problem.mobility.divergence(&cloud.positions) {
-            Some(d) => d,
-            None => {
-                // per-particle tensors: corrected divergence of each column of M
-                let mut d = vec![[0.0; D]; cloud.len()];
-                for j in 0..D {
-                    let col: Vec<Vector<D>> = sampled
-                        .mobility
-                        .iter()
-                        .map(|m| std::array::from_fn(|i| m.matrix()[i][j]))
-                        .collect();
-                    for (dk, v) in d.iter_mut().zip(ops.divergence(&col)) {
-                        dk[j] = v;
-                    }
-                }
-                d
-            }
-        };
-        ctx.prepare(setup.scheme, &sampled.mobility, &divergence, setup.seibold)?;
-    }
+    // Seibold needs the divergence of M; prepare ignores it for the other schemes
+    let divergence = if setup.scheme == SchemeKind::Seibold {
+        mobility_divergence(&setup.problem, &cloud, &sampled, &ops)
+    } else {
+        Vec::new()
+    };
+    ctx.prepare(setup.scheme, &sampled.mobility, &divergence, setup.seibold)?;
     f(&Discretisation {
         cloud: &cloud,
         problem: &sampled,
@@ -176,6 +159,33 @@ pub struct Solution<const D: usize> {
     pub velocity: Vec<Vector<D>>,
     /// The assembled system.
     pub system: LinearSystem,
+}
+
+/// $\nabla\cdot M$ at every particle: symbolic for formula tensors, otherwise the corrected
+/// divergence of each column of the sampled tensors.
+fn mobility_divergence<const D: usize>(
+    problem: &Problem<D>,
+    cloud: &ParticleCloud<D>,
+    sampled: &SampledProblem<D>,
+    ops: &SphOperators<'_, D>,
+) -> Vec<Vector<D>> {
+    problem
+        .mobility
+        .divergence(&cloud.positions)
+        .unwrap_or_else(|| {
+            let mut d = vec![[0.0; D]; cloud.len()];
+            for j in 0..D {
+                let col: Vec<Vector<D>> = sampled
+                    .mobility
+                    .iter()
+                    .map(|m| std::array::from_fn(|i| m.matrix()[i][j]))
+                    .collect();
+                for (dk, v) in d.iter_mut().zip(ops.divergence(&col)) {
+                    dk[j] = v;
+                }
+            }
+            d
+        })
 }
 
 /// Runs one level: builds the cloud with `n` cells per side, assembles, solves, and measures

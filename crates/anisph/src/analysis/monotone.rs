@@ -4,7 +4,7 @@
 //! schemes with a deviatoric part.
 
 use super::Discretisation;
-use crate::assembly::{assemble, operator_rows};
+use crate::assembly::{assemble, operator_rows, restrict};
 use crate::error::Result;
 use crate::geometry::dot;
 use crate::linalg::dense::dense_inverse;
@@ -221,7 +221,10 @@ pub fn analyse<const D: usize>(
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.dmp_seed);
     let pd: Vec<f64> = (0..n_all).map(|_| rng.random_range(0.0..=1.0)).collect();
     let zero = vec![0.0; n_all];
-    let sys = assemble(&d.scheme, d.ctx, cloud, &zero, &pd)?;
+    if unknowns.len() == n_all {
+        return Err(crate::Error::NoDirichlet);
+    }
+    let sys = restrict(&l, cloud, &zero, &pd);
     let a = &sys.matrix;
 
     // items 3-4

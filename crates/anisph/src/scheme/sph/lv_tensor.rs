@@ -10,8 +10,9 @@
 //! and $a_{IJ} = 4 V_J M^{\rm eff}_S F_{IJ}\,(e_{IJ}\cdot C_I e_{IJ}) - m_S(I)\, b_I(C_I)\cdot V_J\nabla^*W_{IJ}$.
 //! Exact for constants, linears and quadratics on any cloud (constant $m_S$); reduces to the
 //! harmonic Brookshaw form on a regular interior ($C_I \approx I$). Not a guaranteed M-matrix.
-//! Where the system is singular or ill-conditioned (reciprocal condition estimate below
-//! `1e-10`), the row falls back to the `lv-spherical` row and is counted.
+//! Where the system is singular, or its solution is implausibly large
+//! ($\max|C_{kl}| \cdot \max|\text{system entry}| \ge 10^{10}$, a crude conditioning test), the row
+//! falls back to the `lv-spherical` row and is counted.
 //!
 //! # References
 //! Fatehi & Manzari, Comput. Math. Appl. 61 (2011) (fully consistent SPH Laplacians), in spirit.
@@ -57,7 +58,7 @@ impl<const D: usize> TensorNormalisation<D> {
                     .map(|&(p, q)| if p == q { 1.0 } else { 0.0 })
                     .collect();
                 let scale = a.iter().flatten().fold(0.0_f64, |m, x| m.max(x.abs()));
-                let sol = solve_small(a.clone(), rhs)?;
+                let sol = solve_small(a, rhs)?;
                 let mut cmat = [[0.0; D]; D];
                 for (e, &(k, l)) in basis.iter().enumerate() {
                     cmat[k][l] = sol[e];
