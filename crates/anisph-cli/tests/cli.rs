@@ -85,6 +85,31 @@ fn bad_case_files_fail_with_one_line_and_exit_code_2() {
             "case.toml:2:",
         ),
         (
+            "boundary-unknown-face",
+            format!("{GOOD}[boundary]\nfront = \"neumann\"\n"),
+            "boundary.front: a 2D box has no face",
+        ),
+        (
+            "boundary-bad-word",
+            format!("{GOOD}[boundary]\nleft = \"neuman\"\n"),
+            "boundary.left: `neuman`",
+        ),
+        (
+            "boundary-two-kinds",
+            format!("{GOOD}[boundary]\nleft = {{ neumann = \"0\", dirichlet = \"1\" }}\n"),
+            "exactly one of",
+        ),
+        (
+            "boundary-robin-beta-zero",
+            format!("{GOOD}[boundary]\ntop = {{ robin = {{ alpha = 1, beta = 0 }} }}\n"),
+            "non-zero beta",
+        ),
+        (
+            "region-bad-condition",
+            format!("{GOOD}[[problem.region]]\nwhere = \"x\"\ntensor = [[1, 0], [0, 1]]\n"),
+            "problem.region[0].where",
+        ),
+        (
             "not-spd-formula",
             GOOD.replace("\"7/16\"]]", "\"7/16 - x\"]]"),
             "not positive definite",
@@ -535,4 +560,99 @@ fn a_written_vtu_can_be_read_back_as_the_particles_of_a_case() {
     // 11x11 jittered lattice, 81 unknowns; p = x + y is reproduced by the corrected scheme
     assert!(text.contains("121 particles, 81 unknowns"), "{text}");
     assert!(text.contains("p L2"), "{text}");
+}
+
+#[test]
+fn pure_neumann_incompatible_data_is_one_line_exit_2() {
+    let text = r#"dimension = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[particles]
+levels = [10]
+[problem]
+source = "1"
+tensor = [[1, 0], [0, 1]]
+[boundary]
+left = { neumann = "0" }
+right = { neumann = "0" }
+bottom = { neumann = "0" }
+top = { neumann = "0" }
+"#;
+    let (code, err) = study_case("incompatible", text);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("incompatible") && err.trim_end().lines().count() == 1,
+        "{err}"
+    );
+}
+
+#[test]
+fn new_studies_run_and_write_json() {
+    let d = scratch("studies");
+    let j = d.join("d3.json");
+    let out = anisph(&[
+        "study",
+        "deck",
+        "--dim",
+        "3",
+        "--levels",
+        "4,6",
+        "-q",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), 6);
+    assert_eq!(v["parameters"]["dimension"], 3);
+
+    let j = d.join("dist.json");
+    let out = anisph(&[
+        "study",
+        "distortion",
+        "--levels",
+        "8,12",
+        "--kappa",
+        "1.3",
+        "--scheme",
+        "lv-tensor",
+        "-q",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    // one scheme x 2 tensors x 8 distributions x 1 kappa
+    assert_eq!(v["rows"].as_array().unwrap().len(), 16);
+    assert!(v["rows"][0]["alpha_p"].is_number());
+
+    let j = d.join("layered.json");
+    let out = anisph(&[
+        "study",
+        "layered",
+        "--levels",
+        "20,60",
+        "--scheme",
+        "seibold",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("not applicable"));
+
+    let out = anisph(&["study", "deck", "--dim", "4", "-q"]);
+    assert_eq!(out.status.code(), Some(2));
 }

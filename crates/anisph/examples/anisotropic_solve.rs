@@ -17,14 +17,13 @@ fn main() -> anisph::Result<()> {
         [c * c + l * s * s, (1.0 - l) * c * s],
         [(1.0 - l) * c * s, s * s + l * c * c],
     ];
-    let problem = Problem {
-        mobility: TensorField::Constant(SymTensor::new(m, 0, &[0.0, 0.0])?),
-        source: ScalarField::Formula(Expr::parse(
+    let problem = Problem::new(
+        TensorField::Constant(SymTensor::new(m, 0, &[0.0, 0.0])?),
+        ScalarField::Formula(Expr::parse(
             "step(0.1 - abs(x - 0.5))*step(0.1 - abs(y - 0.5))",
         )?),
-        dirichlet: ScalarField::Constant(0.0),
-        exact: None,
-    };
+        ScalarField::Constant(0.0),
+    );
     let setup = Setup {
         distribution: Distribution::Jitter {
             amplitude: 0.2,

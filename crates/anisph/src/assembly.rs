@@ -1,12 +1,28 @@
-//! Assembly of $A p = b$ (SPEC §4.1–4.3): rows of $-\mathcal{L}$ at the unknown particles,
-//! Dirichlet columns moved to the right-hand side.
+//! Assembly of $A p = b$ (SPEC §4.1–4.4): rows of $-\mathcal{L}$ at the interior particles,
+//! boundary-condition rows at the flux (Neumann/Robin) particles, Dirichlet columns moved to
+//! the right-hand side.
+//!
+//! A flux particle $B$ gets the row $\frac1h\,(\alpha p_B + b_B\cdot M_B\,G_B p) =
+//! \frac1h\gamma_B$ (SPEC §4.4 option 1), where $G_B$ is the quadratic-exact least-squares
+//! gradient on $B$'s one-sided neighbourhood (the corrected gradient where that fit is not well
+//! posed) and $1/h$ puts the row on the scale of the Laplacian rows. Its weights are
+//! sign-indefinite: these rows are not M-matrix rows.
+//!
+//! Pure Neumann (no Dirichlet particle, every $\alpha = 0$): the matrix has the constants in
+//! its null space. The data are checked for compatibility ($\int g\,dV = \oint q\,dS$ by
+//! particle quadrature; too large a defect is [`Error::IncompatibleNeumann`]), then the system
+//! is bordered: one more unknown $\lambda$, a constant added to the source of the interior rows,
+//! and one more row $\sum_K V_K p_K = 0$ (zero volume-weighted mean). $\lambda$ is the discrete
+//! compatibility defect per unit volume.
 //!
 //! Rows are computed in parallel (rayon), each into its own buffer, and concatenated in row
 //! order, so the result is bit-for-bit the same for any number of threads.
 
 use crate::cloud::ParticleCloud;
+use crate::cloud::ParticleKind;
 use crate::error::{Error, Result};
 use crate::linalg::CsrMatrix;
+use crate::problem::{FluxRow, SampledProblem};
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 use rayon::prelude::*;
 
@@ -19,6 +35,24 @@ pub struct LinearSystem {
     pub rhs: Vec<f64>,
     /// The particle index of each unknown, ascending.
     pub unknowns: Vec<usize>,
+    /// For a pure-Neumann problem: the compatibility of the data; the matrix and right-hand
+    /// side then have one more row and column (the multiplier $\lambda$, last).
+    pub neumann: Option<Compatibility>,
+}
+
+/// The compatibility of pure-Neumann data.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Compatibility {
+    /// $\int g\,dV$ (particle quadrature).
+    pub source_integral: f64,
+    /// $\oint q\,dS$ (surface quadrature on the boundary particles).
+    pub outflow: f64,
+    /// $\int g\,dV - \oint q\,dS$.
+    pub defect: f64,
+    /// $|\text{defect}| / (\int |g|\,dV + \oint |q|\,dS)$.
+    pub relative: f64,
+    /// The tolerance it was checked against.
+    pub tolerance: f64,
 }
 
 impl LinearSystem {
@@ -29,6 +63,12 @@ impl LinearSystem {
             p[i] = solution[k];
         }
         p
+    }
+
+    /// The multiplier $\lambda$ of a pure-Neumann solve (the constant source correction that
+    /// makes the discrete data compatible), from the solution vector.
+    pub fn multiplier(&self, solution: &[f64]) -> Option<f64> {
+        self.neumann.map(|_| solution[self.unknowns.len()])
     }
 }
 
@@ -51,16 +91,7 @@ pub fn operator_rows<const D: usize, S: Scheme<D>>(
             },
         )
         .collect();
-    let mut row_ptr = Vec::with_capacity(rows.len() + 1);
-    row_ptr.push(0);
-    let total: usize = parts.iter().map(|p| p.0.len()).sum();
-    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
-    for (c, v) in parts {
-        cols.extend_from_slice(&c);
-        vals.extend_from_slice(&v);
-        row_ptr.push(cols.len());
-    }
-    CsrMatrix::from_parts(rows.len(), n, row_ptr, cols, vals)
+    concat_rows(parts, n)
 }
 
 /// The full operator $\mathcal{L}$ (all particles as rows and columns).
@@ -69,38 +100,206 @@ pub fn operator<const D: usize, S: Scheme<D>>(scheme: &S, ctx: &SchemeContext<'_
     operator_rows(scheme, ctx, &all)
 }
 
-/// Assembles $A p = b$ for the interior particles of `cloud`.
+/// The rows of the system at the unknowns of `cloud` (interior and flux particles, ascending),
+/// over all particles as columns: the scheme's row of $\mathcal{L}$ at interior particles, and
+/// $-\frac1h(\alpha e_B + b_B\cdot M_B G_B)$ at flux particles (so that $A = -$rows).
+///
+/// # Panics
+/// If a flux particle has no row in `flux` or `mobility` has the wrong length.
+pub fn system_rows<const D: usize, S: Scheme<D>>(
+    scheme: &S,
+    ctx: &SchemeContext<'_, D>,
+    cloud: &ParticleCloud<D>,
+    mobility: &[crate::geometry::SymTensor<D>],
+    flux: &[FluxRow<D>],
+) -> CsrMatrix {
+    let unknowns = cloud.unknowns();
+    if flux.is_empty() {
+        return operator_rows(scheme, ctx, &unknowns);
+    }
+    let mut flux_of = vec![u32::MAX; cloud.len()];
+    for (k, r) in flux.iter().enumerate() {
+        flux_of[r.particle] = k as u32;
+    }
+    let ops = ctx.ops;
+    let h = cloud.smoothing_length;
+    let n = ops.len();
+    let parts: Vec<(Vec<u32>, Vec<f64>)> = unknowns
+        .par_iter()
+        .map_init(
+            || StencilRow::new(n),
+            |acc, &i| {
+                if cloud.kinds[i] == ParticleKind::Flux {
+                    assert!(flux_of[i] != u32::MAX, "flux particle {i} without a row");
+                    let fr = &flux[flux_of[i] as usize];
+                    let mb = mobility[i].apply(&fr.normal);
+                    let range = ops.neighbours.range(i);
+                    let quad = ops.quadratic_gradient_row(i);
+                    let corrected =
+                        &ops.gradient_weights(crate::operators::GradientKind::Corrected)[range];
+                    let weights: &[crate::geometry::Vector<D>] =
+                        quad.as_deref().unwrap_or(corrected);
+                    acc.add(i, -fr.alpha / h);
+                    for (&j, w) in ops.neighbours.row(i).iter().zip(weights) {
+                        let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
+                        acc.add(j as usize, -c);
+                        acc.add(i, c);
+                    }
+                } else {
+                    scheme.add_row(ctx, i, acc);
+                }
+                let (mut c, mut v) = (Vec::new(), Vec::new());
+                acc.drain_sorted(&mut c, &mut v);
+                (c, v)
+            },
+        )
+        .collect();
+    concat_rows(parts, n)
+}
+
+fn concat_rows(parts: Vec<(Vec<u32>, Vec<f64>)>, ncols: usize) -> CsrMatrix {
+    let mut row_ptr = Vec::with_capacity(parts.len() + 1);
+    row_ptr.push(0);
+    let total: usize = parts.iter().map(|p| p.0.len()).sum();
+    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
+    let nrows = parts.len();
+    for (c, v) in parts {
+        cols.extend_from_slice(&c);
+        vals.extend_from_slice(&v);
+        row_ptr.push(cols.len());
+    }
+    CsrMatrix::from_parts(nrows, ncols, row_ptr, cols, vals)
+}
+
+/// The right-hand side before Dirichlet columns move over: $g$ at interior particles,
+/// $\gamma/h$ at flux particles.
+pub fn base_rhs<const D: usize>(cloud: &ParticleCloud<D>, problem: &SampledProblem<D>) -> Vec<f64> {
+    let mut b = problem.source.clone();
+    for r in &problem.boundary.rows {
+        b[r.particle] = r.gamma / cloud.smoothing_length;
+    }
+    b
+}
+
+/// Assembles $A p = b$ for the unknowns of `cloud` (interior and flux particles).
 ///
 /// # Errors
-/// [`Error::NoDirichlet`] if no particle is Dirichlet.
+/// [`Error::NoDirichlet`] if no particle is Dirichlet and a Robin row fixes nothing either
+/// (never for a valid set-up), [`Error::IncompatibleNeumann`] for pure-Neumann data whose
+/// defect exceeds the tolerance.
 pub fn assemble<const D: usize, S: Scheme<D>>(
     scheme: &S,
     ctx: &SchemeContext<'_, D>,
     cloud: &ParticleCloud<D>,
-    source: &[f64],
-    dirichlet: &[f64],
+    problem: &SampledProblem<D>,
+    compatibility_tolerance: f64,
 ) -> Result<LinearSystem> {
-    let unknowns = cloud.interior();
-    if unknowns.len() == cloud.len() {
+    let l = system_rows(
+        scheme,
+        ctx,
+        cloud,
+        &problem.mobility,
+        &problem.boundary.rows,
+    );
+    let b = base_rhs(cloud, problem);
+    let mut system = restrict(&l, cloud, &b, &problem.dirichlet);
+    if system.unknowns.len() < cloud.len() {
+        return Ok(system);
+    }
+    let fixes = problem.boundary.rows.iter().any(|r| r.alpha != 0.0);
+    if fixes {
+        return Ok(system);
+    }
+    if problem.boundary.rows.is_empty() {
         return Err(Error::NoDirichlet);
     }
-    let l = operator_rows(scheme, ctx, &unknowns);
-    Ok(restrict(&l, cloud, source, dirichlet))
+    // pure Neumann
+    let source_integral: f64 = cloud
+        .volumes
+        .iter()
+        .zip(&problem.source)
+        .map(|(v, g)| v * g)
+        .sum();
+    let source_abs: f64 = cloud
+        .volumes
+        .iter()
+        .zip(&problem.source)
+        .map(|(v, g)| v * g.abs())
+        .sum();
+    let outflow = problem.boundary.outflow;
+    let defect = source_integral - outflow;
+    let scale = source_abs + problem.boundary.outflow_abs;
+    let relative = if scale > 0.0 {
+        defect.abs() / scale
+    } else {
+        0.0
+    };
+    let compat = Compatibility {
+        source_integral,
+        outflow,
+        defect,
+        relative,
+        tolerance: compatibility_tolerance,
+    };
+    if relative.is_nan() || relative > compatibility_tolerance {
+        return Err(Error::IncompatibleNeumann {
+            source_integral,
+            outflow,
+            relative,
+            tolerance: compatibility_tolerance,
+        });
+    }
+    system.border(cloud);
+    system.neumann = Some(compat);
+    Ok(system)
 }
 
-/// Forms $A p = b$ from the operator rows `l` of the interior particles of `cloud` (as built
-/// by [`operator_rows`] for `cloud.interior()`): $A = -\mathcal{L}$ on the unknown columns,
-/// $b = g + \mathcal{L}_{ID}\, p_D$.
+impl LinearSystem {
+    /// Adds the multiplier column (1 at interior rows) and the zero-mean row
+    /// $\sum_K V_K p_K / (h^2 \sum_K V_K / N) = 0$ (scaled like the Laplacian rows).
+    fn border<const D: usize>(&mut self, cloud: &ParticleCloud<D>) {
+        let n = self.unknowns.len();
+        let a = &self.matrix;
+        let mut row_ptr = vec![0];
+        let (mut cols, mut vals) = (
+            Vec::with_capacity(a.nnz() + 2 * n),
+            Vec::with_capacity(a.nnz() + 2 * n),
+        );
+        for r in 0..n {
+            let (c, v) = a.row(r);
+            cols.extend_from_slice(c);
+            vals.extend_from_slice(v);
+            if cloud.kinds[self.unknowns[r]] == ParticleKind::Interior {
+                cols.push(n as u32);
+                vals.push(1.0);
+            }
+            row_ptr.push(cols.len());
+        }
+        let total: f64 = self.unknowns.iter().map(|&i| cloud.volumes[i]).sum();
+        let h2 = cloud.smoothing_length * cloud.smoothing_length;
+        for (k, &i) in self.unknowns.iter().enumerate() {
+            cols.push(k as u32);
+            vals.push(cloud.volumes[i] * n as f64 / (total * h2));
+        }
+        row_ptr.push(cols.len());
+        self.matrix = CsrMatrix::from_parts(n + 1, n + 1, row_ptr, cols, vals);
+        self.rhs.push(0.0);
+    }
+}
+
+/// Forms $A p = b$ from the rows `l` of the unknowns of `cloud` (as built by [`system_rows`]
+/// or, without flux particles, [`operator_rows`] for `cloud.unknowns()`): $A = -$`l` on the
+/// unknown columns, $b = $ `base` $+\, l_{ID}\, p_D$.
 ///
 /// # Panics
-/// If `l` does not have one row per interior particle.
+/// If `l` does not have one row per unknown.
 pub fn restrict<const D: usize>(
     l: &CsrMatrix,
     cloud: &ParticleCloud<D>,
-    source: &[f64],
+    base: &[f64],
     dirichlet: &[f64],
 ) -> LinearSystem {
-    let unknowns = cloud.interior();
+    let unknowns = cloud.unknowns();
     assert_eq!(
         l.nrows(),
         unknowns.len(),
@@ -114,7 +313,7 @@ pub fn restrict<const D: usize>(
         .into_par_iter()
         .map(|r| {
             let (c, v) = l.row(r);
-            let mut b = source[unknowns[r]];
+            let mut b = base[unknowns[r]];
             let (mut cols, mut vals) = (Vec::with_capacity(c.len()), Vec::with_capacity(c.len()));
             for (&j, &lij) in c.iter().zip(v) {
                 let k = index[j as usize];
@@ -128,20 +327,19 @@ pub fn restrict<const D: usize>(
             (cols, vals, b)
         })
         .collect();
-    let mut row_ptr = Vec::with_capacity(unknowns.len() + 1);
-    row_ptr.push(0);
-    let (mut cols, mut vals, mut rhs) =
-        (Vec::new(), Vec::new(), Vec::with_capacity(unknowns.len()));
-    for (c, v, b) in parts {
-        cols.extend_from_slice(&c);
-        vals.extend_from_slice(&v);
-        row_ptr.push(cols.len());
-        rhs.push(b);
-    }
     let n = unknowns.len();
+    let mut rhs = Vec::with_capacity(n);
+    let rows: Vec<(Vec<u32>, Vec<f64>)> = parts
+        .into_iter()
+        .map(|(c, v, b)| {
+            rhs.push(b);
+            (c, v)
+        })
+        .collect();
     LinearSystem {
-        matrix: CsrMatrix::from_parts(n, n, row_ptr, cols, vals),
+        matrix: concat_rows(rows, n),
         rhs,
         unknowns,
+        neumann: None,
     }
 }

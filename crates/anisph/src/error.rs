@@ -137,6 +137,18 @@ pub enum Error {
     /// There is no Dirichlet particle: the problem has no unique solution.
     #[error("no Dirichlet particle: the pressure is fixed only up to a constant")]
     NoDirichlet,
+    /// Pure-Neumann data that violate $\int g\,dV = \oint q\,dS$.
+    #[error("pure-Neumann data are incompatible: the source integrates to {source_integral:.6e} but the boundary outflow is {outflow:.6e} (relative defect {relative:.3e} > tolerance {tolerance:.1e}); with only flux conditions they must balance")]
+    IncompatibleNeumann {
+        /// $\int g\,dV$.
+        source_integral: f64,
+        /// $\oint q\,dS$.
+        outflow: f64,
+        /// Relative defect.
+        relative: f64,
+        /// Tolerance.
+        tolerance: f64,
+    },
     /// The linear solver failed.
     #[error("linear solver `{solver}` failed: {message}")]
     Solver {

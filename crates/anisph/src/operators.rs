@@ -169,39 +169,9 @@ impl<'a, const D: usize> SphOperators<'a, D> {
     /// $V_J F_{IJ}$; $g$ is exact for quadratic $f$ wherever the fit is well posed. Elsewhere
     /// (fewer than $D(D+3)/2$ independent neighbours) the corrected gradient is kept and counted.
     pub fn with_quadratic_gradient(mut self) -> Self {
-        let basis: Vec<(usize, usize)> = (0..D).flat_map(|k| (k..D).map(move |l| (k, l))).collect();
-        let m = D + basis.len();
         let rows: Vec<Option<Vec<Vector<D>>>> = (0..self.len())
             .into_par_iter()
-            .map(|i| {
-                let nb = self.neighbours.row(i);
-                let f = &self.weight[self.neighbours.range(i)];
-                let h = self.cloud.smoothing_length;
-                let p: Vec<Vec<f64>> = nb
-                    .iter()
-                    .map(|&j| {
-                        let x = self.offset(i, j as usize);
-                        let mut r: Vec<f64> = x.iter().map(|v| v / h).collect();
-                        r.extend(basis.iter().map(|&(k, l)| if k == l { 0.5 * x[k] * x[k] } else { x[k] * x[l] } / (h * h)));
-                        r
-                    })
-                    .collect();
-                let w: Vec<f64> = nb.iter().zip(f).map(|(&j, &fij)| self.cloud.volumes[j as usize] * fij).collect();
-                let normal: Vec<Vec<f64>> = (0..m)
-                    .map(|a| (0..m).map(|b| p.iter().zip(&w).map(|(r, wj)| wj * r[a] * r[b]).sum()).collect())
-                    .collect();
-                // gradient weights: row k of (P^T W P)^-1 P^T W, scaled back by 1/h
-                let mut out = vec![[0.0; D]; nb.len()];
-                for k in 0..D {
-                    let mut e = vec![0.0; m];
-                    e[k] = 1.0;
-                    let z = crate::linalg::dense::solve_small(normal.clone(), e)?; // (P^T W P)^-1 is symmetric
-                    for (jj, (r, wj)) in p.iter().zip(&w).enumerate() {
-                        out[jj][k] = wj * dot_dyn(&z, r) / h;
-                    }
-                }
-                out.iter().all(|g| g.iter().all(|v| v.is_finite())).then_some(out)
-            })
+            .map(|i| self.quadratic_gradient_row(i))
             .collect();
         let mut weights = Vec::with_capacity(self.gradient_weight.len());
         let mut fallbacks = 0;
@@ -217,6 +187,58 @@ impl<'a, const D: usize> SphOperators<'a, D> {
         self.quadratic_gradient_weight = Some(weights);
         self.quadratic_gradient_fallbacks = fallbacks;
         self
+    }
+
+    /// The weights of the quadratic-exact gradient at particle `i` (one per neighbour, in
+    /// neighbour order), or `None` where the least-squares fit is not well posed. See
+    /// [`SphOperators::with_quadratic_gradient`].
+    pub fn quadratic_gradient_row(&self, i: usize) -> Option<Vec<Vector<D>>> {
+        let basis: Vec<(usize, usize)> = (0..D).flat_map(|k| (k..D).map(move |l| (k, l))).collect();
+        let m = D + basis.len();
+        let nb = self.neighbours.row(i);
+        let f = &self.weight[self.neighbours.range(i)];
+        let h = self.cloud.smoothing_length;
+        let p: Vec<Vec<f64>> = nb
+            .iter()
+            .map(|&j| {
+                let x = self.offset(i, j as usize);
+                let mut r: Vec<f64> = x.iter().map(|v| v / h).collect();
+                r.extend(basis.iter().map(|&(k, l)| {
+                    let q = if k == l {
+                        0.5 * x[k] * x[k]
+                    } else {
+                        x[k] * x[l]
+                    };
+                    q / (h * h)
+                }));
+                r
+            })
+            .collect();
+        let w: Vec<f64> = nb
+            .iter()
+            .zip(f)
+            .map(|(&j, &fij)| self.cloud.volumes[j as usize] * fij)
+            .collect();
+        let normal: Vec<Vec<f64>> = (0..m)
+            .map(|a| {
+                (0..m)
+                    .map(|b| p.iter().zip(&w).map(|(r, wj)| wj * r[a] * r[b]).sum())
+                    .collect()
+            })
+            .collect();
+        // gradient weights: row k of (P^T W P)^-1 P^T W, scaled back by 1/h
+        let mut out = vec![[0.0; D]; nb.len()];
+        for k in 0..D {
+            let mut e = vec![0.0; m];
+            e[k] = 1.0;
+            let z = crate::linalg::dense::solve_small(normal.clone(), e)?; // (P^T W P)^-1 is symmetric
+            for (jj, (r, wj)) in p.iter().zip(&w).enumerate() {
+                out[jj][k] = wj * dot_dyn(&z, r) / h;
+            }
+        }
+        out.iter()
+            .all(|g| g.iter().all(|v| v.is_finite()))
+            .then_some(out)
     }
 
     /// The weights of the gradient of `kind` (the corrected ones if the quadratic ones were not

@@ -26,7 +26,7 @@ fn system<const D: usize>(
     let s = problem.sample(&c).unwrap();
     let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
     let ctx = SchemeContext::new(&ops, &s.mobility).unwrap();
-    let sys = assemble(&SchemeKind::LukyanovVuik, &ctx, &c, &s.source, &s.dirichlet).unwrap();
+    let sys = assemble(&SchemeKind::LukyanovVuik, &ctx, &c, &s, 0.0).unwrap();
     (sys.matrix, sys.rhs)
 }
 

@@ -1,5 +1,7 @@
 //! The subcommands.
 
+pub mod distortion;
+pub mod layered;
 pub mod monotone;
 pub mod plot;
 pub mod schemes;

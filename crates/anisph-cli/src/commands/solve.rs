@@ -107,7 +107,7 @@ fn solve<const D: usize>(
     Ok(with_discretisation(setup, n, |d| {
         phases.phase("assembly and solve");
         let (r, sol) = solve_discretisation(d, setup.solver, n, t0)?;
-        let report = if args.no_monotone {
+        let report = if args.no_monotone || sol.system.neumann.is_some() {
             None
         } else {
             phases.phase("monotonicity analysis");
@@ -132,19 +132,28 @@ fn solve<const D: usize>(
                 written.push(p);
             }
             if opts.matrix || args.export_matrix {
-                let comment = format!("anisph {}: A p = b on the {} unknowns (interior particles, ascending index), scheme {}", name, sol.system.unknowns.len(), setup.scheme);
+                let comment = format!(
+                    "anisph {}: A p = b on the {} unknowns (interior and flux particles, ascending index{}), scheme {}",
+                    name,
+                    sol.system.unknowns.len(),
+                    if sol.system.neumann.is_some() { "; pure Neumann: last row/column are the zero-mean constraint and the multiplier" } else { "" },
+                    setup.scheme
+                );
                 let (pa, pb, px) = (
                     dir.join(format!("{name}_A.mtx")),
                     dir.join(format!("{name}_b.mtx")),
                     dir.join(format!("{name}_x.mtx")),
                 );
                 mtx::write_system(&pa, &pb, &sol.system.matrix, &sol.system.rhs, &comment)?;
-                let x: Vec<f64> = sol
+                let mut x: Vec<f64> = sol
                     .system
                     .unknowns
                     .iter()
                     .map(|&i| sol.pressure[i])
                     .collect();
+                if let Some(c) = &r.neumann {
+                    x.push(c.multiplier);
+                }
                 anisph::io::write_atomic(&px, mtx::vector_to_mtx(&x, &comment).as_bytes())?;
                 written.extend([pa, pb, px]);
             }
@@ -214,6 +223,18 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         case.kappa,
         case.kernel
     );
+    println!("  boundary: {}", case.boundary_label());
+    if let Some(c) = &r.neumann {
+        println!(
+            "  pure Neumann: integral of g {:.6e}, outflow {:.6e}, defect {:.3e} (relative {:.2e}, tolerance {:.0e}); multiplier {:.3e}; p has zero volume-weighted mean",
+            c.compatibility.source_integral,
+            c.compatibility.outflow,
+            c.compatibility.defect,
+            c.compatibility.relative,
+            c.compatibility.tolerance,
+            c.multiplier
+        );
+    }
     println!(
         "  {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros",
         r.particles, r.unknowns, r.neighbours, r.nnz
@@ -234,6 +255,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             "  errors (relative, interior): p L2 {:.3e}, max {:.3e}; u L2 {:.3e}, max {:.3e}",
             r.err_p, r.err_p_max, r.err_u, r.err_u_max
         );
+    }
+    if r.neumann.is_some() && !args.no_monotone {
+        println!("  monotonicity: not analysed (pure Neumann: singular without the zero-mean constraint)");
     }
     if let Some(m) = &mono {
         println!("  {}", m.summary());

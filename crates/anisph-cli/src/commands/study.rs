@@ -13,8 +13,9 @@ use std::path::PathBuf;
 /// Arguments of `anisph study`.
 #[derive(clap::Args)]
 pub struct StudyArgs {
-    /// `deck` for the deck's table (SPEC §5.3 set-up), `monotone` for the monotonicity
-    /// studies, or a case file (TOML).
+    /// `deck` for the deck's table (SPEC §5.3 set-up; `--dim 3` for the cube), `distortion`
+    /// for the irregularity sweep, `layered` for the two-layer jump test, `monotone` for the
+    /// monotonicity studies, or a case file (TOML).
     target: String,
     /// Scheme (see `anisph schemes`); default lukyanov-vuik, or the case's.
     #[arg(long)]
@@ -37,6 +38,15 @@ pub struct StudyArgs {
     /// monotone: cells per side of the rotated test (default 40).
     #[arg(long, default_value_t = 40)]
     n_rotated: usize,
+    /// deck: dimension 2 (the deck's table) or 3 (the unit cube, D = diag(1, 1/2, 1/4)).
+    #[arg(long, default_value_t = 2)]
+    dim: usize,
+    /// layered: position x = a of the interface (default 0.53).
+    #[arg(long)]
+    interface: Option<f64>,
+    /// layered: M_yy/M_xx in both layers (default 0.25; 1 = isotropic layers).
+    #[arg(long)]
+    ratio: Option<f64>,
     /// Seed of the jitter (deck study; default 7).
     #[arg(long)]
     seed: Option<u64>,
@@ -51,7 +61,7 @@ pub struct StudyArgs {
     quiet: bool,
 }
 
-fn progress(total: usize, quiet: bool) -> ProgressBar {
+pub(crate) fn progress(total: usize, quiet: bool) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
     }
@@ -82,6 +92,29 @@ pub fn run(args: &StudyArgs) -> Result<()> {
                 message: "need at least one level, each n >= 2".into()
             });
         }
+    }
+    if args.target == "distortion" {
+        return crate::commands::distortion::run(&crate::commands::distortion::Options {
+            levels: args.levels.clone(),
+            kappa: args.kappa,
+            scheme: args.scheme,
+            gradient: args.gradient,
+            seed: args.seed.unwrap_or(7),
+            json: args.json.clone(),
+            plot: args.report.clone(),
+            quiet: args.quiet,
+        });
+    }
+    if args.target == "layered" {
+        return crate::commands::layered::run(
+            args.interface,
+            args.ratio,
+            args.levels.clone(),
+            args.scheme,
+            args.gradient,
+            args.seed.unwrap_or(7),
+            args.json.as_deref(),
+        );
     }
     if args.target == "monotone" {
         return crate::commands::monotone::study(&crate::commands::monotone::StudyOptions {
@@ -133,7 +166,12 @@ fn run_rows<const D: usize>(
                 r.n, r.err_p, r.seconds
             ));
         })?;
-        if monotone {
+        if monotone && setup.problem.boundary.is_pure_neumann() {
+            summaries.push((
+                format!("{tensor} {distribution}"),
+                "monotonicity: not analysed (pure Neumann)".to_string(),
+            ));
+        } else if monotone {
             pb.set_message(format!(
                 "{tensor} {distribution}: monotonicity at n={}",
                 levels[0]
@@ -165,6 +203,15 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         gradient: args.gradient.unwrap_or(defaults.gradient),
         ..defaults
     };
+    if args.dim == 3 {
+        return run_deck_3d(args, params);
+    }
+    if args.dim != 2 {
+        bail!(anisph::Error::InvalidParameter {
+            name: "dim".into(),
+            message: format!("the deck study runs in 2 or 3 dimensions, got {}", args.dim)
+        });
+    }
     let levels = args.levels.clone().unwrap_or_else(|| vec![20, 40, 80, 160]);
     let lv: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
     let mut header = Vec::new();
@@ -212,6 +259,69 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     Ok((StudyReport { rows, ..report }, header, summaries))
 }
 
+fn run_deck_3d(
+    args: &StudyArgs,
+    params: DeckParams,
+) -> Result<(StudyReport, Vec<String>, Summaries)> {
+    let levels = args.levels.clone().unwrap_or_else(|| vec![8, 12, 16, 24]);
+    let lv: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
+    let fmt_m = |m: [[f64; 3]; 3]| {
+        let rows: Vec<String> = m
+            .iter()
+            .map(|r| {
+                let c: Vec<String> = r.iter().map(|v| format!("{v:.4}")).collect();
+                format!("[{}]", c.join(", "))
+            })
+            .collect();
+        format!("[{}]", rows.join(", "))
+    };
+    let header = vec![
+        "anisph study deck --dim 3: the deck's rows on the unit cube (no 3D table in the deck)"
+            .to_string(),
+        format!(
+            "  domain (0,1)^3, Dirichlet on all faces, p = {}",
+            deck::EXACT_3D
+        ),
+        format!(
+            "  D = diag(1, 1/2, 1/4); N = R D R^T, R = Rz(30deg) Rx(30deg) = {}",
+            fmt_m(deck::tensor_3d("N"))
+        ),
+        format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed),
+        format!(
+            "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), levels n = {}",
+            params.scheme,
+            params.kernel,
+            params.gradient.name(),
+            params.kappa,
+            lv.join(",")
+        ),
+        "  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string(),
+    ];
+    print_header(&header);
+    let rows = deck::setups_3d(&params)?
+        .into_iter()
+        .map(|(t, d, setup)| (t.to_string(), d.to_string(), None, setup))
+        .collect();
+    let (rows, summaries) = run_rows::<3>(rows, &levels, args.quiet, args.report.is_some())?;
+    Ok((
+        StudyReport {
+            scheme: params.scheme.to_string(),
+            kernel: params.kernel.to_string(),
+            kappa: params.kappa,
+            h_definition: "smoothing length h = kappa * dx",
+            parameters: serde_json::json!({
+                "study": "deck", "dimension": 3, "exact": deck::EXACT_3D, "levels": levels,
+                "tensor_D": deck::tensor_3d("D"), "tensor_N": deck::tensor_3d("N"),
+                "weak_jitter": params.weak, "high_jitter": params.high, "seed": params.seed,
+                "solver": "direct",
+            }),
+            rows,
+        },
+        header,
+        summaries,
+    ))
+}
+
 fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     let mut case = Case::from_path(&PathBuf::from(&args.target))?;
     if let Some(s) = args.scheme {
@@ -253,6 +363,7 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         case.solver.name(),
         lv.join(",")
     ));
+    header.push(format!("  boundary: {}", case.boundary_label()));
     header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
     print_header(&header);
     let label = (case.tensor_label(), case.distribution.to_string());
@@ -282,7 +393,7 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         kernel: case.kernel.to_string(),
         kappa: case.kappa,
         h_definition: "smoothing length h = kappa * dx",
-        parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.name() }),
+        parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.name(), "boundary": case.boundary_label() }),
         rows,
     };
     Ok((report, header, summaries))

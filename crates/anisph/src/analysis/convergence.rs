@@ -72,6 +72,8 @@ pub struct Discretisation<'a, const D: usize> {
     pub ctx: &'a SchemeContext<'a, D>,
     /// The scheme.
     pub scheme: SchemeKind,
+    /// See [`Problem::compatibility_tolerance`].
+    pub compatibility_tolerance: f64,
 }
 
 /// Builds the cloud with `n` cells per side and everything the scheme needs, then calls `f`.
@@ -91,6 +93,14 @@ pub fn with_discretisation<const D: usize, T>(
         }
         None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
     };
+    let mut cloud = cloud;
+    setup.problem.boundary.apply(&mut cloud);
+    if setup.scheme == SchemeKind::Seibold && setup.problem.mobility.is_discontinuous() {
+        return Err(crate::Error::InvalidParameter {
+            name: "scheme".into(),
+            message: "seibold discretises the non-conservative form M:grad grad p + (div M).grad p, which is undefined where M jumps (the tensor uses step/sign or regions); use lukyanov-vuik or lv-tensor".into(),
+        });
+    }
     let sampled = setup.problem.sample(&cloud)?;
     let nl = cell_grid(
         &cloud.positions,
@@ -102,6 +112,10 @@ pub fn with_discretisation<const D: usize, T>(
     }
     let mut ctx = SchemeContext::new(&ops, &sampled.mobility)?;
     ctx.gradient = setup.gradient;
+    if setup.problem.mobility.is_discontinuous() {
+        let field = &setup.problem.mobility;
+        ctx = ctx.with_line_harmonic_mobility(|r| field.spherical_at(r).unwrap_or(f64::NAN));
+    }
     // Seibold needs the divergence of M; prepare ignores it for the other schemes
     let divergence = if setup.scheme == SchemeKind::Seibold {
         mobility_divergence(&setup.problem, &cloud, &sampled, &ops)
@@ -114,6 +128,7 @@ pub fn with_discretisation<const D: usize, T>(
         problem: &sampled,
         ctx: &ctx,
         scheme: setup.scheme,
+        compatibility_tolerance: setup.problem.compatibility_tolerance,
     })
 }
 
@@ -144,8 +159,22 @@ pub struct LevelResult {
     pub err_u_max: f64,
     /// The linear solve.
     pub solve: SolveInfo,
+    /// For a pure-Neumann problem: the compatibility of its data.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub neumann: Option<NeumannReport>,
     /// Wall time of the whole level, seconds.
     pub seconds: f64,
+}
+
+/// The compatibility of a pure-Neumann solve.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct NeumannReport {
+    /// The quadrature check of the data.
+    #[serde(flatten)]
+    pub compatibility: crate::assembly::Compatibility,
+    /// The multiplier $\lambda$: the constant added to the source at the interior rows that
+    /// makes the discrete system consistent (compare with defect / volume).
+    pub multiplier: f64,
 }
 
 /// The fields of one solve.
@@ -211,9 +240,28 @@ pub fn solve_discretisation<const D: usize>(
 ) -> Result<(LevelResult, Solution<D>)> {
     {
         let (cloud, sampled, ops) = (d.cloud, d.problem, d.ctx.ops);
-        let system = assemble(&d.scheme, d.ctx, cloud, &sampled.source, &sampled.dirichlet)?;
+        let system = assemble(&d.scheme, d.ctx, cloud, sampled, d.compatibility_tolerance)?;
         let (x, solve) = solver.solve(&system.matrix, &system.rhs)?;
         let pressure = system.scatter(&x, &sampled.dirichlet);
+        let compatibility = system.neumann.map(|c| NeumannReport {
+            multiplier: system.multiplier(&x).unwrap_or(0.0),
+            compatibility: c,
+        });
+        // pure Neumann: p is fixed up to a constant, compare with the exact solution of zero mean
+        let exact_pressure = sampled
+            .exact_pressure
+            .as_ref()
+            .map(|pe| match system.neumann {
+                Some(_) => {
+                    let (mut s, mut v) = (0.0, 0.0);
+                    for &i in &system.unknowns {
+                        s += cloud.volumes[i] * pe[i];
+                        v += cloud.volumes[i];
+                    }
+                    pe.iter().map(|p| p - s / v).collect()
+                }
+                None => pe.clone(),
+            });
         let velocity: Vec<Vector<D>> = ops
             .gradient_of_kind(&pressure, d.ctx.gradient)
             .iter()
@@ -224,20 +272,20 @@ pub fn solve_discretisation<const D: usize>(
             })
             .collect();
         let interior = &system.unknowns;
-        let (err_p, err_p_max, err_u, err_u_max) =
-            match (&sampled.exact_pressure, &sampled.exact_velocity) {
-                (Some(pe), Some(ue)) => {
-                    let uh: Vec<f64> = velocity.iter().flatten().copied().collect();
-                    let ux: Vec<f64> = ue.iter().flatten().copied().collect();
-                    (
-                        relative_l2(&pressure, pe, &cloud.volumes, interior, 1),
-                        relative_max(&pressure, pe, interior, 1),
-                        relative_l2(&uh, &ux, &cloud.volumes, interior, D),
-                        relative_max(&uh, &ux, interior, D),
-                    )
-                }
-                _ => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
-            };
+        let (err_p, err_p_max, err_u, err_u_max) = match (&exact_pressure, &sampled.exact_velocity)
+        {
+            (Some(pe), Some(ue)) => {
+                let uh: Vec<f64> = velocity.iter().flatten().copied().collect();
+                let ux: Vec<f64> = ue.iter().flatten().copied().collect();
+                (
+                    relative_l2(&pressure, pe, &cloud.volumes, interior, 1),
+                    relative_max(&pressure, pe, interior, 1),
+                    relative_l2(&uh, &ux, &cloud.volumes, interior, D),
+                    relative_max(&uh, &ux, interior, D),
+                )
+            }
+            _ => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+        };
         let result = LevelResult {
             n,
             h: cloud.smoothing_length,
@@ -251,6 +299,7 @@ pub fn solve_discretisation<const D: usize>(
             err_p_max,
             err_u_max,
             solve,
+            neumann: compatibility,
             seconds: t0.elapsed().as_secs_f64(),
         };
         Ok((

@@ -166,3 +166,79 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
         })
         .collect()
 }
+
+/// The exact solution of the 3D deck study.
+pub const EXACT_3D: &str = "sin(pi*x)*cosh(y) + x*y^2 + z^2";
+
+/// The rotation of the 3D N tensor: $R = R_z(30°)\,R_x(30°)$ (two axes) [INF].
+fn rotation_3d() -> [[f64; 3]; 3] {
+    let (s, c) = 30f64.to_radians().sin_cos();
+    let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+    let rx = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]];
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| rz[i][k] * rx[k][j]).sum()))
+}
+
+/// The 3D deck tensors: D = diag(1, 1/2, 1/4), N = R D Rᵀ with $R = R_z(30°)R_x(30°)$.
+pub fn tensor_3d(name: &str) -> [[f64; 3]; 3] {
+    let d = [1.0, 0.5, 0.25];
+    match name {
+        "D" => std::array::from_fn(|i| std::array::from_fn(|j| if i == j { d[i] } else { 0.0 })),
+        _ => {
+            let r = rotation_3d();
+            std::array::from_fn(|i| {
+                std::array::from_fn(|j| (0..3).map(|k| r[i][k] * d[k] * r[j][k]).sum())
+            })
+        }
+    }
+}
+
+/// The deck's six rows on the unit cube (`study deck --dim 3`): tensors D and N of
+/// [`tensor_3d`], uniform / weakly / highly distorted, $p$ = [`EXACT_3D`]. The deck has no 3D
+/// table, so the rows carry labels only.
+///
+/// # Errors
+/// Only if the built-in formulas failed to parse (a bug).
+pub fn setups_3d(params: &DeckParams) -> Result<Vec<(&'static str, &'static str, Setup<3>)>> {
+    let mut out = Vec::new();
+    for t in ["D", "N"] {
+        let m = tensor_3d(t);
+        let text: Vec<Vec<String>> = m
+            .iter()
+            .map(|r| r.iter().map(|v| format!("{v:.17e}")).collect())
+            .collect();
+        let entries: [[&str; 3]; 3] =
+            std::array::from_fn(|i| std::array::from_fn(|j| text[i][j].as_str()));
+        for (label, distribution) in [
+            ("uniform", Distribution::Uniform),
+            (
+                "weakly distorted",
+                Distribution::Jitter {
+                    amplitude: params.weak,
+                    seed: params.seed,
+                },
+            ),
+            (
+                "highly distorted",
+                Distribution::Jitter {
+                    amplitude: params.high,
+                    seed: params.seed,
+                },
+            ),
+        ] {
+            let problem = Problem::manufactured(EXACT_3D, &entries)?;
+            out.push((
+                t,
+                label,
+                Setup {
+                    distribution,
+                    kappa: params.kappa,
+                    kernel: params.kernel,
+                    scheme: params.scheme,
+                    gradient: params.gradient,
+                    ..Setup::new(problem)
+                },
+            ));
+        }
+    }
+    Ok(out)
+}

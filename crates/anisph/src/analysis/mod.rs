@@ -2,6 +2,8 @@
 
 pub mod convergence;
 pub mod deck;
+pub mod distortion;
+pub mod layered;
 pub mod monotone;
 pub mod norms;
 pub mod study;
@@ -9,5 +11,5 @@ pub mod sweep;
 
 pub use convergence::{
     fit_rate, run_level, solve_discretisation, with_discretisation, Discretisation, LevelResult,
-    RateFit, Setup, Solution,
+    NeumannReport, RateFit, Setup, Solution,
 };

@@ -4,11 +4,12 @@
 //! schemes with a deviatoric part.
 
 use super::Discretisation;
-use crate::assembly::{assemble, operator_rows, restrict};
+use crate::assembly::{restrict, system_rows};
 use crate::error::Result;
 use crate::geometry::dot;
 use crate::linalg::dense::dense_inverse;
 use crate::linalg::{CsrMatrix, LinearSolver, SolverKind};
+use crate::problem::FluxRow;
 use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SchemeKind, SphericalPart};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -174,11 +175,17 @@ pub fn analyse<const D: usize>(
 ) -> Result<MonotoneReport> {
     let cloud = d.cloud;
     let n_all = cloud.len();
-    let unknowns = cloud.interior();
+    let unknowns = cloud.unknowns();
     let tol = params.tolerance;
 
-    // items 1-2 on the operator rows (all columns)
-    let l = operator_rows(&d.scheme, d.ctx, &unknowns);
+    // items 1-2 on the system rows (all columns; flux particles have their boundary rows)
+    let l = system_rows(
+        &d.scheme,
+        d.ctx,
+        cloud,
+        &d.problem.mobility,
+        &d.problem.boundary.rows,
+    );
     let mut max_row_sum = 0.0_f64;
     let mut max_diag = 0.0_f64;
     let mut negative_boundary_couplings = 0;
@@ -428,17 +435,29 @@ fn bouchon<const D: usize>(
     zero: &[f64],
     threshold: f64,
 ) -> Result<Bouchon> {
+    // the spherical part keeps the flux particles' boundary rows; the deviatoric part has none
     fn assemble_part<const D: usize, S: Scheme<D>>(
         s: &S,
         d: &Discretisation<'_, D>,
+        flux: &[FluxRow<D>],
         pd: &[f64],
         zero: &[f64],
-    ) -> Result<CsrMatrix> {
-        Ok(assemble(s, d.ctx, d.cloud, zero, pd)?.matrix)
+    ) -> CsrMatrix {
+        let l = system_rows(s, d.ctx, d.cloud, &d.problem.mobility, flux);
+        restrict(&l, d.cloud, zero, pd).matrix
     }
     let kind: SchemeKind = d.scheme;
-    let a_s = assemble_part(&SphericalPart(kind), d, pd, zero)?;
-    let a_d = assemble_part(&TwoStepDeviatoric, d, pd, zero)?;
+    let flux = &d.problem.boundary.rows;
+    let no_rows: Vec<FluxRow<D>> = flux
+        .iter()
+        .map(|r| FluxRow {
+            alpha: 0.0,
+            normal: [0.0; D],
+            ..*r
+        })
+        .collect();
+    let a_s = assemble_part(&SphericalPart(kind), d, flux, pd, zero);
+    let a_d = assemble_part(&TwoStepDeviatoric, d, &no_rows, pd, zero);
     let mut m = f64::INFINITY;
     let (mut eta_raw, mut eta_thr) = (1.0_f64, 1.0_f64);
     for r in 0..a_s.nrows() {

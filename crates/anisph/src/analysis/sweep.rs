@@ -30,14 +30,13 @@ fn tensor_formulas(m: [[f64; 2]; 2]) -> [[String; 2]; 2] {
 /// Dirichlet data, $g = 1$ on the central square $|x - \tfrac12|, |y - \tfrac12| < 0.1$.
 pub fn rotated_problem(ratio: f64, angle_degrees: f64) -> Result<Problem<2>> {
     let m = rotated(ratio, angle_degrees);
-    Ok(Problem {
-        mobility: TensorField::Constant(SymTensor::new(m, 0, &[0.5, 0.5])?),
-        source: ScalarField::Formula(Expr::parse(
+    Ok(Problem::new(
+        TensorField::Constant(SymTensor::new(m, 0, &[0.5, 0.5])?),
+        ScalarField::Formula(Expr::parse(
             "step(0.1 - abs(x - 0.5))*step(0.1 - abs(y - 0.5))",
         )?),
-        dirichlet: ScalarField::Constant(0.0),
-        exact: None,
-    })
+        ScalarField::Constant(0.0),
+    ))
 }
 
 /// One row of the rotated test.
@@ -87,13 +86,7 @@ pub fn rotated_test(
 ) -> Result<RotatedRow> {
     let s = setup(rotated_problem(ratio, 30.0)?, scheme, distribution, 1.3);
     with_discretisation(&s, n, |d| {
-        let sys = crate::assembly::assemble(
-            &d.scheme,
-            d.ctx,
-            d.cloud,
-            &d.problem.source,
-            &d.problem.dirichlet,
-        )?;
+        let sys = crate::assembly::assemble(&d.scheme, d.ctx, d.cloud, d.problem, 0.0)?;
         let (x, _) = SolverKind::Direct.solve(&sys.matrix, &sys.rhs)?;
         let min_p = x.iter().cloned().fold(f64::INFINITY, f64::min);
         let max_p = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max);

@@ -7,7 +7,8 @@ use rand::{Rng, SeedableRng};
 use std::f64::consts::PI;
 
 /// How interior lattice particles are displaced.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
 pub enum Distribution {
     /// The lattice itself.
     Uniform,

@@ -13,6 +13,20 @@ pub enum ParticleKind {
     Interior,
     /// Pressure prescribed (Dirichlet data).
     Dirichlet,
+    /// A boundary particle whose row is a Neumann or Robin condition
+    /// $\alpha p + \beta\, n\cdot M\nabla p = \gamma$ (an unknown of the system).
+    Flux,
+}
+
+impl ParticleKind {
+    /// The integer code written to output files: 0 interior, 1 Dirichlet, 2 flux.
+    pub fn code(self) -> i64 {
+        match self {
+            ParticleKind::Interior => 0,
+            ParticleKind::Dirichlet => 1,
+            ParticleKind::Flux => 2,
+        }
+    }
 }
 
 /// A particle cloud in `D` dimensions.
@@ -25,7 +39,7 @@ pub struct ParticleCloud<const D: usize> {
     pub positions: Vec<Point<D>>,
     /// Volumes $V_I$.
     pub volumes: Vec<f64>,
-    /// Kinds (interior or Dirichlet).
+    /// Kinds (interior, Dirichlet or flux).
     pub kinds: Vec<ParticleKind>,
     /// Boundary face bit masks.
     pub faces: Vec<u8>,
@@ -48,14 +62,21 @@ impl<const D: usize> ParticleCloud<D> {
         self.positions.is_empty()
     }
 
-    /// True if particle `i` is an unknown of the linear system.
+    /// True if particle `i` is an unknown of the linear system (interior or flux).
     #[inline]
     pub fn is_unknown(&self, i: usize) -> bool {
-        self.kinds[i] == ParticleKind::Interior
+        self.kinds[i] != ParticleKind::Dirichlet
     }
 
-    /// Indices of the interior particles, ascending.
+    /// Indices of the interior particles (where the PDE holds), ascending.
     pub fn interior(&self) -> Vec<usize> {
+        (0..self.len())
+            .filter(|&i| self.kinds[i] == ParticleKind::Interior)
+            .collect()
+    }
+
+    /// Indices of the unknowns of the linear system (interior and flux particles), ascending.
+    pub fn unknowns(&self) -> Vec<usize> {
         (0..self.len()).filter(|&i| self.is_unknown(i)).collect()
     }
 

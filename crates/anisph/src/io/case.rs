@@ -46,6 +46,46 @@ struct CaseFile {
     solver: SolverSpec,
     #[serde(default)]
     output: OutputSpec,
+    #[serde(default)]
+    boundary: BoundarySpec,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoundarySpec {
+    left: Option<FaceSpec>,
+    right: Option<FaceSpec>,
+    bottom: Option<FaceSpec>,
+    top: Option<FaceSpec>,
+    back: Option<FaceSpec>,
+    front: Option<FaceSpec>,
+    compatibility_tolerance: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "\"dirichlet\", \"neumann\" (data from the exact solution), { dirichlet = \"p\" }, { neumann = \"q\" } or { robin = { alpha = a, beta = b, gamma = \"...\" } }"
+)]
+enum FaceSpec {
+    Word(String),
+    Table(FaceTable),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FaceTable {
+    dirichlet: Option<String>,
+    neumann: Option<String>,
+    robin: Option<RobinSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobinSpec {
+    alpha: f64,
+    beta: f64,
+    gamma: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -102,6 +142,41 @@ struct ProblemSpec {
     source: Option<String>,
     dirichlet: Option<String>,
     tensor: TensorSpec,
+    #[serde(default)]
+    region: Vec<RegionSpec>,
+    random: Option<RandomSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RegionSpec {
+    #[serde(rename = "where")]
+    condition: String,
+    tensor: TensorSpec,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RandomSpec {
+    #[serde(default)]
+    mean: f64,
+    variance: f64,
+    correlation_length: CorrelationLength,
+    #[serde(default = "default_seed")]
+    seed: u64,
+    #[serde(default = "default_modes")]
+    modes: usize,
+}
+
+fn default_modes() -> usize {
+    1000
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum CorrelationLength {
+    One(f64),
+    PerAxis(Vec<f64>),
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -232,6 +307,10 @@ pub struct Case {
     dirichlet_expr: Option<Expr>,
     tensor: Vec<Vec<Expr>>,
     tensor_text: Vec<Vec<String>>,
+    boundary: crate::problem::BoundaryConditions,
+    compatibility_tolerance: f64,
+    random: Option<(f64, f64, Vec<f64>, u64, usize)>,
+    regions: usize,
 }
 
 /// 1-based line and column of a byte offset.
@@ -435,6 +514,75 @@ impl Case {
                 }
             }
         }
+        let mut regions = 0;
+        if !raw.problem.region.is_empty() {
+            if tensor_from_file {
+                return Err(Error::config(
+                    at("problem.region"),
+                    "regions need the background tensor as formulas, not \"file\"",
+                ));
+            }
+            let base = spec_texts(d, &raw.problem.tensor)
+                .map_err(|m| Error::config(at("problem.tensor"), m))?;
+            let mut combined = base.clone();
+            let mut earlier: Vec<String> = Vec::new();
+            for (k, r) in raw.problem.region.iter().enumerate() {
+                let key = format!("problem.region[{k}]");
+                let ind = indicator(&r.condition)
+                    .map_err(|m| Error::config(at(&format!("{key}.where")), m))?;
+                formula(format!("{key}.where"), &ind)?;
+                let t = spec_texts(d, &r.tensor)
+                    .map_err(|m| Error::config(at(&format!("{key}.tensor")), m))?;
+                // first region wins where regions overlap
+                let mut weight = format!("({ind})");
+                for e in &earlier {
+                    weight.push_str(&format!("*(1 - {e})"));
+                }
+                for i in 0..d {
+                    for j in 0..d {
+                        combined[i][j] = format!(
+                            "{} + {weight}*(({}) - ({}))",
+                            combined[i][j], t[i][j], base[i][j]
+                        );
+                    }
+                }
+                earlier.push(format!("({ind})"));
+            }
+            for i in 0..d {
+                for j in 0..d {
+                    tensor[i][j] = formula(format!("problem.tensor[{i}][{j}]"), &combined[i][j])?;
+                }
+            }
+            regions = raw.problem.region.len();
+        }
+        let random = match &raw.problem.random {
+            None => None,
+            Some(r) => {
+                let l = match &r.correlation_length {
+                    CorrelationLength::One(v) => vec![*v; d],
+                    CorrelationLength::PerAxis(v) if v.len() == d => v.clone(),
+                    CorrelationLength::PerAxis(v) => {
+                        return Err(Error::config(
+                            at("problem.random.correlation_length"),
+                            format!("needs one length or {d} (one per axis), got {}", v.len()),
+                        ))
+                    }
+                };
+                if exact.is_some() {
+                    return Err(Error::config(at("problem.random"), "a random medium has no exact solution: give `source` (and boundary data) instead of `exact`"));
+                }
+                Some((r.mean, r.variance, l, r.seed, r.modes))
+            }
+        };
+        let boundary = boundary_conditions(d, &raw.boundary, exact.is_some(), &formula)
+            .map_err(|(key, msg)| Error::config(at(&key), msg))?;
+        let compatibility_tolerance = raw.boundary.compatibility_tolerance.unwrap_or(1e-2);
+        if !(compatibility_tolerance.is_finite() && compatibility_tolerance > 0.0) {
+            return Err(Error::config(
+                at("boundary.compatibility_tolerance"),
+                format!("must be positive, got {compatibility_tolerance}"),
+            ));
+        }
         let solver = SolverKind::from_name(
             &raw.solver.name,
             raw.solver.tolerance,
@@ -467,8 +615,24 @@ impl Case {
             dirichlet_expr,
             tensor,
             tensor_text,
+            boundary,
+            compatibility_tolerance,
+            random,
+            regions,
         };
         case.check_constant_tensor()?;
+        if let Some((mean, variance, l, seed, modes)) = &case.random {
+            // validate now, so the error names the key
+            let p = crate::problem::random::LognormalParams::<1> {
+                mean: *mean,
+                variance: *variance,
+                correlation_length: [l.iter().copied().fold(f64::INFINITY, f64::min)],
+                modes: *modes,
+                seed: *seed,
+            };
+            crate::problem::random::LognormalField::new(p)
+                .map_err(|e| Error::config(at("problem.random"), e.to_string()))?;
+        }
         Ok(case)
     }
 
@@ -544,6 +708,23 @@ impl Case {
                 }
             },
         };
+        setup.problem.boundary = self.boundary.clone();
+        if let Some((mean, variance, l, seed, modes)) = &self.random {
+            let factor = crate::problem::random::LognormalField::new(
+                crate::problem::random::LognormalParams {
+                    mean: *mean,
+                    variance: *variance,
+                    correlation_length: std::array::from_fn(|k| l[k]),
+                    modes: *modes,
+                    seed: *seed,
+                },
+            )?;
+            setup.problem.mobility = crate::problem::TensorField::Lognormal {
+                base: Box::new(setup.problem.mobility.clone()),
+                factor: Box::new(factor),
+            };
+        }
+        setup.problem.compatibility_tolerance = self.compatibility_tolerance;
         if self.tensor_from_file {
             let tensors = file.and_then(|f| f.tensors).ok_or_else(|| {
                 Error::config(
@@ -556,6 +737,20 @@ impl Case {
         Ok(setup)
     }
 
+    /// The boundary conditions, e.g. `left dirichlet, right neumann, bottom robin, top dirichlet`.
+    pub fn boundary_label(&self) -> String {
+        (0..2 * self.dimension)
+            .map(|b| {
+                format!(
+                    "{} {}",
+                    crate::cloud::face_name(b),
+                    self.boundary.face(b).name()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// The tensor as written, e.g. `[[1, 0], [0, 1/4]]`.
     pub fn tensor_label(&self) -> String {
         let rows: Vec<String> = self
@@ -563,8 +758,150 @@ impl Case {
             .iter()
             .map(|r| format!("[{}]", r.join(", ")))
             .collect();
-        format!("[{}]", rows.join(", "))
+        let mut label = format!("[{}]", rows.join(", "));
+        if self.regions > 0 {
+            label.push_str(&format!(" + {} region(s)", self.regions));
+        }
+        if let Some((mean, variance, l, seed, _)) = &self.random {
+            label.push_str(&format!(
+                " x lognormal(mean {mean}, variance {variance}, correlation {l:?}, seed {seed})"
+            ));
+        }
+        label
     }
+}
+
+/// Entry texts (full precision) of a matrix or eigen tensor specification.
+fn spec_texts(d: usize, spec: &TensorSpec) -> std::result::Result<Vec<Vec<String>>, String> {
+    match spec {
+        TensorSpec::Matrix(rows) => {
+            if rows.len() != d || rows.iter().any(|r| r.len() != d) {
+                return Err(format!("must be a {d}x{d} array of numbers or formulas"));
+            }
+            Ok(rows
+                .iter()
+                .map(|r| {
+                    r.iter()
+                        .map(|e| match e {
+                            Entry::Number(v) => format!("{v:e}"),
+                            Entry::Formula(s) => s.clone(),
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+        TensorSpec::Eigen(e) => Ok(eigen_tensor(d, e)?
+            .iter()
+            .map(|r| r.iter().map(|v| format!("{v:.17e}")).collect())
+            .collect()),
+        TensorSpec::File(_) => Err(
+            "a region tensor must be a matrix or { eigenvalues, angle(s) }, not \"file\"".into(),
+        ),
+    }
+}
+
+/// `"x > 0.5 and y <= 0.3"` as a product of Heaviside steps (1/2 on the boundary of a region).
+fn indicator(condition: &str) -> std::result::Result<String, String> {
+    let mut factors = Vec::new();
+    for part in condition.split("and").flat_map(|p| p.split("&&")) {
+        let part = part.trim();
+        let (a, op, b) = ["<=", ">=", "<", ">"]
+            .iter()
+            .find_map(|op| part.split_once(op).map(|(a, b)| (a, *op, b)))
+            .ok_or_else(|| {
+                format!("`{part}`: expected a comparison such as \"x > 0.5\" (operators < <= > >=, joined by `and`)")
+            })?;
+        if a.trim().is_empty() || b.trim().is_empty() || b.contains(['<', '>']) {
+            return Err(format!("`{part}`: one comparison `a OP b` per term"));
+        }
+        factors.push(match op {
+            ">" | ">=" => format!("step(({a}) - ({b}))"),
+            _ => format!("step(({b}) - ({a}))"),
+        });
+    }
+    Ok(factors.join("*"))
+}
+
+/// The `[boundary]` table: one condition per face of the box (Dirichlet where not given).
+fn boundary_conditions(
+    d: usize,
+    spec: &BoundarySpec,
+    has_exact: bool,
+    formula: &dyn Fn(String, &str) -> Result<Expr>,
+) -> std::result::Result<crate::problem::BoundaryConditions, (String, String)> {
+    use crate::problem::FaceCondition;
+    let given = [
+        &spec.left,
+        &spec.right,
+        &spec.bottom,
+        &spec.top,
+        &spec.back,
+        &spec.front,
+    ];
+    let mut faces = Vec::new();
+    for (bit, f) in given.iter().enumerate() {
+        let name = crate::cloud::face_name(bit);
+        let key = format!("boundary.{name}");
+        if bit >= 2 * d {
+            if f.is_some() {
+                return Err((
+                    key,
+                    format!(
+                        "a {d}D box has no face `{name}` (faces: {})",
+                        (0..2 * d)
+                            .map(crate::cloud::face_name)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+            continue;
+        }
+        let parse = |what: &str, src: &str| {
+            formula(format!("{key}.{what}"), src).map_err(|e| (key.clone(), e.to_string()))
+        };
+        let c = match f {
+            None => FaceCondition::Dirichlet(None),
+            Some(FaceSpec::Word(w)) => match w.as_str() {
+                "dirichlet" => FaceCondition::Dirichlet(None),
+                "neumann" if has_exact => FaceCondition::Neumann(None),
+                "neumann" => {
+                    return Err((
+                        key,
+                        "\"neumann\" derives the flux from `exact`; without one give { neumann = \"q\" } (q = -n.M grad p, outward)".into(),
+                    ))
+                }
+                other => {
+                    return Err((
+                        key,
+                        format!("`{other}`: expected \"dirichlet\" or \"neumann\", or a table {{ dirichlet | neumann | robin = ... }}"),
+                    ))
+                }
+            },
+            Some(FaceSpec::Table(t)) => match (&t.dirichlet, &t.neumann, &t.robin) {
+                (Some(p), None, None) => FaceCondition::Dirichlet(Some(parse("dirichlet", p)?)),
+                (None, Some(q), None) => FaceCondition::Neumann(Some(parse("neumann", q)?)),
+                (None, None, Some(r)) => FaceCondition::Robin {
+                    alpha: r.alpha,
+                    beta: r.beta,
+                    gamma: r.gamma.as_deref().map(|g| parse("robin.gamma", g)).transpose()?,
+                },
+                _ => {
+                    return Err((
+                        key,
+                        "give exactly one of `dirichlet`, `neumann`, `robin`".into(),
+                    ))
+                }
+            },
+        };
+        faces.push(c);
+    }
+    let bc = crate::problem::BoundaryConditions::new(faces);
+    bc.validate(has_exact).map_err(|e| match e {
+        Error::InvalidParameter { name, message } => (name, message),
+        other => ("boundary".into(), other.to_string()),
+    })?;
+    Ok(bc)
 }
 
 /// $R\,\mathrm{diag}(\lambda)\,R^T$: 2D $R$ = rotation by `angle` degrees; 3D

@@ -7,7 +7,7 @@ use crate::geometry::symmetric_eigen;
 
 /// Fields: `p`, `p_exact` and `p_error` (when exact), `u` and `u_exact`, `M_eigenvalues` (D
 /// components, ascending), `M_direction` (unit eigenvector of the largest eigenvalue), `volume`,
-/// `kind` (0 interior, 1 Dirichlet), `faces` (bit mask), `neighbours`, and, when given, the
+/// `kind` (0 interior, 1 Dirichlet, 2 flux), `faces` (bit mask), `neighbours`, and, when given, the
 /// monotonicity flags `flag_positive_offdiagonal`, `flag_infeasible_stencil`,
 /// `flag_dmp_violation` (0/1).
 pub fn solution_fields<const D: usize>(
@@ -48,13 +48,7 @@ pub fn solution_fields<const D: usize>(
     let dirs: Vec<[f64; D]> = eig.iter().map(|(_, v)| v[D - 1]).collect();
     out.vector("M_direction", &dirs);
     out.scalar("volume", cloud.volumes.clone());
-    out.integer(
-        "kind",
-        cloud
-            .kinds
-            .iter()
-            .map(|k| i64::from(*k != crate::cloud::ParticleKind::Interior)),
-    );
+    out.integer("kind", cloud.kinds.iter().map(|k| k.code()));
     out.integer("faces", cloud.faces.iter().map(|&f| i64::from(f)));
     out.integer(
         "neighbours",

@@ -222,6 +222,20 @@ impl Expr {
         }
     }
 
+    /// True if the expression contains `step` or `sign` (may jump).
+    pub fn is_discontinuous(&self) -> bool {
+        match self {
+            Expr::Num(_) | Expr::Var(_) => false,
+            Expr::Neg(a) => a.is_discontinuous(),
+            Expr::Add(a, b)
+            | Expr::Sub(a, b)
+            | Expr::Mul(a, b)
+            | Expr::Div(a, b)
+            | Expr::Pow(a, b) => a.is_discontinuous() || b.is_discontinuous(),
+            Expr::Call(f, a) => matches!(f, Func::Step | Func::Sign) || a.is_discontinuous(),
+        }
+    }
+
     /// True if the expression does not depend on the coordinates.
     pub fn is_constant(&self) -> bool {
         self.dimension_used() == 0

@@ -56,6 +56,13 @@ pub enum TensorField<const D: usize> {
     Formula(Box<[[Expr; D]; D]>),
     /// One tensor per particle.
     Values(Vec<SymTensor<D>>),
+    /// $e^{Y(r)}$ times a base field, $Y$ a seeded Gaussian random field.
+    Lognormal {
+        /// The base tensor field $T(r)$.
+        base: Box<TensorField<D>>,
+        /// The random factor.
+        factor: Box<super::random::LognormalField<D>>,
+    },
 }
 
 impl<const D: usize> TensorField<D> {
@@ -84,6 +91,18 @@ impl<const D: usize> TensorField<D> {
                     SymTensor::new(m, i, p)
                 })
                 .collect(),
+            TensorField::Lognormal { base, factor } => base
+                .sample(points)?
+                .iter()
+                .zip(points)
+                .enumerate()
+                .map(|(i, (t, p))| {
+                    let f = factor.value(p);
+                    let m: Matrix<D> =
+                        std::array::from_fn(|r| std::array::from_fn(|c| f * t.matrix()[r][c]));
+                    SymTensor::new(m, i, p)
+                })
+                .collect(),
         }
     }
 
@@ -92,7 +111,7 @@ impl<const D: usize> TensorField<D> {
     pub fn divergence(&self, points: &[Point<D>]) -> Option<Vec<[f64; D]>> {
         match self {
             TensorField::Constant(_) => Some(vec![[0.0; D]; points.len()]),
-            TensorField::Values(_) => None,
+            TensorField::Values(_) | TensorField::Lognormal { .. } => None,
             TensorField::Formula(e) => {
                 let div: Vec<Expr> = (0..D)
                     .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))))
@@ -107,31 +126,27 @@ impl<const D: usize> TensorField<D> {
         }
     }
 
-    /// True if the field is constant and isotropic ($M = sI$).
-    pub fn is_isotropic(&self) -> bool {
-        let iso = |m: &Matrix<D>| {
-            (0..D).all(|i| {
-                (0..D).all(|j| {
-                    if i == j {
-                        m[i][i] == m[0][0]
-                    } else {
-                        m[i][j] == 0.0
-                    }
-                })
-            })
-        };
+    /// True if the field may jump: a formula with `step` or `sign` (a layered medium).
+    pub fn is_discontinuous(&self) -> bool {
         match self {
-            TensorField::Constant(t) => iso(t.matrix()),
-            TensorField::Values(v) => v.iter().all(|t| iso(t.matrix())),
-            TensorField::Formula(e) => (0..D).all(|i| {
-                (0..D).all(|j| {
-                    if i == j {
-                        e[i][i] == e[0][0]
-                    } else {
-                        e[i][j] == Expr::Num(0.0)
-                    }
-                })
-            }),
+            TensorField::Formula(e) => e.iter().flatten().any(Expr::is_discontinuous),
+            TensorField::Lognormal { base, .. } => base.is_discontinuous(),
+            TensorField::Constant(_) | TensorField::Values(_) => false,
+        }
+    }
+
+    /// The spherical part $\operatorname{tr} M(r)/D$ at any point, where the field can be
+    /// evaluated off the particles (`None` for per-particle values).
+    pub fn spherical_at(&self, r: &Point<D>) -> Option<f64> {
+        match self {
+            TensorField::Constant(t) => Some(t.spherical()),
+            TensorField::Formula(e) => {
+                Some((0..D).map(|k| e[k][k].eval(r)).sum::<f64>() / D as f64)
+            }
+            TensorField::Lognormal { base, factor } => {
+                base.spherical_at(r).map(|s| s * factor.value(r))
+            }
+            TensorField::Values(_) => None,
         }
     }
 }

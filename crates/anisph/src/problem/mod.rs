@@ -1,10 +1,13 @@
 //! The boundary-value problem $-\nabla\cdot(M(r)\nabla p) = g$ in $\Omega$, $p = p_D$ on the
 //! Dirichlet particles, and its values sampled at a cloud.
 
+mod boundary;
 pub mod expr;
 mod field;
 mod manufactured;
+pub mod random;
 
+pub use boundary::{face_areas, BoundaryConditions, FaceCondition, FluxRow, SampledBoundary};
 pub use field::{ScalarField, TensorField};
 pub use manufactured::ManufacturedSolution;
 
@@ -24,9 +27,27 @@ pub struct Problem<const D: usize> {
     pub dirichlet: ScalarField,
     /// The exact solution, when known (for errors).
     pub exact: Option<ManufacturedSolution<D>>,
+    /// The condition on each face of the domain box (default: Dirichlet everywhere).
+    pub boundary: BoundaryConditions,
+    /// Largest relative compatibility defect $|\int g - \oint q| / (\int |g| + \oint |q|)$
+    /// accepted for a pure-Neumann problem (default $10^{-2}$ [INF]: well above the
+    /// quadrature error of compatible data on the coarsest useful lattices).
+    pub compatibility_tolerance: f64,
 }
 
 impl<const D: usize> Problem<D> {
+    /// A problem without exact solution: $M$, $g$ and $p_D$ given, Dirichlet on every face.
+    pub fn new(mobility: TensorField<D>, source: ScalarField, dirichlet: ScalarField) -> Self {
+        Self {
+            mobility,
+            source,
+            dirichlet,
+            exact: None,
+            boundary: BoundaryConditions::all_dirichlet(D),
+            compatibility_tolerance: 1e-2,
+        }
+    }
+
     /// A manufactured problem: `pressure` and the entries of `mobility` as formulas; the
     /// source, the Dirichlet data and the exact velocity follow from them.
     ///
@@ -64,10 +85,13 @@ impl<const D: usize> Problem<D> {
             source: ScalarField::Formula(exact.source.clone()),
             dirichlet: ScalarField::Formula(pressure),
             exact: Some(exact),
+            boundary: BoundaryConditions::all_dirichlet(D),
+            compatibility_tolerance: 1e-2,
         }
     }
 
-    /// Samples the problem at every particle of `cloud`.
+    /// Samples the problem at every particle of `cloud`. The kinds of the boundary particles
+    /// should already follow [`Problem::boundary`] ([`BoundaryConditions::apply`]).
     ///
     /// # Errors
     /// Tensor validation errors and non-finite values, naming the particle.
@@ -75,7 +99,11 @@ impl<const D: usize> Problem<D> {
         let x = &cloud.positions;
         let mobility = self.mobility.sample(x)?;
         let source = self.source.sample(x, "source")?;
-        let dirichlet = self.dirichlet.sample(x, "Dirichlet data")?;
+        let mut dirichlet = self.dirichlet.sample(x, "Dirichlet data")?;
+        self.boundary.validate(self.exact.is_some())?;
+        let boundary = self
+            .boundary
+            .sample(cloud, self.exact.as_ref(), &mut dirichlet)?;
         let (exact_pressure, exact_velocity) = match &self.exact {
             Some(ex) => {
                 let p = ScalarField::Formula(ex.pressure.clone()).sample(x, "exact pressure")?;
@@ -91,6 +119,7 @@ impl<const D: usize> Problem<D> {
             mobility,
             source,
             dirichlet,
+            boundary,
             exact_pressure,
             exact_velocity,
         })
@@ -124,6 +153,8 @@ pub struct SampledProblem<const D: usize> {
     pub source: Vec<f64>,
     /// $p_D(r_I)$ (used at Dirichlet particles).
     pub dirichlet: Vec<f64>,
+    /// The rows of the flux (Neumann/Robin) particles and the Neumann outflow.
+    pub boundary: SampledBoundary<D>,
     /// $p(r_I)$ if the exact solution is known.
     pub exact_pressure: Option<Vec<f64>>,
     /// $u(r_I)$ if the exact solution is known.

@@ -27,6 +27,9 @@ pub struct SchemeContext<'a, const D: usize> {
     pub tensor_normalisation: Option<super::sph::TensorNormalisation<D>>,
     /// The gradient of the deviatoric part's first step (default: corrected).
     pub gradient: crate::operators::GradientKind,
+    /// For media that jump: the line-harmonic effective spherical mobility of each pair,
+    /// aligned with the pairs (see [`SchemeContext::with_line_harmonic_mobility`]).
+    pub pair_spherical: Option<Vec<f64>>,
     anisotropic: bool,
 }
 
@@ -73,6 +76,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             seibold: None,
             tensor_normalisation: None,
             gradient: crate::operators::GradientKind::default(),
+            pair_spherical: None,
             anisotropic,
         })
     }
@@ -105,11 +109,57 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
         self.anisotropic
     }
 
-    /// Harmonic effective spherical mobility $M^{\rm eff}_S = m_I m_J / (m_I + m_J)$ (deck).
+    /// Harmonic effective spherical mobility $M^{\rm eff}_S = m_I m_J / (m_I + m_J)$ (deck), or
+    /// half the line-harmonic mean of the pair where that was computed.
     #[inline]
     pub fn effective_spherical(&self, i: usize, j: usize) -> f64 {
+        if let Some(p) = &self.pair_spherical {
+            let row = self.ops.neighbours.row(i);
+            if let Ok(k) = row.binary_search(&(j as u32)) {
+                return p[self.ops.neighbours.range(i).start + k];
+            }
+        }
         let (a, b) = (self.spherical[i], self.spherical[j]);
         a * b / (a + b)
+    }
+
+    /// For a medium whose mobility jumps (layers): replaces the two-point harmonic mean of
+    /// each pair whose end values differ by more than 1 % with half the harmonic mean along the
+    /// segment, $\tfrac12\big(\int_0^1 ds / m_S(r_I + s\,r_{JI})\big)^{-1}$, the series
+    /// resistance of the layers the segment crosses. Each jump is located by bisection on
+    /// `spherical_at` (8 sub-intervals, 50 halvings) and the smooth pieces are integrated by
+    /// 3-point Gauss–Legendre. For smooth fields it agrees with the two-point mean to $O(h^2)$,
+    /// and where the interface sits at the midpoint of the pair it equals it.
+    pub fn with_line_harmonic_mobility(
+        mut self,
+        spherical_at: impl Fn(&[f64; D]) -> f64 + Sync,
+    ) -> Self {
+        let ops = self.ops;
+        let x = &ops.cloud.positions;
+        let per_row: Vec<Vec<f64>> = (0..ops.len())
+            .into_par_iter()
+            .map(|i| {
+                ops.neighbours
+                    .row(i)
+                    .iter()
+                    .map(|&j| {
+                        let j = j as usize;
+                        let (a, b) = (self.spherical[i], self.spherical[j]);
+                        if (a - b).abs() <= 0.01 * a.max(b) {
+                            return a * b / (a + b);
+                        }
+                        let at = |s: f64| -> f64 {
+                            let p: [f64; D] =
+                                std::array::from_fn(|k| x[i][k] + s * (x[j][k] - x[i][k]));
+                            spherical_at(&p)
+                        };
+                        0.5 / line_resistance(&at)
+                    })
+                    .collect()
+            })
+            .collect();
+        self.pair_spherical = Some(per_row.into_iter().flatten().collect());
+        self
     }
 }
 
@@ -154,4 +204,40 @@ impl StencilRow {
         }
         self.touched.clear();
     }
+}
+
+/// $\int_0^1 ds / m(s)$ for a piecewise smooth $m > 0$ with jumps.
+fn line_resistance(m: &impl Fn(f64) -> f64) -> f64 {
+    const GAUSS: [(f64, f64); 3] = [
+        (-0.774_596_669_241_483_4, 5.0 / 9.0),
+        (0.0, 8.0 / 9.0),
+        (0.774_596_669_241_483_4, 5.0 / 9.0),
+    ];
+    let smooth = |lo: f64, hi: f64| -> f64 {
+        let (c, r) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        GAUSS.iter().map(|(t, w)| w * r / m(c + r * t)).sum()
+    };
+    let pieces = 8;
+    let mut total = 0.0;
+    for k in 0..pieces {
+        let (lo, hi) = (k as f64 / pieces as f64, (k + 1) as f64 / pieces as f64);
+        // sample just inside the ends so a jump exactly at an end is not split
+        let (ml, mh) = (m(lo + 1e-12), m(hi - 1e-12));
+        if (ml - mh).abs() <= 0.01 * ml.max(mh) {
+            total += smooth(lo, hi);
+            continue;
+        }
+        // bisect for the jump (harmless on a steep smooth stretch: the pieces still cover it)
+        let (mut a, mut b) = (lo, hi);
+        for _ in 0..50 {
+            let c = 0.5 * (a + b);
+            if (m(c) - ml).abs() < (m(c) - mh).abs() {
+                a = c;
+            } else {
+                b = c;
+            }
+        }
+        total += smooth(lo, a) + smooth(b, hi);
+    }
+    total
 }

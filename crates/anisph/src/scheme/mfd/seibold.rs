@@ -29,6 +29,7 @@
 //! B. Seibold, "Minimal positive stencils in meshfree finite difference methods for the Poisson
 //! equation", CMAME 198 (2008) 592–601; B. Seibold, PhD thesis, TU Kaiserslautern (2006).
 
+use crate::cloud::ParticleKind;
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, SymTensor, Vector};
 use crate::linalg::dense::solve_small;
@@ -114,7 +115,7 @@ impl Seibold {
         let first: Vec<Option<(Vec<u32>, Vec<f64>)>> = (0..cloud.len())
             .into_par_iter()
             .map(|i| {
-                if !cloud.is_unknown(i) {
+                if cloud.kinds[i] != ParticleKind::Interior {
                     return Some((Vec::new(), Vec::new()));
                 }
                 let cand: Vec<u32> = ops.neighbours.row(i).to_vec();
@@ -122,11 +123,13 @@ impl Seibold {
             })
             .collect();
         let mut status: Vec<StencilStatus> = (0..cloud.len())
-            .map(|i| match (&first[i], cloud.is_unknown(i)) {
-                (_, false) => StencilStatus::None,
-                (Some(_), true) => StencilStatus::Positive(0),
-                (None, true) => StencilStatus::LeastSquares,
-            })
+            .map(
+                |i| match (&first[i], cloud.kinds[i] == ParticleKind::Interior) {
+                    (_, false) => StencilStatus::None,
+                    (Some(_), true) => StencilStatus::Positive(0),
+                    (None, true) => StencilStatus::LeastSquares,
+                },
+            )
             .collect();
         let mut rows: Vec<(Vec<u32>, Vec<f64>)> =
             first.into_iter().map(|r| r.unwrap_or_default()).collect();

@@ -1,0 +1,196 @@
+//! `anisph study distortion`: the irregularity sweep (jitter and smooth-map amplitudes, every
+//! scheme, both deck tensors, two kappas), as tables, JSON and plots.
+
+use anisph::analysis::distortion::{self, DistortionParams, DistortionRow, Variant};
+use anisph::io::write_atomic;
+use anisph::operators::GradientKind;
+use anisph::scheme::SchemeKind;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// What the command line chose.
+pub struct Options {
+    /// Levels (default 20, 40, 80).
+    pub levels: Option<Vec<usize>>,
+    /// One kappa instead of 1.3 and 1.6.
+    pub kappa: Option<f64>,
+    /// One scheme instead of all.
+    pub scheme: Option<SchemeKind>,
+    /// Its gradient.
+    pub gradient: Option<GradientKind>,
+    /// Jitter seed.
+    pub seed: u64,
+    /// JSON output.
+    pub json: Option<PathBuf>,
+    /// Plot folder.
+    pub plot: Option<PathBuf>,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+fn cell(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |x| format!("{x:.2}"))
+}
+
+/// Runs the sweep and prints one table per (tensor, kappa).
+pub fn run(o: &Options) -> Result<()> {
+    let mut p = DistortionParams::with_seed(o.seed);
+    if let Some(l) = &o.levels {
+        p.levels = l.clone();
+    }
+    if let Some(k) = o.kappa {
+        p.kappas = vec![k];
+    }
+    if let Some(s) = o.scheme {
+        p.variants = vec![Variant {
+            scheme: s,
+            gradient: o.gradient.unwrap_or_default(),
+        }];
+    } else if let Some(g) = o.gradient {
+        p.variants.retain(|v| v.gradient == g);
+    }
+    let lv: Vec<String> = p.levels.iter().map(|n| n.to_string()).collect();
+    println!("anisph study distortion: how particle irregularity affects each scheme");
+    println!(
+        "  domain (0,1)^2, Dirichlet on all faces, p = {}",
+        anisph::analysis::deck::EXACT
+    );
+    println!("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T");
+    println!(
+        "  jitter: interior particles moved by eps*dx*U[-1,1]^2 (seed {}); smooth: x = xi + delta sin(2 pi xi) sin(2 pi eta) (both coordinates)",
+        o.seed
+    );
+    println!(
+        "  levels n = {}, kappa {}, {} studies; cells: alpha_p / alpha_u (least-squares fit over the levels)",
+        lv.join(","),
+        p.kappas.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(" and "),
+        p.len()
+    );
+    println!();
+    let pb = crate::commands::study::progress(p.len(), o.quiet);
+    let done = AtomicUsize::new(0);
+    let rows = distortion::run(&p, |r| {
+        done.fetch_add(1, Ordering::Relaxed);
+        pb.inc(1);
+        pb.set_message(format!(
+            "{} {} {} kappa {}",
+            r.scheme, r.tensor, r.distribution, r.kappa
+        ));
+    })?;
+    pb.finish_and_clear();
+    let labels: Vec<String> = p
+        .distributions
+        .iter()
+        .map(|d| match *d {
+            anisph::cloud::Distribution::Uniform => "uniform".to_string(),
+            anisph::cloud::Distribution::Jitter { amplitude, .. } => format!("eps {amplitude}"),
+            anisph::cloud::Distribution::Smooth { amplitude } => format!("delta {amplitude}"),
+        })
+        .collect();
+    let width = p
+        .variants
+        .iter()
+        .map(|v| v.to_string().len())
+        .max()
+        .unwrap_or(8)
+        .max(8);
+    for &kappa in &p.kappas {
+        for t in &p.tensors {
+            println!("Tensor {t}, kappa {kappa}");
+            print!("  {:<width$}", "scheme");
+            for l in &labels {
+                print!(" {l:>11}");
+            }
+            println!();
+            for v in &p.variants {
+                print!("  {:<width$}", v.to_string());
+                for d in &p.distributions {
+                    let r = find(&rows, v, t, d, kappa);
+                    print!(
+                        " {:>11}",
+                        format!("{}/{}", cell(r.alpha_p), cell(r.alpha_u))
+                    );
+                }
+                println!();
+            }
+            println!(
+                "  finest-level e_p (n = {}):",
+                p.levels.last().copied().unwrap_or(0)
+            );
+            for v in &p.variants {
+                print!("  {:<width$}", v.to_string());
+                for d in &p.distributions {
+                    print!(" {:>11.2e}", find(&rows, v, t, d, kappa).err_p_finest);
+                }
+                println!();
+            }
+            println!();
+        }
+    }
+    if let Some(dir) = &o.plot {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for &kappa in &p.kappas {
+            for t in &p.tensors {
+                for family in ["jitter", "smooth"] {
+                    let series: Vec<(String, Vec<(f64, f64)>)> = p
+                        .variants
+                        .iter()
+                        .map(|v| {
+                            let pts = rows
+                                .iter()
+                                .filter(|r| {
+                                    r.scheme == v.to_string()
+                                        && &r.tensor == t
+                                        && r.kappa == kappa
+                                        && (r.family == family || r.amplitude == 0.0)
+                                })
+                                .filter_map(|r| r.alpha_p.map(|a| (r.amplitude, a)))
+                                .collect();
+                            (v.to_string(), pts)
+                        })
+                        .collect();
+                    let path = dir.join(format!("distortion_{family}_{t}_kappa{kappa}.png"));
+                    crate::plot::lines(
+                        &path,
+                        &series,
+                        if family == "jitter" {
+                            "jitter amplitude eps"
+                        } else {
+                            "smooth-map amplitude delta"
+                        },
+                        "alpha_p",
+                        &format!("alpha_p against {family} distortion, tensor {t}, kappa {kappa}"),
+                    )?;
+                    println!("wrote {}", path.display());
+                }
+            }
+        }
+    }
+    if let Some(path) = &o.json {
+        let text = serde_json::to_string_pretty(&serde_json::json!({
+            "study": "distortion",
+            "exact": anisph::analysis::deck::EXACT,
+            "parameters": p,
+            "rows": rows,
+        }))
+        .context("serialising the study")?;
+        write_atomic(path, text.as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn find<'a>(
+    rows: &'a [DistortionRow],
+    v: &Variant,
+    t: &str,
+    d: &anisph::cloud::Distribution,
+    kappa: f64,
+) -> &'a DistortionRow {
+    let label = v.to_string();
+    let dl = d.to_string();
+    rows.iter()
+        .find(|r| r.scheme == label && r.tensor == t && r.distribution == dl && r.kappa == kappa)
+        .expect("every combination has a row")
+}

@@ -1,0 +1,384 @@
+//! Boundary conditions per face of the domain box: Dirichlet, Neumann and Robin (SPEC §4.3–4.4).
+//!
+//! Signs: $n$ is the outward unit normal of the face and $u = -M\nabla p$ the flux, so
+//! - Dirichlet: $p = p_D$;
+//! - Neumann: $-n\cdot M\nabla p = q$ (the outward normal flux $q = u\cdot n$);
+//! - Robin: $\alpha p + \beta\, n\cdot M\nabla p = \gamma$.
+//!
+//! A boundary particle on several faces (an edge or a corner) is Dirichlet if any of its faces
+//! is; otherwise its row is the sum of its faces' rows (for data derived from an exact solution
+//! that sum holds exactly). Data left out are derived from the exact solution when there is one.
+
+use super::expr::Expr;
+use super::ManufacturedSolution;
+use crate::cloud::{face_name, ParticleCloud, ParticleKind};
+use crate::error::{Error, Result};
+use crate::geometry::Vector;
+
+/// The condition on one face.
+#[derive(Clone, Debug)]
+pub enum FaceCondition {
+    /// $p = p_D$: this formula, or (`None`) the problem's Dirichlet data.
+    Dirichlet(Option<Expr>),
+    /// $-n\cdot M\nabla p = q$: this formula for $q$, or (`None`) derived from the exact solution.
+    Neumann(Option<Expr>),
+    /// $\alpha p + \beta\, n\cdot M\nabla p = \gamma$; `gamma` `None`: derived from the exact
+    /// solution.
+    Robin {
+        /// $\alpha$.
+        alpha: f64,
+        /// $\beta$.
+        beta: f64,
+        /// $\gamma$.
+        gamma: Option<Expr>,
+    },
+}
+
+impl FaceCondition {
+    /// `dirichlet`, `neumann` or `robin`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FaceCondition::Dirichlet(_) => "dirichlet",
+            FaceCondition::Neumann(_) => "neumann",
+            FaceCondition::Robin { .. } => "robin",
+        }
+    }
+}
+
+/// One condition per face of the domain box, in face-tag order (`left right bottom top back
+/// front`, see [`face_name`]).
+#[derive(Clone, Debug)]
+pub struct BoundaryConditions {
+    faces: Vec<FaceCondition>,
+}
+
+/// The row of a flux (Neumann or Robin) particle: $\alpha p + b\cdot M\nabla p = \gamma$ with
+/// $b = \sum_f \beta_f n_f$ over the particle's faces.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FluxRow<const D: usize> {
+    /// The particle.
+    pub particle: usize,
+    /// $\alpha$ (0 for Neumann).
+    pub alpha: f64,
+    /// $b = \sum_f \beta_f n_f$.
+    pub normal: Vector<D>,
+    /// $\gamma$.
+    pub gamma: f64,
+}
+
+/// The boundary data of one cloud.
+#[derive(Clone, Debug, Default)]
+pub struct SampledBoundary<const D: usize> {
+    /// One row per flux particle, ascending particle order.
+    pub rows: Vec<FluxRow<D>>,
+    /// $\oint q\,dS$ over the Neumann faces (surface quadrature on the boundary particles).
+    pub outflow: f64,
+    /// $\oint |q|\,dS$ (the scale of `outflow`).
+    pub outflow_abs: f64,
+}
+
+impl BoundaryConditions {
+    /// Dirichlet on every face of a `dimension`-dimensional box.
+    pub fn all_dirichlet(dimension: usize) -> Self {
+        Self {
+            faces: vec![FaceCondition::Dirichlet(None); 2 * dimension],
+        }
+    }
+
+    /// One condition per face, in face-tag order.
+    ///
+    /// # Panics
+    /// If `faces` is empty or longer than 6, or of odd length.
+    pub fn new(faces: Vec<FaceCondition>) -> Self {
+        assert!(
+            !faces.is_empty() && faces.len() <= 6 && faces.len() % 2 == 0,
+            "BoundaryConditions::new: one condition per face"
+        );
+        Self { faces }
+    }
+
+    /// The condition on face `bit`.
+    pub fn face(&self, bit: usize) -> &FaceCondition {
+        &self.faces[bit]
+    }
+
+    /// True if every face is Dirichlet.
+    pub fn is_all_dirichlet(&self) -> bool {
+        self.faces
+            .iter()
+            .all(|f| matches!(f, FaceCondition::Dirichlet(_)))
+    }
+
+    /// True if no face is Dirichlet and no face is Robin with $\alpha \ne 0$: the pressure is
+    /// fixed only up to a constant.
+    pub fn is_pure_neumann(&self) -> bool {
+        self.faces.iter().all(|f| match f {
+            FaceCondition::Neumann(_) => true,
+            FaceCondition::Robin { alpha, .. } => *alpha == 0.0,
+            FaceCondition::Dirichlet(_) => false,
+        })
+    }
+
+    /// Checks that every datum left out can be derived (an exact solution exists) and that
+    /// Robin coefficients are usable.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the face.
+    pub fn validate(&self, has_exact: bool) -> Result<()> {
+        for (bit, f) in self.faces.iter().enumerate() {
+            let what = format!("boundary.{}", face_name(bit));
+            match f {
+                FaceCondition::Neumann(None) if !has_exact => {
+                    return Err(Error::parameter(
+                        what,
+                        "neumann needs the flux q as a formula, e.g. { neumann = \"0\" } (there is no exact solution to derive it from)",
+                    ))
+                }
+                FaceCondition::Robin { alpha, beta, gamma } => {
+                    if !(alpha.is_finite() && beta.is_finite()) || *beta == 0.0 {
+                        return Err(Error::parameter(
+                            what,
+                            format!("robin needs finite alpha and a non-zero beta (beta = 0 is Dirichlet), got alpha = {alpha}, beta = {beta}"),
+                        ));
+                    }
+                    if gamma.is_none() && !has_exact {
+                        return Err(Error::parameter(
+                            what,
+                            "robin needs gamma as a formula (there is no exact solution to derive it from)",
+                        ));
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Sets the kind of every boundary particle of `cloud` that lies on a face of the box:
+    /// Dirichlet if any of its faces is Dirichlet, else flux. Interior particles and boundary
+    /// particles on no face stay as they are.
+    ///
+    /// # Panics
+    /// If the conditions are not for dimension `D`.
+    pub fn apply<const D: usize>(&self, cloud: &mut ParticleCloud<D>) {
+        assert_eq!(self.faces.len(), 2 * D, "boundary conditions: dimension");
+        for i in 0..cloud.len() {
+            let tag = cloud.faces[i];
+            if cloud.kinds[i] == ParticleKind::Interior || tag == 0 {
+                continue;
+            }
+            let dirichlet = (0..2 * D).any(|b| {
+                tag & (1 << b) != 0 && matches!(self.faces[b], FaceCondition::Dirichlet(_))
+            });
+            cloud.kinds[i] = if dirichlet {
+                ParticleKind::Dirichlet
+            } else {
+                ParticleKind::Flux
+            };
+        }
+    }
+
+    /// Overwrites `dirichlet` at Dirichlet particles whose face has its own formula (the first
+    /// such face in tag order), and builds the flux rows and the Neumann outflow.
+    ///
+    /// # Errors
+    /// [`Error::NotFinite`] for a datum that evaluates to NaN or infinity, naming the particle.
+    pub fn sample<const D: usize>(
+        &self,
+        cloud: &ParticleCloud<D>,
+        exact: Option<&ManufacturedSolution<D>>,
+        dirichlet: &mut [f64],
+    ) -> Result<SampledBoundary<D>> {
+        let mut out = SampledBoundary::default();
+        let areas: Vec<Vec<f64>> = (0..2 * D).map(|b| face_areas(cloud, b)).collect();
+        for i in 0..cloud.len() {
+            let tag = cloud.faces[i];
+            let x = &cloud.positions[i];
+            let faces = (0..2 * D).filter(|b| tag & (1 << b) != 0);
+            match cloud.kinds[i] {
+                ParticleKind::Interior => {}
+                ParticleKind::Dirichlet => {
+                    let own = faces
+                        .filter_map(|b| match &self.faces[b] {
+                            FaceCondition::Dirichlet(Some(e)) => Some(e),
+                            _ => None,
+                        })
+                        .next();
+                    if let Some(e) = own {
+                        dirichlet[i] = finite(e.eval(x), "Dirichlet data", i, x)?;
+                    }
+                }
+                ParticleKind::Flux => {
+                    let mut row = FluxRow {
+                        particle: i,
+                        alpha: 0.0,
+                        normal: [0.0; D],
+                        gamma: 0.0,
+                    };
+                    for b in faces {
+                        let mut n = [0.0; D];
+                        n[b / 2] = if b % 2 == 0 { -1.0 } else { 1.0 };
+                        // n . M grad p of the exact solution, = -n . u
+                        let exact_flux = || {
+                            let u = &exact.expect("validated: exact solution").velocity;
+                            -(0..D).map(|k| n[k] * u[k].eval(x)).sum::<f64>()
+                        };
+                        match &self.faces[b] {
+                            FaceCondition::Dirichlet(_) => {
+                                unreachable!("flux particle on a Dirichlet face")
+                            }
+                            FaceCondition::Neumann(q) => {
+                                let q = match q {
+                                    Some(e) => e.eval(x),
+                                    None => -exact_flux(),
+                                };
+                                let q = finite(q, "Neumann flux", i, x)?;
+                                for k in 0..D {
+                                    row.normal[k] += n[k];
+                                }
+                                row.gamma -= q;
+                                out.outflow += areas[b][i] * q;
+                                out.outflow_abs += areas[b][i] * q.abs();
+                            }
+                            FaceCondition::Robin { alpha, beta, gamma } => {
+                                let g = match gamma {
+                                    Some(e) => e.eval(x),
+                                    None => {
+                                        let p = exact.expect("validated").pressure.eval(x);
+                                        alpha * p + beta * exact_flux()
+                                    }
+                                };
+                                row.alpha += alpha;
+                                for k in 0..D {
+                                    row.normal[k] += beta * n[k];
+                                }
+                                row.gamma += finite(g, "Robin data", i, x)?;
+                            }
+                        }
+                    }
+                    out.rows.push(row);
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn finite<const D: usize>(v: f64, field: &str, particle: usize, x: &[f64; D]) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Error::NotFinite {
+            field: field.to_string(),
+            particle,
+            position: x.to_vec(),
+            value: v,
+        })
+    }
+}
+
+/// Surface quadrature weights of the particles on face `bit` (0 elsewhere). Where the face's
+/// particles form a tensor grid (lattices, and the smooth map, which leaves the boundary
+/// lattice in place) the weights are the product trapezoid rule; otherwise $2V_B/\Delta x$
+/// (exact for half-cell boundary volumes).
+pub fn face_areas<const D: usize>(cloud: &ParticleCloud<D>, bit: usize) -> Vec<f64> {
+    let mut w = vec![0.0; cloud.len()];
+    let on: Vec<usize> = (0..cloud.len())
+        .filter(|&i| cloud.faces[i] & (1 << bit) != 0)
+        .collect();
+    if on.is_empty() {
+        return w;
+    }
+    let axis = bit / 2;
+    let tangential: Vec<usize> = (0..D).filter(|&k| k != axis).collect();
+    let tol = 1e-9
+        * cloud
+            .domain
+            .lengths()
+            .iter()
+            .fold(0.0, |a: f64, &b| a.max(b));
+    // distinct coordinates along each tangential axis
+    let grids: Vec<Vec<f64>> = tangential
+        .iter()
+        .map(|&k| {
+            let mut v: Vec<f64> = on.iter().map(|&i| cloud.positions[i][k]).collect();
+            v.sort_by(f64::total_cmp);
+            v.dedup_by(|a, b| (*a - *b).abs() <= tol);
+            v
+        })
+        .collect();
+    let cells: usize = grids.iter().map(Vec::len).product();
+    let grid_ok = cells == on.len() && grids.iter().all(|g| g.len() >= 2);
+    for &i in &on {
+        w[i] = if grid_ok {
+            tangential
+                .iter()
+                .zip(&grids)
+                .map(|(&k, g)| trapezoid_weight(g, cloud.positions[i][k], tol))
+                .product()
+        } else if D == 1 {
+            1.0
+        } else {
+            2.0 * cloud.volumes[i] / cloud.spacing
+        };
+    }
+    w
+}
+
+fn trapezoid_weight(grid: &[f64], t: f64, tol: f64) -> f64 {
+    let j = grid.partition_point(|&g| g < t - tol);
+    let left = if j == 0 { grid[0] } else { grid[j - 1] };
+    let right = if j + 1 >= grid.len() {
+        grid[grid.len() - 1]
+    } else {
+        grid[j + 1]
+    };
+    0.5 * (right - left)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::{lattice, Distribution};
+    use crate::geometry::Aabb;
+
+    #[test]
+    fn face_areas_sum_to_the_face_and_corners_are_flux_or_dirichlet() {
+        let c = lattice(&Aabb::<2>::unit(), 10, 1.3, Distribution::Uniform).unwrap();
+        for bit in 0..4 {
+            let a: f64 = face_areas(&c, bit).iter().sum();
+            assert!((a - 1.0).abs() < 1e-12, "face {bit}: {a}");
+        }
+        let s = lattice(
+            &Aabb::<3>::unit(),
+            6,
+            1.3,
+            Distribution::Smooth { amplitude: 0.1 },
+        )
+        .unwrap();
+        let a: f64 = face_areas(&s, 5).iter().sum();
+        assert!((a - 1.0).abs() < 1e-12, "3D top face: {a}");
+
+        let bc = BoundaryConditions::new(vec![
+            FaceCondition::Dirichlet(None),
+            FaceCondition::Neumann(None),
+            FaceCondition::Neumann(None),
+            FaceCondition::Neumann(None),
+        ]);
+        let mut c = c;
+        bc.apply(&mut c);
+        let kind_at = |x: f64, y: f64| {
+            let i = c
+                .positions
+                .iter()
+                .position(|p| (p[0] - x).abs() < 1e-12 && (p[1] - y).abs() < 1e-12)
+                .unwrap();
+            c.kinds[i]
+        };
+        assert_eq!(kind_at(0.0, 0.0), ParticleKind::Dirichlet);
+        assert_eq!(kind_at(1.0, 0.0), ParticleKind::Flux);
+        assert_eq!(kind_at(0.5, 1.0), ParticleKind::Flux);
+        assert_eq!(kind_at(0.5, 0.5), ParticleKind::Interior);
+        assert!(!bc.is_pure_neumann());
+    }
+}

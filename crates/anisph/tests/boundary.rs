@@ -1,0 +1,175 @@
+//! Neumann, Robin and pure-Neumann boundary conditions: manufactured-solution convergence in
+//! 2D and 3D, the compatibility defect of pure-Neumann data, and the error for incompatible data.
+
+use anisph::analysis::study::{run_levels, StudyRow};
+use anisph::analysis::{run_level, Setup};
+use anisph::cloud::Distribution;
+use anisph::operators::GradientKind;
+use anisph::problem::expr::Expr;
+use anisph::problem::{BoundaryConditions, FaceCondition, Problem, ScalarField};
+use anisph::scheme::SchemeKind;
+
+const P2: &str = "sin(pi*x)*cosh(y) + x*y^2";
+const N2: [[&str; 2]; 2] = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]];
+const JITTER: Distribution = Distribution::Jitter {
+    amplitude: 0.3,
+    seed: 7,
+};
+
+fn study<const D: usize>(setup: &Setup<D>, levels: &[usize]) -> StudyRow {
+    StudyRow::new(
+        String::new(),
+        String::new(),
+        run_levels(setup, levels, |_| {}).unwrap(),
+    )
+}
+
+/// One letter per face in tag order: D Dirichlet, N Neumann, R Robin (alpha 1, beta 1/2).
+fn faces(spec: &str) -> BoundaryConditions {
+    BoundaryConditions::new(
+        spec.chars()
+            .map(|c| match c {
+                'D' => FaceCondition::Dirichlet(None),
+                'N' => FaceCondition::Neumann(None),
+                _ => FaceCondition::Robin {
+                    alpha: 1.0,
+                    beta: 0.5,
+                    gamma: None,
+                },
+            })
+            .collect(),
+    )
+}
+
+fn setup2(bc: &str, scheme: SchemeKind, gradient: GradientKind) -> Setup<2> {
+    let mut problem = Problem::<2>::manufactured(P2, &N2).unwrap();
+    problem.boundary = faces(bc);
+    Setup {
+        scheme,
+        distribution: JITTER,
+        gradient,
+        ..Setup::new(problem)
+    }
+}
+
+#[test]
+fn lv_tensor_is_second_order_with_neumann_and_robin_faces_in_2d() {
+    for bc in ["DNNN", "DRRR", "NDND"] {
+        let r = study(
+            &setup2(bc, SchemeKind::LvTensor, GradientKind::Quadratic),
+            &[20, 40, 80],
+        );
+        let (ap, au) = (r.alpha_p.unwrap(), r.alpha_u.unwrap());
+        assert!(
+            ap >= 1.8 && au >= 1.5,
+            "{bc}: alpha_p = {ap}, alpha_u = {au}"
+        );
+    }
+}
+
+#[test]
+fn lukyanov_vuik_with_neumann_faces_converges_but_not_at_second_order() {
+    // measured (jitter 0.3, quadratic gradient): alpha_p 1.29 (DNNN), 0.91 (DRRR), 0.97 (NDND);
+    // the scalar normalisation's boundary-layer inconsistency is no longer hidden by Dirichlet data
+    for bc in ["DNNN", "DRRR", "NDND"] {
+        let r = study(
+            &setup2(bc, SchemeKind::LukyanovVuik, GradientKind::Quadratic),
+            &[20, 40, 80],
+        );
+        let ap = r.alpha_p.unwrap();
+        assert!(ap >= 0.8, "{bc}: alpha_p = {ap}");
+        assert!(
+            r.levels[2].err_p < r.levels[0].err_p / 2.0,
+            "{bc}: error does not fall"
+        );
+    }
+}
+
+#[test]
+fn three_dimensional_neumann_and_robin_faces_converge() {
+    let mut problem = Problem::<3>::manufactured(
+        "sin(pi*x)*cosh(y) + x*y^2 + z^2",
+        &[
+            ["1", "0.2", "0.1"],
+            ["0.2", "0.5", "0.05"],
+            ["0.1", "0.05", "0.25"],
+        ],
+    )
+    .unwrap();
+    problem.boundary = faces("DNRNNR");
+    let setup = Setup {
+        scheme: SchemeKind::LvTensor,
+        gradient: GradientKind::Quadratic,
+        ..Setup::new(problem)
+    };
+    let r = study(&setup, &[8, 12, 16]);
+    let ap = r.alpha_p.unwrap();
+    assert!(ap >= 1.5, "3D alpha_p = {ap}");
+}
+
+#[test]
+fn pure_neumann_converges_and_reports_its_compatibility_defect() {
+    let setup = setup2("NNNN", SchemeKind::LvTensor, GradientKind::Quadratic);
+    let mut defects = Vec::new();
+    let levels: Vec<_> = [20, 40, 80]
+        .iter()
+        .map(|&n| {
+            let (r, _) = run_level(&setup, n).unwrap();
+            let c = r.neumann.expect("pure Neumann is detected");
+            assert!(c.compatibility.relative < c.compatibility.tolerance);
+            defects.push(c.compatibility.relative);
+            r
+        })
+        .collect();
+    // the quadrature defect of compatible data falls with the spacing
+    assert!(defects[2] < defects[0] / 4.0, "defects {defects:?}");
+    let r = StudyRow::new(String::new(), String::new(), levels);
+    let ap = r.alpha_p.unwrap();
+    assert!(ap >= 1.8, "pure Neumann alpha_p = {ap}");
+}
+
+#[test]
+fn pure_neumann_with_incompatible_data_is_an_input_error() {
+    // g = 1 with zero outflow: the integral of g is 1, the boundary flux 0
+    let mut problem = Problem::<2>::new(
+        anisph::problem::TensorField::Constant(
+            anisph::geometry::SymTensor::new([[1.0, 0.0], [0.0, 1.0]], 0, &[0.0; 2]).unwrap(),
+        ),
+        ScalarField::Constant(1.0),
+        ScalarField::Constant(0.0),
+    );
+    problem.boundary =
+        BoundaryConditions::new(vec![
+            FaceCondition::Neumann(Some(Expr::parse("0").unwrap()));
+            4
+        ]);
+    let err = run_level(&Setup::new(problem.clone()), 10).unwrap_err();
+    assert!(
+        matches!(err, anisph::Error::IncompatibleNeumann { .. }) && err.is_input_error(),
+        "{err}"
+    );
+    assert!(err.to_string().contains("incompatible"), "{err}");
+    // the same source with the balancing outflow q = 1/4 per face is accepted
+    problem.boundary = BoundaryConditions::new(vec![
+        FaceCondition::Neumann(Some(
+            Expr::parse("0.25").unwrap()
+        ));
+        4
+    ]);
+    let (r, _) = run_level(&Setup::new(problem), 10).unwrap();
+    assert!(r.neumann.unwrap().compatibility.relative < 1e-12);
+}
+
+#[test]
+fn neumann_without_a_flux_formula_or_exact_solution_is_rejected() {
+    let mut problem = Problem::<2>::new(
+        anisph::problem::TensorField::Constant(
+            anisph::geometry::SymTensor::new([[1.0, 0.0], [0.0, 1.0]], 0, &[0.0; 2]).unwrap(),
+        ),
+        ScalarField::Constant(1.0),
+        ScalarField::Constant(0.0),
+    );
+    problem.boundary = faces("DNDD");
+    let err = run_level(&Setup::new(problem), 10).unwrap_err();
+    assert!(err.to_string().contains("boundary.right"), "{err}");
+}
