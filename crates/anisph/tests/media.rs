@@ -15,7 +15,7 @@ fn variant(scheme: SchemeKind) -> Variant {
 }
 
 /// Measured (uniform lattice, levels 20, 60, 100): cleary-monaghan 0.95 (isotropic layers),
-/// lukyanov-vuik 1.08 / 1.13, lv-tensor 0.92 / 1.17 (isotropic / anisotropic layers).
+/// lukyanov-vuik 1.18 / 1.09, lv-tensor 1.03 / 1.11 (isotropic / anisotropic layers).
 #[test]
 fn harmonic_schemes_converge_across_a_jump_at_first_order_or_better() {
     for (ratio, schemes) in [
@@ -42,6 +42,42 @@ fn harmonic_schemes_converge_across_a_jump_at_first_order_or_better() {
             assert!(ap >= 0.9, "ratio {ratio}, {}: alpha_p = {ap}", r.scheme);
             assert!(r.interface_error.is_finite() && r.elsewhere_error.is_finite());
             assert!(r.err_p[2] < r.err_p[0] / 3.0, "{}: {:?}", r.scheme, r.err_p);
+        }
+    }
+}
+
+/// On jittered clouds (eps = 0.3) the fitted order over three levels depends on the seed:
+/// measured 0.69-1.25 for lukyanov-vuik and lv-tensor over seeds 2, 3, 7. Before the
+/// flux-consistent first-moment term (`SchemeContext::pair_mobilities`) the error stalled or grew.
+#[test]
+fn harmonic_schemes_converge_across_a_jump_on_jittered_clouds() {
+    let variants = [
+        variant(SchemeKind::LukyanovVuik),
+        variant(SchemeKind::LvTensor),
+    ];
+    for ratio in [1.0, 0.25] {
+        let test = TwoLayer {
+            ratio,
+            ..TwoLayer::default()
+        };
+        for seed in [2, 3, 7] {
+            let d = [Distribution::Jitter {
+                amplitude: 0.3,
+                seed,
+            }];
+            for r in layered::run(&test, &variants, &d, &[20, 60, 100]).unwrap() {
+                let ap = r.alpha_p.unwrap();
+                assert!(
+                    ap >= 0.6,
+                    "ratio {ratio}, seed {seed}, {}: alpha_p = {ap}",
+                    r.scheme
+                );
+                assert!(
+                    r.err_p[1] < r.err_p[0] && r.err_p[2] < r.err_p[0] / 2.5,
+                    "{:?}",
+                    r.err_p
+                );
+            }
         }
     }
 }

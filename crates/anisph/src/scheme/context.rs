@@ -27,9 +27,10 @@ pub struct SchemeContext<'a, const D: usize> {
     pub tensor_normalisation: Option<super::sph::TensorNormalisation<D>>,
     /// The gradient of the deviatoric part's first step (default: corrected).
     pub gradient: crate::operators::GradientKind,
-    /// For media that jump: the line-harmonic effective spherical mobility of each pair,
-    /// aligned with the pairs (see [`SchemeContext::with_line_harmonic_mobility`]).
-    pub pair_spherical: Option<Vec<f64>>,
+    /// For media that jump: per pair (aligned with the pairs), the effective spherical
+    /// mobility and the mobility of the first-moment term (see
+    /// [`SchemeContext::with_line_harmonic_mobility`]).
+    pub pair_spherical: Option<Vec<(f64, f64)>>,
     anisotropic: bool,
 }
 
@@ -113,6 +114,16 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     /// half the line-harmonic mean of the pair where that was computed.
     #[inline]
     pub fn effective_spherical(&self, i: usize, j: usize) -> f64 {
+        self.pair_mobilities(i, j).0
+    }
+
+    /// The pair's effective spherical mobility and the mobility that multiplies the
+    /// first-moment (boundary-vector) term of the corrected schemes: $m_S(I)$, except for a
+    /// pair across a jump, where it is the pair's line-harmonic mean $2M^{\rm eff}_S$, so that
+    /// the term estimates the continuous normal flux $m\nabla p$ instead of $m_I$ times a
+    /// gradient taken across the kink of $p$.
+    #[inline]
+    pub fn pair_mobilities(&self, i: usize, j: usize) -> (f64, f64) {
         if let Some(p) = &self.pair_spherical {
             let row = self.ops.neighbours.row(i);
             if let Ok(k) = row.binary_search(&(j as u32)) {
@@ -120,7 +131,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             }
         }
         let (a, b) = (self.spherical[i], self.spherical[j]);
-        a * b / (a + b)
+        (a * b / (a + b), a)
     }
 
     /// For a medium whose mobility jumps (layers): replaces the two-point harmonic mean of
@@ -129,14 +140,17 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     /// resistance of the layers the segment crosses. Each jump is located by bisection on
     /// `spherical_at` (8 sub-intervals, 50 halvings) and the smooth pieces are integrated by
     /// 3-point Gauss–Legendre. For smooth fields it agrees with the two-point mean to $O(h^2)$,
-    /// and where the interface sits at the midpoint of the pair it equals it.
+    /// and where the interface sits at the midpoint of the pair it equals it. The same pairs get
+    /// the flux-consistent first-moment mobility of [`SchemeContext::pair_mobilities`]; without
+    /// it the corrected schemes do not converge across a jump on jittered clouds (measured:
+    /// errors that stall or grow from n = 60 to 140).
     pub fn with_line_harmonic_mobility(
         mut self,
         spherical_at: impl Fn(&[f64; D]) -> f64 + Sync,
     ) -> Self {
         let ops = self.ops;
         let x = &ops.cloud.positions;
-        let per_row: Vec<Vec<f64>> = (0..ops.len())
+        let per_row: Vec<Vec<(f64, f64)>> = (0..ops.len())
             .into_par_iter()
             .map(|i| {
                 ops.neighbours
@@ -146,14 +160,15 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                         let j = j as usize;
                         let (a, b) = (self.spherical[i], self.spherical[j]);
                         if (a - b).abs() <= 0.01 * a.max(b) {
-                            return a * b / (a + b);
+                            return (a * b / (a + b), a);
                         }
                         let at = |s: f64| -> f64 {
                             let p: [f64; D] =
                                 std::array::from_fn(|k| x[i][k] + s * (x[j][k] - x[i][k]));
                             spherical_at(&p)
                         };
-                        0.5 / line_resistance(&at)
+                        let harmonic = 1.0 / line_resistance(&at);
+                        (0.5 * harmonic, harmonic)
                     })
                     .collect()
             })

@@ -24,7 +24,6 @@ impl<const D: usize> Scheme<D> for LvSpherical {
         let range = ctx.ops.neighbours.range(i);
         let nb = ctx.ops.neighbours.row(i);
         let v = &ctx.ops.cloud.volumes;
-        let m_i = ctx.spherical[i];
         let (tau, n) = (ctx.normalisation[i], &ctx.boundary_vector[i]);
         let a = nb
             .iter()
@@ -32,7 +31,8 @@ impl<const D: usize> Scheme<D> for LvSpherical {
             .zip(&ctx.ops.gradient_weight[range])
             .map(|((&j, &fs), g)| {
                 let j = j as usize;
-                tau * (4.0 * v[j] * ctx.effective_spherical(i, j) * fs - m_i * dot(n, g))
+                let (me, mn) = ctx.pair_mobilities(i, j);
+                tau * (4.0 * v[j] * me * fs - mn * dot(n, g))
             });
         add_two_point(i, nb, a, row);
     }

@@ -140,7 +140,6 @@ impl<const D: usize> Scheme<D> for LvTensor {
         let nb = ops.neighbours.row(i);
         let range = ops.neighbours.range(i);
         let v = &ops.cloud.volumes;
-        let m_i = ctx.spherical[i];
         let a = nb
             .iter()
             .zip(&ops.weight[range.clone()])
@@ -154,7 +153,8 @@ impl<const D: usize> Scheme<D> for LvTensor {
                 } else {
                     0.0
                 };
-                4.0 * v[j] * ctx.effective_spherical(i, j) * fij * ece - m_i * dot(b, gij)
+                let (me, mb) = ctx.pair_mobilities(i, j);
+                4.0 * v[j] * me * fij * ece - mb * dot(b, gij)
             });
         super::add_two_point(i, nb, a, row);
     }
