@@ -342,7 +342,7 @@ fn bad_inputs_of_solve_fail_clearly() {
     // (name, case, points, extra args, exit code, expected text)
     let bicg = GOOD.replace(
         "[scheme]",
-        "[solver]\nname = \"bicgstab\"\nmax_iterations = 1\n[scheme]",
+        "[solver]\nname = \"bicgstab\"\npreconditioner = \"jacobi\"\nmax_iterations = 1\n[scheme]",
     );
     let cases: Vec<BadInput> = vec![
         (

@@ -76,3 +76,18 @@ fn direct_solve_reaches_a_small_true_residual() {
     let scale: f64 = b.iter().map(|v| v.abs()).fold(0.0, f64::max);
     assert!(err <= 1e-10 * scale);
 }
+
+#[test]
+fn amg_krylov_solves_are_bitwise_independent_of_thread_count() {
+    let (a, b) = system::<2>(60, &[["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]]);
+    for name in ["gmres+amg", "bicgstab+ilu0"] {
+        let s: SolverKind = name.parse().unwrap();
+        let par = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap()
+            .install(|| s.solve(&a, &b).unwrap().0);
+        let ser = serial(|| s.solve(&a, &b).unwrap().0);
+        assert_eq!(par, ser, "{name}");
+    }
+}

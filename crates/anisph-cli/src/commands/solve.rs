@@ -28,6 +28,10 @@ pub struct SolveArgs {
     /// Scheme (default: the case's).
     #[arg(long)]
     scheme: Option<SchemeKind>,
+    /// Linear solver (default: the case's, else auto): auto, direct, gmres, bicgstab, cg, or
+    /// METHOD+PRECONDITIONER (gmres+amg, gmres+ilu0, bicgstab+jacobi, ...).
+    #[arg(long)]
+    solver: Option<anisph::linalg::SolverKind>,
     /// Skip the monotonicity analysis (two extra solves, and a dense inverse up to 3000 unknowns).
     #[arg(long)]
     no_monotone: bool,
@@ -167,6 +171,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     let mut case = Case::from_path(&args.case)?;
     if let Some(s) = args.scheme {
         case.scheme = s;
+    }
+    if let Some(s) = args.solver {
+        case.solver = s;
     }
     let n = args.n.unwrap_or(case.n);
     if case.points.is_none() && n < 2 {

@@ -38,6 +38,10 @@ pub struct StudyArgs {
     /// monotone: cells per side of the rotated test (default 40).
     #[arg(long, default_value_t = 40)]
     n_rotated: usize,
+    /// Linear solver: auto (default: LU for small systems, GMRES+AMG above), direct, gmres,
+    /// bicgstab, cg, or METHOD+PRECONDITIONER (gmres+ilu0, bicgstab+jacobi, ...).
+    #[arg(long)]
+    solver: Option<anisph::linalg::SolverKind>,
     /// deck: dimension 2 (the deck's table) or 3 (the unit cube, D = diag(1, 1/2, 1/4)).
     #[arg(long, default_value_t = 2)]
     dim: usize,
@@ -201,6 +205,7 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         scheme: args.scheme.unwrap_or(defaults.scheme),
         kernel: args.kernel.unwrap_or(defaults.kernel),
         gradient: args.gradient.unwrap_or(defaults.gradient),
+        solver: args.solver.unwrap_or(defaults.solver),
         ..defaults
     };
     if args.dim == 3 {
@@ -223,11 +228,12 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     header.push("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T = [[13/16, 3*sqrt(3)/16], [3*sqrt(3)/16, 7/16]]".to_string());
     header.push(format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed));
     header.push(format!(
-        "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), levels n = {}",
+        "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
         params.scheme,
         params.kernel,
         params.gradient.name(),
         params.kappa,
+        params.solver.label(),
         lv.join(",")
     ));
     header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
@@ -251,7 +257,7 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         parameters: serde_json::json!({
             "study": "deck", "exact": deck::EXACT, "levels": levels,
             "weak_jitter": params.weak, "high_jitter": params.high, "seed": params.seed,
-            "solver": "direct",
+            "solver": params.solver.label(),
         }),
         rows: Vec::new(),
     };
@@ -263,7 +269,10 @@ fn run_deck_3d(
     args: &StudyArgs,
     params: DeckParams,
 ) -> Result<(StudyReport, Vec<String>, Summaries)> {
-    let levels = args.levels.clone().unwrap_or_else(|| vec![8, 12, 16, 24]);
+    let levels = args
+        .levels
+        .clone()
+        .unwrap_or_else(|| vec![12, 16, 24, 32, 48]);
     let lv: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
     let fmt_m = |m: [[f64; 3]; 3]| {
         let rows: Vec<String> = m
@@ -288,11 +297,12 @@ fn run_deck_3d(
         ),
         format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed),
         format!(
-            "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), levels n = {}",
+            "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
             params.scheme,
             params.kernel,
             params.gradient.name(),
             params.kappa,
+            params.solver.label(),
             lv.join(",")
         ),
         "  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string(),
@@ -313,7 +323,7 @@ fn run_deck_3d(
                 "study": "deck", "dimension": 3, "exact": deck::EXACT_3D, "levels": levels,
                 "tensor_D": deck::tensor_3d("D"), "tensor_N": deck::tensor_3d("N"),
                 "weak_jitter": params.weak, "high_jitter": params.high, "seed": params.seed,
-                "solver": "direct",
+                "solver": params.solver.label(),
             }),
             rows,
         },
@@ -335,6 +345,9 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     }
     if let Some(k) = args.kappa {
         case.kappa = k;
+    }
+    if let Some(s) = args.solver {
+        case.solver = s;
     }
     if let Some(l) = &args.levels {
         case.levels = l.clone();
@@ -360,7 +373,7 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         case.kernel,
         case.gradient.name(),
         case.kappa,
-        case.solver.name(),
+        case.solver.label(),
         lv.join(",")
     ));
     header.push(format!("  boundary: {}", case.boundary_label()));
@@ -393,7 +406,7 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         kernel: case.kernel.to_string(),
         kappa: case.kappa,
         h_definition: "smoothing length h = kappa * dx",
-        parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.name(), "boundary": case.boundary_label() }),
+        parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.label(), "boundary": case.boundary_label() }),
         rows,
     };
     Ok((report, header, summaries))

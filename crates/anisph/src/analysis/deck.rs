@@ -104,6 +104,9 @@ pub struct DeckParams {
     pub kernel: KernelKind,
     /// Gradient of the velocity and the deviatoric part (default corrected).
     pub gradient: crate::operators::GradientKind,
+    /// Linear solver (default `auto`).
+    #[serde(skip)]
+    pub solver: SolverKind,
 }
 
 impl Default for DeckParams {
@@ -116,6 +119,7 @@ impl Default for DeckParams {
             scheme: SchemeKind::LukyanovVuik,
             kernel: KernelKind::CubicSpline,
             gradient: Default::default(),
+            solver: SolverKind::default(),
         }
     }
 }
@@ -156,7 +160,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
                     kappa: params.kappa,
                     kernel: params.kernel,
                     scheme: params.scheme,
-                    solver: SolverKind::Direct,
+                    solver: params.solver,
                     seibold: Default::default(),
                     gradient: params.gradient,
                     cloud: None,
@@ -170,7 +174,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
 /// The exact solution of the 3D deck study.
 pub const EXACT_3D: &str = "sin(pi*x)*cosh(y) + x*y^2 + z^2";
 
-/// The rotation of the 3D N tensor: $R = R_z(30°)\,R_x(30°)$ (two axes) [INF].
+/// The rotation of the 3D N tensor: $R = R_z(30°)\,R_x(30°)$ (two axes) (SPEC tag INF).
 fn rotation_3d() -> [[f64; 3]; 3] {
     let (s, c) = 30f64.to_radians().sin_cos();
     let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
@@ -235,6 +239,7 @@ pub fn setups_3d(params: &DeckParams) -> Result<Vec<(&'static str, &'static str,
                     kernel: params.kernel,
                     scheme: params.scheme,
                     gradient: params.gradient,
+                    solver: params.solver,
                     ..Setup::new(problem)
                 },
             ));

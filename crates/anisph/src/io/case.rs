@@ -195,22 +195,26 @@ struct SchemeSpec {
 struct SolverSpec {
     #[serde(default = "default_solver")]
     name: String,
+    preconditioner: Option<String>,
     tolerance: Option<f64>,
     max_iterations: Option<usize>,
+    restart: Option<usize>,
 }
 
 impl Default for SolverSpec {
     fn default() -> Self {
         Self {
             name: default_solver(),
+            preconditioner: None,
             tolerance: None,
             max_iterations: None,
+            restart: None,
         }
     }
 }
 
 fn default_solver() -> String {
-    "direct".into()
+    "auto".into()
 }
 
 #[derive(Debug, Deserialize)]
@@ -583,10 +587,12 @@ impl Case {
                 format!("must be positive, got {compatibility_tolerance}"),
             ));
         }
-        let solver = SolverKind::from_name(
+        let solver = SolverKind::from_spec(
             &raw.solver.name,
+            raw.solver.preconditioner.as_deref(),
             raw.solver.tolerance,
             raw.solver.max_iterations,
+            raw.solver.restart,
         )
         .map_err(|e| Error::config(at("solver"), e.to_string()))?;
         let case = Case {

@@ -60,6 +60,7 @@ impl LinearSolver for DirectLu {
                 residual,
                 setup_seconds,
                 solve_seconds,
+                history: Vec::new(),
             },
         ))
     }

@@ -1,63 +1,242 @@
-//! BiCGStab with a Jacobi preconditioner, for non-symmetric systems (van der Vorst 1992).
-//!
-//! A baseline iterative solver; the scalable preconditioners are issue "Solvers that scale".
+//! Krylov solvers for $Ax = b$, right-preconditioned, each ending with a check of the true
+//! residual: restarted GMRES(m) (Saad & Schultz 1986, Givens rotations), BiCGStab (van der
+//! Vorst 1992) for non-symmetric systems, and CG for symmetric positive-definite ones.
 
+use super::precond::Preconditioner;
 use super::solver::relative_residual;
 use super::{CsrMatrix, SolveInfo};
 use crate::error::{Error, Result};
+use rayon::prelude::*;
 use std::time::Instant;
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// Stopping and restart parameters.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct KrylovParams {
+    /// Relative residual $\|b - Ax\|/\|b\|$ to reach (default $10^{-10}$).
+    pub tolerance: f64,
+    /// Iteration limit (default 10 000).
+    pub max_iterations: usize,
+    /// GMRES restart length $m$ (default 50).
+    pub restart: usize,
 }
 
-/// Solves $Ax = b$ to relative residual `tolerance` within `max_iterations`.
+impl Default for KrylovParams {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-10,
+            max_iterations: 10_000,
+            restart: 50,
+        }
+    }
+}
+
+/// The Krylov methods.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum KrylovMethod {
+    /// Restarted GMRES(m).
+    Gmres,
+    /// BiCGStab.
+    Bicgstab,
+    /// Conjugate gradients (symmetric positive-definite $A$ and preconditioner).
+    Cg,
+}
+
+impl KrylovMethod {
+    /// The name used in case files.
+    pub fn name(self) -> &'static str {
+        match self {
+            KrylovMethod::Gmres => "gmres",
+            KrylovMethod::Bicgstab => "bicgstab",
+            KrylovMethod::Cg => "cg",
+        }
+    }
+}
+
+/// Parallel over fixed chunks, summed in order: the same bits for any thread count.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    const CHUNK: usize = 8192;
+    let parts: Vec<f64> = a
+        .par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum())
+        .collect();
+    parts.iter().sum()
+}
+
+fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
+    y.par_iter_mut().zip(x).for_each(|(y, x)| *y += alpha * x);
+}
+
+struct Outcome<'a> {
+    name: &'a str,
+    iterations: usize,
+    history: Vec<f64>,
+    setup_seconds: f64,
+    started: Instant,
+    tolerance: f64,
+}
+
+fn finish(a: &CsrMatrix, b: &[f64], x: Vec<f64>, o: Outcome<'_>) -> Result<(Vec<f64>, SolveInfo)> {
+    let residual = relative_residual(a, &x, b);
+    let info = SolveInfo {
+        solver: o.name.into(),
+        iterations: o.iterations,
+        residual,
+        setup_seconds: o.setup_seconds,
+        solve_seconds: o.started.elapsed().as_secs_f64(),
+        history: o.history,
+    };
+    // the recurrence can drift from the true residual; allow a factor 10
+    if residual.is_finite() && residual <= 10.0 * o.tolerance {
+        Ok((x, info))
+    } else {
+        Err(Error::NoConvergence {
+            iterations: o.iterations,
+            residual,
+        })
+    }
+}
+
+/// Solves with `method` and the preconditioner `m` (built in `setup_seconds`).
 ///
 /// # Errors
-/// [`Error::NoConvergence`] with the iterations and the residual reached;
-/// [`Error::Solver`] for a zero diagonal or a breakdown.
-pub fn bicgstab(
+/// [`Error::NoConvergence`] with the iterations and the true residual reached;
+/// [`Error::Solver`] for a breakdown.
+pub fn solve(
+    method: KrylovMethod,
     a: &CsrMatrix,
     b: &[f64],
-    tolerance: f64,
-    max_iterations: usize,
+    params: &KrylovParams,
+    m: &dyn Preconditioner,
+    setup_seconds: f64,
 ) -> Result<(Vec<f64>, SolveInfo)> {
-    let t0 = Instant::now();
-    let n = a.nrows();
-    let mut inv_diag = Vec::with_capacity(n);
-    for i in 0..n {
-        let d = a.get(i, i);
-        if d == 0.0 || !d.is_finite() {
-            return Err(Error::Solver {
-                solver: "bicgstab".into(),
-                message: format!("zero diagonal in row {i}: Jacobi preconditioner undefined"),
-            });
-        }
-        inv_diag.push(1.0 / d);
-    }
-    let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let nb = dot(b, b).sqrt();
-    let mut x = vec![0.0; n];
+    let n = a.nrows();
+    let nb = norm(b);
+    let name = method.name();
+    let outcome = |iterations, history| Outcome {
+        name,
+        iterations,
+        history,
+        setup_seconds,
+        started: t1,
+        tolerance: params.tolerance,
+    };
     if nb == 0.0 {
-        return Ok((
-            x,
-            SolveInfo {
-                solver: "bicgstab".into(),
-                iterations: 0,
-                residual: 0.0,
-                setup_seconds,
-                solve_seconds: 0.0,
-            },
-        ));
+        return finish(a, b, vec![0.0; n], outcome(0, vec![0.0]));
     }
+    let (x, it, hist) = match method {
+        KrylovMethod::Gmres => gmres(a, b, params, m, nb)?,
+        KrylovMethod::Bicgstab => bicgstab(a, b, params, m, nb)?,
+        KrylovMethod::Cg => cg(a, b, params, m, nb)?,
+    };
+    finish(a, b, x, outcome(it, hist))
+}
+
+type Run = (Vec<f64>, usize, Vec<f64>);
+
+fn gmres(
+    a: &CsrMatrix,
+    b: &[f64],
+    p: &KrylovParams,
+    m: &dyn Preconditioner,
+    nb: f64,
+) -> Result<Run> {
+    let n = a.nrows();
+    let restart = p.restart.max(1);
+    let mut x = vec![0.0; n];
+    let mut hist = vec![1.0];
+    let mut it = 0;
+    let mut z = vec![0.0; n];
+    loop {
+        let ax = a.mul_vec(&x);
+        let r: Vec<f64> = b.par_iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let beta = norm(&r);
+        if beta / nb <= p.tolerance || it >= p.max_iterations {
+            return Ok((x, it, hist));
+        }
+        let mut v: Vec<Vec<f64>> = vec![r.iter().map(|v| v / beta).collect()];
+        let mut h = vec![vec![0.0; restart]; restart + 1];
+        let (mut cs, mut sn) = (vec![0.0; restart], vec![0.0; restart]);
+        let mut g = vec![0.0; restart + 1];
+        g[0] = beta;
+        let mut k_done = 0;
+        for k in 0..restart {
+            m.apply(&v[k], &mut z);
+            let mut w = a.mul_vec(&z);
+            // modified Gram-Schmidt
+            for (j, vj) in v.iter().enumerate() {
+                h[j][k] = dot(&w, vj);
+                axpy(&mut w, -h[j][k], vj);
+            }
+            h[k + 1][k] = norm(&w);
+            for j in 0..k {
+                let t = cs[j] * h[j][k] + sn[j] * h[j + 1][k];
+                h[j + 1][k] = -sn[j] * h[j][k] + cs[j] * h[j + 1][k];
+                h[j][k] = t;
+            }
+            let d = (h[k][k] * h[k][k] + h[k + 1][k] * h[k + 1][k]).sqrt();
+            if d == 0.0 {
+                return Err(Error::Solver {
+                    solver: "gmres".into(),
+                    message: format!("breakdown at iteration {}", it + 1),
+                });
+            }
+            cs[k] = h[k][k] / d;
+            sn[k] = h[k + 1][k] / d;
+            h[k][k] = d;
+            h[k + 1][k] = 0.0;
+            g[k + 1] = -sn[k] * g[k];
+            g[k] *= cs[k];
+            it += 1;
+            k_done = k + 1;
+            let res = g[k + 1].abs() / nb;
+            hist.push(res);
+            let hk1 = norm(&w);
+            if res <= p.tolerance || it >= p.max_iterations || hk1 == 0.0 {
+                break;
+            }
+            v.push(w.iter().map(|x| x / hk1).collect());
+        }
+        // y = H^-1 g, x += M^-1 V y
+        let mut y = vec![0.0; k_done];
+        for i in (0..k_done).rev() {
+            let s: f64 = (i + 1..k_done).map(|j| h[i][j] * y[j]).sum();
+            y[i] = (g[i] - s) / h[i][i];
+        }
+        let mut u = vec![0.0; n];
+        for (j, yj) in y.iter().enumerate() {
+            axpy(&mut u, *yj, &v[j]);
+        }
+        m.apply(&u, &mut z);
+        axpy(&mut x, 1.0, &z);
+        if hist.last().is_some_and(|&r| r <= p.tolerance) || it >= p.max_iterations {
+            return Ok((x, it, hist));
+        }
+    }
+}
+
+fn bicgstab(
+    a: &CsrMatrix,
+    b: &[f64],
+    p: &KrylovParams,
+    m: &dyn Preconditioner,
+    nb: f64,
+) -> Result<Run> {
+    let n = a.nrows();
+    let mut x = vec![0.0; n];
     let mut r = b.to_vec();
     let r0 = r.clone();
     let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
     let mut v = vec![0.0; n];
-    let mut p = vec![0.0; n];
-    let mut res = 1.0;
-    for it in 1..=max_iterations {
+    let mut pv = vec![0.0; n];
+    let (mut ph, mut sh) = (vec![0.0; n], vec![0.0; n]);
+    let mut hist = vec![1.0];
+    for it in 1..=p.max_iterations {
         let rho_new = dot(&r0, &r);
         if rho_new == 0.0 || omega == 0.0 {
             return Err(Error::Solver {
@@ -67,38 +246,64 @@ pub fn bicgstab(
         }
         let beta = (rho_new / rho) * (alpha / omega);
         rho = rho_new;
-        for i in 0..n {
-            p[i] = r[i] + beta * (p[i] - omega * v[i]);
-        }
-        let ph: Vec<f64> = p.iter().zip(&inv_diag).map(|(a, d)| a * d).collect();
+        pv.par_iter_mut()
+            .zip(r.par_iter().zip(&v))
+            .for_each(|(p, (r, v))| *p = r + beta * (*p - omega * v));
+        m.apply(&pv, &mut ph);
         v = a.mul_vec(&ph);
         alpha = rho / dot(&r0, &v);
-        let s: Vec<f64> = r.iter().zip(&v).map(|(r, v)| r - alpha * v).collect();
-        let sh: Vec<f64> = s.iter().zip(&inv_diag).map(|(a, d)| a * d).collect();
+        let s: Vec<f64> = r.par_iter().zip(&v).map(|(r, v)| r - alpha * v).collect();
+        m.apply(&s, &mut sh);
         let t = a.mul_vec(&sh);
         let tt = dot(&t, &t);
         omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
-        for i in 0..n {
-            x[i] += alpha * ph[i] + omega * sh[i];
-            r[i] = s[i] - omega * t[i];
-        }
-        res = dot(&r, &r).sqrt() / nb;
-        if res <= tolerance {
-            let residual = relative_residual(a, &x, b);
-            return Ok((
-                x,
-                SolveInfo {
-                    solver: "bicgstab".into(),
-                    iterations: it,
-                    residual,
-                    setup_seconds,
-                    solve_seconds: t1.elapsed().as_secs_f64(),
-                },
-            ));
+        axpy(&mut x, alpha, &ph);
+        axpy(&mut x, omega, &sh);
+        r.par_iter_mut()
+            .zip(s.par_iter().zip(&t))
+            .for_each(|(r, (s, t))| *r = s - omega * t);
+        let res = norm(&r) / nb;
+        hist.push(res);
+        if res <= p.tolerance {
+            return Ok((x, it, hist));
         }
     }
-    Err(Error::NoConvergence {
-        iterations: max_iterations,
-        residual: res,
-    })
+    Ok((x, p.max_iterations, hist))
+}
+
+fn cg(a: &CsrMatrix, b: &[f64], p: &KrylovParams, m: &dyn Preconditioner, nb: f64) -> Result<Run> {
+    let n = a.nrows();
+    let mut x = vec![0.0; n];
+    let mut r = b.to_vec();
+    let mut z = vec![0.0; n];
+    m.apply(&r, &mut z);
+    let mut d = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut hist = vec![1.0];
+    for it in 1..=p.max_iterations {
+        let q = a.mul_vec(&d);
+        let dq = dot(&d, &q);
+        if dq <= 0.0 {
+            return Err(Error::Solver {
+                solver: "cg".into(),
+                message: format!("d.Ad = {dq:.3e} <= 0 at iteration {it}: the matrix is not symmetric positive definite (use gmres or bicgstab)"),
+            });
+        }
+        let alpha = rz / dq;
+        axpy(&mut x, alpha, &d);
+        axpy(&mut r, -alpha, &q);
+        let res = norm(&r) / nb;
+        hist.push(res);
+        if res <= p.tolerance {
+            return Ok((x, it, hist));
+        }
+        m.apply(&r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        d.par_iter_mut()
+            .zip(&z)
+            .for_each(|(d, z)| *d = z + beta * *d);
+    }
+    Ok((x, p.max_iterations, hist))
 }

@@ -1,12 +1,16 @@
 //! Sparse matrices and linear solvers. The only module that names the sparse-matrix crate
 //! (faer).
 
+pub mod amg;
 mod csr;
 pub mod dense;
 mod direct;
 pub mod krylov;
+pub mod precond;
 mod solver;
 
 pub use csr::CsrMatrix;
 pub use direct::DirectLu;
-pub use solver::{LinearSolver, SolveInfo, SolverKind};
+pub use krylov::{KrylovMethod, KrylovParams};
+pub use precond::{PrecondKind, Preconditioner};
+pub use solver::{LinearSolver, SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};

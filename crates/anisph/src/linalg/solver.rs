@@ -1,21 +1,26 @@
 //! The solver interface.
 
+use super::krylov::{self, KrylovMethod, KrylovParams};
+use super::precond::PrecondKind;
 use super::{CsrMatrix, DirectLu};
 use crate::error::{Error, Result};
 
 /// What a solve reports.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct SolveInfo {
-    /// Solver name.
+    /// Solver name (`direct`, or `gmres+amg`, ...).
     pub solver: String,
     /// Iterations (1 for a direct solve).
     pub iterations: usize,
     /// True relative residual $\|b - Ax\|_2 / \|b\|_2$.
     pub residual: f64,
-    /// Set-up (factorisation) time in seconds.
+    /// Set-up (factorisation or preconditioner) time in seconds.
     pub setup_seconds: f64,
     /// Solve time in seconds.
     pub solve_seconds: f64,
+    /// Relative residual after each iteration (iterative solvers; the recurrence's estimate).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub history: Vec<f64>,
 }
 
 /// A solver for $Ax = b$ with square sparse $A$.
@@ -28,19 +33,42 @@ pub trait LinearSolver {
     fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)>;
 }
 
+/// Up to this many non-zeros `auto` uses the sparse LU, above it AMG-preconditioned GMRES.
+/// Measured on this project's 2-core machine (`cargo run --release -p anisph --example
+/// solvers`): for the deck's full 2D scheme LU and GMRES+AMG break even near 5·10⁴ non-zeros
+/// (n = 30: 0.08 s against 0.06 s; n = 50, 1.5·10⁵ non-zeros: 0.29 s against 0.02 s).
+pub const AUTO_DIRECT_LIMIT: usize = 50_000;
+
 /// The solvers anisph offers, by name.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SolverKind {
     /// Sparse LU with partial pivoting (faer).
-    #[default]
     Direct,
-    /// BiCGStab with a Jacobi preconditioner.
-    Bicgstab {
-        /// Relative residual to reach.
-        tolerance: f64,
-        /// Iteration limit.
-        max_iterations: usize,
+    /// A Krylov method with a preconditioner.
+    Krylov {
+        /// GMRES, BiCGStab or CG.
+        method: KrylovMethod,
+        /// The preconditioner.
+        preconditioner: PrecondKind,
+        /// Tolerance, iteration limit, restart.
+        params: KrylovParams,
     },
+    /// Sparse LU up to [`AUTO_DIRECT_LIMIT`] non-zeros or for a matrix with a zero diagonal
+    /// (a bordered pure-Neumann system), GMRES + AMG otherwise, falling back to LU if GMRES
+    /// does not converge (the report's solver name says so).
+    Auto {
+        /// The iterative parameters above the limit.
+        params: KrylovParams,
+    },
+}
+
+impl Default for SolverKind {
+    /// `auto` with tolerance $10^{-10}$.
+    fn default() -> Self {
+        SolverKind::Auto {
+            params: KrylovParams::default(),
+        }
+    }
 }
 
 impl SolverKind {
@@ -48,46 +76,104 @@ impl SolverKind {
     pub fn name(self) -> &'static str {
         match self {
             SolverKind::Direct => "direct",
-            SolverKind::Bicgstab { .. } => "bicgstab",
+            SolverKind::Krylov { method, .. } => method.name(),
+            SolverKind::Auto { .. } => "auto",
         }
     }
 
-    /// A solver by name, with the iterative parameters (defaults 1e-10 and 10 000).
+    /// `name` plus the preconditioner, e.g. `gmres+amg`.
+    pub fn label(self) -> String {
+        match self {
+            SolverKind::Krylov {
+                method,
+                preconditioner,
+                ..
+            } => format!("{}+{}", method.name(), preconditioner.name()),
+            other => other.name().to_string(),
+        }
+    }
+
+    /// A solver by name (`direct`, `gmres`, `bicgstab`, `cg`, `auto`), with the preconditioner
+    /// (default `amg`) and the iterative parameters (defaults $10^{-10}$, 10 000, restart 50).
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for an unknown name or a bad parameter.
+    pub fn from_spec(
+        name: &str,
+        preconditioner: Option<&str>,
+        tolerance: Option<f64>,
+        max_iterations: Option<usize>,
+        restart: Option<usize>,
+    ) -> Result<Self> {
+        let tolerance = tolerance.unwrap_or(1e-10);
+        if !(tolerance > 0.0 && tolerance < 1.0) {
+            return Err(Error::parameter(
+                "solver.tolerance",
+                format!("must be in (0, 1), got {tolerance}"),
+            ));
+        }
+        let params = KrylovParams {
+            tolerance,
+            max_iterations: max_iterations.unwrap_or(10_000).max(1),
+            restart: restart.unwrap_or(50).max(1),
+        };
+        let method = match name {
+            "direct" | "auto" => {
+                if preconditioner.is_some() {
+                    return Err(Error::parameter(
+                        "solver.preconditioner",
+                        format!("`{name}` takes no preconditioner"),
+                    ));
+                }
+                return Ok(if name == "direct" {
+                    SolverKind::Direct
+                } else {
+                    SolverKind::Auto { params }
+                });
+            }
+            "gmres" => KrylovMethod::Gmres,
+            "bicgstab" => KrylovMethod::Bicgstab,
+            "cg" => KrylovMethod::Cg,
+            _ => {
+                return Err(Error::parameter(
+                    "solver",
+                    format!(
+                        "unknown solver `{name}` (expected direct, auto, gmres, bicgstab or cg)"
+                    ),
+                ))
+            }
+        };
+        let preconditioner = match preconditioner {
+            Some(p) => PrecondKind::from_name(p)?,
+            None => PrecondKind::Amg,
+        };
+        Ok(SolverKind::Krylov {
+            method,
+            preconditioner,
+            params,
+        })
+    }
+
+    /// As [`SolverKind::from_spec`] without preconditioner and restart.
+    ///
+    /// # Errors
+    /// As [`SolverKind::from_spec`].
     pub fn from_name(
         name: &str,
         tolerance: Option<f64>,
         max_iterations: Option<usize>,
     ) -> Result<Self> {
-        match name {
-            "direct" => Ok(SolverKind::Direct),
-            "bicgstab" => {
-                let tolerance = tolerance.unwrap_or(1e-10);
-                if !(tolerance > 0.0 && tolerance < 1.0) {
-                    return Err(Error::parameter(
-                        "solver.tolerance",
-                        format!("must be in (0, 1), got {tolerance}"),
-                    ));
-                }
-                Ok(SolverKind::Bicgstab {
-                    tolerance,
-                    max_iterations: max_iterations.unwrap_or(10_000).max(1),
-                })
-            }
-            _ => Err(Error::parameter(
-                "solver",
-                format!("unknown solver `{name}` (expected direct or bicgstab)"),
-            )),
-        }
+        Self::from_spec(name, None, tolerance, max_iterations, None)
     }
 }
 
 impl std::str::FromStr for SolverKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        Self::from_name(s, None, None)
+        match s.split_once('+') {
+            Some((m, p)) => Self::from_spec(m, Some(p), None, None, None),
+            None => Self::from_name(s, None, None),
+        }
     }
 }
 
@@ -95,10 +181,42 @@ impl LinearSolver for SolverKind {
     fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
         match *self {
             SolverKind::Direct => DirectLu.solve(a, b),
-            SolverKind::Bicgstab {
-                tolerance,
-                max_iterations,
-            } => super::krylov::bicgstab(a, b, tolerance, max_iterations),
+            SolverKind::Auto { params } => {
+                let zero_diagonal = (0..a.nrows()).any(|i| a.get(i, i) == 0.0);
+                if a.nnz() <= AUTO_DIRECT_LIMIT || zero_diagonal {
+                    let (x, mut info) = DirectLu.solve(a, b)?;
+                    info.solver = "auto: direct".into();
+                    return Ok((x, info));
+                }
+                let krylov = SolverKind::Krylov {
+                    method: KrylovMethod::Gmres,
+                    preconditioner: PrecondKind::Amg,
+                    params,
+                };
+                match krylov.solve(a, b) {
+                    Ok((x, mut info)) => {
+                        info.solver = "auto: gmres+amg".into();
+                        Ok((x, info))
+                    }
+                    Err(e) => {
+                        let (x, mut info) = DirectLu.solve(a, b)?;
+                        info.solver = format!("auto: direct (gmres+amg failed: {e})");
+                        Ok((x, info))
+                    }
+                }
+            }
+            SolverKind::Krylov {
+                method,
+                preconditioner,
+                params,
+            } => {
+                let t0 = std::time::Instant::now();
+                let m = preconditioner.build(a)?;
+                let setup = t0.elapsed().as_secs_f64();
+                let (x, mut info) = krylov::solve(method, a, b, &params, m.as_ref(), setup)?;
+                info.solver = self.label();
+                Ok((x, info))
+            }
         }
     }
 }

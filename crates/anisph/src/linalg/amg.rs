@@ -1,0 +1,462 @@
+//! Smoothed-aggregation algebraic multigrid (Vaněk, Mandel & Brezina 1996), as a preconditioner
+//! for the Krylov solvers; pure Rust.
+//!
+//! Set-up, per level: the strength graph $|a_{ij}| \ge \theta \max_{k\ne i}|a_{ik}|$
+//! (symmetrised, so it also suits the non-symmetric SPH operators), greedy aggregation (seeds
+//! whose strong neighbours are all free, then attach the rest), the piecewise-constant tentative
+//! prolongator (constants are the near-null space of every scheme), smoothed by one damped
+//! Jacobi step $P = (I - \omega D^{-1} A) P_0$ with $\omega = \tfrac43 / \rho(D^{-1}A)$ (power
+//! iteration) on the filtered matrix (weak entries lumped onto the diagonal), restriction $R = P^T$ and the Galerkin product $A_c = R A P$ (parallel sparse
+//! products). Coarsening stops at `max_coarse` unknowns, where a dense LU (inverse) solves.
+//! Cycle: V(1,1) with forward Gauss–Seidel before and backward Gauss–Seidel after the coarse
+//! correction.
+
+use super::dense::dense_inverse;
+use super::CsrMatrix;
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+
+/// Parameters of the AMG set-up.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct AmgParams {
+    /// Strength threshold $\theta$, relative to the row's largest coupling (default 0.25 (SPEC tag INF)).
+    pub strength: f64,
+    /// Stop coarsening at this many unknowns (default 400).
+    pub max_coarse: usize,
+    /// At most this many levels (default 25).
+    pub max_levels: usize,
+    /// Gauss–Seidel sweeps before and after the coarse correction (default 1).
+    pub sweeps: usize,
+}
+
+impl Default for AmgParams {
+    fn default() -> Self {
+        Self {
+            strength: 0.25,
+            max_coarse: 400,
+            max_levels: 25,
+            sweeps: 1,
+        }
+    }
+}
+
+#[derive(Debug)]
+struct Level {
+    a: CsrMatrix,
+    p: CsrMatrix,
+    r: CsrMatrix,
+    diag: Vec<f64>,
+}
+
+/// A multigrid hierarchy.
+#[derive(Debug)]
+pub struct Amg {
+    levels: Vec<Level>,
+    coarse: CsrMatrix,
+    coarse_inverse: Vec<f64>,
+    params: AmgParams,
+}
+
+impl Amg {
+    /// Builds the hierarchy of `a`.
+    ///
+    /// # Errors
+    /// [`Error::Solver`] for a zero diagonal or a singular coarsest matrix.
+    pub fn new(a: &CsrMatrix, params: &AmgParams) -> Result<Self> {
+        let mut levels = Vec::new();
+        let mut current = a.clone();
+        while current.nrows() > params.max_coarse && levels.len() + 1 < params.max_levels {
+            let diag = diagonal(&current)?;
+            let strong = strong_graph(&current, params.strength);
+            let agg = aggregate(&current, &strong);
+            let nc = agg.iter().copied().max().map_or(0, |m| m as usize + 1);
+            if nc == 0 || nc as f64 > 0.9 * current.nrows() as f64 {
+                break; // not coarsening any more
+            }
+            let p0 = tentative(&agg, nc);
+            let p = smooth_prolongator(&filtered(&current, &strong), &p0);
+            let r = transpose(&p);
+            let coarse = spgemm(&r, &spgemm(&current, &p));
+            levels.push(Level {
+                a: current,
+                p,
+                r,
+                diag,
+            });
+            current = coarse;
+        }
+        let coarse_inverse = dense_inverse(&current).ok_or_else(|| Error::Solver {
+            solver: "amg".into(),
+            message: format!(
+                "the coarsest matrix ({} unknowns) is singular",
+                current.nrows()
+            ),
+        })?;
+        Ok(Self {
+            levels,
+            coarse: current,
+            coarse_inverse,
+            params: *params,
+        })
+    }
+
+    /// Unknowns per level, finest first.
+    pub fn sizes(&self) -> Vec<usize> {
+        self.levels
+            .iter()
+            .map(|l| l.a.nrows())
+            .chain(std::iter::once(self.coarse.nrows()))
+            .collect()
+    }
+
+    /// Operator complexity $\sum_\ell \mathrm{nnz}(A_\ell) / \mathrm{nnz}(A_0)$.
+    pub fn operator_complexity(&self) -> f64 {
+        let total: usize = self.levels.iter().map(|l| l.a.nnz()).sum::<usize>() + self.coarse.nnz();
+        let fine = self.levels.first().map_or(self.coarse.nnz(), |l| l.a.nnz());
+        total as f64 / fine.max(1) as f64
+    }
+
+    fn cycle(&self, k: usize, b: &[f64], x: &mut [f64]) {
+        if k == self.levels.len() {
+            let n = b.len();
+            for (i, xi) in x.iter_mut().enumerate() {
+                *xi = (0..n).map(|j| self.coarse_inverse[i * n + j] * b[j]).sum();
+            }
+            return;
+        }
+        let l = &self.levels[k];
+        x.iter_mut().for_each(|v| *v = 0.0);
+        for _ in 0..self.params.sweeps {
+            gauss_seidel(&l.a, &l.diag, b, x, false);
+        }
+        let ax = l.a.mul_vec(x);
+        let res: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let bc = l.r.mul_vec(&res);
+        let mut xc = vec![0.0; bc.len()];
+        self.cycle(k + 1, &bc, &mut xc);
+        let corr = l.p.mul_vec(&xc);
+        x.iter_mut().zip(&corr).for_each(|(x, c)| *x += c);
+        for _ in 0..self.params.sweeps {
+            gauss_seidel(&l.a, &l.diag, b, x, true);
+        }
+    }
+}
+
+impl super::precond::Preconditioner for Amg {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.cycle(0, r, z);
+    }
+}
+
+fn diagonal(a: &CsrMatrix) -> Result<Vec<f64>> {
+    (0..a.nrows())
+        .map(|i| {
+            let d = a.get(i, i);
+            if d == 0.0 || !d.is_finite() {
+                Err(Error::Solver {
+                    solver: "amg".into(),
+                    message: format!(
+                        "zero diagonal in row {i} of a level with {} unknowns",
+                        a.nrows()
+                    ),
+                })
+            } else {
+                Ok(d)
+            }
+        })
+        .collect()
+}
+
+fn gauss_seidel(a: &CsrMatrix, diag: &[f64], b: &[f64], x: &mut [f64], backward: bool) {
+    let n = a.nrows();
+    let mut step = |i: usize| {
+        let (c, v) = a.row(i);
+        let mut s = b[i];
+        for (&j, &aij) in c.iter().zip(v) {
+            if j as usize != i {
+                s -= aij * x[j as usize];
+            }
+        }
+        x[i] = s / diag[i];
+    };
+    if backward {
+        (0..n).rev().for_each(&mut step);
+    } else {
+        (0..n).for_each(&mut step);
+    }
+}
+
+/// Strong off-diagonal neighbours of every row: $|a_{ij}| \ge \theta \max_{k \ne i} |a_{ik}|$.
+/// Relative to the row's largest coupling rather than $\sqrt{a_{ii}a_{jj}}$: SPH rows spread
+/// their weight over dozens of neighbours (hundreds with the deviatoric part in 3D), so no
+/// single coupling is a fixed fraction of the diagonal.
+fn strong_graph(a: &CsrMatrix, theta: f64) -> Vec<Vec<u32>> {
+    (0..a.nrows())
+        .into_par_iter()
+        .map(|i| {
+            let (c, v) = a.row(i);
+            let big = c
+                .iter()
+                .zip(v)
+                .filter(|(&j, _)| j as usize != i)
+                .fold(0.0_f64, |m, (_, x)| m.max(x.abs()));
+            c.iter()
+                .zip(v)
+                .filter(|(&j, &aij)| j as usize != i && big > 0.0 && aij.abs() >= theta * big)
+                .map(|(&j, _)| j)
+                .collect()
+        })
+        .collect()
+}
+
+/// Aggregate index of every node (greedy, on the symmetrised strength graph).
+fn aggregate(a: &CsrMatrix, strong: &[Vec<u32>]) -> Vec<u32> {
+    let n = a.nrows();
+    let mut graph: Vec<Vec<u32>> = strong.to_vec();
+    for (i, s) in strong.iter().enumerate() {
+        for &j in s {
+            graph[j as usize].push(i as u32);
+        }
+    }
+    for g in &mut graph {
+        g.sort_unstable();
+        g.dedup();
+    }
+    const FREE: u32 = u32::MAX;
+    let mut agg = vec![FREE; n];
+    let mut count = 0u32;
+    // pass 1: seeds with all strong neighbours free
+    for i in 0..n {
+        if agg[i] != FREE || graph[i].is_empty() {
+            continue;
+        }
+        if graph[i].iter().all(|&j| agg[j as usize] == FREE) {
+            agg[i] = count;
+            for &j in &graph[i] {
+                agg[j as usize] = count;
+            }
+            count += 1;
+        }
+    }
+    // pass 2: attach to a neighbouring aggregate (the strongest connection)
+    let snapshot = agg.clone();
+    for i in 0..n {
+        if agg[i] != FREE {
+            continue;
+        }
+        let (c, v) = a.row(i);
+        let best = c
+            .iter()
+            .zip(v)
+            .filter(|(&j, _)| snapshot[j as usize] != FREE && graph[i].binary_search(&j).is_ok())
+            .max_by(|x, y| x.1.abs().total_cmp(&y.1.abs()))
+            .map(|(&j, _)| snapshot[j as usize]);
+        if let Some(g) = best {
+            agg[i] = g;
+        }
+    }
+    // pass 3: what is left forms aggregates of its free strong neighbours (or alone)
+    for i in 0..n {
+        if agg[i] != FREE {
+            continue;
+        }
+        agg[i] = count;
+        for &j in &graph[i] {
+            if agg[j as usize] == FREE {
+                agg[j as usize] = count;
+            }
+        }
+        count += 1;
+    }
+    agg
+}
+
+/// Piecewise-constant prolongator with unit-norm columns.
+fn tentative(agg: &[u32], nc: usize) -> CsrMatrix {
+    let mut size = vec![0usize; nc];
+    for &g in agg {
+        size[g as usize] += 1;
+    }
+    let row_ptr: Vec<usize> = (0..=agg.len()).collect();
+    let cols = agg.to_vec();
+    let vals = agg
+        .iter()
+        .map(|&g| 1.0 / (size[g as usize] as f64).sqrt())
+        .collect();
+    CsrMatrix::from_parts(agg.len(), nc, row_ptr, cols, vals)
+}
+
+/// The filtered matrix: the diagonal and the strong entries, weak entries lumped onto the
+/// diagonal (row sums kept), so the smoothed prolongator stays as sparse as the strength graph.
+fn filtered(a: &CsrMatrix, strong: &[Vec<u32>]) -> CsrMatrix {
+    let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..a.nrows())
+        .into_par_iter()
+        .map(|i| {
+            let (c, v) = a.row(i);
+            let mut lumped = 0.0;
+            let (mut cols, mut vals) = (Vec::new(), Vec::new());
+            for (&j, &x) in c.iter().zip(v) {
+                if j as usize == i || strong[i].binary_search(&j).is_ok() {
+                    cols.push(j);
+                    vals.push(x);
+                } else {
+                    lumped += x;
+                }
+            }
+            if let Ok(k) = cols.binary_search(&(i as u32)) {
+                vals[k] += lumped;
+            }
+            (cols, vals)
+        })
+        .collect();
+    from_rows(rows, a.ncols())
+}
+
+/// $(I - \omega D^{-1} A) P_0$, $\omega = \tfrac43/\rho(D^{-1}A)$ ($A$ filtered).
+fn smooth_prolongator(a: &CsrMatrix, p0: &CsrMatrix) -> CsrMatrix {
+    let diag: Vec<f64> = (0..a.nrows())
+        .map(|i| {
+            let d = a.get(i, i);
+            if d == 0.0 {
+                1.0
+            } else {
+                d
+            }
+        })
+        .collect();
+    let diag = &diag;
+    let rho = spectral_radius(a, diag);
+    let omega = 4.0 / 3.0 / rho;
+    let ap = spgemm(a, p0);
+    // P = P0 - omega D^-1 (A P0), row by row (both sorted)
+    let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..a.nrows())
+        .into_par_iter()
+        .map(|i| {
+            let (c1, v1) = p0.row(i);
+            let (c2, v2) = ap.row(i);
+            let s = omega / diag[i];
+            let (mut c, mut v) = (
+                Vec::with_capacity(c2.len() + 1),
+                Vec::with_capacity(c2.len() + 1),
+            );
+            let (mut x, mut y) = (0, 0);
+            while x < c1.len() || y < c2.len() {
+                let cx = c1.get(x).copied().unwrap_or(u32::MAX);
+                let cy = c2.get(y).copied().unwrap_or(u32::MAX);
+                if cx < cy {
+                    c.push(cx);
+                    v.push(v1[x]);
+                    x += 1;
+                } else if cy < cx {
+                    c.push(cy);
+                    v.push(-s * v2[y]);
+                    y += 1;
+                } else {
+                    c.push(cx);
+                    v.push(v1[x] - s * v2[y]);
+                    x += 1;
+                    y += 1;
+                }
+            }
+            (c, v)
+        })
+        .collect();
+    from_rows(rows, p0.ncols())
+}
+
+/// $\rho(D^{-1}A)$ by 15 power iterations from a fixed start (deterministic), times 1.05.
+fn spectral_radius(a: &CsrMatrix, diag: &[f64]) -> f64 {
+    let n = a.nrows();
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| 1.0 + ((i * 7919) % 13) as f64 / 13.0)
+        .collect();
+    let mut lambda = 1.0;
+    for _ in 0..15 {
+        let y: Vec<f64> = a.mul_vec(&x).iter().zip(diag).map(|(v, d)| v / d).collect();
+        let ny = y.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if ny == 0.0 || nx == 0.0 {
+            break;
+        }
+        lambda = ny / nx;
+        x = y.iter().map(|v| v / ny).collect();
+    }
+    1.05 * lambda.max(1e-12)
+}
+
+/// $A^T$.
+pub fn transpose(a: &CsrMatrix) -> CsrMatrix {
+    let (n, m) = (a.nrows(), a.ncols());
+    let mut count = vec![0usize; m + 1];
+    for i in 0..n {
+        for &j in a.row(i).0 {
+            count[j as usize + 1] += 1;
+        }
+    }
+    for j in 0..m {
+        count[j + 1] += count[j];
+    }
+    let mut fill = count.clone();
+    let mut cols = vec![0u32; a.nnz()];
+    let mut vals = vec![0.0; a.nnz()];
+    for i in 0..n {
+        let (c, v) = a.row(i);
+        for (&j, &x) in c.iter().zip(v) {
+            let k = fill[j as usize];
+            cols[k] = i as u32;
+            vals[k] = x;
+            fill[j as usize] += 1;
+        }
+    }
+    CsrMatrix::from_parts(m, n, count, cols, vals)
+}
+
+/// $A B$, parallel over the rows of $A$ (dense accumulator per thread).
+pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
+    assert_eq!(a.ncols(), b.nrows(), "spgemm: shapes");
+    let m = b.ncols();
+    let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..a.nrows())
+        .into_par_iter()
+        .map_init(
+            || (vec![0.0; m], vec![false; m], Vec::<u32>::new()),
+            |(acc, seen, touched), i| {
+                let (ca, va) = a.row(i);
+                for (&k, &x) in ca.iter().zip(va) {
+                    let (cb, vb) = b.row(k as usize);
+                    for (&j, &y) in cb.iter().zip(vb) {
+                        let j = j as usize;
+                        if !seen[j] {
+                            seen[j] = true;
+                            touched.push(j as u32);
+                        }
+                        acc[j] += x * y;
+                    }
+                }
+                touched.sort_unstable();
+                let c = touched.clone();
+                let v = c.iter().map(|&j| acc[j as usize]).collect();
+                for &j in touched.iter() {
+                    acc[j as usize] = 0.0;
+                    seen[j as usize] = false;
+                }
+                touched.clear();
+                (c, v)
+            },
+        )
+        .collect();
+    from_rows(rows, m)
+}
+
+fn from_rows(rows: Vec<(Vec<u32>, Vec<f64>)>, ncols: usize) -> CsrMatrix {
+    let mut row_ptr = Vec::with_capacity(rows.len() + 1);
+    row_ptr.push(0);
+    let total = rows.iter().map(|r| r.0.len()).sum();
+    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
+    let n = rows.len();
+    for (c, v) in rows {
+        cols.extend(c);
+        vals.extend(v);
+        row_ptr.push(cols.len());
+    }
+    CsrMatrix::from_parts(n, ncols, row_ptr, cols, vals)
+}

@@ -1,0 +1,211 @@
+//! The iterative solvers against the sparse LU on SPH systems, and AMG's scaling.
+
+use anisph::analysis::{with_discretisation, Setup};
+use anisph::assembly::{assemble, LinearSystem};
+use anisph::linalg::{
+    amg::Amg, CsrMatrix, KrylovMethod, KrylovParams, LinearSolver, PrecondKind, SolverKind,
+};
+use anisph::problem::Problem;
+use anisph::scheme::SchemeKind;
+
+fn system<const D: usize>(problem: Problem<D>, scheme: SchemeKind, n: usize) -> LinearSystem {
+    let setup = Setup {
+        scheme,
+        distribution: anisph::cloud::Distribution::Jitter {
+            amplitude: 0.2,
+            seed: 3,
+        },
+        ..Setup::new(problem)
+    };
+    with_discretisation(&setup, n, |d| {
+        assemble(&d.scheme, d.ctx, d.cloud, d.problem, 1e-2)
+    })
+    .unwrap()
+}
+
+fn deck_2d(scheme: SchemeKind, n: usize) -> LinearSystem {
+    let p = Problem::<2>::manufactured(
+        anisph::analysis::deck::EXACT,
+        &anisph::analysis::deck::tensor("N"),
+    )
+    .unwrap();
+    system(p, scheme, n)
+}
+
+fn cube(scheme: SchemeKind, n: usize) -> LinearSystem {
+    let p = Problem::<3>::manufactured(
+        "sin(pi*x)*cosh(y) + x*y^2 + z^2",
+        &[
+            ["1", "0.2", "0.1"],
+            ["0.2", "0.5", "0.05"],
+            ["0.1", "0.05", "0.25"],
+        ],
+    )
+    .unwrap();
+    system(p, scheme, n)
+}
+
+fn krylov(method: KrylovMethod, preconditioner: PrecondKind) -> SolverKind {
+    SolverKind::Krylov {
+        method,
+        preconditioner,
+        params: KrylovParams {
+            tolerance: 1e-10,
+            max_iterations: 3000,
+            restart: 50,
+        },
+    }
+}
+
+fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+    let den: f64 = b.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
+}
+
+#[test]
+fn every_iterative_solver_matches_the_direct_solution_in_2d_and_3d() {
+    for sys in [
+        deck_2d(SchemeKind::LukyanovVuik, 40),
+        deck_2d(SchemeKind::ClearyMonaghan, 40),
+        cube(SchemeKind::LukyanovVuik, 10),
+    ] {
+        let (x_lu, _) = SolverKind::Direct.solve(&sys.matrix, &sys.rhs).unwrap();
+        for method in [KrylovMethod::Gmres, KrylovMethod::Bicgstab] {
+            for pc in [PrecondKind::Amg, PrecondKind::Ilu0, PrecondKind::Jacobi] {
+                let (x, info) = krylov(method, pc).solve(&sys.matrix, &sys.rhs).unwrap();
+                assert!(
+                    info.residual <= 1e-9,
+                    "{}: residual {}",
+                    info.solver,
+                    info.residual
+                );
+                let d = relative_difference(&x, &x_lu);
+                assert!(d < 1e-7, "{}: |x - x_LU| / |x_LU| = {d}", info.solver);
+                assert_eq!(info.history.len(), info.iterations + 1);
+            }
+        }
+        let (x, info) = SolverKind::default().solve(&sys.matrix, &sys.rhs).unwrap();
+        assert!(info.solver.starts_with("auto"), "{}", info.solver);
+        assert!(relative_difference(&x, &x_lu) < 1e-7);
+    }
+}
+
+/// The 5-point Laplacian with Dirichlet boundaries: symmetric positive definite.
+fn laplacian(n: usize) -> CsrMatrix {
+    let idx = |i: usize, j: usize| (i * n + j) as u32;
+    let (mut ptr, mut cols, mut vals) = (vec![0], Vec::new(), Vec::new());
+    for i in 0..n {
+        for j in 0..n {
+            let mut row = vec![(idx(i, j), 4.0)];
+            if i > 0 {
+                row.push((idx(i - 1, j), -1.0));
+            }
+            if i + 1 < n {
+                row.push((idx(i + 1, j), -1.0));
+            }
+            if j > 0 {
+                row.push((idx(i, j - 1), -1.0));
+            }
+            if j + 1 < n {
+                row.push((idx(i, j + 1), -1.0));
+            }
+            row.sort_by_key(|e| e.0);
+            for (c, v) in row {
+                cols.push(c);
+                vals.push(v);
+            }
+            ptr.push(cols.len());
+        }
+    }
+    CsrMatrix::from_parts(n * n, n * n, ptr, cols, vals)
+}
+
+#[test]
+fn cg_solves_a_symmetric_system_and_rejects_an_indefinite_one() {
+    let a = laplacian(60);
+    let b: Vec<f64> = (0..a.nrows()).map(|i| (i % 7) as f64 - 3.0).collect();
+    let (x_lu, _) = SolverKind::Direct.solve(&a, &b).unwrap();
+    for pc in [PrecondKind::None, PrecondKind::Jacobi, PrecondKind::Amg] {
+        let (x, info) = krylov(KrylovMethod::Cg, pc).solve(&a, &b).unwrap();
+        assert!(relative_difference(&x, &x_lu) < 1e-8, "{}", info.solver);
+    }
+    let neg: Vec<f64> = vec![1.0, -1.0];
+    let indefinite = CsrMatrix::from_parts(2, 2, vec![0, 1, 2], vec![0, 1], neg);
+    let err = krylov(KrylovMethod::Cg, PrecondKind::None)
+        .solve(&indefinite, &[1.0, 1.0])
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("not symmetric positive definite"),
+        "{err}"
+    );
+}
+
+#[test]
+fn too_few_iterations_is_a_no_convergence_error_with_the_residual() {
+    let sys = deck_2d(SchemeKind::LukyanovVuik, 30);
+    let s = SolverKind::Krylov {
+        method: KrylovMethod::Gmres,
+        preconditioner: PrecondKind::Jacobi,
+        params: KrylovParams {
+            tolerance: 1e-12,
+            max_iterations: 3,
+            restart: 50,
+        },
+    };
+    match s.solve(&sys.matrix, &sys.rhs) {
+        Err(anisph::Error::NoConvergence {
+            iterations,
+            residual,
+        }) => {
+            assert_eq!(iterations, 3);
+            assert!(residual > 1e-12 && residual.is_finite());
+        }
+        other => panic!("expected NoConvergence, got {other:?}"),
+    }
+}
+
+/// AMG-GMRES iterations from 10^4 to 10^5 unknowns (2D full scheme): measured 10 and 10.
+/// Logarithmic growth would allow the ratio log(10^5)/log(10^4) = 1.25.
+#[test]
+fn amg_iterations_grow_at_most_logarithmically() {
+    let its: Vec<usize> = [100, 316]
+        .iter()
+        .map(|&n| {
+            let sys = deck_2d(SchemeKind::LukyanovVuik, n);
+            let (_, info) = krylov(KrylovMethod::Gmres, PrecondKind::Amg)
+                .solve(&sys.matrix, &sys.rhs)
+                .unwrap();
+            let amg = Amg::new(&sys.matrix, &Default::default()).unwrap();
+            assert!(
+                amg.operator_complexity() < 2.0,
+                "complexity {}",
+                amg.operator_complexity()
+            );
+            info.iterations
+        })
+        .collect();
+    let bound = (1.25 * its[0] as f64).ceil() as usize;
+    assert!(its[1] <= bound, "iterations {its:?}");
+}
+
+#[test]
+fn pure_neumann_systems_go_to_the_direct_solver_under_auto() {
+    let mut p = Problem::<2>::manufactured(
+        anisph::analysis::deck::EXACT,
+        &anisph::analysis::deck::tensor("D"),
+    )
+    .unwrap();
+    p.boundary = anisph::problem::BoundaryConditions::new(vec![
+        anisph::problem::FaceCondition::Neumann(None);
+        4
+    ]);
+    let sys = system(p, SchemeKind::LvTensor, 40);
+    assert!(sys.neumann.is_some());
+    let (_, info) = SolverKind::default().solve(&sys.matrix, &sys.rhs).unwrap();
+    assert_eq!(info.solver, "auto: direct");
+    let err = krylov(KrylovMethod::Gmres, PrecondKind::Jacobi)
+        .solve(&sys.matrix, &sys.rhs)
+        .unwrap_err();
+    assert!(err.to_string().contains("zero diagonal"), "{err}");
+}
