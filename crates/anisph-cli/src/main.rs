@@ -20,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Studies: `deck` (the Lukyanov-Vuik table), `monotone` (rotated test and anisotropy sweep), or a case file.
+    /// Studies: `deck` (the Lukyanov-Vuik table; --dim 3), `distortion`, `layered`, `monotone`, or a case file.
     Study(commands::study::StudyArgs),
     /// Solve a case at one level and print a summary (with the monotonicity line).
     Solve(commands::solve::SolveArgs),
@@ -28,6 +28,8 @@ enum Command {
     Monotone(commands::monotone::MonotoneArgs),
     /// Draw the particles of a result CSV coloured by a field (PNG).
     Plot(commands::plot::PlotArgs),
+    /// Time every phase (neighbours, assembly, AMG, solve, SpMV) at given sizes.
+    Bench(commands::bench::BenchArgs),
     /// List the discretisation schemes.
     Schemes,
 }
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Monotone(args) => commands::monotone::run(&args),
         Command::Solve(args) => commands::solve::run(&args),
         Command::Plot(args) => commands::plot::run(&args),
+        Command::Bench(args) => commands::bench::run(&args),
         Command::Schemes => {
             commands::schemes::run();
             Ok(())

@@ -656,3 +656,53 @@ fn new_studies_run_and_write_json() {
     let out = anisph(&["study", "deck", "--dim", "4", "-q"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn bench_writes_json_and_the_exported_systems() {
+    let d = scratch("bench");
+    let j = d.join("bench.json");
+    let m = d.join("mtx");
+    let out = anisph(&[
+        "bench",
+        "--sizes",
+        "2000",
+        "--dims",
+        "2,3",
+        "--repeat",
+        "1",
+        "--json",
+        j.to_str().unwrap(),
+        "--export-matrix",
+        m.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        for key in [
+            "neighbours_seconds",
+            "assembly_full_seconds",
+            "amg_setup_seconds",
+            "spmv_gb_per_s",
+        ] {
+            assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
+        }
+        assert!(r["solve_full"]["residual"].as_f64().unwrap() <= 1e-7);
+        let tag = format!("{}d_{}", r["dimension"], r["particles"]);
+        for f in [
+            format!("points_{tag}.csv"),
+            format!("A_full_{tag}.mtx"),
+            format!("b_two_point_{tag}.mtx"),
+            format!("meta_{tag}.json"),
+        ] {
+            assert!(m.join(&f).exists(), "{f}");
+        }
+    }
+    let out = anisph(&["bench", "--dims", "4"]);
+    assert_eq!(out.status.code(), Some(2));
+}

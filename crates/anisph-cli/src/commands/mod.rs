@@ -1,5 +1,6 @@
 //! The subcommands.
 
+pub mod bench;
 pub mod distortion;
 pub mod layered;
 pub mod monotone;

@@ -3,7 +3,7 @@
 //! number of threads.
 
 use super::NeighbourList;
-use crate::geometry::{norm, sub, Point};
+use crate::geometry::Point;
 use rayon::prelude::*;
 
 /// All pairs within `radius` (strictly), rows sorted.
@@ -60,39 +60,64 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
     }
 
     let offsets_count = 3usize.pow(D as u32);
-    let rows: Vec<Vec<u32>> = points
-        .par_iter()
+    let r2 = radius * radius;
+    // rows in chunks: one buffer per chunk instead of one allocation per row
+    const CHUNK: usize = 2048;
+    let chunks: Vec<(Vec<usize>, Vec<u32>)> = points
+        .par_chunks(CHUNK)
         .enumerate()
-        .map(|(i, p)| {
-            let c = cell_of(p);
-            let mut row = Vec::new();
-            for o in 0..offsets_count {
-                let mut rest = o;
-                let mut nc = [0usize; D];
-                let mut inside = true;
-                for k in 0..D {
-                    let d = (rest % 3) as isize - 1;
-                    rest /= 3;
-                    let v = c[k] as isize + d;
-                    if v < 0 || v >= dims[k] as isize {
-                        inside = false;
-                        break;
+        .map(|(ci, chunk)| {
+            let mut lens = Vec::with_capacity(chunk.len());
+            let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * 24);
+            for (k, p) in chunk.iter().enumerate() {
+                let i = ci * CHUNK + k;
+                let start = out.len();
+                let c = cell_of(p);
+                for o in 0..offsets_count {
+                    let mut rest = o;
+                    let mut nc = [0usize; D];
+                    let mut inside = true;
+                    for k in 0..D {
+                        let d = (rest % 3) as isize - 1;
+                        rest /= 3;
+                        let v = c[k] as isize + d;
+                        if v < 0 || v >= dims[k] as isize {
+                            inside = false;
+                            break;
+                        }
+                        nc[k] = v as usize;
                     }
-                    nc[k] = v as usize;
-                }
-                if !inside {
-                    continue;
-                }
-                let l = linear(&nc);
-                for &j in &sorted[cell_start[l]..cell_start[l + 1]] {
-                    if j as usize != i && norm(&sub(&points[j as usize], p)) < radius {
-                        row.push(j);
+                    if !inside {
+                        continue;
+                    }
+                    let l = linear(&nc);
+                    for &j in &sorted[cell_start[l]..cell_start[l + 1]] {
+                        let q = &points[j as usize];
+                        let mut d2 = 0.0;
+                        for k in 0..D {
+                            let t = q[k] - p[k];
+                            d2 += t * t;
+                        }
+                        if d2 < r2 && j as usize != i {
+                            out.push(j);
+                        }
                     }
                 }
+                out[start..].sort_unstable();
+                lens.push(out.len() - start);
             }
-            row.sort_unstable();
-            row
+            (lens, out)
         })
         .collect();
-    NeighbourList::from_rows(rows, radius)
+    let mut offsets = Vec::with_capacity(points.len() + 1);
+    offsets.push(0);
+    let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+    let mut indices = Vec::with_capacity(total);
+    for (lens, out) in chunks {
+        for l in lens {
+            offsets.push(offsets.last().copied().unwrap_or(0) + l);
+        }
+        indices.extend_from_slice(&out);
+    }
+    NeighbourList::from_parts(offsets, indices, radius)
 }

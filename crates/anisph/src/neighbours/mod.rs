@@ -35,6 +35,16 @@ impl NeighbourList {
         }
     }
 
+    /// Builds a list from CSR parts (rows sorted, without the row itself).
+    pub(crate) fn from_parts(offsets: Vec<usize>, indices: Vec<u32>, radius: f64) -> Self {
+        debug_assert_eq!(offsets.last().copied(), Some(indices.len()));
+        Self {
+            offsets,
+            indices,
+            radius_bits: radius.to_bits(),
+        }
+    }
+
     /// Number of rows (particles).
     pub fn len(&self) -> usize {
         self.offsets.len() - 1

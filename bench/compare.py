@@ -1,0 +1,233 @@
+#!/usr/bin/env python3
+"""anisph side by side with scipy/numpy/pyamg on the same particles and the same matrices.
+
+    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3]
+
+Makes its own virtual environment (target/bench-venv, from bench/requirements.txt) and
+re-runs itself inside it. Then, in one run on one machine:
+
+1. builds anisph (release) and runs `anisph bench --export-matrix DIR` at the size for
+   dimensions 2 and 3 (which writes the particles, both assembled systems and the timings);
+2. on the exported particles: scipy cKDTree build + query_pairs (the neighbour search a Python
+   user writes) and the numpy assembly of the same two-point SPH operator;
+3. on the exported matrices: pyamg, Ruge-Stueben and smoothed aggregation, each with GMRES and
+   BiCGStab to the same relative residual, best of the four, with OPENBLAS_NUM_THREADS=1;
+4. STREAM triad bandwidth (bench/stream.c with gcc -fopenmp, 2 threads; numpy if no gcc).
+
+It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
+{"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "solve_2d", "solve_2d_full",
+"spmv_fraction_of_triad"}, ...} plus the raw timings.
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VENV = os.path.join(ROOT, "target", "bench-venv")
+
+
+def in_venv():
+    return os.path.realpath(sys.prefix) == os.path.realpath(VENV)
+
+
+def ensure_venv():
+    py = os.path.join(VENV, "bin", "python")
+    if not os.path.exists(py):
+        print(f"creating {VENV}", flush=True)
+        subprocess.check_call([sys.executable, "-m", "venv", VENV])
+    subprocess.check_call([py, "-m", "pip", "install", "-q", "-r",
+                           os.path.join(ROOT, "bench", "requirements.txt")])
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    os.execve(py, [py] + sys.argv, env)
+
+
+def median(ts):
+    ts = sorted(ts)
+    n = len(ts)
+    return ts[n // 2] if n % 2 else 0.5 * (ts[n // 2 - 1] + ts[n // 2])
+
+
+def timed(reps, f):
+    ts, out = [], None
+    for _ in range(reps):
+        t = time.perf_counter()
+        out = f()
+        ts.append(time.perf_counter() - t)
+    return out, median(ts)
+
+
+def cubic(q, h, dim, np):
+    sigma = {2: 10.0 / (7.0 * np.pi), 3: 1.0 / np.pi}[dim] / h ** dim
+    w = np.where(q < 1.0, 1.0 - 1.5 * q * q + 0.75 * q ** 3, 0.25 * (2.0 - q) ** 3)
+    dw = np.where(q < 1.0, -3.0 * q + 2.25 * q * q, -0.75 * (2.0 - q) ** 2)
+    return np.where(q < 2.0, w, 0.0) * sigma, np.where(q < 2.0, dw, 0.0) * sigma / h
+
+
+def numpy_assembly(x, vol, bnd, h, pairs, np, sp):
+    """The two-point (Cleary-Monaghan) operator with the same mobility as anisph's two-point
+    benchmark, m = 1 + 0.5 sin(2x + y), harmonic mean, the particles' own volumes, and the
+    Dirichlet columns moved out (rows of the unknowns only), as a Python user would write it."""
+    n, dim = x.shape
+    i = pairs[:, 0].astype(np.int64)
+    j = pairs[:, 1].astype(np.int64)
+    rij = x[i] - x[j]
+    r = np.sqrt(np.einsum("ij,ij->i", rij, rij))
+    _, dw = cubic(r / h, h, dim, np)
+    m = 1.0 + 0.5 * np.sin(2.0 * x[:, 0] + (x[:, 1] if dim > 1 else 0.0))
+    mij = 2.0 * m[i] * m[j] / (m[i] + m[j])
+    f = -2.0 * mij * dw / r
+    rows = np.concatenate([i, j])
+    cols = np.concatenate([j, i])
+    vals = np.concatenate([vol[j] * f, vol[i] * f])
+    diag = np.bincount(rows, vals, n)
+    unknown = ~bnd
+    index = np.cumsum(unknown) - 1
+    keep = unknown[rows] & unknown[cols]
+    a = sp.csr_matrix((-vals[keep], (index[rows[keep]], index[cols[keep]])),
+                      shape=(unknown.sum(), unknown.sum()))
+    return a + sp.diags(diag[unknown])
+
+
+def pyamg_best(a, b, tol, reps, pyamg, sla, np):
+    results = {}
+    nb = np.linalg.norm(b)
+    for amg in ("rs", "sa"):
+        for acc in ("gmres", "bicgstab"):
+            times, its, res = [], [], []
+            for _ in range(reps):
+                t = time.perf_counter()
+                ml = (pyamg.ruge_stuben_solver(a) if amg == "rs"
+                      else pyamg.smoothed_aggregation_solver(a, symmetry="nonsymmetric"))
+                m = ml.aspreconditioner(cycle="V")
+                count = [0]
+
+                def cb(*_):
+                    count[0] += 1
+                if acc == "gmres":
+                    x, info = sla.gmres(a, b, rtol=tol, restart=50, maxiter=500, M=m, callback=cb,
+                                        callback_type="pr_norm")
+                else:
+                    x, info = sla.bicgstab(a, b, rtol=tol, maxiter=500, M=m, callback=cb)
+                times.append(time.perf_counter() - t)
+                its.append(count[0])
+                res.append(float(np.linalg.norm(b - a @ x) / nb))
+            ok = max(res) <= 10 * tol
+            results[f"{amg}-{acc}"] = {"seconds": median(times), "iterations": its,
+                                       "residual": res, "converged": ok}
+            print(f"    pyamg {amg}-{acc}: {median(times):.3f} s, iterations {its}, residual {max(res):.1e}",
+                  flush=True)
+    good = {k: v for k, v in results.items() if v["converged"]}
+    best = min(good, key=lambda k: good[k]["seconds"]) if good else None
+    return best, results
+
+
+def triad_gbps(np):
+    src = os.path.join(ROOT, "bench", "stream.c")
+    exe = os.path.join(ROOT, "target", "bench-stream")
+    if shutil.which("gcc"):
+        subprocess.check_call(["gcc", "-O3", "-march=native", "-fopenmp", src, "-o", exe])
+        out = subprocess.run([exe, "26", "20"], capture_output=True, text=True,
+                             env=dict(os.environ, OMP_NUM_THREADS="2"), check=True).stdout
+        for line in out.splitlines():
+            if line.startswith("triad"):
+                return float(line.split("median")[1].split("GB/s")[0]), "stream.c, 2 threads"
+    n = 1 << 25
+    b_, c_, a_ = np.ones(n), np.ones(n), np.empty(n)
+    _, t = timed(10, lambda: np.add(b_, np.multiply(c_, 3.0, out=a_), out=a_))
+    return 24.0 * n / t / 1e9, "numpy, 1 thread"
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="N = 1e5 (a few minutes)")
+    p.add_argument("--sizes", type=float, default=1e6)
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--tolerance", type=float, default=1e-8)
+    p.add_argument("--json", default="")
+    p.add_argument("--workdir", default=os.path.join(ROOT, "target", "bench-compare"))
+    a = p.parse_args()
+    if not in_venv():
+        ensure_venv()
+    import numpy as np
+    import scipy.io as sio
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as sla
+    import pyamg
+    from scipy.spatial import cKDTree
+
+    size = 1e5 if a.quick else a.sizes
+    os.makedirs(a.workdir, exist_ok=True)
+    subprocess.check_call(["cargo", "build", "--release", "-q", "-p", "anisph-cli"], cwd=ROOT)
+    anisph = os.path.join(ROOT, "target", "release", "anisph")
+    bench_json = os.path.join(a.workdir, "anisph_bench.json")
+    print(f"anisph bench at N = {size:.0e}, dimensions 2 and 3", flush=True)
+    subprocess.check_call([anisph, "bench", "--sizes", str(size), "--dims", "2,3", "--repeat",
+                           str(a.repeat), "--tolerance", str(a.tolerance), "--json", bench_json,
+                           "--export-matrix", a.workdir])
+    ours = {r["dimension"]: r for r in json.load(open(bench_json))["rows"]}
+    peers = {}
+    for dim in (2, 3):
+        r = ours[dim]
+        tag = f"{dim}d_{r['particles']}"
+        meta = json.load(open(os.path.join(a.workdir, f"meta_{tag}.json")))
+        pts = np.loadtxt(os.path.join(a.workdir, f"points_{tag}.csv"), delimiter=",", skiprows=1)
+        x, vol, bnd = pts[:, :dim].copy(), pts[:, 3], pts[:, 4] != 0
+        radius = meta["support_radius"]
+        print(f"\n{dim}D, {len(x)} particles: scipy cKDTree build + query_pairs (r = {radius:.4g})", flush=True)
+
+        def search():
+            return cKDTree(x).query_pairs(radius, output_type="ndarray")
+        pairs, t_search = timed(a.repeat, search)
+        print(f"    {t_search:.3f} s ({len(pairs)} pairs)", flush=True)
+        entry = {"particles": len(x), "ckdtree_seconds": t_search, "pairs": int(len(pairs))}
+        if dim == 2:
+            mat, t_asm = timed(a.repeat, lambda: numpy_assembly(x, vol, bnd, meta["smoothing_length"],
+                                                                pairs, np, sp))
+            print(f"    numpy two-point assembly {t_asm:.3f} s ({mat.nnz} non-zeros)", flush=True)
+            entry["numpy_assembly_seconds"] = t_asm
+            entry["numpy_assembly_nnz"] = int(mat.nnz)
+            for name in ("two_point", "full"):
+                A = sio.mmread(os.path.join(a.workdir, f"A_{name}_{tag}.mtx")).tocsr()
+                b = np.asarray(sio.mmread(os.path.join(a.workdir, f"b_{name}_{tag}.mtx"))).ravel()
+                print(f"  pyamg on the exported {name} matrix ({A.shape[0]} unknowns, {A.nnz} non-zeros)",
+                      flush=True)
+                best, allr = pyamg_best(A, b, a.tolerance, a.repeat, pyamg, sla, np)
+                entry[f"pyamg_{name}"] = {"best": best, "variants": allr}
+        del pairs
+        peers[dim] = entry
+    triad, how = triad_gbps(np)
+    r2, r3 = ours[2], ours[3]
+
+    def ours_solve(r, name):
+        s = r[f"solve_{name}"]
+        return s["setup_seconds"] + s["solve_seconds"]
+
+    def peer_solve(name):
+        e = peers[2][f"pyamg_{name}"]
+        return e["variants"][e["best"]]["seconds"] if e["best"] else float("nan")
+    ratios = {
+        "neighbours_2d": peers[2]["ckdtree_seconds"] / r2["neighbours_seconds"],
+        "neighbours_3d": peers[3]["ckdtree_seconds"] / r3["neighbours_seconds"],
+        "assembly_2d": peers[2]["numpy_assembly_seconds"] / r2["assembly_two_point_seconds"],
+        "assembly_2d_full": peers[2]["numpy_assembly_seconds"] / r2["assembly_full_seconds"],
+        "solve_2d": peer_solve("two_point") / ours_solve(r2, "two_point"),
+        "solve_2d_full": peer_solve("full") / ours_solve(r2, "full"),
+        "spmv_fraction_of_triad": r2["spmv_gb_per_s"] / triad,
+    }
+    print(f"\nSTREAM triad {triad:.1f} GB/s ({how}); anisph SpMV {r2['spmv_gb_per_s']:.1f} GB/s (2D full)")
+    print("ratios (peer time / anisph time; spmv: fraction of triad):")
+    for k, v in ratios.items():
+        print(f"  {k:<24} {v:8.2f}")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"ratios": ratios, "size": size, "triad_gb_per_s": triad, "triad_method": how,
+                       "anisph": ours, "peers": peers}, f, indent=1)
+        print(f"wrote {a.json}")
+
+
+if __name__ == "__main__":
+    main()
