@@ -101,6 +101,8 @@ struct BenchRow {
     amg_operator_complexity: f64,
     solve_two_point: SolveRow,
     solve_full: SolveRow,
+    /// GMRES on the full matrix preconditioned by AMG built on its spherical (two-point) part.
+    solve_full_spherical_amg: SolveRow,
     spmv_seconds: f64,
     spmv_gb_per_s: f64,
     peak_memory_bytes: Option<u64>,
@@ -191,6 +193,43 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     };
     let solve_two = solve(&sys_two)?;
     let solve_full = solve(&sys_full)?;
+    // strategy (b): AMG on the spherical M-matrix-like part, Krylov on the full operator
+    let sys_s = assemble(
+        &anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik),
+        &ctx_full,
+        &cloud,
+        &full,
+        1e-2,
+    )?;
+    let params = KrylovParams {
+        tolerance: args.tolerance,
+        max_iterations: 500,
+        restart: 50,
+    };
+    let (mut setups, mut solves, mut last) = (Vec::new(), Vec::new(), None);
+    for _ in 0..args.repeat.max(1) {
+        let t = Instant::now();
+        let amg_s = Amg::new(&sys_s.matrix, &Default::default())?;
+        let setup = t.elapsed().as_secs_f64();
+        let (_, info) = anisph::linalg::krylov::solve(
+            KrylovMethod::Gmres,
+            &sys_full.matrix,
+            &sys_full.rhs,
+            &params,
+            &amg_s,
+            setup,
+        )?;
+        setups.push(info.setup_seconds);
+        solves.push(info.solve_seconds);
+        last = Some(info);
+    }
+    let info = last.expect("one run");
+    let solve_full_spherical_amg = SolveRow {
+        iterations: info.iterations,
+        setup_seconds: median(setups),
+        solve_seconds: median(solves),
+        residual: info.residual,
+    };
     let x: Vec<f64> = (0..sys_full.matrix.ncols())
         .map(|i| 1.0 + (i % 3) as f64)
         .collect();
@@ -257,6 +296,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         amg_operator_complexity: amg.operator_complexity(),
         solve_two_point: solve_two,
         solve_full,
+        solve_full_spherical_amg,
         spmv_seconds: spmv_s,
         spmv_gb_per_s: spmv_bytes(&sys_full.matrix) / spmv_s / 1e9,
         peak_memory_bytes: peak_memory(),
@@ -329,10 +369,17 @@ fn print_row(r: &BenchRow) {
     for (name, t) in lines {
         println!("  {name:<40} {t:>9.3} s");
     }
-    for (name, s) in [("two-point", &r.solve_two_point), ("full", &r.solve_full)] {
+    for (name, s) in [
+        ("two-point", &r.solve_two_point),
+        ("full", &r.solve_full),
+        (
+            "full, AMG of the spherical part",
+            &r.solve_full_spherical_amg,
+        ),
+    ] {
         println!(
             "  {:<40} {:>9.3} s  ({} iterations, set-up {:.3} s, residual {:.1e})",
-            format!("GMRES+AMG solve, {name}"),
+            format!("GMRES+AMG, {name}"),
             s.solve_seconds,
             s.iterations,
             s.setup_seconds,
