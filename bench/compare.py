@@ -16,7 +16,9 @@ re-runs itself inside it. Then, in one run on one machine:
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "solve_2d", "solve_2d_full",
-"spmv_fraction_of_triad"}, ...} plus the raw timings.
+"spmv_fraction_of_triad"}, ...} plus the raw timings. For the full scheme anisph's time is the
+faster of its two preconditioning strategies (AMG of the full matrix, or AMG of its spherical
+part as preconditioner of GMRES on the full matrix); both are in the raw timings.
 """
 import argparse
 import json
@@ -204,7 +206,11 @@ def main():
 
     def ours_solve(r, name):
         s = r[f"solve_{name}"]
-        return s["setup_seconds"] + s["solve_seconds"]
+        t = s["setup_seconds"] + s["solve_seconds"]
+        if name == "full":  # the faster of AMG on the full matrix and on its spherical part
+            b_ = r["solve_full_spherical_amg"]
+            t = min(t, b_["setup_seconds"] + b_["solve_seconds"])
+        return t
 
     def peer_solve(name):
         e = peers[2][f"pyamg_{name}"]
