@@ -24,7 +24,7 @@
 //!     "sin(pi*x)*cosh(y) + x*y^2",
 //!     &[["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]],
 //! )?;
-//! // unit square, uniform lattice, kappa 1.3, cubic spline, lukyanov-vuik, sparse LU
+//! // unit square, uniform lattice, kappa 1.3, cubic spline, lukyanov-vuik, solver auto
 //! let setup = Setup::new(problem);
 //! // or, e.g.: Setup { distribution: Distribution::Jitter { amplitude: 0.1, seed: 7 }, ..Setup::new(problem) }
 //! let (level, solution) = run_level(&setup, 20)?;

@@ -43,7 +43,7 @@ pub struct Setup<const D: usize> {
 
 impl<const D: usize> Setup<D> {
     /// `problem` on the unit box with the defaults: uniform lattice, $\kappa = 1.3$, cubic
-    /// spline, `lukyanov-vuik`, sparse LU. Change fields with struct update syntax:
+    /// spline, `lukyanov-vuik`, solver `auto`. Change fields with struct update syntax:
     /// `Setup { scheme: SchemeKind::Seibold, ..Setup::new(problem) }`.
     pub fn new(problem: Problem<D>) -> Self {
         Self {
