@@ -226,17 +226,7 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         deck::EXACT
     ));
     header.push("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T = [[13/16, 3*sqrt(3)/16], [3*sqrt(3)/16, 7/16]]".to_string());
-    header.push(format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed));
-    header.push(format!(
-        "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
-        params.scheme,
-        params.kernel,
-        params.gradient.name(),
-        params.kappa,
-        params.solver.label(),
-        lv.join(",")
-    ));
-    header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
+    header.extend(deck_parameter_lines(&params, &lv));
     print_header(&header);
     let rows = deck::setups(&params)?
         .into_iter()
@@ -265,6 +255,23 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     Ok((StudyReport { rows, ..report }, header, summaries))
 }
 
+/// The header lines shared by the 2D and 3D deck studies: distortion, scheme, error model.
+fn deck_parameter_lines(params: &DeckParams, levels: &[String]) -> [String; 3] {
+    [
+        format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed),
+        format!(
+            "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
+            params.scheme,
+            params.kernel,
+            params.gradient.name(),
+            params.kappa,
+            params.solver.label(),
+            levels.join(",")
+        ),
+        "  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string(),
+    ]
+}
+
 fn run_deck_3d(
     args: &StudyArgs,
     params: DeckParams,
@@ -284,7 +291,7 @@ fn run_deck_3d(
             .collect();
         format!("[{}]", rows.join(", "))
     };
-    let header = vec![
+    let mut header = vec![
         "anisph study deck --dim 3: the deck's rows on the unit cube (no 3D table in the deck)"
             .to_string(),
         format!(
@@ -295,18 +302,8 @@ fn run_deck_3d(
             "  D = diag(1, 1/2, 1/4); N = R D R^T, R = Rz(30deg) Rx(30deg) = {}",
             fmt_m(deck::tensor_3d("N"))
         ),
-        format!("  weakly distorted = jitter eps {}, highly distorted = jitter eps {} (times dx, interior particles, seed {})", params.weak, params.high, params.seed),
-        format!(
-            "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",
-            params.scheme,
-            params.kernel,
-            params.gradient.name(),
-            params.kappa,
-            params.solver.label(),
-            lv.join(",")
-        ),
-        "  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string(),
     ];
+    header.extend(deck_parameter_lines(&params, &lv));
     print_header(&header);
     let rows = deck::setups_3d(&params)?
         .into_iter()
