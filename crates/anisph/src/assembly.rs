@@ -91,7 +91,7 @@ pub fn operator_rows<const D: usize, S: Scheme<D>>(
             },
         )
         .collect();
-    concat_rows(parts, n)
+    CsrMatrix::from_rows(parts, n)
 }
 
 /// The full operator $\mathcal{L}$ (all particles as rows and columns).
@@ -134,11 +134,18 @@ pub fn system_rows<const D: usize, S: Scheme<D>>(
                     let fr = &flux[flux_of[i] as usize];
                     let mb = mobility[i].apply(&fr.normal);
                     let range = ops.neighbours.range(i);
-                    let quad = ops.quadratic_gradient_row(i);
-                    let corrected =
-                        &ops.gradient_weights(crate::operators::GradientKind::Corrected)[range];
+                    // the cloud's quadratic weights if built (they hold the same fallback),
+                    // else this particle's fit alone
+                    use crate::operators::GradientKind;
+                    let own;
                     let weights: &[crate::geometry::Vector<D>] =
-                        quad.as_deref().unwrap_or(corrected);
+                        if ops.quadratic_gradient_weight.is_some() {
+                            &ops.gradient_weights(GradientKind::Quadratic)[range]
+                        } else {
+                            own = ops.quadratic_gradient_row(i);
+                            own.as_deref()
+                                .unwrap_or(&ops.gradient_weights(GradientKind::Corrected)[range])
+                        };
                     acc.add(i, -fr.alpha / h);
                     for (&j, w) in ops.neighbours.row(i).iter().zip(weights) {
                         let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
@@ -154,21 +161,7 @@ pub fn system_rows<const D: usize, S: Scheme<D>>(
             },
         )
         .collect();
-    concat_rows(parts, n)
-}
-
-fn concat_rows(parts: Vec<(Vec<u32>, Vec<f64>)>, ncols: usize) -> CsrMatrix {
-    let mut row_ptr = Vec::with_capacity(parts.len() + 1);
-    row_ptr.push(0);
-    let total: usize = parts.iter().map(|p| p.0.len()).sum();
-    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
-    let nrows = parts.len();
-    for (c, v) in parts {
-        cols.extend_from_slice(&c);
-        vals.extend_from_slice(&v);
-        row_ptr.push(cols.len());
-    }
-    CsrMatrix::from_parts(nrows, ncols, row_ptr, cols, vals)
+    CsrMatrix::from_rows(parts, n)
 }
 
 /// The right-hand side before Dirichlet columns move over: $g$ at interior particles,
@@ -337,7 +330,7 @@ pub fn restrict<const D: usize>(
         })
         .collect();
     LinearSystem {
-        matrix: concat_rows(rows, n),
+        matrix: CsrMatrix::from_rows(rows, n),
         rhs,
         unknowns,
         neumann: None,

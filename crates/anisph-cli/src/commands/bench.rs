@@ -76,6 +76,27 @@ fn spmv_bytes(a: &CsrMatrix) -> f64 {
     (a.nnz() * (8 + 4) + a.nrows() * (8 + 8 + 8)) as f64
 }
 
+/// Runs `f` `repeat` times: median set-up and solve times, the last run's iterations.
+fn median_solve(
+    repeat: usize,
+    mut f: impl FnMut() -> Result<anisph::linalg::SolveInfo>,
+) -> Result<SolveRow> {
+    let (mut setups, mut solves, mut last) = (Vec::new(), Vec::new(), None);
+    for _ in 0..repeat.max(1) {
+        let info = f()?;
+        setups.push(info.setup_seconds);
+        solves.push(info.solve_seconds);
+        last = Some(info);
+    }
+    let info = last.expect("at least one run");
+    Ok(SolveRow {
+        iterations: info.iterations,
+        setup_seconds: median(setups),
+        solve_seconds: median(solves),
+        residual: info.residual,
+    })
+}
+
 #[derive(serde::Serialize)]
 struct SolveRow {
     iterations: usize,
@@ -164,32 +185,18 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     let (amg, amg_s) = timed(args.repeat, || {
         Ok(Amg::new(&sys_full.matrix, &Default::default())?)
     })?;
+    let params = KrylovParams {
+        tolerance: args.tolerance,
+        max_iterations: 500,
+        restart: 50,
+    };
     let solver = SolverKind::Krylov {
         method: KrylovMethod::Gmres,
         preconditioner: PrecondKind::Amg,
-        params: KrylovParams {
-            tolerance: args.tolerance,
-            max_iterations: 500,
-            restart: 50,
-        },
+        params,
     };
-    let solve = |sys: &anisph::assembly::LinearSystem| -> Result<SolveRow> {
-        let mut setups = Vec::new();
-        let mut solves = Vec::new();
-        let mut last = None;
-        for _ in 0..args.repeat.max(1) {
-            let (_, info) = solver.solve(&sys.matrix, &sys.rhs)?;
-            setups.push(info.setup_seconds);
-            solves.push(info.solve_seconds);
-            last = Some(info);
-        }
-        let info = last.expect("one run");
-        Ok(SolveRow {
-            iterations: info.iterations,
-            setup_seconds: median(setups),
-            solve_seconds: median(solves),
-            residual: info.residual,
-        })
+    let solve = |sys: &anisph::assembly::LinearSystem| {
+        median_solve(args.repeat, || Ok(solver.solve(&sys.matrix, &sys.rhs)?.1))
     };
     let solve_two = solve(&sys_two)?;
     let solve_full = solve(&sys_full)?;
@@ -201,35 +208,20 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         &full,
         1e-2,
     )?;
-    let params = KrylovParams {
-        tolerance: args.tolerance,
-        max_iterations: 500,
-        restart: 50,
-    };
-    let (mut setups, mut solves, mut last) = (Vec::new(), Vec::new(), None);
-    for _ in 0..args.repeat.max(1) {
+    let solve_full_spherical_amg = median_solve(args.repeat, || {
         let t = Instant::now();
         let amg_s = Amg::new(&sys_s.matrix, &Default::default())?;
         let setup = t.elapsed().as_secs_f64();
-        let (_, info) = anisph::linalg::krylov::solve(
+        Ok(anisph::linalg::krylov::solve(
             KrylovMethod::Gmres,
             &sys_full.matrix,
             &sys_full.rhs,
             &params,
             &amg_s,
             setup,
-        )?;
-        setups.push(info.setup_seconds);
-        solves.push(info.solve_seconds);
-        last = Some(info);
-    }
-    let info = last.expect("one run");
-    let solve_full_spherical_amg = SolveRow {
-        iterations: info.iterations,
-        setup_seconds: median(setups),
-        solve_seconds: median(solves),
-        residual: info.residual,
-    };
+        )?
+        .1)
+    })?;
     let x: Vec<f64> = (0..sys_full.matrix.ncols())
         .map(|i| 1.0 + (i % 3) as f64)
         .collect();

@@ -118,7 +118,9 @@ pub fn run(
             for (k, &n) in levels.iter().enumerate() {
                 let (r, sol) = match run_level(&setup, n) {
                     Ok(x) => x,
-                    Err(e @ crate::Error::InvalidParameter { .. }) if k == 0 => {
+                    Err(e @ crate::Error::InvalidParameter { .. })
+                        if k == 0 && matches!(&e, crate::Error::InvalidParameter { name, .. } if name == "scheme") =>
+                    {
                         return Ok(LayeredRow {
                             scheme: v.to_string(),
                             distribution: d.to_string(),

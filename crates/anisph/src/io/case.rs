@@ -313,8 +313,31 @@ pub struct Case {
     tensor_text: Vec<Vec<String>>,
     boundary: crate::problem::BoundaryConditions,
     compatibility_tolerance: f64,
-    random: Option<(f64, f64, Vec<f64>, u64, usize)>,
+    random: Option<RandomMedium>,
     regions: usize,
+}
+
+/// `[problem.random]`, lengths already one per axis.
+#[derive(Debug)]
+struct RandomMedium {
+    mean: f64,
+    variance: f64,
+    correlation_length: Vec<f64>,
+    seed: u64,
+    modes: usize,
+}
+
+impl RandomMedium {
+    /// The field in dimension `D` (`correlation_length` has `D` entries).
+    fn field<const D: usize>(&self) -> Result<crate::problem::random::LognormalField<D>> {
+        crate::problem::random::LognormalField::new(crate::problem::random::LognormalParams {
+            mean: self.mean,
+            variance: self.variance,
+            correlation_length: std::array::from_fn(|k| self.correlation_length[k]),
+            modes: self.modes,
+            seed: self.seed,
+        })
+    }
 }
 
 /// 1-based line and column of a byte offset.
@@ -575,7 +598,13 @@ impl Case {
                 if exact.is_some() {
                     return Err(Error::config(at("problem.random"), "a random medium has no exact solution: give `source` (and boundary data) instead of `exact`"));
                 }
-                Some((r.mean, r.variance, l, r.seed, r.modes))
+                Some(RandomMedium {
+                    mean: r.mean,
+                    variance: r.variance,
+                    correlation_length: l,
+                    seed: r.seed,
+                    modes: r.modes,
+                })
             }
         };
         let boundary = boundary_conditions(d, &raw.boundary, exact.is_some(), &formula)
@@ -627,17 +656,14 @@ impl Case {
             regions,
         };
         case.check_constant_tensor()?;
-        if let Some((mean, variance, l, seed, modes)) = &case.random {
+        if let Some(r) = &case.random {
             // validate now, so the error names the key
-            let p = crate::problem::random::LognormalParams::<1> {
-                mean: *mean,
-                variance: *variance,
-                correlation_length: [l.iter().copied().fold(f64::INFINITY, f64::min)],
-                modes: *modes,
-                seed: *seed,
-            };
-            crate::problem::random::LognormalField::new(p)
-                .map_err(|e| Error::config(at("problem.random"), e.to_string()))?;
+            match d {
+                1 => r.field::<1>().map(|_| ()),
+                2 => r.field::<2>().map(|_| ()),
+                _ => r.field::<3>().map(|_| ()),
+            }
+            .map_err(|e| Error::config(at("problem.random"), e.to_string()))?;
         }
         Ok(case)
     }
@@ -715,16 +741,8 @@ impl Case {
             },
         };
         setup.problem.boundary = self.boundary.clone();
-        if let Some((mean, variance, l, seed, modes)) = &self.random {
-            let factor = crate::problem::random::LognormalField::new(
-                crate::problem::random::LognormalParams {
-                    mean: *mean,
-                    variance: *variance,
-                    correlation_length: std::array::from_fn(|k| l[k]),
-                    modes: *modes,
-                    seed: *seed,
-                },
-            )?;
+        if let Some(r) = &self.random {
+            let factor = r.field::<D>()?;
             setup.problem.mobility = crate::problem::TensorField::Lognormal {
                 base: Box::new(setup.problem.mobility.clone()),
                 factor: Box::new(factor),
@@ -768,9 +786,10 @@ impl Case {
         if self.regions > 0 {
             label.push_str(&format!(" + {} region(s)", self.regions));
         }
-        if let Some((mean, variance, l, seed, _)) = &self.random {
+        if let Some(r) = &self.random {
             label.push_str(&format!(
-                " x lognormal(mean {mean}, variance {variance}, correlation {l:?}, seed {seed})"
+                " x lognormal(mean {}, variance {}, correlation {:?}, seed {})",
+                r.mean, r.variance, r.correlation_length, r.seed
             ));
         }
         label

@@ -66,7 +66,7 @@ impl Amg {
         let mut levels = Vec::new();
         let mut current = a.clone();
         while current.nrows() > params.max_coarse && levels.len() + 1 < params.max_levels {
-            let diag = diagonal(&current)?;
+            let diag = super::precond::checked_diagonal(&current, "amg")?;
             let strong = strong_graph(&current, params.strength);
             let agg = aggregate(&current, &strong);
             let nc = agg.iter().copied().max().map_or(0, |m| m as usize + 1);
@@ -146,25 +146,6 @@ impl super::precond::Preconditioner for Amg {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
         self.cycle(0, r, z);
     }
-}
-
-fn diagonal(a: &CsrMatrix) -> Result<Vec<f64>> {
-    (0..a.nrows())
-        .map(|i| {
-            let d = a.get(i, i);
-            if d == 0.0 || !d.is_finite() {
-                Err(Error::Solver {
-                    solver: "amg".into(),
-                    message: format!(
-                        "zero diagonal in row {i} of a level with {} unknowns",
-                        a.nrows()
-                    ),
-                })
-            } else {
-                Ok(d)
-            }
-        })
-        .collect()
 }
 
 fn gauss_seidel(a: &CsrMatrix, diag: &[f64], b: &[f64], x: &mut [f64], backward: bool) {
@@ -309,7 +290,7 @@ fn filtered(a: &CsrMatrix, strong: &[Vec<u32>]) -> CsrMatrix {
             (cols, vals)
         })
         .collect();
-    from_rows(rows, a.ncols())
+    CsrMatrix::from_rows(rows, a.ncols())
 }
 
 /// $(I - \omega D^{-1} A) P_0$, $\omega = \tfrac43/\rho(D^{-1}A)$ ($A$ filtered).
@@ -361,7 +342,7 @@ fn smooth_prolongator(a: &CsrMatrix, p0: &CsrMatrix) -> CsrMatrix {
             (c, v)
         })
         .collect();
-    from_rows(rows, p0.ncols())
+    CsrMatrix::from_rows(rows, p0.ncols())
 }
 
 /// $\rho(D^{-1}A)$ by 15 power iterations from a fixed start (deterministic), times 1.05.
@@ -444,19 +425,5 @@ pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
             },
         )
         .collect();
-    from_rows(rows, m)
-}
-
-fn from_rows(rows: Vec<(Vec<u32>, Vec<f64>)>, ncols: usize) -> CsrMatrix {
-    let mut row_ptr = Vec::with_capacity(rows.len() + 1);
-    row_ptr.push(0);
-    let total = rows.iter().map(|r| r.0.len()).sum();
-    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
-    let n = rows.len();
-    for (c, v) in rows {
-        cols.extend(c);
-        vals.extend(v);
-        row_ptr.push(cols.len());
-    }
-    CsrMatrix::from_parts(n, ncols, row_ptr, cols, vals)
+    CsrMatrix::from_rows(rows, m)
 }

@@ -47,6 +47,24 @@ impl CsrMatrix {
         }
     }
 
+    /// Builds from one `(columns, values)` pair per row, in row order (each sorted).
+    ///
+    /// # Panics
+    /// As [`CsrMatrix::from_parts`].
+    pub fn from_rows(rows: Vec<(Vec<u32>, Vec<f64>)>, ncols: usize) -> Self {
+        let nrows = rows.len();
+        let total = rows.iter().map(|r| r.0.len()).sum();
+        let mut row_ptr = Vec::with_capacity(nrows + 1);
+        row_ptr.push(0);
+        let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
+        for (c, v) in rows {
+            cols.extend_from_slice(&c);
+            vals.extend_from_slice(&v);
+            row_ptr.push(cols.len());
+        }
+        Self::from_parts(nrows, ncols, row_ptr, cols, vals)
+    }
+
     /// Number of rows.
     pub fn nrows(&self) -> usize {
         self.nrows

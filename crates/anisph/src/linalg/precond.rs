@@ -92,20 +92,31 @@ fn zero_diagonal(row: usize, what: &str) -> Error {
     }
 }
 
+/// The diagonal of `a`, checked non-zero and finite (the `what` preconditioner needs it).
+///
+/// # Errors
+/// [`Error::Solver`] naming the first bad row.
+pub(crate) fn checked_diagonal(a: &CsrMatrix, what: &str) -> Result<Vec<f64>> {
+    (0..a.nrows())
+        .map(|i| {
+            let d = a.get(i, i);
+            if d == 0.0 || !d.is_finite() {
+                Err(zero_diagonal(i, what))
+            } else {
+                Ok(d)
+            }
+        })
+        .collect()
+}
+
 impl Jacobi {
     /// # Errors
     /// [`Error::Solver`] for a zero or non-finite diagonal entry.
     pub fn new(a: &CsrMatrix) -> Result<Self> {
-        let inv_diag = (0..a.nrows())
-            .map(|i| {
-                let d = a.get(i, i);
-                if d == 0.0 || !d.is_finite() {
-                    Err(zero_diagonal(i, "jacobi"))
-                } else {
-                    Ok(1.0 / d)
-                }
-            })
-            .collect::<Result<Vec<f64>>>()?;
+        let inv_diag = checked_diagonal(a, "jacobi")?
+            .iter()
+            .map(|d| 1.0 / d)
+            .collect();
         Ok(Self { inv_diag })
     }
 }

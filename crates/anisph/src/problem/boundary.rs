@@ -190,7 +190,13 @@ impl BoundaryConditions {
         dirichlet: &mut [f64],
     ) -> Result<SampledBoundary<D>> {
         let mut out = SampledBoundary::default();
-        let areas: Vec<Vec<f64>> = (0..2 * D).map(|b| face_areas(cloud, b)).collect();
+        // surface weights only where the outflow integral needs them (Neumann faces)
+        let areas: Vec<Vec<f64>> = (0..2 * D)
+            .map(|b| match self.faces[b] {
+                FaceCondition::Neumann(_) => face_areas(cloud, b),
+                _ => Vec::new(),
+            })
+            .collect();
         for i in 0..cloud.len() {
             let tag = cloud.faces[i];
             let x = &cloud.positions[i];
