@@ -693,6 +693,15 @@ fn bench_writes_json_and_the_exported_systems() {
             assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
         }
         assert!(r["solve_full"]["residual"].as_f64().unwrap() <= 1e-7);
+        // the hypre rows exist exactly when the feature is built
+        for key in ["hypre_two_point", "hypre_full"] {
+            if cfg!(feature = "hypre") {
+                assert!(r[key]["residual"].as_f64().unwrap() <= 1e-7, "{key}");
+                assert!(r[key]["iterations"].as_u64().unwrap() >= 1, "{key}");
+            } else {
+                assert!(r[key].is_null(), "{key}");
+            }
+        }
         let tag = format!("{}d_{}", r["dimension"], r["particles"]);
         for f in [
             format!("points_{tag}.csv"),
@@ -705,4 +714,17 @@ fn bench_writes_json_and_the_exported_systems() {
     }
     let out = anisph(&["bench", "--dims", "4"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[cfg(not(feature = "hypre"))]
+#[test]
+fn a_hypre_solver_without_the_feature_is_an_input_error_naming_the_rebuild() {
+    let d = scratch("nohypre");
+    let p = d.join("case.toml");
+    std::fs::write(&p, GOOD).unwrap();
+    let out = anisph(&["solve", p.to_str().unwrap(), "--solver", "hypre-gmres"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--features hypre"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
 }

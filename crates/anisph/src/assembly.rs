@@ -78,20 +78,46 @@ pub fn operator_rows<const D: usize, S: Scheme<D>>(
     ctx: &SchemeContext<'_, D>,
     rows: &[usize],
 ) -> CsrMatrix {
-    let n = ctx.ops.len();
-    let parts: Vec<(Vec<u32>, Vec<f64>)> = rows
-        .par_iter()
-        .map_init(
-            || StencilRow::new(n),
-            |acc, &i| {
-                scheme.add_row(ctx, i, acc);
+    build_rows(ctx.ops.len(), rows, |i, acc| scheme.add_row(ctx, i, acc))
+}
+
+/// A CSR matrix with one row per entry of `rows` and `ncols` columns, row `k` accumulated by
+/// `fill(rows[k], buffer)`. Parallel over blocks of rows, each written into flat arrays (no
+/// allocation per row).
+fn build_rows(
+    ncols: usize,
+    rows: &[usize],
+    fill: impl Fn(usize, &mut StencilRow) + Sync,
+) -> CsrMatrix {
+    const BLOCK: usize = 2048;
+    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = rows
+        .par_chunks(BLOCK)
+        .map(|block| {
+            StencilRow::with_thread_buffer(ncols, |acc| {
+                let mut lengths = Vec::with_capacity(block.len());
                 let (mut c, mut v) = (Vec::new(), Vec::new());
-                acc.drain_sorted(&mut c, &mut v);
-                (c, v)
-            },
-        )
+                for &i in block {
+                    fill(i, acc);
+                    let before = c.len();
+                    acc.drain_sorted(&mut c, &mut v);
+                    lengths.push(c.len() - before);
+                }
+                (lengths, c, v)
+            })
+        })
         .collect();
-    CsrMatrix::from_rows(parts, n)
+    let total: usize = blocks.iter().map(|b| b.1.len()).sum();
+    let mut row_ptr = Vec::with_capacity(rows.len() + 1);
+    row_ptr.push(0);
+    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
+    for (lengths, c, v) in blocks {
+        for l in lengths {
+            row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
+        }
+        cols.extend_from_slice(&c);
+        vals.extend_from_slice(&v);
+    }
+    CsrMatrix::from_parts(rows.len(), ncols, row_ptr, cols, vals)
 }
 
 /// The full operator $\mathcal{L}$ (all particles as rows and columns).
@@ -124,44 +150,34 @@ pub fn system_rows<const D: usize, S: Scheme<D>>(
     let ops = ctx.ops;
     let h = cloud.smoothing_length;
     let n = ops.len();
-    let parts: Vec<(Vec<u32>, Vec<f64>)> = unknowns
-        .par_iter()
-        .map_init(
-            || StencilRow::new(n),
-            |acc, &i| {
-                if cloud.kinds[i] == ParticleKind::Flux {
-                    assert!(flux_of[i] != u32::MAX, "flux particle {i} without a row");
-                    let fr = &flux[flux_of[i] as usize];
-                    let mb = mobility[i].apply(&fr.normal);
-                    let range = ops.neighbours.range(i);
-                    // the cloud's quadratic weights if built (they hold the same fallback),
-                    // else this particle's fit alone
-                    use crate::operators::GradientKind;
-                    let own;
-                    let weights: &[crate::geometry::Vector<D>] =
-                        if ops.quadratic_gradient_weight.is_some() {
-                            &ops.gradient_weights(GradientKind::Quadratic)[range]
-                        } else {
-                            own = ops.quadratic_gradient_row(i);
-                            own.as_deref()
-                                .unwrap_or(&ops.gradient_weights(GradientKind::Corrected)[range])
-                        };
-                    acc.add(i, -fr.alpha / h);
-                    for (&j, w) in ops.neighbours.row(i).iter().zip(weights) {
-                        let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
-                        acc.add(j as usize, -c);
-                        acc.add(i, c);
-                    }
-                } else {
-                    scheme.add_row(ctx, i, acc);
-                }
-                let (mut c, mut v) = (Vec::new(), Vec::new());
-                acc.drain_sorted(&mut c, &mut v);
-                (c, v)
-            },
-        )
-        .collect();
-    CsrMatrix::from_rows(parts, n)
+    build_rows(n, &unknowns, |i, acc| {
+        if cloud.kinds[i] == ParticleKind::Flux {
+            assert!(flux_of[i] != u32::MAX, "flux particle {i} without a row");
+            let fr = &flux[flux_of[i] as usize];
+            let mb = mobility[i].apply(&fr.normal);
+            let range = ops.neighbours.range(i);
+            // the cloud's quadratic weights if built (they hold the same fallback),
+            // else this particle's fit alone
+            use crate::operators::GradientKind;
+            let own;
+            let weights: &[crate::geometry::Vector<D>] = if ops.quadratic_gradient_weight.is_some()
+            {
+                &ops.gradient_weights(GradientKind::Quadratic)[range]
+            } else {
+                own = ops.quadratic_gradient_row(i);
+                own.as_deref()
+                    .unwrap_or(&ops.gradient_weights(GradientKind::Corrected)[range])
+            };
+            acc.add(i, -fr.alpha / h);
+            for (&j, w) in ops.neighbours.row(i).iter().zip(weights) {
+                let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
+                acc.add(j as usize, -c);
+                acc.add(i, c);
+            }
+        } else {
+            scheme.add_row(ctx, i, acc);
+        }
+    })
 }
 
 /// The right-hand side before Dirichlet columns move over: $g$ at interior particles,
@@ -195,7 +211,7 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
         &problem.boundary.rows,
     );
     let b = base_rhs(cloud, problem);
-    let mut system = restrict(&l, cloud, &b, &problem.dirichlet);
+    let mut system = restrict(l, cloud, &b, &problem.dirichlet);
     if system.unknowns.len() < cloud.len() {
         return Ok(system);
     }
@@ -287,7 +303,7 @@ impl LinearSystem {
 /// # Panics
 /// If `l` does not have one row per unknown.
 pub fn restrict<const D: usize>(
-    l: &CsrMatrix,
+    l: CsrMatrix,
     cloud: &ParticleCloud<D>,
     base: &[f64],
     dirichlet: &[f64],
@@ -302,35 +318,47 @@ pub fn restrict<const D: usize>(
     for (k, &i) in unknowns.iter().enumerate() {
         index[i] = k as u32;
     }
-    let parts: Vec<(Vec<u32>, Vec<f64>, f64)> = (0..unknowns.len())
+    // the right-hand side and the kept length of every row, in parallel
+    let (rhs, kept): (Vec<f64>, Vec<usize>) = (0..unknowns.len())
         .into_par_iter()
         .map(|r| {
             let (c, v) = l.row(r);
             let mut b = base[unknowns[r]];
-            let (mut cols, mut vals) = (Vec::with_capacity(c.len()), Vec::with_capacity(c.len()));
+            let mut kept = 0;
             for (&j, &lij) in c.iter().zip(v) {
-                let k = index[j as usize];
-                if k == u32::MAX {
+                if index[j as usize] == u32::MAX {
                     b += lij * dirichlet[j as usize];
                 } else {
-                    cols.push(k);
-                    vals.push(-lij);
+                    kept += 1;
                 }
             }
-            (cols, vals, b)
+            (b, kept)
         })
-        .collect();
+        .unzip();
+    // then compact in place (A = -L on the unknown columns): no second copy of the matrix
     let n = unknowns.len();
-    let mut rhs = Vec::with_capacity(n);
-    let rows: Vec<(Vec<u32>, Vec<f64>)> = parts
-        .into_iter()
-        .map(|(c, v, b)| {
-            rhs.push(b);
-            (c, v)
-        })
-        .collect();
+    let (row_ptr, mut cols, mut vals) = l.into_parts();
+    let mut new_ptr = Vec::with_capacity(n + 1);
+    new_ptr.push(0);
+    let mut w = 0;
+    for r in 0..n {
+        for k in row_ptr[r]..row_ptr[r + 1] {
+            let j = index[cols[k] as usize];
+            if j != u32::MAX {
+                cols[w] = j;
+                vals[w] = -vals[k];
+                w += 1;
+            }
+        }
+        debug_assert_eq!(w - new_ptr[r], kept[r]);
+        new_ptr.push(w);
+    }
+    cols.truncate(w);
+    vals.truncate(w);
+    cols.shrink_to_fit();
+    vals.shrink_to_fit();
     LinearSystem {
-        matrix: CsrMatrix::from_rows(rows, n),
+        matrix: CsrMatrix::from_parts(n, n, new_ptr, cols, vals),
         rhs,
         unknowns,
         neumann: None,

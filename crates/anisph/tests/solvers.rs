@@ -53,6 +53,7 @@ fn krylov(method: KrylovMethod, preconditioner: PrecondKind) -> SolverKind {
             tolerance: 1e-10,
             max_iterations: 3000,
             restart: 50,
+            ..KrylovParams::default()
         },
     }
 }
@@ -151,6 +152,7 @@ fn too_few_iterations_is_a_no_convergence_error_with_the_residual() {
             tolerance: 1e-12,
             max_iterations: 3,
             restart: 50,
+            ..KrylovParams::default()
         },
     };
     match s.solve(&sys.matrix, &sys.rhs) {
@@ -208,4 +210,54 @@ fn pure_neumann_systems_go_to_the_direct_solver_under_auto() {
         .solve(&sys.matrix, &sys.rhs)
         .unwrap_err();
     assert!(err.to_string().contains("zero diagonal"), "{err}");
+}
+
+/// hypre's solvers and BoomerAMG under anisph's GMRES agree with the LU (feature `hypre`).
+#[cfg(feature = "hypre")]
+#[test]
+fn hypre_solvers_match_the_direct_solution_in_2d_and_3d() {
+    use anisph::linalg::HypreMethod;
+    let params = KrylovParams {
+        tolerance: 1e-10,
+        max_iterations: 500,
+        restart: 50,
+        ..KrylovParams::default()
+    };
+    for sys in [
+        deck_2d(SchemeKind::LukyanovVuik, 40),
+        cube(SchemeKind::LukyanovVuik, 10),
+    ] {
+        let (x_lu, _) = SolverKind::Direct.solve(&sys.matrix, &sys.rhs).unwrap();
+        let mut solvers = vec![
+            SolverKind::Hypre {
+                method: HypreMethod::Gmres,
+                params,
+            },
+            SolverKind::Hypre {
+                method: HypreMethod::Bicgstab,
+                params,
+            },
+        ];
+        for method in [KrylovMethod::Gmres, KrylovMethod::Bicgstab] {
+            solvers.push(krylov(method, PrecondKind::BoomerAmg));
+        }
+        for solver in solvers {
+            let (x, info) = solver.solve(&sys.matrix, &sys.rhs).unwrap();
+            assert!(info.residual <= 1e-9, "{}: {}", info.solver, info.residual);
+            let d = relative_difference(&x, &x_lu);
+            assert!(d < 1e-7, "{}: |x - x_LU| / |x_LU| = {d}", info.solver);
+        }
+    }
+}
+
+/// Without the feature the hypre names still parse, and solving says how to rebuild.
+#[cfg(not(feature = "hypre"))]
+#[test]
+fn hypre_solvers_without_the_feature_are_a_clear_error() {
+    let sys = deck_2d(SchemeKind::LukyanovVuik, 10);
+    for spec in ["hypre-gmres", "gmres+boomeramg"] {
+        let solver: SolverKind = spec.parse().unwrap();
+        let e = solver.solve(&sys.matrix, &sys.rhs).unwrap_err().to_string();
+        assert!(e.contains("--features hypre"), "{spec}: {e}");
+    }
 }

@@ -124,6 +124,12 @@ struct BenchRow {
     solve_full: SolveRow,
     /// GMRES on the full matrix preconditioned by AMG built on its spherical (two-point) part.
     solve_full_spherical_amg: SolveRow,
+    /// hypre's GMRES(50) + BoomerAMG (defaults, one MPI rank) on the same two systems, when
+    /// built with the `hypre` feature.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hypre_two_point: Option<SolveRow>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hypre_full: Option<SolveRow>,
     spmv_seconds: f64,
     spmv_gb_per_s: f64,
     peak_memory_bytes: Option<u64>,
@@ -189,6 +195,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         tolerance: args.tolerance,
         max_iterations: 500,
         restart: 50,
+        ..KrylovParams::default()
     };
     let solver = SolverKind::Krylov {
         method: KrylovMethod::Gmres,
@@ -222,6 +229,18 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         )?
         .1)
     })?;
+    let (hypre_two_point, hypre_full) = if anisph::linalg::hypre::AVAILABLE {
+        let hypre = SolverKind::Hypre {
+            method: anisph::linalg::HypreMethod::Gmres,
+            params,
+        };
+        let run = |sys: &anisph::assembly::LinearSystem| {
+            median_solve(args.repeat, || Ok(hypre.solve(&sys.matrix, &sys.rhs)?.1))
+        };
+        (Some(run(&sys_two)?), Some(run(&sys_full)?))
+    } else {
+        (None, None)
+    };
     let x: Vec<f64> = (0..sys_full.matrix.ncols())
         .map(|i| 1.0 + (i % 3) as f64)
         .collect();
@@ -289,6 +308,8 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         solve_two_point: solve_two,
         solve_full,
         solve_full_spherical_amg,
+        hypre_two_point,
+        hypre_full,
         spmv_seconds: spmv_s,
         spmv_gb_per_s: spmv_bytes(&sys_full.matrix) / spmv_s / 1e9,
         peak_memory_bytes: peak_memory(),
@@ -361,20 +382,26 @@ fn print_row(r: &BenchRow) {
     for (name, t) in lines {
         println!("  {name:<40} {t:>9.3} s");
     }
-    for (name, s) in [
-        ("two-point", &r.solve_two_point),
-        ("full", &r.solve_full),
+    let mut solves = vec![
+        ("GMRES+AMG, two-point", &r.solve_two_point),
+        ("GMRES+AMG, full", &r.solve_full),
         (
-            "full, AMG of the spherical part",
+            "GMRES+AMG, full, AMG of spherical part",
             &r.solve_full_spherical_amg,
         ),
-    ] {
+    ];
+    if let (Some(t), Some(f)) = (&r.hypre_two_point, &r.hypre_full) {
+        solves.push(("hypre GMRES+BoomerAMG, two-point", t));
+        solves.push(("hypre GMRES+BoomerAMG, full", f));
+    }
+    for (name, s) in solves {
         println!(
-            "  {:<40} {:>9.3} s  ({} iterations, set-up {:.3} s, residual {:.1e})",
-            format!("GMRES+AMG, {name}"),
-            s.solve_seconds,
+            "  {:<40} {:>9.3} s  ({} iterations, set-up {:.3} s, solve {:.3} s, residual {:.1e})",
+            name,
+            s.setup_seconds + s.solve_seconds,
             s.iterations,
             s.setup_seconds,
+            s.solve_seconds,
             s.residual
         );
     }

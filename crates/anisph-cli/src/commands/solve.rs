@@ -29,7 +29,8 @@ pub struct SolveArgs {
     #[arg(long)]
     scheme: Option<SchemeKind>,
     /// Linear solver (default: the case's, else auto): auto, direct, gmres, bicgstab, cg, or
-    /// METHOD+PRECONDITIONER (gmres+amg, gmres+ilu0, bicgstab+jacobi, ...).
+    /// METHOD+PRECONDITIONER (gmres+amg, gmres+ilu0, bicgstab+jacobi, ...); with the `hypre`
+    /// feature also hypre-gmres, hypre-bicgstab, hypre-amg and gmres+boomeramg.
     #[arg(long)]
     solver: Option<anisph::linalg::SolverKind>,
     /// Skip the monotonicity analysis (two extra solves, and a dense inverse up to 3000 unknowns).
@@ -252,7 +253,7 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     );
     let t: Vec<String> = times.iter().map(|(n, s)| format!("{n} {s:.3} s")).collect();
     println!(
-        "  time: {} (factorisation {:.3} s, solve {:.3} s)",
+        "  time: {} (solver set-up {:.3} s, solve {:.3} s)",
         t.join(", "),
         r.solve.setup_seconds,
         r.solve.solve_seconds

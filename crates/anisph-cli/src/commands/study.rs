@@ -39,7 +39,8 @@ pub struct StudyArgs {
     #[arg(long, default_value_t = 40)]
     n_rotated: usize,
     /// Linear solver: auto (default: LU for small systems, GMRES+AMG above), direct, gmres,
-    /// bicgstab, cg, or METHOD+PRECONDITIONER (gmres+ilu0, bicgstab+jacobi, ...).
+    /// bicgstab, cg, or METHOD+PRECONDITIONER (gmres+ilu0, bicgstab+jacobi, ...); with the
+    /// `hypre` feature also hypre-gmres, hypre-bicgstab, hypre-amg and gmres+boomeramg.
     #[arg(long)]
     solver: Option<anisph::linalg::SolverKind>,
     /// deck: dimension 2 (the deck's table) or 3 (the unit cube, D = diag(1, 1/2, 1/4)).

@@ -7,12 +7,12 @@ use crate::cloud::{lattice, Distribution, ParticleCloud};
 use crate::error::Result;
 use crate::geometry::{Aabb, Vector};
 use crate::kernel::{Kernel, KernelKind};
-use crate::linalg::{LinearSolver, SolveInfo, SolverKind};
+use crate::linalg::{SolveInfo, SolverKind};
 use crate::neighbours::cell_grid;
 use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
 use crate::scheme::mfd::SeiboldParams;
-use crate::scheme::{SchemeContext, SchemeKind};
+use crate::scheme::{SchemeContext, SchemeKind, SphericalPart};
 use std::time::Instant;
 
 /// Everything that defines a run except the resolution.
@@ -241,7 +241,22 @@ pub fn solve_discretisation<const D: usize>(
     {
         let (cloud, sampled, ops) = (d.cloud, d.problem, d.ctx.ops);
         let system = assemble(&d.scheme, d.ctx, cloud, sampled, d.compatibility_tolerance)?;
-        let (x, solve) = solver.solve(&system.matrix, &system.rhs)?;
+        // strategy (b): AMG of the spherical part preconditions the full operator
+        let t_s = Instant::now();
+        let spherical = if d.scheme.has_deviatoric()
+            && d.ctx.is_anisotropic()
+            && system.neumann.is_none()
+            && solver.wants_spherical_part(&system.matrix)
+        {
+            let part = SphericalPart(d.scheme);
+            Some(assemble(&part, d.ctx, cloud, sampled, d.compatibility_tolerance)?.matrix)
+        } else {
+            None
+        };
+        let spherical_seconds = t_s.elapsed().as_secs_f64();
+        let (x, mut solve) = solver.solve_with(&system.matrix, &system.rhs, spherical)?;
+        // the spherical part's assembly is preconditioner set-up
+        solve.setup_seconds += spherical_seconds;
         let pressure = system.scatter(&x, &sampled.dirichlet);
         let compatibility = system.neumann.map(|c| NeumannReport {
             multiplier: system.multiplier(&x).unwrap_or(0.0),

@@ -231,7 +231,7 @@ pub fn analyse<const D: usize>(
     if unknowns.len() == n_all {
         return Err(crate::Error::NoDirichlet);
     }
-    let sys = restrict(&l, cloud, &zero, &pd);
+    let sys = restrict(l.clone(), cloud, &zero, &pd);
     let a = &sys.matrix;
 
     // items 3-4
@@ -444,7 +444,7 @@ fn bouchon<const D: usize>(
         zero: &[f64],
     ) -> CsrMatrix {
         let l = system_rows(s, d.ctx, d.cloud, &d.problem.mobility, flux);
-        restrict(&l, d.cloud, zero, pd).matrix
+        restrict(l, d.cloud, zero, pd).matrix
     }
     let kind: SchemeKind = d.scheme;
     let flux = &d.problem.boundary.rows;

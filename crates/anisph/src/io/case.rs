@@ -199,6 +199,7 @@ struct SolverSpec {
     tolerance: Option<f64>,
     max_iterations: Option<usize>,
     restart: Option<usize>,
+    amg_matrix: Option<String>,
 }
 
 impl Default for SolverSpec {
@@ -209,6 +210,7 @@ impl Default for SolverSpec {
             tolerance: None,
             max_iterations: None,
             restart: None,
+            amg_matrix: None,
         }
     }
 }
@@ -623,6 +625,10 @@ impl Case {
             raw.solver.max_iterations,
             raw.solver.restart,
         )
+        .and_then(|s| match raw.solver.amg_matrix.as_deref() {
+            Some(m) => Ok(s.with_amg_matrix(crate::linalg::AmgMatrix::from_name(m)?)),
+            None => Ok(s),
+        })
         .map_err(|e| Error::config(at("solver"), e.to_string()))?;
         let case = Case {
             source: source.to_string(),

@@ -63,8 +63,16 @@ impl Amg {
     /// # Errors
     /// [`Error::Solver`] for a zero diagonal or a singular coarsest matrix.
     pub fn new(a: &CsrMatrix, params: &AmgParams) -> Result<Self> {
+        Self::from_matrix(a.clone(), params)
+    }
+
+    /// As [`Amg::new`], keeping `a` itself as the finest level (no copy).
+    ///
+    /// # Errors
+    /// As [`Amg::new`].
+    pub fn from_matrix(a: CsrMatrix, params: &AmgParams) -> Result<Self> {
         let mut levels = Vec::new();
-        let mut current = a.clone();
+        let mut current = a;
         while current.nrows() > params.max_coarse && levels.len() + 1 < params.max_levels {
             let diag = super::precond::checked_diagonal(&current, "amg")?;
             let strong = strong_graph(&current, params.strength);

@@ -80,6 +80,16 @@ impl CsrMatrix {
         self.vals.len()
     }
 
+    /// Takes the matrix apart: row starts, column indices, values.
+    pub fn into_parts(self) -> (Vec<usize>, Vec<u32>, Vec<f64>) {
+        (self.row_ptr, self.cols, self.vals)
+    }
+
+    /// The raw arrays: row starts, column indices, values.
+    pub fn parts(&self) -> (&[usize], &[u32], &[f64]) {
+        (&self.row_ptr, &self.cols, &self.vals)
+    }
+
     /// Row `i` as `(columns, values)`.
     #[inline]
     pub fn row(&self, i: usize) -> (&[u32], &[f64]) {

@@ -18,6 +18,46 @@ pub struct KrylovParams {
     pub max_iterations: usize,
     /// GMRES restart length $m$ (default 50).
     pub restart: usize,
+    /// What anisph's AMG is built from when the caller offers the spherical part of a full
+    /// scheme ([`super::SolverKind::solve_with`]).
+    pub amg_matrix: AmgMatrix,
+}
+
+/// The matrix anisph's AMG preconditioner is built from, for schemes with a deviatoric part.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub enum AmgMatrix {
+    /// The spherical (two-point, M-matrix-like) part; Krylov still runs on the full operator.
+    /// Measured faster at 10⁵–10⁶ particles (`anisph bench`): more iterations, a much cheaper
+    /// hierarchy.
+    #[default]
+    Spherical,
+    /// The full matrix.
+    Full,
+}
+
+impl AmgMatrix {
+    /// The name used in case files (`[solver] amg_matrix`).
+    pub fn name(self) -> &'static str {
+        match self {
+            AmgMatrix::Spherical => "spherical",
+            AmgMatrix::Full => "full",
+        }
+    }
+
+    /// By name.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an unknown name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "spherical" => Ok(AmgMatrix::Spherical),
+            "full" => Ok(AmgMatrix::Full),
+            _ => Err(Error::parameter(
+                "solver.amg_matrix",
+                format!("unknown value `{name}` (expected spherical or full)"),
+            )),
+        }
+    }
 }
 
 impl Default for KrylovParams {
@@ -26,6 +66,7 @@ impl Default for KrylovParams {
             tolerance: 1e-10,
             max_iterations: 10_000,
             restart: 50,
+            amg_matrix: AmgMatrix::Spherical,
         }
     }
 }
@@ -139,6 +180,18 @@ pub fn solve(
 
 type Run = (Vec<f64>, usize, Vec<f64>);
 
+/// Stops at a NaN or infinite residual (a failed preconditioner, an overflow) instead of
+/// iterating on to the limit.
+fn non_finite(solver: &str, res: f64, it: usize) -> Result<()> {
+    if res.is_finite() {
+        return Ok(());
+    }
+    Err(Error::Solver {
+        solver: solver.into(),
+        message: format!("the residual became {res} at iteration {it} (a preconditioner failed or the values overflowed)"),
+    })
+}
+
 fn gmres(
     a: &CsrMatrix,
     b: &[f64],
@@ -196,6 +249,7 @@ fn gmres(
             k_done = k + 1;
             let res = g[k + 1].abs() / nb;
             hist.push(res);
+            non_finite("gmres", res, it)?;
             let hk1 = norm(&w);
             if res <= p.tolerance || it >= p.max_iterations || hk1 == 0.0 {
                 break;
@@ -264,6 +318,7 @@ fn bicgstab(
             .for_each(|(r, (s, t))| *r = s - omega * t);
         let res = norm(&r) / nb;
         hist.push(res);
+        non_finite("bicgstab", res, it)?;
         if res <= p.tolerance {
             return Ok((x, it, hist));
         }
@@ -294,6 +349,7 @@ fn cg(a: &CsrMatrix, b: &[f64], p: &KrylovParams, m: &dyn Preconditioner, nb: f6
         axpy(&mut r, -alpha, &q);
         let res = norm(&r) / nb;
         hist.push(res);
+        non_finite("cg", res, it)?;
         if res <= p.tolerance {
             return Ok((x, it, hist));
         }

@@ -5,12 +5,14 @@ pub mod amg;
 mod csr;
 pub mod dense;
 mod direct;
+pub mod hypre;
 pub mod krylov;
 pub mod precond;
 mod solver;
 
 pub use csr::CsrMatrix;
 pub use direct::DirectLu;
-pub use krylov::{KrylovMethod, KrylovParams};
+pub use hypre::HypreMethod;
+pub use krylov::{AmgMatrix, KrylovMethod, KrylovParams};
 pub use precond::{PrecondKind, Preconditioner};
 pub use solver::{LinearSolver, SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};

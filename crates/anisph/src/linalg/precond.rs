@@ -23,6 +23,8 @@ pub enum PrecondKind {
     /// Smoothed-aggregation AMG, one V-cycle per application.
     #[default]
     Amg,
+    /// hypre's BoomerAMG, one V-cycle per application (feature `hypre`).
+    BoomerAmg,
 }
 
 impl PrecondKind {
@@ -33,6 +35,7 @@ impl PrecondKind {
             PrecondKind::Jacobi => "jacobi",
             PrecondKind::Ilu0 => "ilu0",
             PrecondKind::Amg => "amg",
+            PrecondKind::BoomerAmg => "boomeramg",
         }
     }
 
@@ -46,10 +49,11 @@ impl PrecondKind {
             "jacobi" => PrecondKind::Jacobi,
             "ilu0" => PrecondKind::Ilu0,
             "amg" => PrecondKind::Amg,
+            "boomeramg" => PrecondKind::BoomerAmg,
             _ => {
                 return Err(Error::parameter(
                     "solver.preconditioner",
-                    format!("unknown preconditioner `{name}` (expected none, jacobi, ilu0 or amg)"),
+                    format!("unknown preconditioner `{name}` (expected none, jacobi, ilu0, amg or boomeramg)"),
                 ))
             }
         })
@@ -58,13 +62,15 @@ impl PrecondKind {
     /// Builds the preconditioner of `a`.
     ///
     /// # Errors
-    /// [`Error::Solver`] for a zero diagonal (Jacobi, ILU(0)) or a zero pivot (ILU(0)).
+    /// [`Error::Solver`] for a zero diagonal (Jacobi, ILU(0)) or a zero pivot (ILU(0)), or
+    /// BoomerAMG without the `hypre` feature.
     pub fn build(self, a: &CsrMatrix) -> Result<Box<dyn Preconditioner>> {
         Ok(match self {
             PrecondKind::None => Box::new(Identity),
             PrecondKind::Jacobi => Box::new(Jacobi::new(a)?),
             PrecondKind::Ilu0 => Box::new(Ilu0::new(a)?),
             PrecondKind::Amg => Box::new(super::amg::Amg::new(a, &Default::default())?),
+            PrecondKind::BoomerAmg => super::hypre::boomeramg(a)?,
         })
     }
 }

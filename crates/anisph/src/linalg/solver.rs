@@ -1,6 +1,7 @@
 //! The solver interface.
 
-use super::krylov::{self, KrylovMethod, KrylovParams};
+use super::hypre::{self, HypreMethod};
+use super::krylov::{self, AmgMatrix, KrylovMethod, KrylovParams};
 use super::precond::PrecondKind;
 use super::{CsrMatrix, DirectLu};
 use crate::error::{Error, Result};
@@ -53,6 +54,13 @@ pub enum SolverKind {
         /// Tolerance, iteration limit, restart.
         params: KrylovParams,
     },
+    /// hypre's Krylov method with BoomerAMG (feature `hypre`).
+    Hypre {
+        /// GMRES, BiCGStab or BoomerAMG alone.
+        method: HypreMethod,
+        /// Tolerance, iteration limit, restart.
+        params: KrylovParams,
+    },
     /// Sparse LU up to [`AUTO_DIRECT_LIMIT`] non-zeros or for a matrix with a zero diagonal
     /// (a bordered pure-Neumann system), GMRES + AMG otherwise, falling back to LU if GMRES
     /// does not converge (the report's solver name says so).
@@ -77,6 +85,7 @@ impl SolverKind {
         match self {
             SolverKind::Direct => "direct",
             SolverKind::Krylov { method, .. } => method.name(),
+            SolverKind::Hypre { method, .. } => method.name(),
             SolverKind::Auto { .. } => "auto",
         }
     }
@@ -93,7 +102,8 @@ impl SolverKind {
         }
     }
 
-    /// A solver by name (`direct`, `gmres`, `bicgstab`, `cg`, `auto`), with the preconditioner
+    /// A solver by name (`direct`, `gmres`, `bicgstab`, `cg`, `auto`, and with the `hypre`
+    /// feature `hypre-gmres`, `hypre-bicgstab`, `hypre-amg`), with the preconditioner
     /// (default `amg`) and the iterative parameters (defaults $10^{-10}$, 10 000, restart 50).
     ///
     /// # Errors
@@ -116,7 +126,17 @@ impl SolverKind {
             tolerance,
             max_iterations: max_iterations.unwrap_or(10_000).max(1),
             restart: restart.unwrap_or(50).max(1),
+            amg_matrix: AmgMatrix::default(),
         };
+        if let Some(method) = HypreMethod::from_name(name) {
+            if preconditioner.is_some() {
+                return Err(Error::parameter(
+                    "solver.preconditioner",
+                    format!("`{name}` is preconditioned by BoomerAMG and takes no other"),
+                ));
+            }
+            return Ok(SolverKind::Hypre { method, params });
+        }
         let method = match name {
             "direct" | "auto" => {
                 if preconditioner.is_some() {
@@ -138,7 +158,7 @@ impl SolverKind {
                 return Err(Error::parameter(
                     "solver",
                     format!(
-                        "unknown solver `{name}` (expected direct, auto, gmres, bicgstab or cg)"
+                        "unknown solver `{name}` (expected direct, auto, gmres, bicgstab, cg, hypre-gmres, hypre-bicgstab or hypre-amg)"
                     ),
                 ))
             }
@@ -177,13 +197,56 @@ impl std::str::FromStr for SolverKind {
     }
 }
 
-impl LinearSolver for SolverKind {
-    fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
+impl SolverKind {
+    /// The same solver with `[solver] amg_matrix` set (no effect on solvers without anisph's
+    /// AMG).
+    pub fn with_amg_matrix(mut self, m: AmgMatrix) -> Self {
+        match &mut self {
+            SolverKind::Krylov { params, .. }
+            | SolverKind::Auto { params }
+            | SolverKind::Hypre { params, .. } => params.amg_matrix = m,
+            SolverKind::Direct => {}
+        }
+        self
+    }
+
+    /// Whether solving `a` would build anisph's AMG from a spherical-part matrix if the caller
+    /// offered one ([`SolverKind::solve_with`]): `amg_matrix = "spherical"` and AMG in use
+    /// (an AMG-preconditioned Krylov method, or `auto` above [`AUTO_DIRECT_LIMIT`]).
+    pub fn wants_spherical_part(&self, a: &CsrMatrix) -> bool {
+        match *self {
+            SolverKind::Auto { params } => {
+                params.amg_matrix == AmgMatrix::Spherical
+                    && a.nnz() > AUTO_DIRECT_LIMIT
+                    && !has_zero_diagonal(a)
+            }
+            SolverKind::Krylov {
+                preconditioner: PrecondKind::Amg,
+                params,
+                ..
+            } => params.amg_matrix == AmgMatrix::Spherical,
+            _ => false,
+        }
+    }
+
+    /// Solves $Ax = b$; where anisph's AMG is the preconditioner and `spherical` is given (the
+    /// spherical part of a full scheme, same unknowns), the AMG is built from it (taking it
+    /// over as its finest level) and Krylov runs on `a` (strategy (b) of `anisph bench`). The
+    /// report's solver name says so.
+    ///
+    /// # Errors
+    /// As [`LinearSolver::solve`].
+    pub fn solve_with(
+        &self,
+        a: &CsrMatrix,
+        b: &[f64],
+        spherical: Option<CsrMatrix>,
+    ) -> Result<(Vec<f64>, SolveInfo)> {
         match *self {
             SolverKind::Direct => DirectLu.solve(a, b),
+            SolverKind::Hypre { method, params } => hypre::solve(method, a, b, &params),
             SolverKind::Auto { params } => {
-                let zero_diagonal = (0..a.nrows()).any(|i| a.get(i, i) == 0.0);
-                if a.nnz() <= AUTO_DIRECT_LIMIT || zero_diagonal {
+                if a.nnz() <= AUTO_DIRECT_LIMIT || has_zero_diagonal(a) {
                     let (x, mut info) = DirectLu.solve(a, b)?;
                     info.solver = "auto: direct".into();
                     return Ok((x, info));
@@ -193,9 +256,9 @@ impl LinearSolver for SolverKind {
                     preconditioner: PrecondKind::Amg,
                     params,
                 };
-                match krylov.solve(a, b) {
+                match krylov.solve_with(a, b, spherical) {
                     Ok((x, mut info)) => {
-                        info.solver = "auto: gmres+amg".into();
+                        info.solver = format!("auto: {}", info.solver);
                         Ok((x, info))
                     }
                     Err(e) => {
@@ -211,13 +274,33 @@ impl LinearSolver for SolverKind {
                 params,
             } => {
                 let t0 = std::time::Instant::now();
-                let m = preconditioner.build(a)?;
+                let (m, label): (Box<dyn super::Preconditioner>, _) =
+                    match (preconditioner, params.amg_matrix, spherical) {
+                        (PrecondKind::Amg, AmgMatrix::Spherical, Some(s)) => {
+                            assert_eq!(s.nrows(), a.nrows(), "spherical part: wrong size");
+                            (
+                                Box::new(super::amg::Amg::from_matrix(s, &Default::default())?),
+                                format!("{} (AMG of the spherical part)", self.label()),
+                            )
+                        }
+                        _ => (preconditioner.build(a)?, self.label()),
+                    };
                 let setup = t0.elapsed().as_secs_f64();
                 let (x, mut info) = krylov::solve(method, a, b, &params, m.as_ref(), setup)?;
-                info.solver = self.label();
+                info.solver = label;
                 Ok((x, info))
             }
         }
+    }
+}
+
+fn has_zero_diagonal(a: &CsrMatrix) -> bool {
+    (0..a.nrows()).any(|i| a.get(i, i) == 0.0)
+}
+
+impl LinearSolver for SolverKind {
+    fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
+        self.solve_with(a, b, None)
     }
 }
 

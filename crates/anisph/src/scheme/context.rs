@@ -197,6 +197,24 @@ impl StencilRow {
         }
     }
 
+    /// Runs `f` with this thread's buffer, sized for at least `n` columns. The buffer is
+    /// allocated once per thread (and again only for a larger `n`), so parallel assembly does
+    /// not zero an `n`-long buffer per task. `f` must leave it drained.
+    pub fn with_thread_buffer<T>(n: usize, f: impl FnOnce(&mut StencilRow) -> T) -> T {
+        thread_local! {
+            static BUFFER: std::cell::RefCell<StencilRow> =
+                const { std::cell::RefCell::new(StencilRow { values: Vec::new(), touched: Vec::new(), marked: Vec::new() }) };
+        }
+        BUFFER.with(|b| {
+            let mut b = b.borrow_mut();
+            if b.values.len() < n {
+                *b = StencilRow::new(n);
+            }
+            debug_assert!(b.touched.is_empty(), "stencil buffer not drained");
+            f(&mut b)
+        })
+    }
+
     /// Adds `v` to column `j`.
     #[inline]
     pub fn add(&mut self, j: usize, v: f64) {
