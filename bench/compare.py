@@ -1,22 +1,26 @@
 #!/usr/bin/env python3
 """anisph side by side with scipy/numpy/pyamg on the same particles and the same matrices.
 
-    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3]
+    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3] [--hypre]
 
 Makes its own virtual environment (target/bench-venv, from bench/requirements.txt) and
 re-runs itself inside it. Then, in one run on one machine:
 
-1. builds anisph (release) and runs `anisph bench --export-matrix DIR` at the size for
-   dimensions 2 and 3 (which writes the particles, both assembled systems and the timings);
+1. builds anisph (release; with `--hypre` also the `hypre` feature) and runs
+   `anisph bench --export-matrix DIR --export-format binary` at the size for dimensions 2 and 3
+   (which writes the particles, both assembled systems and the timings);
 2. on the exported particles: scipy cKDTree build + query_pairs (the neighbour search a Python
-   user writes) and the numpy assembly of the same two-point SPH operator;
+   user writes) and the numpy assembly of the same two-point SPH operator, 2D and 3D;
 3. on the exported matrices: pyamg, Ruge-Stueben and smoothed aggregation, each with GMRES and
-   BiCGStab to the same relative residual, best of the four, with OPENBLAS_NUM_THREADS=1;
+   BiCGStab to the same relative residual, best of the four, with OPENBLAS_NUM_THREADS=1
+   (2D: the two-point and the full-scheme matrix; 3D: the two-point matrix);
 4. STREAM triad bandwidth (bench/stream.c with gcc -fopenmp, 2 threads; numpy if no gcc).
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
-{"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "solve_2d", "solve_2d_full",
-"spmv_fraction_of_triad"}, ...} plus the raw timings. For the full scheme anisph's time is the
+{"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
+"solve_2d", "solve_2d_full", "solve_3d", "spmv_fraction_of_triad"}, ...} plus the raw timings;
+with `--hypre` also "solve_2d_hypre", "solve_2d_full_hypre", "solve_3d_hypre" (hypre GMRES +
+BoomerAMG time / anisph time, from `anisph bench`). For the full scheme anisph's time is the
 faster of its two preconditioning strategies (AMG of the full matrix, or AMG of its spherical
 part as preconditioner of GMRES on the full matrix); both are in the raw timings.
 """
@@ -151,6 +155,8 @@ def main():
     p.add_argument("--tolerance", type=float, default=1e-8)
     p.add_argument("--json", default="")
     p.add_argument("--workdir", default=os.path.join(ROOT, "target", "bench-compare"))
+    p.add_argument("--hypre", action="store_true",
+                   help="build anisph with the hypre feature and report anisph against BoomerAMG")
     a = p.parse_args()
     if not in_venv():
         ensure_venv()
@@ -163,21 +169,24 @@ def main():
 
     size = 1e5 if a.quick else a.sizes
     os.makedirs(a.workdir, exist_ok=True)
-    subprocess.check_call(["cargo", "build", "--release", "-q", "-p", "anisph-cli"], cwd=ROOT)
+    build = ["cargo", "build", "--release", "-q", "-p", "anisph-cli"]
+    subprocess.check_call(build + (["--features", "hypre"] if a.hypre else []), cwd=ROOT)
     anisph = os.path.join(ROOT, "target", "release", "anisph")
     bench_json = os.path.join(a.workdir, "anisph_bench.json")
     print(f"anisph bench at N = {size:.0e}, dimensions 2 and 3", flush=True)
     subprocess.check_call([anisph, "bench", "--sizes", str(size), "--dims", "2,3", "--repeat",
                            str(a.repeat), "--tolerance", str(a.tolerance), "--json", bench_json,
-                           "--export-matrix", a.workdir])
+                           "--export-matrix", a.workdir, "--export-format", "binary"])
     ours = {r["dimension"]: r for r in json.load(open(bench_json))["rows"]}
     peers = {}
     for dim in (2, 3):
         r = ours[dim]
         tag = f"{dim}d_{r['particles']}"
         meta = json.load(open(os.path.join(a.workdir, f"meta_{tag}.json")))
-        pts = np.loadtxt(os.path.join(a.workdir, f"points_{tag}.csv"), delimiter=",", skiprows=1)
-        x, vol, bnd = pts[:, :dim].copy(), pts[:, 3], pts[:, 4] != 0
+        wd = a.workdir
+        pts = np.fromfile(os.path.join(wd, meta["points"]), dtype="<f8").reshape(-1, 5)
+        x, vol, bnd = pts[:, :dim].copy(), pts[:, 3].copy(), pts[:, 4] != 0
+        del pts
         radius = meta["support_radius"]
         print(f"\n{dim}D, {len(x)} particles: scipy cKDTree build + query_pairs (r = {radius:.4g})", flush=True)
 
@@ -186,20 +195,28 @@ def main():
         pairs, t_search = timed(a.repeat, search)
         print(f"    {t_search:.3f} s ({len(pairs)} pairs)", flush=True)
         entry = {"particles": len(x), "ckdtree_seconds": t_search, "pairs": int(len(pairs))}
-        if dim == 2:
-            mat, t_asm = timed(a.repeat, lambda: numpy_assembly(x, vol, bnd, meta["smoothing_length"],
-                                                                pairs, np, sp))
-            print(f"    numpy two-point assembly {t_asm:.3f} s ({mat.nnz} non-zeros)", flush=True)
-            entry["numpy_assembly_seconds"] = t_asm
-            entry["numpy_assembly_nnz"] = int(mat.nnz)
-            for name in ("two_point", "full"):
-                A = sio.mmread(os.path.join(a.workdir, f"A_{name}_{tag}.mtx")).tocsr()
-                b = np.asarray(sio.mmread(os.path.join(a.workdir, f"b_{name}_{tag}.mtx"))).ravel()
-                print(f"  pyamg on the exported {name} matrix ({A.shape[0]} unknowns, {A.nnz} non-zeros)",
-                      flush=True)
-                best, allr = pyamg_best(A, b, a.tolerance, a.repeat, pyamg, sla, np)
-                entry[f"pyamg_{name}"] = {"best": best, "variants": allr}
-        del pairs
+        mat, t_asm = timed(a.repeat, lambda: numpy_assembly(x, vol, bnd, meta["smoothing_length"],
+                                                            pairs, np, sp))
+        print(f"    numpy two-point assembly {t_asm:.3f} s ({mat.nnz} non-zeros)", flush=True)
+        entry["numpy_assembly_seconds"] = t_asm
+        entry["numpy_assembly_nnz"] = int(mat.nnz)
+        del mat, pairs
+
+        def load(name):
+            stem = os.path.join(wd, meta[name])
+            indptr = np.fromfile(stem + ".indptr", dtype="<u8").astype(np.int64)
+            indices = np.fromfile(stem + ".indices", dtype="<u4").astype(np.int32)
+            data = np.fromfile(stem + ".data", dtype="<f8")
+            n = len(indptr) - 1
+            b = np.fromfile(os.path.join(wd, meta["rhs_" + name]), dtype="<f8")
+            return sp.csr_matrix((data, indices, indptr), shape=(n, n)), b
+        for name in (("two_point", "full") if dim == 2 else ("two_point",)):
+            A, b = load(name)
+            print(f"  pyamg on the exported {name} matrix ({A.shape[0]} unknowns, {A.nnz} non-zeros)",
+                  flush=True)
+            best, allr = pyamg_best(A, b, a.tolerance, a.repeat, pyamg, sla, np)
+            entry[f"pyamg_{name}"] = {"best": best, "variants": allr}
+            del A, b
         peers[dim] = entry
     triad, how = triad_gbps(np)
     r2, r3 = ours[2], ours[3]
@@ -212,18 +229,28 @@ def main():
             t = min(t, b_["setup_seconds"] + b_["solve_seconds"])
         return t
 
-    def peer_solve(name):
-        e = peers[2][f"pyamg_{name}"]
+    def peer_solve(name, dim=2):
+        e = peers[dim][f"pyamg_{name}"]
         return e["variants"][e["best"]]["seconds"] if e["best"] else float("nan")
+
+    def hypre_time(r, name):
+        s = r.get(f"hypre_{name}")
+        return s["setup_seconds"] + s["solve_seconds"] if s else float("nan")
     ratios = {
         "neighbours_2d": peers[2]["ckdtree_seconds"] / r2["neighbours_seconds"],
         "neighbours_3d": peers[3]["ckdtree_seconds"] / r3["neighbours_seconds"],
         "assembly_2d": peers[2]["numpy_assembly_seconds"] / r2["assembly_two_point_seconds"],
+        "assembly_3d": peers[3]["numpy_assembly_seconds"] / r3["assembly_two_point_seconds"],
         "assembly_2d_full": peers[2]["numpy_assembly_seconds"] / r2["assembly_full_seconds"],
         "solve_2d": peer_solve("two_point") / ours_solve(r2, "two_point"),
         "solve_2d_full": peer_solve("full") / ours_solve(r2, "full"),
+        "solve_3d": peer_solve("two_point", 3) / ours_solve(r3, "two_point"),
         "spmv_fraction_of_triad": r2["spmv_gb_per_s"] / triad,
     }
+    if a.hypre:
+        ratios["solve_2d_hypre"] = hypre_time(r2, "two_point") / ours_solve(r2, "two_point")
+        ratios["solve_2d_full_hypre"] = hypre_time(r2, "full") / ours_solve(r2, "full")
+        ratios["solve_3d_hypre"] = hypre_time(r3, "two_point") / ours_solve(r3, "two_point")
     print(f"\nSTREAM triad {triad:.1f} GB/s ({how}); anisph SpMV {r2['spmv_gb_per_s']:.1f} GB/s (2D full)")
     print("ratios (peer time / anisph time; spmv: fraction of triad):")
     for k, v in ratios.items():

@@ -712,6 +712,52 @@ fn bench_writes_json_and_the_exported_systems() {
             assert!(m.join(&f).exists(), "{f}");
         }
     }
+    // the binary export: raw arrays whose sizes match the JSON
+    let bin = d.join("bin");
+    let out = anisph(&[
+        "bench",
+        "--sizes",
+        "2000",
+        "--dims",
+        "2",
+        "--repeat",
+        "1",
+        "--export-matrix",
+        bin.to_str().unwrap(),
+        "--export-format",
+        "binary",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let metas: Vec<_> = std::fs::read_dir(&bin)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("meta_"))
+        .collect();
+    assert_eq!(metas.len(), 1);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(metas[0].path()).unwrap()).unwrap();
+    let len = |f: String| std::fs::metadata(bin.join(f)).unwrap().len();
+    let n = meta["unknowns"].as_u64().unwrap();
+    let particles = meta["particles"].as_u64().unwrap();
+    assert_eq!(
+        len(meta["points"].as_str().unwrap().into()),
+        particles * 5 * 8
+    );
+    for name in ["two_point", "full"] {
+        let stem = meta[name].as_str().unwrap();
+        assert_eq!(len(format!("{stem}.indptr")), (n + 1) * 8);
+        let nnz = len(format!("{stem}.indices")) / 4;
+        assert!(nnz > n, "{name}");
+        assert_eq!(len(format!("{stem}.data")), nnz * 8);
+        assert_eq!(
+            len(meta[format!("rhs_{name}")].as_str().unwrap().into()),
+            n * 8
+        );
+    }
     let out = anisph(&["bench", "--dims", "4"]);
     assert_eq!(out.status.code(), Some(2));
 }

@@ -688,7 +688,7 @@ impl Drop for BoomerAmg {
 }
 
 #[cfg(test)]
-mod tests {
+mod hypre_tests {
     use super::*;
 
     /// The 1D Dirichlet Laplacian tridiag(-1, 2, -1) of size n.

@@ -98,15 +98,12 @@ impl<'a, const D: usize> SphOperators<'a, D> {
             });
         }
         let v = &cloud.volumes;
-        let weight: Vec<f64> = (0..cloud.len())
-            .into_par_iter()
-            .flat_map_iter(|i| {
-                neighbours
-                    .row(i)
-                    .iter()
-                    .map(move |&j| kernel.weight::<D>(norm(&sub(&x[j as usize], &x[i])), h))
-            })
-            .collect();
+        let mut weight = vec![0.0; neighbours.pairs()];
+        neighbours.par_map_rows(&mut weight, |i, w| {
+            for (slot, &j) in w.iter_mut().zip(neighbours.row(i)) {
+                *slot = kernel.weight::<D>(norm(&sub(&x[j as usize], &x[i])), h);
+            }
+        });
         let renormalisation: Vec<Matrix<D>> = (0..cloud.len())
             .into_par_iter()
             .map(|i| {
@@ -128,18 +125,16 @@ impl<'a, const D: usize> SphOperators<'a, D> {
                 })
             })
             .collect::<Result<_>>()?;
-        let gradient_weight: Vec<Vector<D>> = (0..cloud.len())
-            .into_par_iter()
-            .flat_map_iter(|i| {
-                let a = &renormalisation[i];
-                let w = &weight[neighbours.range(i)];
-                neighbours.row(i).iter().zip(w).map(move |(&j, &f)| {
-                    let j = j as usize;
-                    let g = mat_vec(a, &sub(&x[j], &x[i]));
-                    std::array::from_fn(|k| v[j] * f * g[k])
-                })
-            })
-            .collect();
+        let mut gradient_weight = vec![[0.0; D]; neighbours.pairs()];
+        neighbours.par_map_rows(&mut gradient_weight, |i, out| {
+            let a = &renormalisation[i];
+            let w = &weight[neighbours.range(i)];
+            for ((slot, &j), &f) in out.iter_mut().zip(neighbours.row(i)).zip(w) {
+                let j = j as usize;
+                let g = mat_vec(a, &sub(&x[j], &x[i]));
+                *slot = std::array::from_fn(|k| v[j] * f * g[k]);
+            }
+        });
         let gradient_weight_sum = (0..cloud.len())
             .into_par_iter()
             .map(|i| {

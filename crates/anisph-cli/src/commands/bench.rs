@@ -36,9 +36,20 @@ pub struct BenchArgs {
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
-    /// Write the particles (CSV) and both assembled systems (MatrixMarket) of every size to DIR.
+    /// Write the particles and both assembled systems of every size to DIR.
     #[arg(long, value_name = "DIR")]
     export_matrix: Option<PathBuf>,
+    /// Format of --export-matrix: `mtx` (points CSV, MatrixMarket) or `binary` (raw
+    /// little-endian arrays, for 10^6 particles and more; the meta JSON names the files).
+    #[arg(long, value_enum, default_value_t = ExportFormat::Mtx)]
+    export_format: ExportFormat,
+}
+
+/// `--export-format`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ExportFormat {
+    Mtx,
+    Binary,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -256,24 +267,55 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     if let Some(dir) = &args.export_matrix {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let tag = format!("{D}d_{}", cloud.len());
-        let mut csv = String::from("x,y,z,volume,kind\n");
-        for (i, p) in cloud.positions.iter().enumerate() {
-            let c: Vec<String> = (0..3)
-                .map(|k| p.get(k).map_or("0".into(), |v| format!("{v:.17e}")))
-                .collect();
-            csv.push_str(&format!(
-                "{},{:.17e},{}\n",
-                c.join(","),
-                cloud.volumes[i],
-                cloud.kinds[i].code()
-            ));
-        }
-        write_atomic(&dir.join(format!("points_{tag}.csv")), csv.as_bytes())?;
+        let binary = args.export_format == ExportFormat::Binary;
+        let points = if binary {
+            // n x 5 f64, row-major: x, y, z, volume, kind
+            let f = format!("points_{tag}.f64");
+            anisph::io::write_atomic_with(&dir.join(&f), |w| {
+                for (i, p) in cloud.positions.iter().enumerate() {
+                    for k in 0..3 {
+                        w.write_all(&p.get(k).copied().unwrap_or(0.0).to_le_bytes())?;
+                    }
+                    w.write_all(&cloud.volumes[i].to_le_bytes())?;
+                    w.write_all(&(cloud.kinds[i].code() as f64).to_le_bytes())?;
+                }
+                Ok(())
+            })?;
+            f
+        } else {
+            let mut csv = String::from("x,y,z,volume,kind\n");
+            for (i, p) in cloud.positions.iter().enumerate() {
+                let c: Vec<String> = (0..3)
+                    .map(|k| p.get(k).map_or("0".into(), |v| format!("{v:.17e}")))
+                    .collect();
+                csv.push_str(&format!(
+                    "{},{:.17e},{}\n",
+                    c.join(","),
+                    cloud.volumes[i],
+                    cloud.kinds[i].code()
+                ));
+            }
+            let f = format!("points_{tag}.csv");
+            write_atomic(&dir.join(&f), csv.as_bytes())?;
+            f
+        };
+        let a_name = |name: &str| match binary {
+            true => format!("A_{name}_{tag}"),
+            false => format!("A_{name}_{tag}.mtx"),
+        };
+        let b_name = |name: &str| match binary {
+            true => format!("b_{name}_{tag}.f64"),
+            false => format!("b_{name}_{tag}.mtx"),
+        };
         let meta = serde_json::json!({
             "dimension": D, "particles": cloud.len(), "cells_per_side": n,
             "spacing": cloud.spacing, "smoothing_length": cloud.smoothing_length,
             "support_radius": radius, "unknowns": sys_full.matrix.nrows(),
-            "two_point": format!("A_two_point_{tag}.mtx"), "full": format!("A_full_{tag}.mtx"),
+            "format": if binary { "binary" } else { "mtx" },
+            "points": points,
+            "two_point": a_name("two_point"), "full": a_name("full"),
+            "rhs_two_point": b_name("two_point"), "rhs_full": b_name("full"),
+            "binary_layout": "points: n x 5 f64 (x, y, z, volume, kind); A: <A>.indptr u64, <A>.indices u32, <A>.data f64; b: f64; all little-endian",
             "anisph_neighbours_seconds": nb_s, "anisph_assembly_two_point_seconds": a2_s,
         });
         write_atomic(
@@ -281,14 +323,13 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
             meta.to_string().as_bytes(),
         )?;
         for (name, sys) in [("two_point", &sys_two), ("full", &sys_full)] {
-            let comment = format!("anisph bench {D}D {} particles, {name} system", cloud.len());
-            anisph::io::mtx::write_system(
-                &dir.join(format!("A_{name}_{tag}.mtx")),
-                &dir.join(format!("b_{name}_{tag}.mtx")),
-                &sys.matrix,
-                &sys.rhs,
-                &comment,
-            )?;
+            let (a, b) = (dir.join(a_name(name)), dir.join(b_name(name)));
+            if binary {
+                anisph::io::mtx::write_system_binary(&a, &b, &sys.matrix, &sys.rhs)?;
+            } else {
+                let comment = format!("anisph bench {D}D {} particles, {name} system", cloud.len());
+                anisph::io::mtx::write_system(&a, &b, &sys.matrix, &sys.rhs, &comment)?;
+            }
         }
     }
     Ok(BenchRow {

@@ -1,4 +1,5 @@
-//! MatrixMarket output of the assembled system (`scipy.io.mmread` reads it).
+//! MatrixMarket output of the assembled system (`scipy.io.mmread` reads it), and a raw binary
+//! form for large systems.
 
 use super::write_atomic;
 use crate::error::Result;
@@ -49,6 +50,35 @@ pub fn write_system(
     write_atomic(rhs, vector_to_mtx(b, comment).as_bytes())
 }
 
+/// Writes `A` and `b` as raw little-endian arrays, for readers of large systems (numpy:
+/// `np.fromfile`): `<stem>.indptr` (u64, n + 1), `<stem>.indices` (u32, column indices),
+/// `<stem>.data` (f64) and `<rhs>` (f64), each atomically.
+///
+/// # Errors
+/// [`crate::Error::Io`] naming the path.
+pub fn write_system_binary(stem: &Path, rhs: &Path, a: &CsrMatrix, b: &[f64]) -> Result<()> {
+    let (row_ptr, cols, vals) = a.parts();
+    let with = |ext: &str| {
+        let mut p = stem.as_os_str().to_owned();
+        p.push(ext);
+        std::path::PathBuf::from(p)
+    };
+    crate::io::write_atomic_with(&with(".indptr"), |w| {
+        row_ptr
+            .iter()
+            .try_for_each(|&v| w.write_all(&(v as u64).to_le_bytes()))
+    })?;
+    crate::io::write_atomic_with(&with(".indices"), |w| {
+        cols.iter().try_for_each(|v| w.write_all(&v.to_le_bytes()))
+    })?;
+    crate::io::write_atomic_with(&with(".data"), |w| {
+        vals.iter().try_for_each(|v| w.write_all(&v.to_le_bytes()))
+    })?;
+    crate::io::write_atomic_with(rhs, |w| {
+        b.iter().try_for_each(|v| w.write_all(&v.to_le_bytes()))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -63,5 +93,35 @@ mod tests {
         assert!(lines[3].starts_with("1 1 4.0"));
         assert!(lines[5].starts_with("2 2 2.5"));
         assert_eq!(vector_to_mtx(&[1.0, 2.0], "").lines().nth(1), Some("2 1"));
+    }
+
+    #[test]
+    fn binary_export_round_trips() {
+        let a = CsrMatrix::from_parts(2, 2, vec![0, 2, 3], vec![0, 1, 1], vec![4.0, -1.0, 2.5]);
+        let d = std::env::temp_dir().join(format!("anisph-bin-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        write_system_binary(&d.join("A"), &d.join("b.f64"), &a, &[1.0, -2.0]).unwrap();
+        let bytes = |n: &str| std::fs::read(d.join(n)).unwrap();
+        let ptr: Vec<u64> = bytes("A.indptr")
+            .chunks(8)
+            .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let idx: Vec<u32> = bytes("A.indices")
+            .chunks(4)
+            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let val: Vec<f64> = bytes("A.data")
+            .chunks(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let rhs: Vec<f64> = bytes("b.f64")
+            .chunks(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        assert_eq!(ptr, vec![0, 2, 3]);
+        assert_eq!(idx, vec![0, 1, 1]);
+        assert_eq!(val, vec![4.0, -1.0, 2.5]);
+        assert_eq!(rhs, vec![1.0, -2.0]);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -1,10 +1,16 @@
-//! Cell-list neighbour search: bin points into cubes of edge `radius`, then look in the
-//! $3^D$ surrounding cells. Parallel over points (rayon); the result does not depend on the
-//! number of threads.
+//! Cell-list neighbour search: bin points into cubes of edge `radius / 2`, then look in the
+//! $5^D$ surrounding cells, whose volume is $(5/2)^D R^D$ against $3^D R^D$ for cells of edge
+//! $R$ (30 % fewer distance tests in 2D, 42 % in 3D). The points are copied in cell order, so
+//! the cells along the first axis are one contiguous run: $5^{D-1}$ runs per point, read
+//! sequentially. Parallel over points (rayon); the result does not depend on the number of
+//! threads.
 
 use super::NeighbourList;
 use crate::geometry::Point;
 use rayon::prelude::*;
+
+/// Cells per search radius along each axis.
+const SPLIT: usize = 2;
 
 /// All pairs within `radius` (strictly), rows sorted.
 ///
@@ -30,10 +36,10 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
             hi[k] = hi[k].max(p[k]);
         }
     }
-    let dims: [usize; D] =
-        std::array::from_fn(|k| (((hi[k] - lo[k]) / radius).floor() as usize) + 1);
+    let edge = radius / SPLIT as f64;
+    let dims: [usize; D] = std::array::from_fn(|k| (((hi[k] - lo[k]) / edge).floor() as usize) + 1);
     let cell_of = |p: &Point<D>| -> [usize; D] {
-        std::array::from_fn(|k| (((p[k] - lo[k]) / radius).floor() as usize).min(dims[k] - 1))
+        std::array::from_fn(|k| (((p[k] - lo[k]) / edge).floor() as usize).min(dims[k] - 1))
     };
     let linear = |c: &[usize; D]| -> usize {
         let mut idx = 0;
@@ -44,7 +50,7 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
     };
     let ncells: usize = dims.iter().product();
     // counting sort of points by cell: cell_start[c]..cell_start[c+1] in `sorted`
-    let cells: Vec<usize> = points.iter().map(|p| linear(&cell_of(p))).collect();
+    let cells: Vec<usize> = points.par_iter().map(|p| linear(&cell_of(p))).collect();
     let mut cell_start = vec![0usize; ncells + 1];
     for &c in &cells {
         cell_start[c + 1] += 1;
@@ -58,8 +64,12 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
         sorted[fill[c]] = i as u32;
         fill[c] += 1;
     }
+    drop(fill);
+    // the positions in cell order, read sequentially by the search
+    let sorted_points: Vec<Point<D>> = sorted.par_iter().map(|&i| points[i as usize]).collect();
 
-    let offsets_count = 3usize.pow(D as u32);
+    let span = 2 * SPLIT + 1;
+    let runs = span.pow(D as u32 - 1);
     let r2 = radius * radius;
     // rows in chunks: one buffer per chunk instead of one allocation per row
     const CHUNK: usize = 2048;
@@ -70,35 +80,43 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
             let mut lens = Vec::with_capacity(chunk.len());
             let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * 24);
             for (k, p) in chunk.iter().enumerate() {
-                let i = ci * CHUNK + k;
+                let i = (ci * CHUNK + k) as u32;
                 let start = out.len();
-                let c = cell_of(p);
-                for o in 0..offsets_count {
+                let c = cells[ci * CHUNK + k];
+                let cc = cell_of(p);
+                // the run of cells along axis 0: cc[0] - SPLIT ..= cc[0] + SPLIT, clamped
+                let x_lo = cc[0].saturating_sub(SPLIT);
+                let x_hi = (cc[0] + SPLIT).min(dims[0] - 1);
+                for o in 0..runs {
+                    // offsets along axes 1..D
                     let mut rest = o;
-                    let mut nc = [0usize; D];
+                    let mut base = c as isize - cc[0] as isize;
+                    let mut stride = dims[0] as isize;
                     let mut inside = true;
-                    for k in 0..D {
-                        let d = (rest % 3) as isize - 1;
-                        rest /= 3;
-                        let v = c[k] as isize + d;
+                    for k in 1..D {
+                        let d = (rest % span) as isize - SPLIT as isize;
+                        rest /= span;
+                        let v = cc[k] as isize + d;
                         if v < 0 || v >= dims[k] as isize {
                             inside = false;
                             break;
                         }
-                        nc[k] = v as usize;
+                        base += d * stride;
+                        stride *= dims[k] as isize;
                     }
                     if !inside {
                         continue;
                     }
-                    let l = linear(&nc);
-                    for &j in &sorted[cell_start[l]..cell_start[l + 1]] {
-                        let q = &points[j as usize];
+                    let first = base as usize + x_lo;
+                    let last = base as usize + x_hi;
+                    let range = cell_start[first]..cell_start[last + 1];
+                    for (q, &j) in sorted_points[range.clone()].iter().zip(&sorted[range]) {
                         let mut d2 = 0.0;
                         for k in 0..D {
                             let t = q[k] - p[k];
                             d2 += t * t;
                         }
-                        if d2 < r2 && j as usize != i {
+                        if d2 < r2 && j != i {
                             out.push(j);
                         }
                     }

@@ -45,6 +45,46 @@ impl NeighbourList {
         }
     }
 
+    /// Fills a per-pair array (`out[range(i)]` belongs to row `i`) in parallel over blocks of
+    /// rows, in place, and returns `f`'s per-row results in row order. No per-row allocation,
+    /// and the same bits for any thread count.
+    ///
+    /// # Panics
+    /// If `out` does not have one entry per pair.
+    pub fn par_map_rows<T: Send, R: Send>(
+        &self,
+        out: &mut [T],
+        f: impl Fn(usize, &mut [T]) -> R + Sync,
+    ) -> Vec<R> {
+        use rayon::prelude::*;
+        assert_eq!(out.len(), self.pairs(), "par_map_rows: one entry per pair");
+        const BLOCK: usize = 1024;
+        let n = self.len();
+        let mut pieces = Vec::with_capacity(n / BLOCK + 1);
+        let mut rest = out;
+        for b0 in (0..n).step_by(BLOCK) {
+            let b1 = (b0 + BLOCK).min(n);
+            let (head, tail) = rest.split_at_mut(self.offsets[b1] - self.offsets[b0]);
+            pieces.push((b0, b1, head));
+            rest = tail;
+        }
+        let per_block: Vec<Vec<R>> = pieces
+            .into_par_iter()
+            .map(|(b0, b1, slice)| {
+                let base = self.offsets[b0];
+                (b0..b1)
+                    .map(|i| {
+                        f(
+                            i,
+                            &mut slice[self.offsets[i] - base..self.offsets[i + 1] - base],
+                        )
+                    })
+                    .collect()
+            })
+            .collect();
+        per_block.into_iter().flatten().collect()
+    }
+
     /// Number of rows (particles).
     pub fn len(&self) -> usize {
         self.offsets.len() - 1

@@ -47,19 +47,18 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             .iter()
             .zip(&spherical)
             .any(|(d, s)| d.iter().flatten().any(|v| v.abs() > 1e-14 * s));
-        let per_particle: Vec<(Vec<f64>, Vector<D>, Option<f64>)> = (0..ops.len())
-            .into_par_iter()
-            .map(|i| {
-                let mut fs = Vec::new();
-                let (n, tau) = ops.corrected_moments(i, &mut fs);
-                (fs, n, tau)
-            })
-            .collect();
-        let mut corrected_weight = Vec::with_capacity(ops.neighbours.pairs());
+        let mut corrected_weight = vec![0.0; ops.neighbours.pairs()];
+        let moments = ops
+            .neighbours
+            .par_map_rows(&mut corrected_weight, |i, out| {
+                let mut fs = Vec::with_capacity(out.len());
+                let m = ops.corrected_moments(i, &mut fs);
+                out.copy_from_slice(&fs);
+                m
+            });
         let mut boundary_vector = Vec::with_capacity(ops.len());
         let mut normalisation = Vec::with_capacity(ops.len());
-        for (i, (fs, n, tau)) in per_particle.into_iter().enumerate() {
-            corrected_weight.extend_from_slice(&fs);
+        for (i, (n, tau)) in moments.into_iter().enumerate() {
             boundary_vector.push(n);
             normalisation.push(tau.ok_or_else(|| Error::SingularRenormalisation {
                 particle: i,
@@ -185,6 +184,8 @@ pub struct StencilRow {
     values: Vec<f64>,
     touched: Vec<u32>,
     marked: Vec<bool>,
+    /// A column was first touched after a larger one (the row needs sorting).
+    unsorted: bool,
 }
 
 impl StencilRow {
@@ -194,6 +195,7 @@ impl StencilRow {
             values: vec![0.0; n],
             touched: Vec::new(),
             marked: vec![false; n],
+            unsorted: false,
         }
     }
 
@@ -203,7 +205,7 @@ impl StencilRow {
     pub fn with_thread_buffer<T>(n: usize, f: impl FnOnce(&mut StencilRow) -> T) -> T {
         thread_local! {
             static BUFFER: std::cell::RefCell<StencilRow> =
-                const { std::cell::RefCell::new(StencilRow { values: Vec::new(), touched: Vec::new(), marked: Vec::new() }) };
+                const { std::cell::RefCell::new(StencilRow { values: Vec::new(), touched: Vec::new(), marked: Vec::new(), unsorted: false }) };
         }
         BUFFER.with(|b| {
             let mut b = b.borrow_mut();
@@ -220,14 +222,21 @@ impl StencilRow {
     pub fn add(&mut self, j: usize, v: f64) {
         if !self.marked[j] {
             self.marked[j] = true;
+            if self.touched.last().is_some_and(|&l| l as usize > j) {
+                self.unsorted = true;
+            }
             self.touched.push(j as u32);
         }
         self.values[j] += v;
     }
 
-    /// Moves the row out as sorted `(columns, values)` and clears the buffer.
+    /// Moves the row out as sorted `(columns, values)` and clears the buffer (no sort if the
+    /// columns were first touched in increasing order).
     pub fn drain_sorted(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
-        self.touched.sort_unstable();
+        if self.unsorted {
+            self.touched.sort_unstable();
+            self.unsorted = false;
+        }
         for &j in &self.touched {
             let j = j as usize;
             cols.push(j as u32);

@@ -25,7 +25,13 @@ pub(crate) fn add_two_point(
     row: &mut StencilRow,
 ) {
     let mut diag = 0.0;
+    let mut placed = false;
     for (&j, a_ij) in neighbours.iter().zip(a) {
+        if !placed && j as usize > i {
+            // touch the diagonal in column order, so the row needs no sort
+            row.add(i, 0.0);
+            placed = true;
+        }
         row.add(j as usize, a_ij);
         diag += a_ij;
     }
