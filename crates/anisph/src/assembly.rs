@@ -81,6 +81,13 @@ pub fn operator_rows<const D: usize, S: Scheme<D>>(
     build_rows(ctx.ops.len(), rows, |i, acc| scheme.add_row(ctx, i, acc))
 }
 
+/// Rows per parallel block: at least 2048, and at most 64 blocks, so that at 10⁷ rows the blocks
+/// are large enough (over glibc's 32 MB mmap ceiling) to go back to the system when they are
+/// freed; smaller blocks stayed resident beside the final matrix and doubled the peak memory.
+pub(crate) fn block_rows(rows: usize) -> usize {
+    (rows / 64).max(2048)
+}
+
 /// A CSR matrix with one row per entry of `rows` and `ncols` columns, row `k` accumulated by
 /// `fill(rows[k], buffer)`. Parallel over blocks of rows, each written into flat arrays (no
 /// allocation per row).
@@ -89,9 +96,8 @@ fn build_rows(
     rows: &[usize],
     fill: impl Fn(usize, &mut StencilRow) + Sync,
 ) -> CsrMatrix {
-    const BLOCK: usize = 2048;
     let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = rows
-        .par_chunks(BLOCK)
+        .par_chunks(block_rows(rows.len()))
         .map(|block| {
             StencilRow::with_thread_buffer(ncols, |acc| {
                 let mut lengths = Vec::with_capacity(block.len());

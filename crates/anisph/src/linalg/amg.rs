@@ -14,7 +14,6 @@
 use super::dense::dense_inverse;
 use super::CsrMatrix;
 use crate::error::{Error, Result};
-use rayon::prelude::*;
 
 /// Parameters of the AMG set-up.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -179,49 +178,54 @@ fn gauss_seidel(a: &CsrMatrix, diag: &[f64], b: &[f64], x: &mut [f64], backward:
 /// Relative to the row's largest coupling rather than $\sqrt{a_{ii}a_{jj}}$: SPH rows spread
 /// their weight over dozens of neighbours (hundreds with the deviatoric part in 3D), so no
 /// single coupling is a fixed fraction of the diagonal.
-fn strong_graph(a: &CsrMatrix, theta: f64) -> Vec<Vec<u32>> {
-    (0..a.nrows())
-        .into_par_iter()
-        .map(|i| {
-            let (c, v) = a.row(i);
-            let big = c
-                .iter()
-                .zip(v)
-                .filter(|(&j, _)| j as usize != i)
-                .fold(0.0_f64, |m, (_, x)| m.max(x.abs()));
-            c.iter()
-                .zip(v)
-                .filter(|(&j, &aij)| j as usize != i && big > 0.0 && aij.abs() >= theta * big)
-                .map(|(&j, _)| j)
-                .collect()
-        })
-        .collect()
+fn strong_graph(a: &CsrMatrix, theta: f64) -> CsrMatrix {
+    CsrMatrix::par_build(a.nrows(), a.ncols(), |i, cols, vals| {
+        let (c, v) = a.row(i);
+        let big = c
+            .iter()
+            .zip(v)
+            .filter(|(&j, _)| j as usize != i)
+            .fold(0.0_f64, |m, (_, x)| m.max(x.abs()));
+        for (&j, &aij) in c.iter().zip(v) {
+            if j as usize != i && big > 0.0 && aij.abs() >= theta * big {
+                cols.push(j);
+                vals.push(aij);
+            }
+        }
+    })
 }
 
 /// Aggregate index of every node (greedy, on the symmetrised strength graph).
-fn aggregate(a: &CsrMatrix, strong: &[Vec<u32>]) -> Vec<u32> {
+fn aggregate(a: &CsrMatrix, strong: &CsrMatrix) -> Vec<u32> {
     let n = a.nrows();
-    let mut graph: Vec<Vec<u32>> = strong.to_vec();
-    for (i, s) in strong.iter().enumerate() {
-        for &j in s {
-            graph[j as usize].push(i as u32);
+    // the symmetrised strength graph: the union of the rows of S and of S^T (both sorted)
+    let st = transpose(strong);
+    let graph = CsrMatrix::par_build(n, n, |i, cols, vals| {
+        let (c1, c2) = (strong.row(i).0, st.row(i).0);
+        let (mut x, mut y) = (0, 0);
+        while x < c1.len() || y < c2.len() {
+            let cx = c1.get(x).copied().unwrap_or(u32::MAX);
+            let cy = c2.get(y).copied().unwrap_or(u32::MAX);
+            let j = cx.min(cy);
+            cols.push(j);
+            vals.push(0.0);
+            x += usize::from(cx == j);
+            y += usize::from(cy == j);
         }
-    }
-    for g in &mut graph {
-        g.sort_unstable();
-        g.dedup();
-    }
+    });
+    drop(st);
+    let graph_row = |i: usize| graph.row(i).0;
     const FREE: u32 = u32::MAX;
     let mut agg = vec![FREE; n];
     let mut count = 0u32;
     // pass 1: seeds with all strong neighbours free
     for i in 0..n {
-        if agg[i] != FREE || graph[i].is_empty() {
+        if agg[i] != FREE || graph_row(i).is_empty() {
             continue;
         }
-        if graph[i].iter().all(|&j| agg[j as usize] == FREE) {
+        if graph_row(i).iter().all(|&j| agg[j as usize] == FREE) {
             agg[i] = count;
-            for &j in &graph[i] {
+            for &j in graph_row(i) {
                 agg[j as usize] = count;
             }
             count += 1;
@@ -237,7 +241,9 @@ fn aggregate(a: &CsrMatrix, strong: &[Vec<u32>]) -> Vec<u32> {
         let best = c
             .iter()
             .zip(v)
-            .filter(|(&j, _)| snapshot[j as usize] != FREE && graph[i].binary_search(&j).is_ok())
+            .filter(|(&j, _)| {
+                snapshot[j as usize] != FREE && graph_row(i).binary_search(&j).is_ok()
+            })
             .max_by(|x, y| x.1.abs().total_cmp(&y.1.abs()))
             .map(|(&j, _)| snapshot[j as usize]);
         if let Some(g) = best {
@@ -250,7 +256,7 @@ fn aggregate(a: &CsrMatrix, strong: &[Vec<u32>]) -> Vec<u32> {
             continue;
         }
         agg[i] = count;
-        for &j in &graph[i] {
+        for &j in graph_row(i) {
             if agg[j as usize] == FREE {
                 agg[j as usize] = count;
             }
@@ -277,28 +283,30 @@ fn tentative(agg: &[u32], nc: usize) -> CsrMatrix {
 
 /// The filtered matrix: the diagonal and the strong entries, weak entries lumped onto the
 /// diagonal (row sums kept), so the smoothed prolongator stays as sparse as the strength graph.
-fn filtered(a: &CsrMatrix, strong: &[Vec<u32>]) -> CsrMatrix {
-    let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..a.nrows())
-        .into_par_iter()
-        .map(|i| {
-            let (c, v) = a.row(i);
-            let mut lumped = 0.0;
-            let (mut cols, mut vals) = (Vec::new(), Vec::new());
-            for (&j, &x) in c.iter().zip(v) {
-                if j as usize == i || strong[i].binary_search(&j).is_ok() {
-                    cols.push(j);
-                    vals.push(x);
-                } else {
-                    lumped += x;
-                }
+fn filtered(a: &CsrMatrix, strong: &CsrMatrix) -> CsrMatrix {
+    CsrMatrix::par_build(a.nrows(), a.ncols(), |i, cols, vals| {
+        let (c, v) = a.row(i);
+        let s = strong.row(i).0;
+        let start = cols.len();
+        let mut lumped = 0.0;
+        let mut diag = None;
+        for (&j, &x) in c.iter().zip(v) {
+            if j as usize == i {
+                diag = Some(cols.len());
+                cols.push(j);
+                vals.push(x);
+            } else if s.binary_search(&j).is_ok() {
+                cols.push(j);
+                vals.push(x);
+            } else {
+                lumped += x;
             }
-            if let Ok(k) = cols.binary_search(&(i as u32)) {
-                vals[k] += lumped;
-            }
-            (cols, vals)
-        })
-        .collect();
-    CsrMatrix::from_rows(rows, a.ncols())
+        }
+        debug_assert!(cols[start..].windows(2).all(|w| w[0] < w[1]));
+        if let Some(k) = diag {
+            vals[k] += lumped;
+        }
+    })
 }
 
 /// $(I - \omega D^{-1} A) P_0$, $\omega = \tfrac43/\rho(D^{-1}A)$ ($A$ filtered).
@@ -318,39 +326,30 @@ fn smooth_prolongator(a: &CsrMatrix, p0: &CsrMatrix) -> CsrMatrix {
     let omega = 4.0 / 3.0 / rho;
     let ap = spgemm(a, p0);
     // P = P0 - omega D^-1 (A P0), row by row (both sorted)
-    let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..a.nrows())
-        .into_par_iter()
-        .map(|i| {
-            let (c1, v1) = p0.row(i);
-            let (c2, v2) = ap.row(i);
-            let s = omega / diag[i];
-            let (mut c, mut v) = (
-                Vec::with_capacity(c2.len() + 1),
-                Vec::with_capacity(c2.len() + 1),
-            );
-            let (mut x, mut y) = (0, 0);
-            while x < c1.len() || y < c2.len() {
-                let cx = c1.get(x).copied().unwrap_or(u32::MAX);
-                let cy = c2.get(y).copied().unwrap_or(u32::MAX);
-                if cx < cy {
-                    c.push(cx);
-                    v.push(v1[x]);
-                    x += 1;
-                } else if cy < cx {
-                    c.push(cy);
-                    v.push(-s * v2[y]);
-                    y += 1;
-                } else {
-                    c.push(cx);
-                    v.push(v1[x] - s * v2[y]);
-                    x += 1;
-                    y += 1;
-                }
+    CsrMatrix::par_build(a.nrows(), p0.ncols(), |i, c, v| {
+        let (c1, v1) = p0.row(i);
+        let (c2, v2) = ap.row(i);
+        let s = omega / diag[i];
+        let (mut x, mut y) = (0, 0);
+        while x < c1.len() || y < c2.len() {
+            let cx = c1.get(x).copied().unwrap_or(u32::MAX);
+            let cy = c2.get(y).copied().unwrap_or(u32::MAX);
+            if cx < cy {
+                c.push(cx);
+                v.push(v1[x]);
+                x += 1;
+            } else if cy < cx {
+                c.push(cy);
+                v.push(-s * v2[y]);
+                y += 1;
+            } else {
+                c.push(cx);
+                v.push(v1[x] - s * v2[y]);
+                x += 1;
+                y += 1;
             }
-            (c, v)
-        })
-        .collect();
-    CsrMatrix::from_rows(rows, p0.ncols())
+        }
+    })
 }
 
 /// $\rho(D^{-1}A)$ by 15 power iterations from a fixed start (deterministic), times 1.05.
@@ -404,34 +403,16 @@ pub fn transpose(a: &CsrMatrix) -> CsrMatrix {
 pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
     assert_eq!(a.ncols(), b.nrows(), "spgemm: shapes");
     let m = b.ncols();
-    let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..a.nrows())
-        .into_par_iter()
-        .map_init(
-            || (vec![0.0; m], vec![false; m], Vec::<u32>::new()),
-            |(acc, seen, touched), i| {
-                let (ca, va) = a.row(i);
-                for (&k, &x) in ca.iter().zip(va) {
-                    let (cb, vb) = b.row(k as usize);
-                    for (&j, &y) in cb.iter().zip(vb) {
-                        let j = j as usize;
-                        if !seen[j] {
-                            seen[j] = true;
-                            touched.push(j as u32);
-                        }
-                        acc[j] += x * y;
-                    }
+    CsrMatrix::par_build(a.nrows(), m, |i, c, v| {
+        crate::scheme::StencilRow::with_thread_buffer(m, |acc| {
+            let (ca, va) = a.row(i);
+            for (&k, &x) in ca.iter().zip(va) {
+                let (cb, vb) = b.row(k as usize);
+                for (&j, &y) in cb.iter().zip(vb) {
+                    acc.add(j as usize, x * y);
                 }
-                touched.sort_unstable();
-                let c = touched.clone();
-                let v = c.iter().map(|&j| acc[j as usize]).collect();
-                for &j in touched.iter() {
-                    acc[j as usize] = 0.0;
-                    seen[j as usize] = false;
-                }
-                touched.clear();
-                (c, v)
-            },
-        )
-        .collect();
-    CsrMatrix::from_rows(rows, m)
+            }
+            acc.drain_sorted(c, v);
+        })
+    })
 }

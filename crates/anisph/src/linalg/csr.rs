@@ -47,6 +47,48 @@ impl CsrMatrix {
         }
     }
 
+    /// Builds `nrows` rows in parallel: `fill(i, cols, vals)` appends row `i` (sorted) to the
+    /// block's flat buffers. Blocks of rows as in assembly (no allocation per row; large
+    /// blocks go back to the system when freed); the same bits for any thread count.
+    ///
+    /// # Panics
+    /// As [`CsrMatrix::from_parts`].
+    pub fn par_build(
+        nrows: usize,
+        ncols: usize,
+        fill: impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) + Sync,
+    ) -> Self {
+        let block = (nrows / 64).max(2048);
+        let starts: Vec<usize> = (0..nrows).step_by(block).collect();
+        let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = starts
+            .par_iter()
+            .map(|&b0| {
+                let b1 = (b0 + block).min(nrows);
+                let mut lengths = Vec::with_capacity(b1 - b0);
+                let (mut c, mut v) = (Vec::new(), Vec::new());
+                for i in b0..b1 {
+                    let before = c.len();
+                    fill(i, &mut c, &mut v);
+                    assert_eq!(c.len(), v.len(), "par_build: row {i}: cols/vals length");
+                    lengths.push(c.len() - before);
+                }
+                (lengths, c, v)
+            })
+            .collect();
+        let total: usize = blocks.iter().map(|b| b.1.len()).sum();
+        let mut row_ptr = Vec::with_capacity(nrows + 1);
+        row_ptr.push(0);
+        let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
+        for (lengths, c, v) in blocks {
+            for l in lengths {
+                row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
+            }
+            cols.extend_from_slice(&c);
+            vals.extend_from_slice(&v);
+        }
+        Self::from_parts(nrows, ncols, row_ptr, cols, vals)
+    }
+
     /// Builds from one `(columns, values)` pair per row, in row order (each sorted).
     ///
     /// # Panics
@@ -105,14 +147,39 @@ impl CsrMatrix {
 
     /// $y = A x$, parallel over rows.
     pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
-        assert_eq!(x.len(), self.ncols, "mul_vec: length");
-        (0..self.nrows)
-            .into_par_iter()
-            .map(|i| {
-                let (c, v) = self.row(i);
-                c.iter().zip(v).map(|(&j, &a)| a * x[j as usize]).sum()
-            })
-            .collect()
+        let mut y = vec![0.0; self.nrows];
+        self.mul_vec_into(x, &mut y);
+        y
+    }
+
+    /// $y = Ax$ into `y`. Parallel over blocks of rows; each row is summed with four
+    /// accumulators (the rows are 20–70 long, and one accumulator would make the add latency,
+    /// not memory, the limit), in a fixed order, so the result does not depend on the threads.
+    ///
+    /// # Panics
+    /// If the lengths do not match.
+    pub fn mul_vec_into(&self, x: &[f64], y: &mut [f64]) {
+        assert_eq!(x.len(), self.ncols, "mul_vec: length of x");
+        assert_eq!(y.len(), self.nrows, "mul_vec: length of y");
+        const BLOCK: usize = 512;
+        y.par_chunks_mut(BLOCK).enumerate().for_each(|(b, yb)| {
+            for (k, yi) in yb.iter_mut().enumerate() {
+                let (c, v) = self.row(b * BLOCK + k);
+                let mut acc = [0.0; 4];
+                let (c4, v4) = (c.chunks_exact(4), v.chunks_exact(4));
+                let (cr, vr) = (c4.remainder(), v4.remainder());
+                for (cc, vv) in c4.zip(v4) {
+                    acc[0] += vv[0] * x[cc[0] as usize];
+                    acc[1] += vv[1] * x[cc[1] as usize];
+                    acc[2] += vv[2] * x[cc[2] as usize];
+                    acc[3] += vv[3] * x[cc[3] as usize];
+                }
+                for (&j, &a) in cr.iter().zip(vr) {
+                    acc[0] += a * x[j as usize];
+                }
+                *yi = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+            }
+        });
     }
 
     /// The entries as `(row, col, value)` triplets, row-major.

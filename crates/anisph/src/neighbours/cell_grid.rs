@@ -71,18 +71,19 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
     let span = 2 * SPLIT + 1;
     let runs = span.pow(D as u32 - 1);
     let r2 = radius * radius;
-    // rows in chunks: one buffer per chunk instead of one allocation per row
-    const CHUNK: usize = 2048;
+    // rows in chunks: one buffer per chunk instead of one allocation per row; at most 64
+    // chunks, so that large ones are returned to the system when freed
+    let chunk_len = (points.len() / 64).max(2048);
     let chunks: Vec<(Vec<usize>, Vec<u32>)> = points
-        .par_chunks(CHUNK)
+        .par_chunks(chunk_len)
         .enumerate()
         .map(|(ci, chunk)| {
             let mut lens = Vec::with_capacity(chunk.len());
             let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * 24);
             for (k, p) in chunk.iter().enumerate() {
-                let i = (ci * CHUNK + k) as u32;
+                let i = (ci * chunk_len + k) as u32;
                 let start = out.len();
-                let c = cells[ci * CHUNK + k];
+                let c = cells[ci * chunk_len + k];
                 let cc = cell_of(p);
                 // the run of cells along axis 0: cc[0] - SPLIT ..= cc[0] + SPLIT, clamped
                 let x_lo = cc[0].saturating_sub(SPLIT);

@@ -15,8 +15,6 @@ pub struct SchemeContext<'a, const D: usize> {
     pub spherical: Vec<f64>,
     /// $M_D(r_I) = M - m_S I$.
     pub deviatoric: Vec<Matrix<D>>,
-    /// $F^*_{IJ} = F_{IJ}\, e_{IJ}\cdot A_I e_{IJ}$, aligned with the pairs.
-    pub corrected_weight: Vec<f64>,
     /// $N^*_I$.
     pub boundary_vector: Vec<Vector<D>>,
     /// $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
@@ -47,15 +45,11 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             .iter()
             .zip(&spherical)
             .any(|(d, s)| d.iter().flatten().any(|v| v.abs() > 1e-14 * s));
-        let mut corrected_weight = vec![0.0; ops.neighbours.pairs()];
-        let moments = ops
-            .neighbours
-            .par_map_rows(&mut corrected_weight, |i, out| {
-                let mut fs = Vec::with_capacity(out.len());
-                let m = ops.corrected_moments(i, &mut fs);
-                out.copy_from_slice(&fs);
-                m
-            });
+        // F*_IJ itself is not stored (SphOperators::corrected_weights recomputes it)
+        let moments: Vec<(Vector<D>, Option<f64>)> = (0..ops.len())
+            .into_par_iter()
+            .map_init(Vec::new, |fs, i| ops.corrected_moments(i, fs))
+            .collect();
         let mut boundary_vector = Vec::with_capacity(ops.len());
         let mut normalisation = Vec::with_capacity(ops.len());
         for (i, (n, tau)) in moments.into_iter().enumerate() {
@@ -70,7 +64,6 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             ops,
             spherical,
             deviatoric,
-            corrected_weight,
             boundary_vector,
             normalisation,
             seibold: None,

@@ -27,9 +27,9 @@ impl<const D: usize> Scheme<D> for LvSpherical {
         let (tau, n) = (ctx.normalisation[i], &ctx.boundary_vector[i]);
         let a = nb
             .iter()
-            .zip(&ctx.corrected_weight[range.clone()])
+            .zip(ctx.ops.corrected_weights(i))
             .zip(&ctx.ops.gradient_weight[range])
-            .map(|((&j, &fs), g)| {
+            .map(|((&j, fs), g)| {
                 let j = j as usize;
                 let (me, mn) = ctx.pair_mobilities(i, j);
                 tau * (4.0 * v[j] * me * fs - mn * dot(n, g))

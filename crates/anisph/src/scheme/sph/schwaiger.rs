@@ -26,9 +26,9 @@ impl<const D: usize> Scheme<D> for Schwaiger {
         let (tau, n) = (ctx.normalisation[i], &ctx.boundary_vector[i]);
         let a = nb
             .iter()
-            .zip(&ctx.corrected_weight[range.clone()])
+            .zip(ctx.ops.corrected_weights(i))
             .zip(&ctx.ops.gradient_weight[range])
-            .map(|((&j, &fs), g)| {
+            .map(|((&j, fs), g)| {
                 let j = j as usize;
                 tau * (v[j] * (m[i] + m[j]) * fs - m[i] * dot(n, g))
             });
