@@ -151,6 +151,8 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="N = 1e5 (a few minutes)")
     p.add_argument("--sizes", type=float, default=1e6)
+    p.add_argument("--size-3d", type=float, default=0.0,
+                   help="N for 3D if not --sizes (the full 3D scheme at 1e6 needs more than 24 GiB)")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--tolerance", type=float, default=1e-8)
     p.add_argument("--json", default="")
@@ -172,12 +174,16 @@ def main():
     build = ["cargo", "build", "--release", "-q", "-p", "anisph-cli"]
     subprocess.check_call(build + (["--features", "hypre"] if a.hypre else []), cwd=ROOT)
     anisph = os.path.join(ROOT, "target", "release", "anisph")
-    bench_json = os.path.join(a.workdir, "anisph_bench.json")
-    print(f"anisph bench at N = {size:.0e}, dimensions 2 and 3", flush=True)
-    subprocess.check_call([anisph, "bench", "--sizes", str(size), "--dims", "2,3", "--repeat",
-                           str(a.repeat), "--tolerance", str(a.tolerance), "--json", bench_json,
-                           "--export-matrix", a.workdir, "--export-format", "binary"])
-    ours = {r["dimension"]: r for r in json.load(open(bench_json))["rows"]}
+    sizes = {2: size, 3: (1e5 if a.quick else (a.size_3d or size))}
+    ours = {}
+    for dim in (2, 3):
+        bench_json = os.path.join(a.workdir, f"anisph_bench_{dim}d.json")
+        print(f"anisph bench at N = {sizes[dim]:.0e}, dimension {dim}", flush=True)
+        subprocess.check_call([anisph, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
+                               "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
+                               "--json", bench_json, "--export-matrix", a.workdir,
+                               "--export-format", "binary"])
+        ours[dim] = json.load(open(bench_json))["rows"][0]
     peers = {}
     for dim in (2, 3):
         r = ours[dim]
@@ -257,7 +263,7 @@ def main():
         print(f"  {k:<24} {v:8.2f}")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"ratios": ratios, "size": size, "triad_gb_per_s": triad, "triad_method": how,
+            json.dump({"ratios": ratios, "size": size, "sizes": sizes, "triad_gb_per_s": triad, "triad_method": how,
                        "anisph": ours, "peers": peers}, f, indent=1)
         print(f"wrote {a.json}")
 
