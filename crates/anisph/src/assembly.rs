@@ -81,49 +81,20 @@ pub fn operator_rows<const D: usize, S: Scheme<D>>(
     build_rows(ctx.ops.len(), rows, |i, acc| scheme.add_row(ctx, i, acc))
 }
 
-/// Rows per parallel block: at least 2048, and at most 64 blocks, so that at 10⁷ rows the blocks
-/// are large enough (over glibc's 32 MB mmap ceiling) to go back to the system when they are
-/// freed; smaller blocks stayed resident beside the final matrix and doubled the peak memory.
-pub(crate) fn block_rows(rows: usize) -> usize {
-    (rows / 64).max(2048)
-}
-
 /// A CSR matrix with one row per entry of `rows` and `ncols` columns, row `k` accumulated by
-/// `fill(rows[k], buffer)`. Parallel over blocks of rows, each written into flat arrays (no
-/// allocation per row).
+/// `fill(rows[k], buffer)` in this thread's [`StencilRow`] ([`CsrMatrix::par_build`]: parallel
+/// blocks into flat arrays, no allocation per row).
 fn build_rows(
     ncols: usize,
     rows: &[usize],
     fill: impl Fn(usize, &mut StencilRow) + Sync,
 ) -> CsrMatrix {
-    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = rows
-        .par_chunks(block_rows(rows.len()))
-        .map(|block| {
-            StencilRow::with_thread_buffer(ncols, |acc| {
-                let mut lengths = Vec::with_capacity(block.len());
-                let (mut c, mut v) = (Vec::new(), Vec::new());
-                for &i in block {
-                    fill(i, acc);
-                    let before = c.len();
-                    acc.drain_sorted(&mut c, &mut v);
-                    lengths.push(c.len() - before);
-                }
-                (lengths, c, v)
-            })
+    CsrMatrix::par_build(rows.len(), ncols, |k, c, v| {
+        StencilRow::with_thread_buffer(ncols, |acc| {
+            fill(rows[k], acc);
+            acc.drain_sorted(c, v);
         })
-        .collect();
-    let total: usize = blocks.iter().map(|b| b.1.len()).sum();
-    let mut row_ptr = Vec::with_capacity(rows.len() + 1);
-    row_ptr.push(0);
-    let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
-    for (lengths, c, v) in blocks {
-        for l in lengths {
-            row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
-        }
-        cols.extend_from_slice(&c);
-        vals.extend_from_slice(&v);
-    }
-    CsrMatrix::from_parts(rows.len(), ncols, row_ptr, cols, vals)
+    })
 }
 
 /// The full operator $\mathcal{L}$ (all particles as rows and columns).

@@ -48,8 +48,10 @@ impl CsrMatrix {
     }
 
     /// Builds `nrows` rows in parallel: `fill(i, cols, vals)` appends row `i` (sorted) to the
-    /// block's flat buffers. Blocks of rows as in assembly (no allocation per row; large
-    /// blocks go back to the system when freed); the same bits for any thread count.
+    /// block's flat buffers. Blocks of at least 2048 rows and at most 64 blocks: no allocation
+    /// per row, and at 10⁷ rows the blocks are large enough (over glibc's 32 MB mmap ceiling)
+    /// to go back to the system when freed (smaller ones stayed resident beside the final
+    /// matrix and doubled the peak memory). The same bits for any thread count.
     ///
     /// # Panics
     /// As [`CsrMatrix::from_parts`].
