@@ -522,6 +522,94 @@ fn points_from_a_file_with_tensor_columns_solve() {
     assert_eq!(csv.lines().count(), 290);
 }
 
+/// Columns `x`, `y`, `p` of a solve's CSV output, one row per particle.
+fn xyp(csv: &str) -> Vec<[f64; 3]> {
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |c: &str| head.iter().position(|h| *h == c).unwrap();
+    let (x, y, p) = (col("x"), col("y"), col("p"));
+    lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|t| t.parse().unwrap()).collect();
+            [v[x], v[y], v[p]]
+        })
+        .collect()
+}
+
+#[test]
+fn a_shuffled_point_file_solves_the_same_in_morton_and_input_order() {
+    // a 21x21 lattice in a scrambled row order, with a tensor that varies in space
+    let n = 20;
+    let total = (n + 1) * (n + 1);
+    let mut pts = String::from("x,y,m_xx,m_xy,m_yy\n");
+    let mut rows = Vec::new();
+    for k in 0..total {
+        let idx = (k * 97) % total; // 97 is coprime to 441: a bijection
+        let (i, j) = (idx % (n + 1), idx / (n + 1));
+        let (x, y) = (i as f64 / n as f64, j as f64 / n as f64);
+        rows.push([x, y]);
+        pts.push_str(&format!("{x},{y},{},0.2,0.5\n", 1.0 + x * y));
+    }
+    let case = POINTS_CASE
+        .replace("exact = \"x + y\"", "source = \"1\"")
+        .replace(
+            "tensor = [[\"1\", \"0\"], [\"0\", \"1\"]]",
+            "tensor = \"file\"",
+        );
+    let d = scratch("morton-order");
+    std::fs::write(d.join("points.csv"), &pts).unwrap();
+    let mut outputs = Vec::new();
+    for (name, order) in [("morton", ""), ("input", "order = \"input\"\n")] {
+        let c = d.join(format!("{name}.toml"));
+        std::fs::write(
+            &c,
+            case.replace("kappa = 1.3\n", &format!("kappa = 1.3\n{order}")),
+        )
+        .unwrap();
+        let r = anisph(&[
+            "solve",
+            c.to_str().unwrap(),
+            "--no-monotone",
+            "--out",
+            d.join("out").to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let text = String::from_utf8_lossy(&r.stdout);
+        assert!(
+            text.contains(&format!("numbered in {name} order")),
+            "{text}"
+        );
+        outputs.push(xyp(&std::fs::read_to_string(
+            d.join("out").join(format!("{name}.csv")),
+        )
+        .unwrap()));
+    }
+    let (morton, input) = (&outputs[0], &outputs[1]);
+    assert_eq!(morton.len(), total);
+    let pmax = input.iter().map(|r| r[2].abs()).fold(0.0, f64::max);
+    assert!(pmax > 1e-3, "a non-trivial solution: max |p| {pmax}");
+    for (k, (a, b)) in morton.iter().zip(input).enumerate() {
+        // both written in the file's row order
+        assert_eq!([a[0], a[1]], rows[k], "row {k}");
+        assert_eq!([b[0], b[1]], rows[k], "row {k}");
+        assert!(
+            (a[2] - b[2]).abs() <= 1e-9 * pmax,
+            "row {k}: p {} vs {}",
+            a[2],
+            b[2]
+        );
+    }
+    // `order` without a point file is an error that names the key
+    let (code, err) = solve_case(
+        "order-no-file",
+        &GOOD.replace("[problem]", "order = \"morton\"\n[problem]"),
+        None,
+        &[],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("particles.order"), "{err}");
+}
+
 #[test]
 fn help_in_the_readme_matches_the_binary() {
     let out = anisph(&["--help"]);

@@ -179,6 +179,26 @@ pub enum Error {
 }
 
 impl Error {
+    /// The error with its particle index (if it names one) renumbered through `order`: a
+    /// failure at particle `k` of a cloud renumbered by [`crate::cloud::order`] names the
+    /// input's particle `order[k]`.
+    #[must_use]
+    pub fn renumber_particle(mut self, order: &[u32]) -> Self {
+        match &mut self {
+            Error::TensorNotSymmetric { particle, .. }
+            | Error::TensorNotSpd { particle, .. }
+            | Error::NotFinite { particle, .. }
+            | Error::SingularRenormalisation { particle, .. }
+            | Error::TooFewNeighbours { particle, .. } => {
+                if let Some(&i) = order.get(*particle) {
+                    *particle = i as usize;
+                }
+            }
+            _ => {}
+        }
+        self
+    }
+
     /// True for errors caused by the input (case, formulas, tensors, parameters, files), false
     /// for numerical failures.
     pub fn is_input_error(&self) -> bool {

@@ -116,7 +116,12 @@ fn solve<const D: usize>(
             None
         } else {
             phases.phase("monotonicity analysis");
-            Some(analyse(d, &MonotoneParams::default())?)
+            let mut m = analyse(d, &MonotoneParams::default())?;
+            if let Some(order) = &setup.input_order {
+                // the particle as numbered in the point file
+                m.worst_positive_particle = m.worst_positive_particle.map(|k| order[k] as usize);
+            }
+            Some(m)
         };
         let mut written = Vec::new();
         if let Some(dir) = out {
@@ -125,7 +130,10 @@ fn solve<const D: usize>(
                 path: dir.display().to_string(),
                 source,
             })?;
-            let data = output::solution_fields(d, &sol, report.as_ref().map(|m| &m.flags));
+            let mut data = output::solution_fields(d, &sol, report.as_ref().map(|m| &m.flags));
+            if let Some(order) = &setup.input_order {
+                data.restore_order(order);
+            }
             if opts.vtu {
                 let p = dir.join(format!("{name}.vtu"));
                 vtk::write_vtu(&p, &data)?;
@@ -138,9 +146,10 @@ fn solve<const D: usize>(
             }
             if opts.matrix || args.export_matrix {
                 let comment = format!(
-                    "anisph {}: A p = b on the {} unknowns (interior and flux particles, ascending index{}), scheme {}",
+                    "anisph {}: A p = b on the {} unknowns (interior and flux particles, ascending index{}{}), scheme {}",
                     name,
                     sol.system.unknowns.len(),
+                    if setup.input_order.is_some() { " in Morton order, not the point file's" } else { "" },
                     if sol.system.neumann.is_some() { "; pure Neumann: last row/column are the zero-mean constraint and the multiplier" } else { "" },
                     setup.scheme
                 );
@@ -221,7 +230,11 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     }
     println!("anisph solve {}", case.source);
     let particles = match &case.points {
-        Some(p) => format!("read from {}", p.display()),
+        Some(p) => format!(
+            "read from {} (numbered in {} order for the solve; outputs in the file's order)",
+            p.display(),
+            case.order
+        ),
         None => format!("{}, n = {n}", case.distribution),
     };
     println!(

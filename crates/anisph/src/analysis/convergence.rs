@@ -37,6 +37,9 @@ pub struct Setup<const D: usize> {
     /// A given cloud (read from a file) instead of the lattice of `domain` and
     /// `distribution`; its smoothing length is $\kappa\,\Delta x$ and `n` is ignored.
     pub cloud: Option<std::sync::Arc<ParticleCloud<D>>>,
+    /// When `cloud` was renumbered (see [`crate::cloud::order`]): its particle `k` is row
+    /// `input_order[k]` of the file; outputs are written back in the file's order.
+    pub input_order: Option<std::sync::Arc<Vec<u32>>>,
     /// The problem.
     pub problem: Problem<D>,
 }
@@ -56,6 +59,7 @@ impl<const D: usize> Setup<D> {
             seibold: SeiboldParams::default(),
             gradient: GradientKind::default(),
             cloud: None,
+            input_order: None,
             problem,
         }
     }
@@ -81,6 +85,19 @@ pub struct Discretisation<'a, const D: usize> {
 /// # Errors
 /// Any input or numerical error on the way, or `f`'s.
 pub fn with_discretisation<const D: usize, T>(
+    setup: &Setup<D>,
+    n: usize,
+    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
+) -> Result<T> {
+    let out = discretise(setup, n, f);
+    // errors name particles as the user numbered them
+    match &setup.input_order {
+        Some(order) => out.map_err(|e| e.renumber_particle(order)),
+        None => out,
+    }
+}
+
+fn discretise<const D: usize, T>(
     setup: &Setup<D>,
     n: usize,
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,

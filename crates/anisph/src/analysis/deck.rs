@@ -164,6 +164,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
                     seibold: Default::default(),
                     gradient: params.gradient,
                     cloud: None,
+                    input_order: None,
                     problem,
                 },
             ))

@@ -1,8 +1,10 @@
 //! Particle clouds: positions, volumes, kinds and boundary tags, as a struct of arrays.
 
 mod generate;
+pub mod order;
 
 pub use generate::{lattice, Distribution};
+pub use order::{morton_order, ParticleOrder};
 
 use crate::geometry::{Aabb, Point};
 

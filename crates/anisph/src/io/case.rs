@@ -116,6 +116,7 @@ struct ParticlesSpec {
     levels: Option<Vec<usize>>,
     n: Option<usize>,
     file: Option<String>,
+    order: Option<crate::cloud::ParticleOrder>,
 }
 
 fn default_distribution() -> DistributionName {
@@ -303,6 +304,9 @@ pub struct Case {
     pub distribution: Distribution,
     /// A point file to read instead of generating a lattice (path resolved against the case).
     pub points: Option<std::path::PathBuf>,
+    /// How the particles of the point file are numbered for the solve (outputs keep the
+    /// file's order).
+    pub order: crate::cloud::ParticleOrder,
     /// Outputs of `anisph solve`.
     pub output: OutputOptions,
     tensor_from_file: bool,
@@ -426,6 +430,12 @@ impl Case {
             return Err(Error::config(
                 at("particles.levels"),
                 format!("every level needs n >= 2, got {bad}"),
+            ));
+        }
+        if p.order.is_some() && p.file.is_none() {
+            return Err(Error::config(
+                at("particles.order"),
+                "applies to a point file (`file = ...`); a generated lattice is numbered row by row, which is already local",
             ));
         }
         if !(p.kappa.is_finite() && p.kappa > 0.0) {
@@ -642,6 +652,7 @@ impl Case {
             kappa: p.kappa,
             distribution,
             points,
+            order: p.order.unwrap_or_default(),
             output: OutputOptions {
                 directory: raw.output.directory.map(std::path::PathBuf::from),
                 vtu: raw.output.vtu,
@@ -715,10 +726,19 @@ impl Case {
     /// [`Error::InvalidParameter`] for an invalid domain.
     pub fn setup<const D: usize>(&self) -> Result<Setup<D>> {
         assert_eq!(D, self.dimension, "Case::setup: wrong dimension");
-        let file = match &self.points {
+        let mut file = match &self.points {
             Some(path) => Some(super::csv::read_points::<D>(path, self.kappa)?),
             None => None,
         };
+        let mut input_order = None;
+        if let (Some(f), crate::cloud::ParticleOrder::Morton) = (file.as_mut(), self.order) {
+            let order = crate::cloud::morton_order(&f.cloud.positions);
+            f.cloud = f.cloud.permuted(&order);
+            if let Some(t) = &f.tensors {
+                f.tensors = Some(crate::cloud::order::permute(t, &order));
+            }
+            input_order = Some(std::sync::Arc::new(order));
+        }
         let min: [f64; D] = std::array::from_fn(|k| self.min[k]);
         let max: [f64; D] = std::array::from_fn(|k| self.max[k]);
         let tensor: [[Expr; D]; D] =
@@ -733,6 +753,7 @@ impl Case {
             seibold: Default::default(),
             gradient: self.gradient,
             cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),
+            input_order,
             problem: match &self.exact {
                 Some(e) => Problem::from_expressions(e.clone(), tensor),
                 None => {

@@ -104,6 +104,26 @@ impl PointData {
         self
     }
 
+    /// Puts the rows back in input order: row `k` moves to row `order[k]` (the inverse of
+    /// [`crate::cloud::order::permute`], for a cloud renumbered by `order`).
+    ///
+    /// # Panics
+    /// If `order` does not have one entry per point or is not a permutation.
+    pub fn restore_order(&mut self, order: &[u32]) {
+        use crate::cloud::order::unpermute;
+        assert_eq!(order.len(), self.points.len(), "restore_order: length");
+        self.points = unpermute(&self.points, order);
+        for f in &mut self.fields {
+            let c = f.components;
+            let mut out = vec![0.0; f.values.len()];
+            for (k, &i) in order.iter().enumerate() {
+                out[i as usize * c..(i as usize + 1) * c]
+                    .copy_from_slice(&f.values[k * c..(k + 1) * c]);
+            }
+            f.values = out;
+        }
+    }
+
     /// The field called `name`.
     pub fn get(&self, name: &str) -> Option<&Field> {
         self.fields.iter().find(|f| f.name == name)
