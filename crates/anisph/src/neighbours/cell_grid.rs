@@ -2,8 +2,9 @@
 //! $5^D$ surrounding cells, whose volume is $(5/2)^D R^D$ against $3^D R^D$ for cells of edge
 //! $R$ (30 % fewer distance tests in 2D, 42 % in 3D). The points are copied in cell order, so
 //! the cells along the first axis are one contiguous run: $5^{D-1}$ runs per point, read
-//! sequentially. Parallel over points (rayon); the result does not depend on the number of
-//! threads.
+//! sequentially. Candidates are compacted without a branch (about half of them are not
+//! neighbours, a branch that cannot be predicted). Parallel over points (rayon); the result
+//! does not depend on the number of threads.
 
 use super::NeighbourList;
 use crate::geometry::Point;
@@ -74,17 +75,26 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
     // rows in chunks: one buffer per chunk instead of one allocation per row; at most 64
     // chunks, so that large ones are returned to the system when freed
     let chunk_len = (points.len() / 64).max(2048);
+    // the expected neighbours per point for uniform density in the bounding box, plus 25 %,
+    // so that the chunk buffers rarely grow (a growth copies the whole buffer)
+    let volume: f64 = (0..D).map(|k| (hi[k] - lo[k]).max(radius)).product();
+    let ball = match D {
+        1 => 2.0 * radius,
+        2 => std::f64::consts::PI * radius * radius,
+        _ => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
+    };
+    let per_point = ((points.len() as f64 * ball / volume * 1.25) as usize).clamp(8, 4096);
     let chunks: Vec<(Vec<usize>, Vec<u32>)> = points
         .par_chunks(chunk_len)
         .enumerate()
         .map(|(ci, chunk)| {
             let mut lens = Vec::with_capacity(chunk.len());
-            let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * 24);
-            for (k, p) in chunk.iter().enumerate() {
+            let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * per_point);
+            for (k, &p) in chunk.iter().enumerate() {
                 let i = (ci * chunk_len + k) as u32;
                 let start = out.len();
                 let c = cells[ci * chunk_len + k];
-                let cc = cell_of(p);
+                let cc = cell_of(&p);
                 // the run of cells along axis 0: cc[0] - SPLIT ..= cc[0] + SPLIT, clamped
                 let x_lo = cc[0].saturating_sub(SPLIT);
                 let x_hi = (cc[0] + SPLIT).min(dims[0] - 1);
@@ -111,16 +121,20 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
                     let first = base as usize + x_lo;
                     let last = base as usize + x_hi;
                     let range = cell_start[first]..cell_start[last + 1];
+                    // branch-free compaction: every candidate is written, the count advances
+                    // only for a neighbour (about half of them are not: no branch to mispredict)
+                    let mut pos = out.len();
+                    out.resize(pos + range.len(), 0);
                     for (q, &j) in sorted_points[range.clone()].iter().zip(&sorted[range]) {
                         let mut d2 = 0.0;
                         for k in 0..D {
                             let t = q[k] - p[k];
                             d2 += t * t;
                         }
-                        if d2 < r2 && j != i {
-                            out.push(j);
-                        }
+                        out[pos] = j;
+                        pos += usize::from((d2 < r2) & (j != i));
                     }
+                    out.truncate(pos);
                 }
                 out[start..].sort_unstable();
                 lens.push(out.len() - start);
@@ -130,13 +144,25 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
         .collect();
     let mut offsets = Vec::with_capacity(points.len() + 1);
     offsets.push(0);
-    let total: usize = chunks.iter().map(|c| c.1.len()).sum();
-    let mut indices = Vec::with_capacity(total);
-    for (lens, out) in chunks {
+    let mut acc = 0;
+    for (lens, _) in &chunks {
         for l in lens {
-            offsets.push(offsets.last().copied().unwrap_or(0) + l);
+            acc += l;
+            offsets.push(acc);
         }
-        indices.extend_from_slice(&out);
     }
+    // the chunks copied into place in parallel (a zeroed allocation is mapped lazily, so
+    // its pages are touched by the copying threads)
+    let mut indices = vec![0u32; acc];
+    let mut pieces = Vec::with_capacity(chunks.len());
+    let mut rest = indices.as_mut_slice();
+    for (_, out) in &chunks {
+        let (head, tail) = rest.split_at_mut(out.len());
+        pieces.push((head, out));
+        rest = tail;
+    }
+    pieces
+        .into_par_iter()
+        .for_each(|(dst, src)| dst.copy_from_slice(src));
     NeighbourList::from_parts(offsets, indices, radius)
 }
