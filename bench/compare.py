@@ -152,7 +152,7 @@ def main():
     p.add_argument("--quick", action="store_true", help="N = 1e5 (a few minutes)")
     p.add_argument("--sizes", type=float, default=1e6)
     p.add_argument("--size-3d", type=float, default=0.0,
-                   help="N for 3D if not --sizes (the full 3D scheme at 1e6 needs more than 24 GiB)")
+                   help="N for 3D if not --sizes")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--tolerance", type=float, default=1e-8)
     p.add_argument("--json", default="")
@@ -182,7 +182,10 @@ def main():
         subprocess.check_call([anisph, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
                                "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
                                "--json", bench_json, "--export-matrix", a.workdir,
-                               "--export-format", "binary"])
+                               "--export-format", "binary"]
+                              # 3D is compared on the two-point matrix only; the full 3D scheme
+                              # with AMG of the full matrix does not fit in 24 GiB at 1e6
+                              + (["--full", "none"] if dim == 3 else []))
         ours[dim] = json.load(open(bench_json))["rows"][0]
     peers = {}
     for dim in (2, 3):
@@ -228,12 +231,10 @@ def main():
     r2, r3 = ours[2], ours[3]
 
     def ours_solve(r, name):
-        s = r[f"solve_{name}"]
-        t = s["setup_seconds"] + s["solve_seconds"]
+        runs = [r.get(f"solve_{name}")]
         if name == "full":  # the faster of AMG on the full matrix and on its spherical part
-            b_ = r["solve_full_spherical_amg"]
-            t = min(t, b_["setup_seconds"] + b_["solve_seconds"])
-        return t
+            runs.append(r.get("solve_full_spherical_amg"))
+        return min(s["setup_seconds"] + s["solve_seconds"] for s in runs if s)
 
     def peer_solve(name, dim=2):
         e = peers[dim][f"pyamg_{name}"]
@@ -257,6 +258,16 @@ def main():
         ratios["solve_2d_hypre"] = hypre_time(r2, "two_point") / ours_solve(r2, "two_point")
         ratios["solve_2d_full_hypre"] = hypre_time(r2, "full") / ours_solve(r2, "full")
         ratios["solve_3d_hypre"] = hypre_time(r3, "two_point") / ours_solve(r3, "two_point")
+    for dim in (2, 3):
+        loc = ours[dim].get("locality")
+        if loc:
+            print(f"{dim}D randomly numbered: two-point SpMV {loc['shuffled']['spmv_gb_per_s']:.1f} GB/s, "
+                  f"neighbours {loc['shuffled']['neighbours_seconds']:.3f} s; after Morton reordering "
+                  f"({loc['morton_order_seconds']:.3f} s): {loc['morton']['spmv_gb_per_s']:.1f} GB/s, "
+                  f"{loc['morton']['neighbours_seconds']:.3f} s")
+        m = ours[dim].get("assembly_two_point_memory_ratio")
+        if m:
+            print(f"{dim}D two-point assembly: resident memory growth {m:.2f}x the matrix")
     print(f"\nSTREAM triad {triad:.1f} GB/s ({how}); anisph SpMV {r2['spmv_gb_per_s']:.1f} GB/s (2D full)")
     print("ratios (peer time / anisph time; spmv: fraction of triad):")
     for k, v in ratios.items():

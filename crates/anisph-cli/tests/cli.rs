@@ -781,6 +781,18 @@ fn bench_writes_json_and_the_exported_systems() {
             assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
         }
         assert!(r["solve_full"]["residual"].as_f64().unwrap() <= 1e-7);
+        assert!(r["solve_full_spherical_amg"]["residual"].as_f64().unwrap() <= 1e-7);
+        assert_eq!(r["amg_matrix"], "full");
+        // the locality rows: the same cloud randomly numbered, then Morton-ordered
+        for key in ["shuffled", "morton"] {
+            let l = &r["locality"][key];
+            assert!(l["spmv_gb_per_s"].as_f64().unwrap() > 0.0, "{key}");
+            assert!(l["neighbours_seconds"].as_f64().unwrap() > 0.0, "{key}");
+        }
+        // the two-point assembly's memory: the matrix itself and not much more (Linux)
+        if let Some(m) = r["assembly_two_point_memory_ratio"].as_f64() {
+            assert!(m < 10.0, "assembly memory {m}x the matrix");
+        }
         // the hypre rows exist exactly when the feature is built
         for key in ["hypre_two_point", "hypre_full"] {
             if cfg!(feature = "hypre") {
@@ -846,6 +858,42 @@ fn bench_writes_json_and_the_exported_systems() {
             n * 8
         );
     }
+    // --full none: the two-point scheme only, and SpMV of its matrix
+    let j = d.join("none.json");
+    let out = anisph(&[
+        "bench",
+        "--sizes",
+        "2000",
+        "--dims",
+        "3",
+        "--repeat",
+        "1",
+        "--full",
+        "none",
+        "--no-locality",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let r = &v["rows"][0];
+    for key in [
+        "nnz_full",
+        "assembly_full_seconds",
+        "solve_full",
+        "solve_full_spherical_amg",
+        "hypre_full",
+        "locality",
+    ] {
+        assert!(r[key].is_null(), "{key}");
+    }
+    assert_eq!(r["spmv_matrix"], "two-point");
+    assert_eq!(r["amg_matrix"], "two-point");
+    assert!(r["solve_two_point"]["residual"].as_f64().unwrap() <= 1e-7);
     let out = anisph(&["bench", "--dims", "4"]);
     assert_eq!(out.status.code(), Some(2));
 }

@@ -43,6 +43,23 @@ pub struct BenchArgs {
     /// little-endian arrays, for 10^6 particles and more; the meta JSON names the files).
     #[arg(long, value_enum, default_value_t = ExportFormat::Mtx)]
     export_format: ExportFormat,
+    /// Which full-scheme phases to run: `both` preconditioning strategies (AMG of the full
+    /// matrix, and AMG of its spherical part), only `spherical` (the solver's default; skips
+    /// the AMG of the full matrix, the memory hog in 3D), or `none` (two-point scheme only).
+    #[arg(long, value_enum, default_value_t = FullMode::Both)]
+    full: FullMode,
+    /// Skip the locality rows (the two-point system of a randomly numbered cloud, before and
+    /// after Morton reordering).
+    #[arg(long)]
+    no_locality: bool,
+}
+
+/// `--full`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum FullMode {
+    Both,
+    Spherical,
+    None,
 }
 
 /// `--export-format`.
@@ -82,6 +99,32 @@ fn peak_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// Resident memory now (Linux `VmRSS`), bytes.
+fn resident_memory() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Runs `f` once and returns how far the resident memory rose above its level before `f`
+/// (Linux: the peak is reset through `/proc/self/clear_refs`; `None` elsewhere).
+fn memory_growth<T>(f: impl FnOnce() -> Result<T>) -> Result<(T, Option<u64>)> {
+    let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
+    let base = resident_memory();
+    let out = f()?;
+    let growth = match (reset, base, peak_memory()) {
+        (true, Some(b), Some(p)) => Some(p.saturating_sub(b)),
+        _ => None,
+    };
+    Ok((out, growth))
+}
+
+/// Bytes of a CSR matrix: values (f64), column indices (u32), row pointers (usize).
+fn matrix_bytes(a: &CsrMatrix) -> f64 {
+    (a.nnz() * (8 + 4) + (a.nrows() + 1) * 8) as f64
+}
+
 /// Bytes one SpMV moves at least: values and column indices, row pointers, x and y once.
 fn spmv_bytes(a: &CsrMatrix) -> f64 {
     (a.nnz() * (8 + 4) + a.nrows() * (8 + 8 + 8)) as f64
@@ -116,34 +159,97 @@ struct SolveRow {
     residual: f64,
 }
 
+/// SpMV and neighbour search on one numbering of the cloud.
+#[derive(serde::Serialize)]
+struct Locality {
+    neighbours_seconds: f64,
+    spmv_seconds: f64,
+    spmv_gb_per_s: f64,
+}
+
+/// The two-point system of a randomly numbered cloud, as read, and after Morton reordering.
+#[derive(serde::Serialize)]
+struct LocalityRows {
+    shuffled: Locality,
+    morton: Locality,
+    morton_order_seconds: f64,
+}
+
 #[derive(serde::Serialize)]
 struct BenchRow {
     dimension: usize,
     particles: usize,
     unknowns: usize,
     nnz_two_point: usize,
-    nnz_full: usize,
+    nnz_full: Option<usize>,
     cloud_seconds: f64,
     neighbours_seconds: f64,
     operators_seconds: f64,
     assembly_two_point_seconds: f64,
-    assembly_full_seconds: f64,
+    /// Resident-memory growth of one two-point assembly (the matrix included) / the matrix's
+    /// bytes (values, column indices, row pointers); `None` where `/proc` cannot tell.
+    assembly_two_point_memory_ratio: Option<f64>,
+    assembly_full_seconds: Option<f64>,
+    /// AMG set-up on the full matrix (`--full both`), else on the two-point one.
     amg_setup_seconds: f64,
+    amg_matrix: &'static str,
     amg_levels: Vec<usize>,
     amg_operator_complexity: f64,
     solve_two_point: SolveRow,
-    solve_full: SolveRow,
+    /// GMRES on the full matrix preconditioned by AMG of the full matrix (`--full both`).
+    solve_full: Option<SolveRow>,
     /// GMRES on the full matrix preconditioned by AMG built on its spherical (two-point) part.
-    solve_full_spherical_amg: SolveRow,
+    solve_full_spherical_amg: Option<SolveRow>,
     /// hypre's GMRES(50) + BoomerAMG (defaults, one MPI rank) on the same two systems, when
     /// built with the `hypre` feature.
     #[serde(skip_serializing_if = "Option::is_none")]
     hypre_two_point: Option<SolveRow>,
     #[serde(skip_serializing_if = "Option::is_none")]
     hypre_full: Option<SolveRow>,
+    /// SpMV of the full matrix, or of the two-point one with `--full none`.
+    spmv_matrix: &'static str,
     spmv_seconds: f64,
     spmv_gb_per_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    locality: Option<LocalityRows>,
     peak_memory_bytes: Option<u64>,
+}
+
+/// Median seconds of one SpMV with `a` (10 products per timed run).
+fn spmv_time(a: &CsrMatrix, repeat: usize) -> Result<f64> {
+    let x: Vec<f64> = (0..a.ncols()).map(|i| 1.0 + (i % 3) as f64).collect();
+    let mut y = vec![0.0; a.nrows()];
+    let reps = 10;
+    let (_, total) = timed(repeat, || {
+        for _ in 0..reps {
+            a.mul_vec_into(&x, &mut y);
+        }
+        Ok(())
+    })?;
+    Ok(total / reps as f64)
+}
+
+/// Neighbour search and two-point SpMV on `cloud`, numbered as it is.
+fn locality<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    kernel: &KernelKind,
+    repeat: usize,
+) -> Result<Locality> {
+    let radius = kernel.support() * cloud.smoothing_length;
+    let (nl, nb_s) = timed(repeat, || Ok(cell_grid(&cloud.positions, radius)))?;
+    let ops = SphOperators::new(cloud, &nl, kernel)?;
+    let m = "1 + 0.5*sin(2*x + y)";
+    let iso: [[&str; D]; D] =
+        std::array::from_fn(|i| std::array::from_fn(|j| if i == j { m } else { "0" }));
+    let problem = Problem::<D>::manufactured("x", &iso)?.sample(cloud)?;
+    let ctx = SchemeContext::new(&ops, &problem.mobility)?;
+    let sys = assemble(&SchemeKind::ClearyMonaghan, &ctx, cloud, &problem, 1e-2)?;
+    let t = spmv_time(&sys.matrix, repeat)?;
+    Ok(Locality {
+        neighbours_seconds: nb_s,
+        spmv_seconds: t,
+        spmv_gb_per_s: spmv_bytes(&sys.matrix) / t / 1e9,
+    })
 }
 
 fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
@@ -181,7 +287,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     let full = Problem::<D>::manufactured(exact, &full_m)?.sample(&cloud)?;
     let ctx_two = SchemeContext::new(&ops, &two.mobility)?;
     let ctx_full = SchemeContext::new(&ops, &full.mobility)?;
-    let (sys_two, a2_s) = timed(args.repeat, || {
+    let assemble_two = || {
         Ok(assemble(
             &SchemeKind::ClearyMonaghan,
             &ctx_two,
@@ -189,18 +295,35 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
             &two,
             1e-2,
         )?)
-    })?;
-    let (sys_full, af_s) = timed(args.repeat, || {
-        Ok(assemble(
-            &SchemeKind::LukyanovVuik,
-            &ctx_full,
-            &cloud,
-            &full,
-            1e-2,
-        )?)
-    })?;
-    let (amg, amg_s) = timed(args.repeat, || {
-        Ok(Amg::new(&sys_full.matrix, &Default::default())?)
+    };
+    // the resident-memory growth of one two-point assembly (the matrix included), measured alone
+    let (probe, assembly_growth) = memory_growth(assemble_two)?;
+    let assembly_memory_ratio = assembly_growth.map(|g| g as f64 / matrix_bytes(&probe.matrix));
+    drop(probe);
+    let (sys_two, a2_s) = timed(args.repeat, assemble_two)?;
+    let (sys_full, af_s) = if args.full == FullMode::None {
+        (None, None)
+    } else {
+        let (s, t) = timed(args.repeat, || {
+            Ok(assemble(
+                &SchemeKind::LukyanovVuik,
+                &ctx_full,
+                &cloud,
+                &full,
+                1e-2,
+            )?)
+        })?;
+        (Some(s), Some(t))
+    };
+    let full_amg = args.full == FullMode::Both;
+    let (amg_target, amg_matrix) = match (&sys_full, full_amg) {
+        (Some(f), true) => (&f.matrix, "full"),
+        _ => (&sys_two.matrix, "two-point"),
+    };
+    // the hierarchy is dropped at once: only its shape is kept
+    let ((amg_levels, amg_complexity), amg_s) = timed(args.repeat, || {
+        let amg = Amg::new(amg_target, &Default::default())?;
+        Ok((amg.sizes(), amg.operator_complexity()))
     })?;
     let params = KrylovParams {
         tolerance: args.tolerance,
@@ -217,29 +340,37 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         median_solve(args.repeat, || Ok(solver.solve(&sys.matrix, &sys.rhs)?.1))
     };
     let solve_two = solve(&sys_two)?;
-    let solve_full = solve(&sys_full)?;
+    let solve_full = match (&sys_full, full_amg) {
+        (Some(f), true) => Some(solve(f)?),
+        _ => None,
+    };
     // strategy (b): AMG on the spherical M-matrix-like part, Krylov on the full operator
-    let sys_s = assemble(
-        &anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik),
-        &ctx_full,
-        &cloud,
-        &full,
-        1e-2,
-    )?;
-    let solve_full_spherical_amg = median_solve(args.repeat, || {
-        let t = Instant::now();
-        let amg_s = Amg::new(&sys_s.matrix, &Default::default())?;
-        let setup = t.elapsed().as_secs_f64();
-        Ok(anisph::linalg::krylov::solve(
-            KrylovMethod::Gmres,
-            &sys_full.matrix,
-            &sys_full.rhs,
-            &params,
-            &amg_s,
-            setup,
-        )?
-        .1)
-    })?;
+    let solve_full_spherical_amg = match &sys_full {
+        None => None,
+        Some(sys_full) => {
+            let sys_s = assemble(
+                &anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik),
+                &ctx_full,
+                &cloud,
+                &full,
+                1e-2,
+            )?;
+            Some(median_solve(args.repeat, || {
+                let t = Instant::now();
+                let amg_s = Amg::new(&sys_s.matrix, &Default::default())?;
+                let setup = t.elapsed().as_secs_f64();
+                Ok(anisph::linalg::krylov::solve(
+                    KrylovMethod::Gmres,
+                    &sys_full.matrix,
+                    &sys_full.rhs,
+                    &params,
+                    &amg_s,
+                    setup,
+                )?
+                .1)
+            })?)
+        }
+    };
     let (hypre_two_point, hypre_full) = if anisph::linalg::hypre::AVAILABLE {
         let hypre = SolverKind::Hypre {
             method: anisph::linalg::HypreMethod::Gmres,
@@ -248,22 +379,20 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         let run = |sys: &anisph::assembly::LinearSystem| {
             median_solve(args.repeat, || Ok(hypre.solve(&sys.matrix, &sys.rhs)?.1))
         };
-        (Some(run(&sys_two)?), Some(run(&sys_full)?))
+        let full = match (&sys_full, full_amg) {
+            (Some(f), true) => Some(run(f)?),
+            _ => None,
+        };
+        (Some(run(&sys_two)?), full)
     } else {
         (None, None)
     };
-    let x: Vec<f64> = (0..sys_full.matrix.ncols())
-        .map(|i| 1.0 + (i % 3) as f64)
-        .collect();
-    let reps = 10;
-    let (_, spmv_total) = timed(args.repeat, || {
-        let mut y = Vec::new();
-        for _ in 0..reps {
-            y = sys_full.matrix.mul_vec(&x);
-        }
-        Ok(y)
-    })?;
-    let spmv_s = spmv_total / reps as f64;
+    let (spmv_a, spmv_matrix) = match &sys_full {
+        Some(f) => (&f.matrix, "full"),
+        None => (&sys_two.matrix, "two-point"),
+    };
+    let spmv_s = spmv_time(spmv_a, args.repeat)?;
+    let spmv_gb = spmv_bytes(spmv_a) / spmv_s / 1e9;
     if let Some(dir) = &args.export_matrix {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let tag = format!("{D}d_{}", cloud.len());
@@ -310,11 +439,13 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         let meta = serde_json::json!({
             "dimension": D, "particles": cloud.len(), "cells_per_side": n,
             "spacing": cloud.spacing, "smoothing_length": cloud.smoothing_length,
-            "support_radius": radius, "unknowns": sys_full.matrix.nrows(),
+            "support_radius": radius, "unknowns": sys_two.matrix.nrows(),
             "format": if binary { "binary" } else { "mtx" },
             "points": points,
-            "two_point": a_name("two_point"), "full": a_name("full"),
-            "rhs_two_point": b_name("two_point"), "rhs_full": b_name("full"),
+            "two_point": a_name("two_point"),
+            "full": sys_full.as_ref().map(|_| a_name("full")),
+            "rhs_two_point": b_name("two_point"),
+            "rhs_full": sys_full.as_ref().map(|_| b_name("full")),
             "binary_layout": "points: n x 5 f64 (x, y, z, volume, kind); A: <A>.indptr u64, <A>.indices u32, <A>.data f64; b: f64; all little-endian",
             "anisph_neighbours_seconds": nb_s, "anisph_assembly_two_point_seconds": a2_s,
         });
@@ -322,7 +453,9 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
             &dir.join(format!("meta_{tag}.json")),
             meta.to_string().as_bytes(),
         )?;
-        for (name, sys) in [("two_point", &sys_two), ("full", &sys_full)] {
+        let systems =
+            std::iter::once(("two_point", &sys_two)).chain(sys_full.as_ref().map(|f| ("full", f)));
+        for (name, sys) in systems {
             let (a, b) = (dir.join(a_name(name)), dir.join(b_name(name)));
             if binary {
                 anisph::io::mtx::write_system_binary(&a, &b, &sys.matrix, &sys.rhs)?;
@@ -332,27 +465,58 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
             }
         }
     }
+    let (particles, unknowns) = (cloud.len(), sys_two.matrix.nrows());
+    let (nnz_two_point, nnz_full) = (
+        sys_two.matrix.nnz(),
+        sys_full.as_ref().map(|f| f.matrix.nnz()),
+    );
+    drop((sys_two, sys_full, ctx_two, ctx_full, two, full));
+    drop(ops);
+    drop(nl);
+    let locality = if args.no_locality {
+        None
+    } else {
+        // the same particles numbered at random (as a code that numbers them as they arrive),
+        // then sorted along the Morton curve
+        let shuffled = cloud.permuted(&anisph::cloud::order::random_order(cloud.len(), 1));
+        drop(cloud);
+        let before = locality(&shuffled, &kernel, args.repeat)?;
+        let (order, order_s) = timed(args.repeat, || {
+            Ok(anisph::cloud::morton_order(&shuffled.positions))
+        })?;
+        let morton = shuffled.permuted(&order);
+        drop(shuffled);
+        Some(LocalityRows {
+            shuffled: before,
+            morton: locality(&morton, &kernel, args.repeat)?,
+            morton_order_seconds: order_s,
+        })
+    };
     Ok(BenchRow {
         dimension: D,
-        particles: cloud.len(),
-        unknowns: sys_full.matrix.nrows(),
-        nnz_two_point: sys_two.matrix.nnz(),
-        nnz_full: sys_full.matrix.nnz(),
+        particles,
+        unknowns,
+        nnz_two_point,
+        nnz_full,
         cloud_seconds: cloud_s,
         neighbours_seconds: nb_s,
         operators_seconds: ops_s,
         assembly_two_point_seconds: a2_s,
+        assembly_two_point_memory_ratio: assembly_memory_ratio,
         assembly_full_seconds: af_s,
         amg_setup_seconds: amg_s,
-        amg_levels: amg.sizes(),
-        amg_operator_complexity: amg.operator_complexity(),
+        amg_matrix,
+        amg_levels,
+        amg_operator_complexity: amg_complexity,
         solve_two_point: solve_two,
         solve_full,
         solve_full_spherical_amg,
         hypre_two_point,
         hypre_full,
+        spmv_matrix,
         spmv_seconds: spmv_s,
-        spmv_gb_per_s: spmv_bytes(&sys_full.matrix) / spmv_s / 1e9,
+        spmv_gb_per_s: spmv_gb,
+        locality,
         peak_memory_bytes: peak_memory(),
     })
 }
@@ -408,31 +572,46 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 
 fn print_row(r: &BenchRow) {
     println!();
+    let full_nnz = r
+        .nnz_full
+        .map_or("not assembled".to_string(), |n| n.to_string());
     println!(
-        "{}D, {} particles ({} unknowns; non-zeros: two-point {}, full {})",
-        r.dimension, r.particles, r.unknowns, r.nnz_two_point, r.nnz_full
+        "{}D, {} particles ({} unknowns; non-zeros: two-point {}, full {full_nnz})",
+        r.dimension, r.particles, r.unknowns, r.nnz_two_point
     );
-    let lines = [
-        ("cloud generation", r.cloud_seconds),
-        ("neighbour search", r.neighbours_seconds),
-        ("operators (kernel, renormalisation)", r.operators_seconds),
-        ("assembly, two-point scheme", r.assembly_two_point_seconds),
-        ("assembly, full scheme", r.assembly_full_seconds),
-        ("AMG set-up (full)", r.amg_setup_seconds),
+    let mut lines = vec![
+        ("cloud generation".to_string(), r.cloud_seconds),
+        ("neighbour search".to_string(), r.neighbours_seconds),
+        (
+            "operators (kernel, renormalisation)".to_string(),
+            r.operators_seconds,
+        ),
+        (
+            "assembly, two-point scheme".to_string(),
+            r.assembly_two_point_seconds,
+        ),
     ];
+    if let Some(t) = r.assembly_full_seconds {
+        lines.push(("assembly, full scheme".to_string(), t));
+    }
+    lines.push((
+        format!("AMG set-up ({})", r.amg_matrix),
+        r.amg_setup_seconds,
+    ));
     for (name, t) in lines {
         println!("  {name:<40} {t:>9.3} s");
     }
-    let mut solves = vec![
-        ("GMRES+AMG, two-point", &r.solve_two_point),
-        ("GMRES+AMG, full", &r.solve_full),
-        (
-            "GMRES+AMG, full, AMG of spherical part",
-            &r.solve_full_spherical_amg,
-        ),
-    ];
-    if let (Some(t), Some(f)) = (&r.hypre_two_point, &r.hypre_full) {
+    let mut solves = vec![("GMRES+AMG, two-point", &r.solve_two_point)];
+    if let Some(s) = &r.solve_full {
+        solves.push(("GMRES+AMG, full", s));
+    }
+    if let Some(s) = &r.solve_full_spherical_amg {
+        solves.push(("GMRES+AMG, full, AMG of spherical part", s));
+    }
+    if let Some(t) = &r.hypre_two_point {
         solves.push(("hypre GMRES+BoomerAMG, two-point", t));
+    }
+    if let Some(f) = &r.hypre_full {
         solves.push(("hypre GMRES+BoomerAMG, full", f));
     }
     for (name, s) in solves {
@@ -448,10 +627,28 @@ fn print_row(r: &BenchRow) {
     }
     println!(
         "  {:<40} {:>9.4} s  ({:.1} GB/s)",
-        "SpMV (full)", r.spmv_seconds, r.spmv_gb_per_s
+        format!("SpMV ({})", r.spmv_matrix),
+        r.spmv_seconds,
+        r.spmv_gb_per_s
     );
+    if let Some(l) = &r.locality {
+        println!(
+            "  random numbering: neighbour search {:.3} s, two-point SpMV {:.4} s ({:.1} GB/s)",
+            l.shuffled.neighbours_seconds, l.shuffled.spmv_seconds, l.shuffled.spmv_gb_per_s
+        );
+        println!(
+            "  after Morton reordering ({:.3} s): neighbour search {:.3} s, two-point SpMV {:.4} s ({:.1} GB/s)",
+            l.morton_order_seconds,
+            l.morton.neighbours_seconds,
+            l.morton.spmv_seconds,
+            l.morton.spmv_gb_per_s
+        );
+    }
+    let ratio = r
+        .assembly_two_point_memory_ratio
+        .map_or("unknown".into(), |x| format!("{x:.2}x the matrix"));
     println!(
-        "  AMG levels {:?}, operator complexity {:.2}; peak memory {}",
+        "  AMG levels {:?}, operator complexity {:.2}; two-point assembly memory {ratio}; peak memory {}",
         r.amg_levels,
         r.amg_operator_complexity,
         r.peak_memory_bytes
