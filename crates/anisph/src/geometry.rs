@@ -311,6 +311,19 @@ mod tests {
     }
 }
 
+/// The per-axis minimum and maximum of `points` (infinite for no points).
+pub fn bounds<const D: usize>(points: &[Point<D>]) -> (Point<D>, Point<D>) {
+    let mut lo = [f64::INFINITY; D];
+    let mut hi = [f64::NEG_INFINITY; D];
+    for p in points {
+        for k in 0..D {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
 /// An axis-aligned box $[\text{min}, \text{max}]$.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb<const D: usize> {

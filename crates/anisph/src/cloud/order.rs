@@ -48,14 +48,7 @@ fn spread(v: u64, d: usize, bits: u32) -> u64 {
 /// box, bits interleaved (axis 0 least significant).
 pub fn morton_keys<const D: usize>(positions: &[Point<D>]) -> Vec<u64> {
     let bits = (64 / D as u32).min(32);
-    let mut lo = [f64::INFINITY; D];
-    let mut hi = [f64::NEG_INFINITY; D];
-    for p in positions {
-        for k in 0..D {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = crate::geometry::bounds(positions);
     let cells = ((1u64 << bits) - 1) as f64;
     // one scale for all axes keeps the curve's cells cubes
     let extent = (0..D).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);

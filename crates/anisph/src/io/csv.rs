@@ -230,14 +230,7 @@ pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Re
             ));
         }
     }
-    let mut lo = [f64::INFINITY; D];
-    let mut hi = [f64::NEG_INFINITY; D];
-    for p in &positions {
-        for k in 0..D {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = crate::geometry::bounds(&positions);
     let domain = Aabb::new(lo, hi)
         .map_err(|e| Error::config(name.to_string(), format!("flat bounding box: {e}")))?;
     let lengths = domain.lengths();

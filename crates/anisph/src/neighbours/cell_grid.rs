@@ -29,14 +29,7 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
     if points.is_empty() {
         return NeighbourList::from_rows(Vec::new(), radius);
     }
-    let mut lo = [f64::INFINITY; D];
-    let mut hi = [f64::NEG_INFINITY; D];
-    for p in points {
-        for k in 0..D {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = crate::geometry::bounds(points);
     let edge = radius / SPLIT as f64;
     let dims: [usize; D] = std::array::from_fn(|k| (((hi[k] - lo[k]) / edge).floor() as usize) + 1);
     let cell_of = |p: &Point<D>| -> [usize; D] {
