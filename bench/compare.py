@@ -6,9 +6,12 @@
 Makes its own virtual environment (target/bench-venv, from bench/requirements.txt) and
 re-runs itself inside it. Then, in one run on one machine:
 
-1. builds anisph (release; with `--hypre` also the `hypre` feature) and runs
+1. builds anisph (release, default features) and runs
    `anisph bench --export-matrix DIR --export-format binary` at the size for dimensions 2 and 3
-   (which writes the particles, both assembled systems and the timings);
+   (which writes the particles, both assembled systems and the timings); with `--hypre` it also
+   builds the `hypre` feature into target/hypre and takes only the hypre rows from that binary
+   (linked with OpenMPI, anisph's own allocation-heavy phases run slower: the 2D 10^6 two-point
+   assembly took 0.89 s there against 0.50 s in the default build);
 2. on the exported particles: scipy cKDTree build + query_pairs (the neighbour search a Python
    user writes) and the numpy assembly of the same two-point SPH operator, 2D and 3D;
 3. on the exported matrices: pyamg, Ruge-Stueben and smoothed aggregation, each with GMRES and
@@ -172,8 +175,13 @@ def main():
     size = 1e5 if a.quick else a.sizes
     os.makedirs(a.workdir, exist_ok=True)
     build = ["cargo", "build", "--release", "-q", "-p", "anisph-cli"]
-    subprocess.check_call(build + (["--features", "hypre"] if a.hypre else []), cwd=ROOT)
+    subprocess.check_call(build, cwd=ROOT)
     anisph = os.path.join(ROOT, "target", "release", "anisph")
+    if a.hypre:
+        hypre_target = os.path.join(ROOT, "target", "hypre")
+        subprocess.check_call(build + ["--features", "hypre"], cwd=ROOT,
+                              env=dict(os.environ, CARGO_TARGET_DIR=hypre_target))
+        anisph_hypre = os.path.join(hypre_target, "release", "anisph")
     sizes = {2: size, 3: (1e5 if a.quick else (a.size_3d or size))}
     ours = {}
     for dim in (2, 3):
@@ -187,6 +195,16 @@ def main():
                               # with AMG of the full matrix does not fit in 24 GiB at 1e6
                               + (["--full", "none"] if dim == 3 else []))
         ours[dim] = json.load(open(bench_json))["rows"][0]
+        if a.hypre:
+            hypre_json = os.path.join(a.workdir, f"anisph_bench_{dim}d_hypre.json")
+            print(f"hypre rows (hypre-linked binary) at N = {sizes[dim]:.0e}, dimension {dim}", flush=True)
+            subprocess.check_call([anisph_hypre, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
+                                   "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
+                                   "--json", hypre_json, "--no-locality"]
+                                  + (["--full", "none"] if dim == 3 else []))
+            hr = json.load(open(hypre_json))["rows"][0]
+            for key in ("hypre_two_point", "hypre_full"):
+                ours[dim][key] = hr.get(key)
     peers = {}
     for dim in (2, 3):
         r = ours[dim]
