@@ -10,6 +10,20 @@ fn anisph(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Asserts that a run succeeded, showing its stderr if not.
+fn assert_ok(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Reads a JSON file the CLI wrote.
+fn read_json(path: impl AsRef<std::path::Path>) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("anisph-cli-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -168,12 +182,8 @@ fn case_study_writes_json_with_the_documented_keys() {
         "--json",
         j.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert_ok(&out);
+    let v = read_json(&j);
     assert_eq!(v["scheme"], "lukyanov-vuik");
     assert_eq!(v["kernel"], "cubic-spline");
     assert_eq!(v["kappa"], 1.3);
@@ -210,11 +220,7 @@ fn case_study_writes_json_with_the_documented_keys() {
 #[test]
 fn deck_study_small_levels_prints_the_table_with_the_deck_values() {
     let out = anisph(&["study", "deck", "--levels", "10,20", "-q"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("kappa 1.3"), "prints parameters:\n{text}");
     for needle in ["highly distorted", "1.991", "1.612", "alpha_p"] {
@@ -240,13 +246,9 @@ fn monotone_command_writes_the_documented_json() {
         "/../../cases/rotated_aniso_2d.toml"
     );
     let out = anisph(&["monotone", case, "--n", "12", "--json", j.to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("NOT monotone"));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let v = read_json(&j);
     for key in [
         "scheme",
         "unknowns",
@@ -270,11 +272,7 @@ fn monotone_command_writes_the_documented_json() {
 fn solve_prints_the_monotonicity_line() {
     let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/deck_2d.toml");
     let out = anisph(&["solve", case, "--n", "16", "--scheme", "brookshaw"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.contains("monotonicity:") && text.contains("errors (relative, interior)"),
@@ -690,12 +688,8 @@ fn new_studies_run_and_write_json() {
         "--json",
         j.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert_ok(&out);
+    let v = read_json(&j);
     assert_eq!(v["rows"].as_array().unwrap().len(), 6);
     assert_eq!(v["parameters"]["dimension"], 3);
 
@@ -713,12 +707,8 @@ fn new_studies_run_and_write_json() {
         "--json",
         j.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert_ok(&out);
+    let v = read_json(&j);
     // one scheme x 2 tensors x 8 distributions x 1 kappa
     assert_eq!(v["rows"].as_array().unwrap().len(), 16);
     assert!(v["rows"][0]["alpha_p"].is_number());
@@ -734,11 +724,7 @@ fn new_studies_run_and_write_json() {
         "--json",
         j.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("not applicable"));
 
     let out = anisph(&["study", "deck", "--dim", "4", "-q"]);
@@ -763,12 +749,8 @@ fn bench_writes_json_and_the_exported_systems() {
         "--export-matrix",
         m.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert_ok(&out);
+    let v = read_json(&j);
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
     for r in rows {
@@ -827,19 +809,14 @@ fn bench_writes_json_and_the_exported_systems() {
         "--export-format",
         "binary",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let metas: Vec<_> = std::fs::read_dir(&bin)
         .unwrap()
         .filter_map(|e| e.ok())
         .filter(|e| e.file_name().to_string_lossy().starts_with("meta_"))
         .collect();
     assert_eq!(metas.len(), 1);
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(metas[0].path()).unwrap()).unwrap();
+    let meta: serde_json::Value = read_json(metas[0].path());
     let len = |f: String| std::fs::metadata(bin.join(f)).unwrap().len();
     let n = meta["unknowns"].as_u64().unwrap();
     let particles = meta["particles"].as_u64().unwrap();
@@ -874,12 +851,8 @@ fn bench_writes_json_and_the_exported_systems() {
         "--json",
         j.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert_ok(&out);
+    let v = read_json(&j);
     let r = &v["rows"][0];
     for key in [
         "nnz_full",

@@ -91,20 +91,24 @@ fn timed<T>(repeat: usize, mut f: impl FnMut() -> Result<T>) -> Result<(T, f64)>
     Ok((last.expect("at least one run"), median(times)))
 }
 
-/// Peak resident memory of the process so far (Linux `VmHWM`), bytes.
-fn peak_memory() -> Option<u64> {
+/// A memory line of Linux's `/proc/self/status` (`VmHWM`, `VmRSS`, ...), bytes.
+fn status_bytes(key: &str) -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = s
+        .lines()
+        .find(|l| l.strip_prefix(key).is_some_and(|r| r.starts_with(':')))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
 }
 
+/// Peak resident memory of the process so far (Linux `VmHWM`), bytes.
+fn peak_memory() -> Option<u64> {
+    status_bytes("VmHWM")
+}
+
 /// Resident memory now (Linux `VmRSS`), bytes.
 fn resident_memory() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    status_bytes("VmRSS")
 }
 
 /// Runs `f` once and returns how far the resident memory rose above its level before `f`
