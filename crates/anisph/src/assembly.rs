@@ -116,20 +116,30 @@ pub fn system_rows<const D: usize, S: Scheme<D>>(
     mobility: &[crate::geometry::SymTensor<D>],
     flux: &[FluxRow<D>],
 ) -> CsrMatrix {
-    let unknowns = cloud.unknowns();
-    if flux.is_empty() {
-        return operator_rows(scheme, ctx, &unknowns);
-    }
-    let mut flux_of = vec![u32::MAX; cloud.len()];
+    let fill = system_row_filler(scheme, ctx, cloud, mobility, flux);
+    build_rows(ctx.ops.len(), &cloud.unknowns(), fill)
+}
+
+/// What [`system_rows`] computes for one particle, as a closure.
+fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
+    scheme: &'s S,
+    ctx: &'s SchemeContext<'_, D>,
+    cloud: &'s ParticleCloud<D>,
+    mobility: &'s [crate::geometry::SymTensor<D>],
+    flux: &'s [FluxRow<D>],
+) -> impl Fn(usize, &mut StencilRow) + Sync + 's {
+    let mut flux_of = vec![u32::MAX; if flux.is_empty() { 0 } else { cloud.len() }];
     for (k, r) in flux.iter().enumerate() {
         flux_of[r.particle] = k as u32;
     }
     let ops = ctx.ops;
     let h = cloud.smoothing_length;
-    let n = ops.len();
-    build_rows(n, &unknowns, |i, acc| {
+    move |i, acc| {
         if cloud.kinds[i] == ParticleKind::Flux {
-            assert!(flux_of[i] != u32::MAX, "flux particle {i} without a row");
+            assert!(
+                flux_of.get(i).is_some_and(|&k| k != u32::MAX),
+                "flux particle {i} without a row"
+            );
             let fr = &flux[flux_of[i] as usize];
             let mb = mobility[i].apply(&fr.normal);
             let range = ops.neighbours.range(i);
@@ -154,7 +164,7 @@ pub fn system_rows<const D: usize, S: Scheme<D>>(
         } else {
             scheme.add_row(ctx, i, acc);
         }
-    })
+    }
 }
 
 /// The right-hand side before Dirichlet columns move over: $g$ at interior particles,
@@ -180,15 +190,7 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
     problem: &SampledProblem<D>,
     compatibility_tolerance: f64,
 ) -> Result<LinearSystem> {
-    let l = system_rows(
-        scheme,
-        ctx,
-        cloud,
-        &problem.mobility,
-        &problem.boundary.rows,
-    );
-    let b = base_rhs(cloud, problem);
-    let mut system = restrict(l, cloud, &b, &problem.dirichlet);
+    let mut system = restricted_system(scheme, ctx, cloud, problem);
     if system.unknowns.len() < cloud.len() {
         return Ok(system);
     }
@@ -240,6 +242,68 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
     Ok(system)
 }
 
+/// [`restrict`]`(`[`system_rows`]`(..))` in one parallel pass: each row is restricted as it
+/// is built, so the unrestricted matrix is never stored and no serial pass follows. The same
+/// bits as the two steps (tested).
+fn restricted_system<const D: usize, S: Scheme<D>>(
+    scheme: &S,
+    ctx: &SchemeContext<'_, D>,
+    cloud: &ParticleCloud<D>,
+    problem: &SampledProblem<D>,
+) -> LinearSystem {
+    let fill = system_row_filler(
+        scheme,
+        ctx,
+        cloud,
+        &problem.mobility,
+        &problem.boundary.rows,
+    );
+    let base = base_rhs(cloud, problem);
+    let (unknowns, index) = unknown_index(cloud);
+    let n = cloud.len();
+    let (matrix, rhs) =
+        CsrMatrix::par_build_with(unknowns.len(), unknowns.len(), |k, cols, vals| {
+            StencilRow::with_thread_buffer(n, |acc| {
+                let i = unknowns[k];
+                fill(i, acc);
+                let start = cols.len();
+                acc.drain_sorted(cols, vals);
+                let mut b = base[i];
+                let mut w = start;
+                for r in start..cols.len() {
+                    let j = cols[r] as usize;
+                    if index[j] == u32::MAX {
+                        b += vals[r] * problem.dirichlet[j];
+                    } else {
+                        cols[w] = index[j];
+                        vals[w] = -vals[r];
+                        w += 1;
+                    }
+                }
+                cols.truncate(w);
+                vals.truncate(w);
+                b
+            })
+        });
+    LinearSystem {
+        matrix,
+        rhs,
+        unknowns,
+        neumann: None,
+    }
+}
+
+/// The unknowns of `cloud` (ascending) and each particle's position among them
+/// (`u32::MAX` for a Dirichlet particle).
+fn unknown_index<const D: usize>(cloud: &ParticleCloud<D>) -> (Vec<usize>, Vec<u32>) {
+    let unknowns = cloud.unknowns();
+    let mut index = vec![u32::MAX; cloud.len()];
+    for (k, &i) in unknowns.iter().enumerate() {
+        index[i] = k as u32;
+    }
+    (unknowns, index)
+}
+
 impl LinearSystem {
     /// Adds the multiplier column (1 at interior rows) and the zero-mean row
     /// $\sum_K V_K p_K / (h^2 \sum_K V_K / N) = 0$ (scaled like the Laplacian rows).
@@ -285,16 +349,12 @@ pub fn restrict<const D: usize>(
     base: &[f64],
     dirichlet: &[f64],
 ) -> LinearSystem {
-    let unknowns = cloud.unknowns();
+    let (unknowns, index) = unknown_index(cloud);
     assert_eq!(
         l.nrows(),
         unknowns.len(),
         "restrict: one operator row per unknown"
     );
-    let mut index = vec![u32::MAX; cloud.len()];
-    for (k, &i) in unknowns.iter().enumerate() {
-        index[i] = k as u32;
-    }
     // the right-hand side and the kept length of every row, in parallel
     let (rhs, kept): (Vec<f64>, Vec<usize>) = (0..unknowns.len())
         .into_par_iter()

@@ -173,3 +173,39 @@ fn neumann_without_a_flux_formula_or_exact_solution_is_rejected() {
     let err = run_level(&Setup::new(problem), 10).unwrap_err();
     assert!(err.to_string().contains("boundary.right"), "{err}");
 }
+
+#[test]
+fn fused_assembly_equals_rows_then_restriction_bit_for_bit() {
+    use anisph::analysis::with_discretisation;
+    use anisph::assembly::{assemble, base_rhs, restrict, system_rows};
+    // Dirichlet, Neumann and Robin faces: flux rows, Dirichlet columns and interior rows
+    for (bc, scheme) in [
+        ("DNRD", SchemeKind::LukyanovVuik),
+        ("RDND", SchemeKind::ClearyMonaghan),
+        ("DDDD", SchemeKind::LvTensor),
+    ] {
+        let setup = setup2(bc, scheme, GradientKind::Corrected);
+        with_discretisation(&setup, 24, |d| {
+            let fused = assemble(&d.scheme, d.ctx, d.cloud, d.problem, 1e-2)?;
+            let rows = system_rows(
+                &d.scheme,
+                d.ctx,
+                d.cloud,
+                &d.problem.mobility,
+                &d.problem.boundary.rows,
+            );
+            let two_step = restrict(
+                rows,
+                d.cloud,
+                &base_rhs(d.cloud, d.problem),
+                &d.problem.dirichlet,
+            );
+            assert_eq!(fused.matrix, two_step.matrix, "{bc} {scheme}");
+            assert_eq!(fused.rhs, two_step.rhs, "{bc} {scheme}");
+            assert_eq!(fused.unknowns, two_step.unknowns, "{bc} {scheme}");
+            assert!(fused.unknowns.len() < d.cloud.len());
+            Ok(())
+        })
+        .unwrap();
+    }
+}

@@ -27,16 +27,21 @@ impl CsrMatrix {
         assert_eq!(row_ptr.len(), nrows + 1, "row_ptr length");
         assert_eq!(cols.len(), vals.len(), "cols/vals length");
         assert_eq!(*row_ptr.last().unwrap_or(&0), cols.len(), "row_ptr end");
-        for r in 0..nrows {
-            let c = &cols[row_ptr[r]..row_ptr[r + 1]];
+        // parallel: at 10^7 rows a serial check costs as much as building a two-point row set
+        if let Some(r) = (0..nrows).into_par_iter().find_first(|&r| {
+            let (a, b) = (row_ptr[r], row_ptr[r + 1]);
+            a > b
+                || b > cols.len()
+                || !cols[a..b].windows(2).all(|w| w[0] < w[1])
+                || !cols[a..b].iter().all(|&j| (j as usize) < ncols)
+        }) {
+            let (a, b) = (row_ptr[r], row_ptr[r + 1]);
+            assert!(a <= b && b <= cols.len(), "row {r}: row_ptr not ascending");
             assert!(
-                c.windows(2).all(|w| w[0] < w[1]),
+                cols[a..b].windows(2).all(|w| w[0] < w[1]),
                 "row {r} not strictly sorted"
             );
-            assert!(
-                c.iter().all(|&j| (j as usize) < ncols),
-                "row {r}: column out of range"
-            );
+            panic!("row {r}: column out of range");
         }
         Self {
             nrows,
@@ -48,10 +53,8 @@ impl CsrMatrix {
     }
 
     /// Builds `nrows` rows in parallel: `fill(i, cols, vals)` appends row `i` (sorted) to the
-    /// block's flat buffers. Blocks of at least 2048 rows and at most 64 blocks: no allocation
-    /// per row, and at 10⁷ rows the blocks are large enough (over glibc's 32 MB mmap ceiling)
-    /// to go back to the system when freed (smaller ones stayed resident beside the final
-    /// matrix and doubled the peak memory). The same bits for any thread count.
+    /// block's flat buffers. The same bits for any thread count. See
+    /// [`CsrMatrix::par_build_with`].
     ///
     /// # Panics
     /// As [`CsrMatrix::from_parts`].
@@ -60,35 +63,102 @@ impl CsrMatrix {
         ncols: usize,
         fill: impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) + Sync,
     ) -> Self {
+        Self::par_build_with(nrows, ncols, fill).0
+    }
+
+    /// [`CsrMatrix::par_build`] where `fill` also returns a value per row (a right-hand-side
+    /// entry, say), collected in row order.
+    ///
+    /// Rows are built in blocks of at least 2048 rows and at most 64 blocks. Each block is
+    /// written into scratch buffers (one pair per concurrent block, reused from block to block
+    /// so that their pages are already mapped, freed at the end) and copied out at its exact
+    /// length; then the blocks are copied in parallel into the final arrays, which start as
+    /// fresh zeroed pages. New memory is thus first touched by two threads, not one, and no
+    /// buffer grows by reallocation (first touches of fresh pages cost as much as the
+    /// arithmetic of a two-point assembly on these machines). Blocks at 10⁷ rows are large
+    /// enough (over glibc's 32 MB mmap ceiling) to go back to the system when freed (smaller
+    /// ones stayed resident beside the final matrix and doubled the peak memory).
+    ///
+    /// # Panics
+    /// As [`CsrMatrix::from_parts`].
+    pub fn par_build_with<T: Send>(
+        nrows: usize,
+        ncols: usize,
+        fill: impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) -> T + Sync,
+    ) -> (Self, Vec<T>) {
+        struct Block<T> {
+            lengths: Vec<usize>,
+            extra: Vec<T>,
+            cols: Vec<u32>,
+            vals: Vec<f64>,
+        }
+        let build = |b0: usize, b1: usize, c: &mut Vec<u32>, v: &mut Vec<f64>| {
+            c.clear();
+            v.clear();
+            let mut lengths = Vec::with_capacity(b1 - b0);
+            let mut extra = Vec::with_capacity(b1 - b0);
+            for i in b0..b1 {
+                let before = c.len();
+                extra.push(fill(i, c, v));
+                assert_eq!(c.len(), v.len(), "par_build: row {i}: cols/vals length");
+                lengths.push(c.len() - before);
+            }
+            let block = Block {
+                lengths,
+                extra,
+                cols: c.as_slice().to_vec(),
+                vals: v.as_slice().to_vec(),
+            };
+            c.clear();
+            v.clear();
+            block
+        };
         let block = (nrows / 64).max(2048);
         let starts: Vec<usize> = (0..nrows).step_by(block).collect();
-        let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = starts
+        let scratch: std::sync::Mutex<Vec<(Vec<u32>, Vec<f64>)>> = Default::default();
+        let blocks: Vec<Block<T>> = starts
             .par_iter()
             .map(|&b0| {
                 let b1 = (b0 + block).min(nrows);
-                let mut lengths = Vec::with_capacity(b1 - b0);
-                let (mut c, mut v) = (Vec::new(), Vec::new());
-                for i in b0..b1 {
-                    let before = c.len();
-                    fill(i, &mut c, &mut v);
-                    assert_eq!(c.len(), v.len(), "par_build: row {i}: cols/vals length");
-                    lengths.push(c.len() - before);
+                // a free scratch pair, or a new one: at most one per concurrent block
+                let taken = scratch.lock().map(|mut s| s.pop()).unwrap_or(None);
+                let (mut c, mut v) = taken.unwrap_or_default();
+                let out = build(b0, b1, &mut c, &mut v);
+                if let Ok(mut s) = scratch.lock() {
+                    s.push((c, v));
                 }
-                (lengths, c, v)
+                out
             })
             .collect();
-        let total: usize = blocks.iter().map(|b| b.1.len()).sum();
+        drop(scratch);
+        let total: usize = blocks.iter().map(|b| b.cols.len()).sum();
         let mut row_ptr = Vec::with_capacity(nrows + 1);
         row_ptr.push(0);
-        let (mut cols, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
-        for (lengths, c, v) in blocks {
-            for l in lengths {
+        let mut extra = Vec::with_capacity(nrows);
+        let mut cols = vec![0u32; total];
+        let mut vals = vec![0.0f64; total];
+        let mut targets = Vec::with_capacity(blocks.len());
+        let (mut c_rest, mut v_rest) = (cols.as_mut_slice(), vals.as_mut_slice());
+        let mut parts = Vec::with_capacity(blocks.len());
+        for b in blocks {
+            for &l in &b.lengths {
                 row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
             }
-            cols.extend_from_slice(&c);
-            vals.extend_from_slice(&v);
+            let (c, cr) = std::mem::take(&mut c_rest).split_at_mut(b.cols.len());
+            let (v, vr) = std::mem::take(&mut v_rest).split_at_mut(b.vals.len());
+            (c_rest, v_rest) = (cr, vr);
+            targets.push((c, v));
+            extra.extend(b.extra);
+            parts.push((b.cols, b.vals));
         }
-        Self::from_parts(nrows, ncols, row_ptr, cols, vals)
+        parts
+            .into_par_iter()
+            .zip(targets)
+            .for_each(|((bc, bv), (c, v))| {
+                c.copy_from_slice(&bc);
+                v.copy_from_slice(&bv);
+            });
+        (Self::from_parts(nrows, ncols, row_ptr, cols, vals), extra)
     }
 
     /// Builds from one `(columns, values)` pair per row, in row order (each sorted).

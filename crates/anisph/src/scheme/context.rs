@@ -170,25 +170,45 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     }
 }
 
-/// Accumulates one row of a sparse matrix: a dense value buffer plus the list of touched
+/// Accumulates one row of a sparse matrix: a dense value buffer plus the set of touched
 /// columns, so rows reaching neighbours of neighbours are summed without hashing.
+///
+/// The set is a bitmap over the columns and a list in the order first touched. A row whose
+/// columns came in increasing order (a two-point row) is drained from the list; otherwise,
+/// when the touched columns span few enough bitmap words, they come out sorted from a scan of
+/// those words, which is cheaper than sorting them (a full-scheme row: about 70 columns within
+/// a span of some 100 words on a lattice-numbered or Morton-ordered cloud); else the list is
+/// sorted.
 #[derive(Debug)]
 pub struct StencilRow {
     values: Vec<f64>,
+    /// Bit `j` set: column `j` touched in this row.
+    bits: Vec<u64>,
+    /// The touched columns, in the order first touched.
     touched: Vec<u32>,
-    marked: Vec<bool>,
+    /// The smallest and largest touched columns.
+    low: u32,
+    high: u32,
     /// A column was first touched after a larger one (the row needs sorting).
     unsorted: bool,
 }
 
 impl StencilRow {
+    const EMPTY: StencilRow = StencilRow {
+        values: Vec::new(),
+        bits: Vec::new(),
+        touched: Vec::new(),
+        low: u32::MAX,
+        high: 0,
+        unsorted: false,
+    };
+
     /// A buffer for rows with `n` columns.
     pub fn new(n: usize) -> Self {
         Self {
             values: vec![0.0; n],
-            touched: Vec::new(),
-            marked: vec![false; n],
-            unsorted: false,
+            bits: vec![0; n.div_ceil(64)],
+            ..Self::EMPTY
         }
     }
 
@@ -198,7 +218,7 @@ impl StencilRow {
     pub fn with_thread_buffer<T>(n: usize, f: impl FnOnce(&mut StencilRow) -> T) -> T {
         thread_local! {
             static BUFFER: std::cell::RefCell<StencilRow> =
-                const { std::cell::RefCell::new(StencilRow { values: Vec::new(), touched: Vec::new(), marked: Vec::new(), unsorted: false }) };
+                const { std::cell::RefCell::new(StencilRow::EMPTY) };
         }
         BUFFER.with(|b| {
             let mut b = b.borrow_mut();
@@ -211,33 +231,56 @@ impl StencilRow {
     }
 
     /// Adds `v` to column `j`.
-    #[inline]
+    #[inline(always)]
     pub fn add(&mut self, j: usize, v: f64) {
-        if !self.marked[j] {
-            self.marked[j] = true;
-            if self.touched.last().is_some_and(|&l| l as usize > j) {
-                self.unsorted = true;
-            }
-            self.touched.push(j as u32);
+        let (word, bit) = (j >> 6, 1u64 << (j & 63));
+        if self.bits[word] & bit == 0 {
+            self.bits[word] |= bit;
+            let j32 = j as u32;
+            self.unsorted |= self.high > j32;
+            self.high = self.high.max(j32);
+            self.low = self.low.min(j32);
+            self.touched.push(j32);
         }
         self.values[j] += v;
     }
 
-    /// Moves the row out as sorted `(columns, values)` and clears the buffer (no sort if the
-    /// columns were first touched in increasing order).
+    /// Moves the row out as sorted `(columns, values)` and clears the buffer.
     pub fn drain_sorted(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
-        if self.unsorted {
-            self.touched.sort_unstable();
-            self.unsorted = false;
+        let start = cols.len();
+        let len = self.touched.len();
+        if !self.unsorted {
+            cols.extend_from_slice(&self.touched);
+            for &j in &self.touched {
+                self.bits[j as usize >> 6] = 0;
+            }
+        } else {
+            let (w0, w1) = (self.low as usize >> 6, self.high as usize >> 6);
+            if w1 - w0 < 4 * len {
+                for (w, word) in self.bits[w0..=w1].iter_mut().enumerate() {
+                    let mut b = std::mem::take(word);
+                    while b != 0 {
+                        cols.push(((w0 + w) * 64 + b.trailing_zeros() as usize) as u32);
+                        b &= b - 1;
+                    }
+                }
+            } else {
+                self.touched.sort_unstable();
+                cols.extend_from_slice(&self.touched);
+                for &j in &self.touched {
+                    self.bits[j as usize >> 6] = 0;
+                }
+            }
         }
-        for &j in &self.touched {
-            let j = j as usize;
-            cols.push(j as u32);
-            vals.push(self.values[j]);
-            self.values[j] = 0.0;
-            self.marked[j] = false;
-        }
+        vals.extend(
+            cols[start..]
+                .iter()
+                .map(|&j| std::mem::take(&mut self.values[j as usize])),
+        );
         self.touched.clear();
+        self.low = u32::MAX;
+        self.high = 0;
+        self.unsorted = false;
     }
 }
 
@@ -275,4 +318,53 @@ fn line_resistance(m: &impl Fn(f64) -> f64) -> f64 {
         total += smooth(lo, a) + smooth(b, hi);
     }
     total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StencilRow;
+    use proptest::prelude::*;
+    use std::collections::BTreeMap;
+
+    /// Drains `adds` through `row` and through a sorted map.
+    fn check(row: &mut StencilRow, adds: &[(usize, f64)]) {
+        let mut want = BTreeMap::new();
+        for &(j, v) in adds {
+            row.add(j, v);
+            *want.entry(j as u32).or_insert(0.0) += v;
+        }
+        let (mut c, mut v) = (vec![7], vec![7.0]); // drained rows append
+        row.drain_sorted(&mut c, &mut v);
+        assert_eq!(c[1..], want.keys().copied().collect::<Vec<_>>()[..]);
+        assert_eq!(v[1..], want.values().copied().collect::<Vec<_>>()[..]);
+        assert!(row.touched.is_empty() && row.bits.iter().all(|&b| b == 0));
+        assert!(row.values.iter().all(|&x| x == 0.0));
+    }
+
+    proptest! {
+        /// Narrow rows (the bitmap scan), wide rows (the sort), in-order rows (neither), one
+        /// buffer for all of them in turn: each comes out sorted, summed, and the buffer clean.
+        #[test]
+        fn rows_come_out_sorted_and_summed(
+            rows in prop::collection::vec(
+                (0usize..3, prop::collection::vec((0usize..200, -1.0f64..1.0), 0..60)),
+                1..12,
+            )
+        ) {
+            let n = 20_000;
+            let mut row = StencilRow::new(n);
+            for (kind, adds) in rows {
+                let adds: Vec<(usize, f64)> = match kind {
+                    0 => adds.iter().map(|&(j, v)| (5_000 + j, v)).collect(),
+                    1 => adds.iter().map(|&(j, v)| (j * 97 % n, v)).collect(),
+                    _ => {
+                        let mut a: Vec<_> = adds.iter().map(|&(j, v)| (j * 3, v)).collect();
+                        a.sort_by_key(|p| p.0);
+                        a
+                    }
+                };
+                check(&mut row, &adds);
+            }
+        }
+    }
 }
