@@ -83,6 +83,8 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
         .map(|(ci, chunk)| {
             let mut lens = Vec::with_capacity(chunk.len());
             let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * per_point);
+            let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(runs);
+            let r2 = r2;
             for (k, &p) in chunk.iter().enumerate() {
                 let i = (ci * chunk_len + k) as u32;
                 let start = out.len();
@@ -91,6 +93,7 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
                 // the run of cells along axis 0: cc[0] - SPLIT ..= cc[0] + SPLIT, clamped
                 let x_lo = cc[0].saturating_sub(SPLIT);
                 let x_hi = (cc[0] + SPLIT).min(dims[0] - 1);
+                ranges.clear();
                 for o in 0..runs {
                     // offsets along axes 1..D
                     let mut rest = o;
@@ -108,27 +111,34 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
                         base += d * stride;
                         stride *= dims[k] as isize;
                     }
-                    if !inside {
-                        continue;
+                    if inside {
+                        let first = base as usize + x_lo;
+                        let last = base as usize + x_hi;
+                        ranges.push(cell_start[first]..cell_start[last + 1]);
                     }
-                    let first = base as usize + x_lo;
-                    let last = base as usize + x_hi;
-                    let range = cell_start[first]..cell_start[last + 1];
-                    // branch-free compaction: every candidate is written, the count advances
-                    // only for a neighbour (about half of them are not: no branch to mispredict)
-                    let mut pos = out.len();
-                    out.resize(pos + range.len(), 0);
-                    for (q, &j) in sorted_points[range.clone()].iter().zip(&sorted[range]) {
+                }
+                // branch-free compaction: every candidate is written, the count advances only
+                // for a neighbour (about half of them are not: no branch to mispredict); one
+                // resize per point, not per run
+                let total: usize = ranges.iter().map(|r| r.len()).sum();
+                out.resize(start + total, 0);
+                let dst = &mut out[..];
+                let mut pos = start;
+                for range in &ranges {
+                    let cand = sorted_points[range.clone()]
+                        .iter()
+                        .zip(&sorted[range.clone()]);
+                    for (q, &j) in cand {
                         let mut d2 = 0.0;
                         for k in 0..D {
                             let t = q[k] - p[k];
                             d2 += t * t;
                         }
-                        out[pos] = j;
+                        dst[pos] = j;
                         pos += usize::from((d2 < r2) & (j != i));
                     }
-                    out.truncate(pos);
                 }
+                out.truncate(pos);
                 out[start..].sort_unstable();
                 lens.push(out.len() - start);
             }
