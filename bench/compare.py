@@ -10,8 +10,8 @@ re-runs itself inside it. Then, in one run on one machine:
    `anisph bench --export-matrix DIR --export-format binary` at the size for dimensions 2 and 3
    (which writes the particles, both assembled systems and the timings); with `--hypre` it also
    builds the `hypre` feature into target/hypre and takes only the hypre rows from that binary
-   (linked with OpenMPI, anisph's own allocation-heavy phases run slower: the 2D 10^6 two-point
-   assembly took 0.89 s there against 0.50 s in the default build);
+   (linked with OpenMPI, which keeps freed memory, anisph's own allocation-heavy phases ran up
+   to 1.8x slower there in an earlier session);
 2. on the exported particles: scipy cKDTree build + query_pairs (the neighbour search a Python
    user writes) and the numpy assembly of the same two-point SPH operator, 2D and 3D;
 3. on the exported matrices: pyamg, Ruge-Stueben and smoothed aggregation, each with GMRES and
