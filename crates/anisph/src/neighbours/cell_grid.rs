@@ -84,7 +84,6 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
             let mut lens = Vec::with_capacity(chunk.len());
             let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * per_point);
             let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(runs);
-            let r2 = r2;
             for (k, &p) in chunk.iter().enumerate() {
                 let i = (ci * chunk_len + k) as u32;
                 let start = out.len();
