@@ -176,9 +176,9 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
 /// The set is a bitmap over the columns and a list in the order first touched. A row whose
 /// columns came in increasing order (a two-point row) is drained from the list; otherwise,
 /// when the touched columns span few enough bitmap words, they come out sorted from a scan of
-/// those words, which is cheaper than sorting them (a full-scheme row: about 70 columns within
-/// a span of some 100 words on a lattice-numbered or Morton-ordered cloud); else the list is
-/// sorted.
+/// those words, which is cheaper than sorting them (a full-scheme row of the 10⁶-particle 2D
+/// lattice: about 70 columns within about 160 words); else (more than 4 words per column) the
+/// list is sorted.
 #[derive(Debug)]
 pub struct StencilRow {
     values: Vec<f64>,
