@@ -2,6 +2,24 @@
 
 use rayon::prelude::*;
 
+/// The pieces joined in order, copied in parallel into a zeroed allocation (mapped lazily, so
+/// its pages are first touched by the copying threads, not by one).
+pub(crate) fn par_concat<T: Copy + Default + Send + Sync>(pieces: &[&[T]]) -> Vec<T> {
+    let mut out = vec![T::default(); pieces.iter().map(|p| p.len()).sum()];
+    let mut targets = Vec::with_capacity(pieces.len());
+    let mut rest = out.as_mut_slice();
+    for p in pieces {
+        let (head, tail) = rest.split_at_mut(p.len());
+        targets.push(head);
+        rest = tail;
+    }
+    targets
+        .into_par_iter()
+        .zip(pieces)
+        .for_each(|(dst, src)| dst.copy_from_slice(src));
+    out
+}
+
 /// A sparse matrix in CSR form; rows sorted by column.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CsrMatrix {
@@ -93,8 +111,6 @@ impl CsrMatrix {
             vals: Vec<f64>,
         }
         let build = |b0: usize, b1: usize, c: &mut Vec<u32>, v: &mut Vec<f64>| {
-            c.clear();
-            v.clear();
             let mut lengths = Vec::with_capacity(b1 - b0);
             let mut extra = Vec::with_capacity(b1 - b0);
             for i in b0..b1 {
@@ -131,33 +147,19 @@ impl CsrMatrix {
             })
             .collect();
         drop(scratch);
-        let total: usize = blocks.iter().map(|b| b.cols.len()).sum();
         let mut row_ptr = Vec::with_capacity(nrows + 1);
         row_ptr.push(0);
         let mut extra = Vec::with_capacity(nrows);
-        let mut cols = vec![0u32; total];
-        let mut vals = vec![0.0f64; total];
-        let mut targets = Vec::with_capacity(blocks.len());
-        let (mut c_rest, mut v_rest) = (cols.as_mut_slice(), vals.as_mut_slice());
-        let mut parts = Vec::with_capacity(blocks.len());
-        for b in blocks {
+        for b in &blocks {
             for &l in &b.lengths {
                 row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
             }
-            let (c, cr) = std::mem::take(&mut c_rest).split_at_mut(b.cols.len());
-            let (v, vr) = std::mem::take(&mut v_rest).split_at_mut(b.vals.len());
-            (c_rest, v_rest) = (cr, vr);
-            targets.push((c, v));
-            extra.extend(b.extra);
-            parts.push((b.cols, b.vals));
         }
-        parts
-            .into_par_iter()
-            .zip(targets)
-            .for_each(|((bc, bv), (c, v))| {
-                c.copy_from_slice(&bc);
-                v.copy_from_slice(&bv);
-            });
+        let cols = par_concat(&blocks.iter().map(|b| &b.cols[..]).collect::<Vec<_>>());
+        let vals = par_concat(&blocks.iter().map(|b| &b.vals[..]).collect::<Vec<_>>());
+        for b in blocks {
+            extra.extend(b.extra);
+        }
         (Self::from_parts(nrows, ncols, row_ptr, cols, vals), extra)
     }
 

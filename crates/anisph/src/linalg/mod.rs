@@ -10,6 +10,7 @@ pub mod krylov;
 pub mod precond;
 mod solver;
 
+pub(crate) use csr::par_concat;
 pub use csr::CsrMatrix;
 pub use direct::DirectLu;
 pub use hypre::HypreMethod;

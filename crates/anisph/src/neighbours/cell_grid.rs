@@ -153,18 +153,7 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
             offsets.push(acc);
         }
     }
-    // the chunks copied into place in parallel (a zeroed allocation is mapped lazily, so
-    // its pages are touched by the copying threads)
-    let mut indices = vec![0u32; acc];
-    let mut pieces = Vec::with_capacity(chunks.len());
-    let mut rest = indices.as_mut_slice();
-    for (_, out) in &chunks {
-        let (head, tail) = rest.split_at_mut(out.len());
-        pieces.push((head, out));
-        rest = tail;
-    }
-    pieces
-        .into_par_iter()
-        .for_each(|(dst, src)| dst.copy_from_slice(src));
+    let pieces: Vec<&[u32]> = chunks.iter().map(|(_, out)| &out[..]).collect();
+    let indices = crate::linalg::par_concat(&pieces);
     NeighbourList::from_parts(offsets, indices, radius)
 }
