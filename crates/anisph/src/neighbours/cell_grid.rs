@@ -1,11 +1,12 @@
 //! Cell-list neighbour search: bin points into cubes of edge `radius / 2`, then look in the
 //! $5^D$ surrounding cells, whose volume is $(5/2)^D R^D$ against $3^D R^D$ for cells of edge
-//! $R$ (30 % fewer distance tests in 2D, 42 % in 3D). The points are copied in cell order, so
-//! the cells along the first axis are one contiguous run: $5^{D-1}$ runs per point, read
-//! sequentially. Candidates are compacted without a branch (about half of them are not
-//! neighbours, a branch that cannot be predicted). Parallel over points (rayon); the result
-//! does not depend on the number of threads.
+//! $R$ (30 % fewer distance tests in 2D, 42 % in 3D). The coordinates are copied in cell order,
+//! one array per axis, so the cells along the first axis are one contiguous run: $5^{D-1}$
+//! runs per point, read sequentially. The candidate loop and the sort of each row are in
+//! `scan.rs`: AVX-512 where the CPU has it, else scalar, with the same result. Parallel
+//! over points (rayon); the result does not depend on the number of threads.
 
+use super::scan::Scan;
 use super::NeighbourList;
 use crate::geometry::Point;
 use rayon::prelude::*;
@@ -18,6 +19,15 @@ const SPLIT: usize = 2;
 /// # Panics
 /// If `radius` is not positive and finite, or there are more than `u32::MAX` points.
 pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourList {
+    cell_grid_with(points, radius, Scan::detect())
+}
+
+/// [`cell_grid`] with a chosen candidate loop (the tests compare them).
+pub(crate) fn cell_grid_with<const D: usize>(
+    points: &[Point<D>],
+    radius: f64,
+    scan: Scan,
+) -> NeighbourList {
     assert!(
         radius.is_finite() && radius > 0.0,
         "cell_grid: radius must be positive"
@@ -33,7 +43,9 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
     let edge = radius / SPLIT as f64;
     let dims: [usize; D] = std::array::from_fn(|k| (((hi[k] - lo[k]) / edge).floor() as usize) + 1);
     let cell_of = |p: &Point<D>| -> [usize; D] {
-        std::array::from_fn(|k| (((p[k] - lo[k]) / edge).floor() as usize).min(dims[k] - 1))
+        // `as` truncates, which is the floor of a non-negative number (`floor` is a libm call
+        // on the baseline x86-64 target)
+        std::array::from_fn(|k| (((p[k] - lo[k]) / edge) as usize).min(dims[k] - 1))
     };
     let linear = |c: &[usize; D]| -> usize {
         let mut idx = 0;
@@ -59,17 +71,18 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
         fill[c] += 1;
     }
     drop(fill);
-    // the positions in cell order, read sequentially by the search
-    let sorted_points: Vec<Point<D>> = sorted.par_iter().map(|&i| points[i as usize]).collect();
+    // the coordinates in cell order, one array per axis, read sequentially by the search
+    let sorted_coords: [Vec<f64>; D] =
+        std::array::from_fn(|k| sorted.par_iter().map(|&i| points[i as usize][k]).collect());
+    let coords: [&[f64]; D] = std::array::from_fn(|k| &sorted_coords[k][..]);
 
     let span = 2 * SPLIT + 1;
     let runs = span.pow(D as u32 - 1);
     let r2 = radius * radius;
-    // rows in chunks: one buffer per chunk instead of one allocation per row; at most 64
-    // chunks, so that large ones are returned to the system when freed
+    // rows in chunks of points; at most 64 chunks
     let chunk_len = (points.len() / 64).max(2048);
     // the expected neighbours per point for uniform density in the bounding box, plus 25 %,
-    // so that the chunk buffers rarely grow (a growth copies the whole buffer)
+    // so that a chunk's rows rarely outgrow the region reserved for them
     let volume: f64 = (0..D).map(|k| (hi[k] - lo[k]).max(radius)).product();
     let ball = match D {
         1 => 2.0 * radius,
@@ -77,16 +90,29 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
         _ => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
     };
     let per_point = ((points.len() as f64 * ball / volume * 1.25) as usize).clamp(8, 4096);
-    let chunks: Vec<(Vec<usize>, Vec<u32>)> = points
+    // Every chunk writes its rows into its own region of one array, which becomes the final
+    // index array after the regions are slid together: no second copy of the rows and no
+    // second set of fresh pages. A region holds the chunk's rows plus the scratch for the
+    // last point's candidates (about 4 × its neighbours in 3D, 2 × in 2D). A chunk that
+    // outgrows its region moves to a buffer of its own.
+    let region = (chunk_len + 8) * per_point + Scan::SLACK;
+    let nchunks = points.len().div_ceil(chunk_len);
+    // zeroed and lazily mapped: pages that no chunk reaches are never touched
+    let mut indices = vec![0u32; nchunks * region];
+    let chunks: Vec<(Vec<usize>, usize, Option<Vec<u32>>)> = points
         .par_chunks(chunk_len)
+        .zip(indices.par_chunks_mut(region))
         .enumerate()
-        .map(|(ci, chunk)| {
+        .map(|(ci, (chunk, mine))| {
             let mut lens = Vec::with_capacity(chunk.len());
-            let mut out: Vec<u32> = Vec::with_capacity(chunk.len() * per_point);
+            // the rows are `out[..end]`, `out` the region or, once it overflows, `spill`;
+            // beyond `end` is scratch
+            let mut spill: Option<Vec<u32>> = None;
+            let mut end = 0;
             let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(runs);
             for (k, &p) in chunk.iter().enumerate() {
                 let i = (ci * chunk_len + k) as u32;
-                let start = out.len();
+                let start = end;
                 let c = cells[ci * chunk_len + k];
                 let cc = cell_of(&p);
                 // the run of cells along axis 0: cc[0] - SPLIT ..= cc[0] + SPLIT, clamped
@@ -116,44 +142,63 @@ pub fn cell_grid<const D: usize>(points: &[Point<D>], radius: f64) -> NeighbourL
                         ranges.push(cell_start[first]..cell_start[last + 1]);
                     }
                 }
-                // branch-free compaction: every candidate is written, the count advances only
-                // for a neighbour (about half of them are not: no branch to mispredict); one
-                // resize per point, not per run
+                // one resize per point, not per run
                 let total: usize = ranges.iter().map(|r| r.len()).sum();
-                out.resize(start + total, 0);
-                let dst = &mut out[..];
-                let mut pos = start;
-                for range in &ranges {
-                    let cand = sorted_points[range.clone()]
-                        .iter()
-                        .zip(&sorted[range.clone()]);
-                    for (q, &j) in cand {
-                        let mut d2 = 0.0;
-                        for k in 0..D {
-                            let t = q[k] - p[k];
-                            d2 += t * t;
-                        }
-                        dst[pos] = j;
-                        pos += usize::from((d2 < r2) & (j != i));
-                    }
+                let need = start + total + Scan::SLACK;
+                if spill.is_none() && need > mine.len() {
+                    spill = Some(mine[..end].to_vec());
                 }
-                out.truncate(pos);
-                out[start..].sort_unstable();
-                lens.push(out.len() - start);
+                let out: &mut [u32] = match &mut spill {
+                    Some(own) => {
+                        if own.len() < need {
+                            own.resize((2 * own.len()).max(need), 0);
+                        }
+                        own
+                    }
+                    None => mine,
+                };
+                end = scan.point(coords, &sorted, &ranges, &p, r2, i, out, start);
+                scan.sort(&mut out[start..end]);
+                lens.push(end - start);
             }
-            (lens, out)
+            if let Some(own) = &mut spill {
+                own.truncate(end);
+            }
+            (lens, end, spill)
         })
         .collect();
     let mut offsets = Vec::with_capacity(points.len() + 1);
     offsets.push(0);
     let mut acc = 0;
-    for (lens, _) in &chunks {
+    for (lens, _, _) in &chunks {
         for l in lens {
             acc += l;
             offsets.push(acc);
         }
     }
-    let pieces: Vec<&[u32]> = chunks.iter().map(|(_, out)| &out[..]).collect();
-    let indices = crate::linalg::par_concat(&pieces);
+    let indices = if chunks.iter().all(|(_, _, spill)| spill.is_none()) {
+        // slide the regions together, in order: chunk c moves down to where the rows before
+        // it end, which is at or below its region's start, so no region is overwritten before
+        // it has moved
+        let mut dst = 0;
+        for (c, (_, end, _)) in chunks.iter().enumerate() {
+            indices.copy_within(c * region..c * region + end, dst);
+            dst += end;
+        }
+        indices.truncate(dst);
+        // gives the unused tail back (for a large array, without a copy)
+        indices.shrink_to_fit();
+        indices
+    } else {
+        let pieces: Vec<&[u32]> = chunks
+            .iter()
+            .enumerate()
+            .map(|(c, (_, end, spill))| match spill {
+                Some(own) => &own[..],
+                None => &indices[c * region..c * region + end],
+            })
+            .collect();
+        crate::linalg::par_concat(&pieces)
+    };
     NeighbourList::from_parts(offsets, indices, radius)
 }

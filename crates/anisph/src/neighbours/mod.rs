@@ -5,6 +5,7 @@
 
 mod brute_force;
 mod cell_grid;
+mod scan;
 
 pub use brute_force::brute_force;
 pub use cell_grid::cell_grid;
@@ -154,10 +155,57 @@ mod tests {
             prop_assert_eq!(cell_grid(&p, r), brute_force(&p, r));
         }
 
+        /// The scalar candidate loop and sort, which CPUs without AVX-512 run (on this one,
+        /// `cell_grid` runs the vector ones).
+        #[test]
+        fn scalar_cell_grid_equals_brute_force(p in points3(300), q in points2(300), r in 0.01f64..0.6) {
+            prop_assert_eq!(cell_grid::cell_grid_with(&p, r, scan::Scan::Scalar), brute_force(&p, r));
+            prop_assert_eq!(cell_grid::cell_grid_with(&q, r, scan::Scan::Scalar), brute_force(&q, r));
+        }
+
         #[test]
         fn cell_grid_equals_brute_force_1d(p in prop::collection::vec(prop::array::uniform1(-1.0f64..1.0), 0..100), r in 0.001f64..0.3) {
             prop_assert_eq!(cell_grid(&p, r), brute_force(&p, r));
         }
+    }
+
+    /// Points on an integer lattice with radius 2: many pairs lie exactly on the radius and
+    /// must be left out (the test is strict), by the vector and the scalar loops alike.
+    #[test]
+    fn pairs_exactly_on_the_radius_are_not_neighbours() {
+        let p: Vec<[f64; 3]> = (0..6 * 6 * 6)
+            .map(|i| [(i % 6) as f64, (i / 6 % 6) as f64, (i / 36) as f64])
+            .collect();
+        let expect = brute_force(&p, 2.0);
+        // an interior point has 26 lattice points strictly within 2 (and 6 exactly at 2)
+        assert_eq!(expect.row(2 + 2 * 6 + 2 * 36).len(), 26);
+        assert_eq!(cell_grid(&p, 2.0), expect);
+        assert_eq!(
+            cell_grid::cell_grid_with(&p, 2.0, scan::Scan::Scalar),
+            expect
+        );
+    }
+
+    /// The search reserves room for each chunk's rows from the mean density; a cluster far
+    /// denser than the mean overflows it, and that chunk moves to a buffer of its own. Two
+    /// chunks of 2048 points: the first uniform, the second mostly a tight cluster.
+    #[test]
+    fn a_dense_cluster_overflows_its_chunk_and_still_matches_brute_force() {
+        let p: Vec<[f64; 2]> = (0..4500)
+            .map(|i| {
+                let t = i as f64 * 0.618_034;
+                let (a, b) = (t.fract(), (t * 7.3).fract());
+                if i < 2048 || i % 5 == 0 {
+                    [a, b]
+                } else {
+                    [0.5 + 0.01 * a, 0.5 + 0.01 * b]
+                }
+            })
+            .collect();
+        let l = cell_grid(&p, 0.03);
+        assert!(l.mean_count() > 100.0, "the cluster is dense");
+        assert_eq!(l, brute_force(&p, 0.03));
+        assert_eq!(cell_grid::cell_grid_with(&p, 0.03, scan::Scan::Scalar), l);
     }
 
     #[test]

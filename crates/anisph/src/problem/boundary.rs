@@ -91,7 +91,7 @@ impl BoundaryConditions {
     /// If `faces` is empty or longer than 6, or of odd length.
     pub fn new(faces: Vec<FaceCondition>) -> Self {
         assert!(
-            !faces.is_empty() && faces.len() <= 6 && faces.len() % 2 == 0,
+            !faces.is_empty() && faces.len() <= 6 && faces.len().is_multiple_of(2),
             "BoundaryConditions::new: one condition per face"
         );
         Self { faces }

@@ -1,0 +1,297 @@
+//! The innermost loop of the cell-list search: test a run of candidates against one point and
+//! append the indices of those within the radius.
+//!
+//! Two versions that return the same indices, bit for bit: a scalar one, and one with AVX-512
+//! (`avx512f` + `avx512vl`, chosen at run time) that tests eight candidates per instruction and
+//! packs the hits with `vpcompressd`. The scalar loop is bound by its instruction count (about
+//! 20 per candidate); the vector one measured 3D 10⁶ search times in the CHANGELOG. Both compute
+//! the squared distance as `((0 + t₀²) + t₁²) + t₂²` with separate multiplies and adds (no fused
+//! multiply-add), so a pair on the edge of the ball is decided the same way by both.
+//!
+//! This module is the one place in the library with `unsafe` (STYLE: a measured hot path): the
+//! vector loads and stores take raw pointers. Every block says why it is sound.
+#![allow(unsafe_code)]
+
+/// Which candidate loop to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Scan {
+    /// Plain Rust, any target.
+    Scalar,
+    /// AVX-512F/VL; only constructed by [`Scan::detect`] when the CPU has it.
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Scan {
+    /// The fastest loop this CPU runs.
+    pub(crate) fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("popcnt")
+        {
+            return Scan::Avx512;
+        }
+        Scan::Scalar
+    }
+
+    /// Slack that `dst` needs past `pos + candidates` (the vector loop stores eight lanes at a
+    /// time, of which only the hits are kept).
+    pub(crate) const SLACK: usize = 8;
+
+    /// For each range `r` of `runs` in turn, writes into `dst[pos..]` the indices `js[c]`
+    /// (`c` in `r`, in order) of the candidates at `coords[k][c]` with squared distance to `p`
+    /// below `r2`, skipping `js[c] == own`, and returns the new end. `dst` past the end may be
+    /// overwritten up to `pos + (candidates) + SLACK`.
+    ///
+    /// # Panics
+    /// If `dst` is shorter than `pos + (candidates) + SLACK`, or a range is outside `js` or a
+    /// coordinate array.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn point<const D: usize>(
+        self,
+        coords: [&[f64]; D],
+        js: &[u32],
+        runs: &[std::ops::Range<usize>],
+        p: &[f64; D],
+        r2: f64,
+        own: u32,
+        dst: &mut [u32],
+        pos: usize,
+    ) -> usize {
+        let total: usize = runs.iter().map(|r| r.len()).sum();
+        assert!(
+            dst.len() >= pos + total + Self::SLACK,
+            "scan: dst too short"
+        );
+        let n = coords.iter().map(|c| c.len()).fold(js.len(), usize::min);
+        assert!(
+            runs.iter().all(|r| r.start <= r.end && r.end <= n),
+            "scan: range outside"
+        );
+        match self {
+            Scan::Scalar => scalar(coords, js, runs, p, r2, own, dst, pos),
+            // SAFETY: `Avx512` is only built by `detect` after checking the features; the
+            // lengths were checked above.
+            #[cfg(target_arch = "x86_64")]
+            Scan::Avx512 => unsafe { avx512(coords, js, runs, p, r2, own, dst, pos) },
+        }
+    }
+}
+
+impl Scan {
+    /// Sorts one row of distinct indices (a neighbour row: every candidate occurs once).
+    ///
+    /// The vector version ranks rows of up to 128 entries: each entry's place is the count of
+    /// entries below it, taken 16 at a time with one compare and one masked add, which needs
+    /// no branches; about 3× faster than `sort_unstable` on the 3D rows (~77 entries). Longer
+    /// rows, and the scalar version, use `sort_unstable`.
+    #[inline]
+    pub(crate) fn sort(self, row: &mut [u32]) {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Scan::Avx512 if row.len() <= 128 => {
+                // SAFETY: `Avx512` is only built by `detect` after checking the features.
+                unsafe { rank_sort_avx512(row) }
+            }
+            _ => row.sort_unstable(),
+        }
+        debug_assert!(
+            row.windows(2).all(|w| w[0] < w[1]),
+            "sort: entries not distinct"
+        );
+    }
+}
+
+/// # Safety
+/// The CPU must have `avx512f`; `row.len() <= 128` and its entries distinct.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn rank_sort_avx512(row: &mut [u32]) {
+    match row.len().div_ceil(16) {
+        0 | 1 => rank_sort_blocks::<1>(row),
+        2 => rank_sort_blocks::<2>(row),
+        3 => rank_sort_blocks::<3>(row),
+        4 => rank_sort_blocks::<4>(row),
+        5 => rank_sort_blocks::<5>(row),
+        6 => rank_sort_blocks::<6>(row),
+        7 => rank_sort_blocks::<7>(row),
+        _ => rank_sort_blocks::<8>(row),
+    }
+}
+
+/// Rank sort of `row` (at most `16 * B` distinct entries) held in `B` registers.
+///
+/// # Safety
+/// The CPU must have `avx512f`; `row.len() <= 16 * B` and its entries distinct.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn rank_sort_blocks<const B: usize>(row: &mut [u32]) {
+    use std::arch::x86_64::*;
+    let n = row.len();
+    debug_assert!(n <= 16 * B);
+    let lanes = |k: usize| -> __mmask16 {
+        let left = n.saturating_sub(16 * k);
+        if left >= 16 {
+            0xffff
+        } else {
+            (1u16 << left) - 1
+        }
+    };
+    let v: [__m512i; B] = std::array::from_fn(|k| {
+        // SAFETY: the masked load reads only the lanes inside `row` (fault suppression for
+        // the others, which stay zero and are never stored).
+        unsafe { _mm512_maskz_loadu_epi32(lanes(k), row.as_ptr().add(16 * k).cast::<i32>()) }
+    });
+    let mut rank = [_mm512_setzero_si512(); B];
+    let one = _mm512_set1_epi32(1);
+    for &y in row.iter() {
+        let y = _mm512_set1_epi32(y as i32);
+        for k in 0..B {
+            let below = _mm512_cmplt_epu32_mask(y, v[k]);
+            rank[k] = _mm512_mask_add_epi32(rank[k], below, rank[k], one);
+        }
+    }
+    // the ranks are a permutation of 0..n (distinct entries): scatter each entry to its place
+    let mut sorted = [0u32; 128];
+    for k in 0..B {
+        // SAFETY: every rank of a live lane is below n <= 128, inside `sorted`.
+        unsafe {
+            _mm512_mask_i32scatter_epi32::<4>(
+                sorted.as_mut_ptr().cast::<i32>(),
+                lanes(k),
+                rank[k],
+                v[k],
+            )
+        };
+    }
+    row.copy_from_slice(&sorted[..n]);
+}
+
+/// Branch-free compaction: every candidate is written, the count advances only for a
+/// neighbour (about half of them are not: no branch to mispredict).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn scalar<const D: usize>(
+    coords: [&[f64]; D],
+    js: &[u32],
+    runs: &[std::ops::Range<usize>],
+    p: &[f64; D],
+    r2: f64,
+    own: u32,
+    dst: &mut [u32],
+    mut pos: usize,
+) -> usize {
+    for r in runs {
+        for c in r.clone() {
+            let mut d2 = 0.0;
+            for k in 0..D {
+                let t = coords[k][c] - p[k];
+                d2 += t * t;
+            }
+            let j = js[c];
+            dst[pos] = j;
+            pos += usize::from((d2 < r2) & (j != own));
+        }
+    }
+    pos
+}
+
+/// # Safety
+/// The CPU must have `avx512f`, `avx512vl` and `popcnt`; `dst.len() >= pos + (candidates) +
+/// Scan::SLACK` and every range inside `js` and every `coords[k]`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,popcnt")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn avx512<const D: usize>(
+    coords: [&[f64]; D],
+    js: &[u32],
+    runs: &[std::ops::Range<usize>],
+    p: &[f64; D],
+    r2: f64,
+    own: u32,
+    dst: &mut [u32],
+    mut pos: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    let pv: [__m512d; D] = std::array::from_fn(|k| _mm512_set1_pd(p[k]));
+    let r2v = _mm512_set1_pd(r2);
+    let ownv = _mm256_set1_epi32(own as i32);
+    for r in runs {
+        let n = r.end;
+        let mut c = r.start;
+        while c < n {
+            let left = n - c;
+            let m: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
+            let mut d2 = _mm512_setzero_pd();
+            for k in 0..D {
+                // SAFETY: the masked load reads lanes c..c + min(8, left), inside coords[k]
+                // (len >= n); masked-off lanes are not read (fault suppression).
+                let x = unsafe { _mm512_maskz_loadu_pd(m, coords[k].as_ptr().add(c)) };
+                let t = _mm512_sub_pd(x, pv[k]);
+                d2 = _mm512_add_pd(d2, _mm512_mul_pd(t, t));
+            }
+            // SAFETY: as above, inside js.
+            let j = unsafe { _mm256_maskz_loadu_epi32(m, js.as_ptr().add(c).cast::<i32>()) };
+            let near = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, d2, r2v);
+            let keep = _mm256_mask_cmpneq_epi32_mask(near, j, ownv);
+            let packed = _mm256_maskz_compress_epi32(keep, j);
+            // SAFETY: writes dst[pos..pos + 8]; pos is at most pos₀ plus the candidates before
+            // this block, so pos + 8 <= pos₀ + (candidates) + SLACK <= dst.len().
+            unsafe { _mm256_storeu_si256(dst.as_mut_ptr().add(pos).cast::<__m256i>(), packed) };
+            pos += keep.count_ones() as usize;
+            c += 8;
+        }
+    }
+    pos
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The detected sort (the rank sort on AVX-512 for rows up to 128) sorts distinct
+        /// entries, of every length around the block edges.
+        #[test]
+        fn detected_sort_sorts_distinct_rows(
+            set in prop::collection::hash_set(any::<u32>(), 0..200),
+        ) {
+            let mut row: Vec<u32> = set.into_iter().collect();
+            let mut expect = row.clone();
+            expect.sort_unstable();
+            Scan::detect().sort(&mut row);
+            prop_assert_eq!(row, expect);
+        }
+
+        /// The vector loop returns exactly the scalar loop's indices (on a CPU without
+        /// AVX-512 both sides are the scalar loop), including pairs exactly on the radius.
+        #[test]
+        fn detected_scan_equals_scalar(
+            pts in prop::collection::vec((-2i32..=2, -2i32..=2, -2i32..=2), 0..40),
+            own in 0u32..40,
+        ) {
+            // coordinates on a grid of 0.5 so that many pairs sit exactly on the radius 1
+            let xs: Vec<f64> = pts.iter().map(|q| f64::from(q.0) * 0.5).collect();
+            let ys: Vec<f64> = pts.iter().map(|q| f64::from(q.1) * 0.5).collect();
+            let zs: Vec<f64> = pts.iter().map(|q| f64::from(q.2) * 0.5).collect();
+            let js: Vec<u32> = (0..pts.len() as u32).collect();
+            let p = [0.25, 0.0, -0.5];
+            let mut a = vec![u32::MAX; 3 + js.len() + Scan::SLACK];
+            let mut b = a.clone();
+            let runs = [0..js.len() / 3, js.len() / 2..js.len()];
+            let na = Scan::Scalar.point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut a, 3);
+            let nb = Scan::detect().point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut b, 3);
+            prop_assert_eq!(&a[..na], &b[..nb]);
+            let expect: Vec<u32> = runs.iter().flat_map(|r| js[r.clone()].iter().copied()).filter(|&j| {
+                let c = j as usize;
+                let d2 = (xs[c] - p[0]).powi(2) + (ys[c] - p[1]).powi(2) + (zs[c] - p[2]).powi(2);
+                d2 < 1.0 && j != own
+            }).collect();
+            prop_assert_eq!(&a[3..na], &expect[..]);
+        }
+    }
+}
