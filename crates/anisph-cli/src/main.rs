@@ -35,6 +35,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    quiet_on_broken_pipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Study(args) => commands::study::run(&args),
@@ -54,6 +55,26 @@ fn main() -> ExitCode {
             ExitCode::from(exit_code(&e))
         }
     }
+}
+
+/// Output piped into a reader that stops early (`anisph schemes | head -3`): `println!`
+/// panics on the broken pipe. Exit quietly instead, with the shell's code for SIGPIPE (141),
+/// as a C tool killed by the signal would report; any other panic keeps the default report.
+/// Output files are unaffected: they are written to a temporary name and renamed when complete.
+fn quiet_on_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info
+            .payload()
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| info.payload().downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if message.contains("Broken pipe") || message.contains("os error 32") {
+            std::process::exit(141);
+        }
+        default(info);
+    }));
 }
 
 /// 2 for bad input, 1 for numerical failures.

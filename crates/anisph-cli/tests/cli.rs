@@ -149,6 +149,36 @@ fn missing_case_file_is_an_input_error() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/case.toml"));
 }
 
+/// A reader that closes the pipe early (`anisph schemes | head -1`) must not make the CLI
+/// report a panic: it exits quietly with 141, the shell's code for SIGPIPE. The read end is
+/// closed before the child writes, which nearly always wins the race; a child that finished
+/// writing first exits 0, so the test retries until it has seen one broken pipe.
+#[test]
+fn a_closed_pipe_exits_quietly_with_141() {
+    let mut broken = 0;
+    for _ in 0..20 {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_anisph"))
+            .arg("schemes")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{err}");
+        match out.status.code() {
+            Some(0) => {}
+            Some(141) => broken += 1,
+            other => panic!("exit {other:?}: {err}"),
+        }
+        if broken > 0 {
+            break;
+        }
+    }
+    assert!(broken > 0, "never saw the broken pipe in 20 tries");
+}
+
 #[test]
 fn schemes_lists_all_seven() {
     let out = anisph(&["schemes"]);
