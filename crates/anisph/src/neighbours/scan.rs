@@ -23,8 +23,12 @@ pub(crate) enum Scan {
 }
 
 impl Scan {
-    /// The fastest loop this CPU runs.
+    /// The fastest loop this CPU runs; the scalar one if the environment variable
+    /// `ANISPH_SCALAR` is set (to compare, or to rule the vector code out).
     pub(crate) fn detect() -> Self {
+        if std::env::var_os("ANISPH_SCALAR").is_some() {
+            return Scan::Scalar;
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
