@@ -1,12 +1,14 @@
-//! The innermost loop of the cell-list search: test a run of candidates against one point and
-//! append the indices of those within the radius.
+//! The innermost work of the cell-list search: test one point's runs of candidates and keep
+//! the indices within the radius, then sort the row.
 //!
-//! Two versions that return the same indices, bit for bit: a scalar one, and one with AVX-512
-//! (`avx512f` + `avx512vl`, chosen at run time) that tests eight candidates per instruction and
-//! packs the hits with `vpcompressd`. The scalar loop is bound by its instruction count (about
-//! 20 per candidate); the vector one measured 3D 10⁶ search times in the CHANGELOG. Both compute
-//! the squared distance as `((0 + t₀²) + t₁²) + t₂²` with separate multiplies and adds (no fused
-//! multiply-add), so a pair on the edge of the ball is decided the same way by both.
+//! Two versions that return the same rows, bit for bit: a scalar one, and one with AVX-512
+//! (`avx512f` + `avx512vl`, chosen at run time) that tests eight candidates per instruction,
+//! packs the hits with `vpcompressd`, and sorts rows of up to 128 entries by rank. The scalar
+//! loop is bound by its instruction count (about 20 per candidate). On the bench's 3D 10⁶
+//! cloud the whole search took 0.41–0.47 s with the vector version and 0.72–0.73 s with the
+//! scalar one (CHANGELOG). Both compute the squared distance as `((0 + t₀²) + t₁²) + t₂²` with
+//! separate multiplies and adds (no fused multiply-add), so a pair on the edge of the ball is
+//! decided the same way by both.
 //!
 //! This module is the one place in the library with `unsafe` (STYLE: a measured hot path): the
 //! vector loads and stores take raw pointers. Every block says why it is sound.
