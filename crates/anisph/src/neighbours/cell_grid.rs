@@ -142,7 +142,7 @@ pub(crate) fn cell_grid_with<const D: usize>(
                         ranges.push(cell_start[first]..cell_start[last + 1]);
                     }
                 }
-                // one resize per point, not per run
+                // room for all of this point's candidates past the rows so far
                 let total: usize = ranges.iter().map(|r| r.len()).sum();
                 let need = start + total + Scan::SLACK;
                 if spill.is_none() && need > mine.len() {
@@ -186,7 +186,7 @@ pub(crate) fn cell_grid_with<const D: usize>(
             dst += end;
         }
         indices.truncate(dst);
-        // gives the unused tail back (for a large array, without a copy)
+        // gives the unused tail back
         indices.shrink_to_fit();
         indices
     } else {
