@@ -91,8 +91,8 @@ impl Scan {
     ///
     /// The vector version ranks rows of up to 128 entries: each entry's place is the count of
     /// entries below it, taken 16 at a time with one compare and one masked add, which needs
-    /// no branches; about 3× faster than `sort_unstable` on the 3D rows (~77 entries). Longer
-    /// rows, and the scalar version, use `sort_unstable`.
+    /// no branches. On the 3D 10⁶ rows (~77 entries) it took about 2.5× fewer perf samples
+    /// than `sort_unstable`. Longer rows, and the scalar version, use `sort_unstable`.
     #[inline]
     pub(crate) fn sort(self, row: &mut [u32]) {
         match self {
