@@ -266,22 +266,14 @@ fn restricted_system<const D: usize, S: Scheme<D>>(
             StencilRow::with_thread_buffer(n, |acc| {
                 let i = unknowns[k];
                 fill(i, acc);
-                let start = cols.len();
-                acc.drain_sorted(cols, vals);
                 let mut b = base[i];
-                let mut w = start;
-                for r in start..cols.len() {
-                    let j = cols[r] as usize;
-                    if index[j] == u32::MAX {
-                        b += vals[r] * problem.dirichlet[j];
-                    } else {
-                        cols[w] = index[j];
-                        vals[w] = -vals[r];
-                        w += 1;
+                acc.drain_with(|j, v| match index[j as usize] {
+                    u32::MAX => b += v * problem.dirichlet[j as usize],
+                    k => {
+                        cols.push(k);
+                        vals.push(-v);
                     }
-                }
-                cols.truncate(w);
-                vals.truncate(w);
+                });
                 b
             })
         });

@@ -87,15 +87,18 @@ impl CsrMatrix {
     /// [`CsrMatrix::par_build`] where `fill` also returns a value per row (a right-hand-side
     /// entry, say), collected in row order.
     ///
-    /// Rows are built in blocks of at least 2048 rows and at most 64 blocks. Each block is
-    /// written into scratch buffers (one pair per concurrent block, reused from block to block
-    /// so that their pages are already mapped, freed at the end) and copied out at its exact
-    /// length; then the blocks are copied in parallel into the final arrays, which start as
-    /// fresh zeroed pages. New memory is thus first touched by two threads, not one, and no
-    /// buffer grows by reallocation (first touches of fresh pages cost as much as the
-    /// arithmetic of a two-point assembly on these machines). Blocks at 10⁷ rows are large
-    /// enough (over glibc's 32 MB mmap ceiling) to go back to the system when freed (smaller
-    /// ones stayed resident beside the final matrix and doubled the peak memory).
+    /// Rows are built in blocks of at least 2048 rows and at most 64 blocks, which the threads
+    /// take in order. Each block is written into a scratch buffer, reused from block to block
+    /// so that its pages are already mapped. The final arrays are allocated once, at the
+    /// number of non-zeros that 64 sample rows predict plus 10 % (zeroed pages, mapped lazily).
+    /// As soon as every block before it is in, a block claims the next stretch of them under a
+    /// lock and copies itself there outside the lock, in parallel with the other threads. So
+    /// every entry is copied once, the final arrays are the only fresh memory, and their pages
+    /// are first touched by two threads. (First touches of fresh pages cost as much as the
+    /// arithmetic of a two-point assembly on these machines, and inside `anisph bench` a
+    /// second copy of every block into fresh arrays measured 4× slower than alone.) Blocks
+    /// beyond the prediction are appended at the end. The peak memory is the matrix and a few
+    /// blocks.
     ///
     /// # Panics
     /// As [`CsrMatrix::from_parts`].
@@ -104,62 +107,161 @@ impl CsrMatrix {
         ncols: usize,
         fill: impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) -> T + Sync,
     ) -> (Self, Vec<T>) {
+        Self::par_build_sized(nrows, ncols, None, fill)
+    }
+
+    /// [`CsrMatrix::par_build_with`] with the final arrays sized for `nnz` non-zeros instead of
+    /// the sampled prediction (tests: a prediction that falls short).
+    fn par_build_sized<T: Send>(
+        nrows: usize,
+        ncols: usize,
+        nnz: Option<usize>,
+        fill: impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) -> T + Sync,
+    ) -> (Self, Vec<T>) {
+        /// One block's rows, or a free scratch buffer.
         struct Block<T> {
             lengths: Vec<usize>,
             extra: Vec<T>,
             cols: Vec<u32>,
             vals: Vec<f64>,
         }
-        let build = |b0: usize, b1: usize, c: &mut Vec<u32>, v: &mut Vec<f64>| {
-            let mut lengths = Vec::with_capacity(b1 - b0);
-            let mut extra = Vec::with_capacity(b1 - b0);
-            for i in b0..b1 {
-                let before = c.len();
-                extra.push(fill(i, c, v));
-                assert_eq!(c.len(), v.len(), "par_build: row {i}: cols/vals length");
-                lengths.push(c.len() - before);
-            }
-            let block = Block {
-                lengths,
-                extra,
-                cols: c.as_slice().to_vec(),
-                vals: v.as_slice().to_vec(),
-            };
-            c.clear();
-            v.clear();
-            block
-        };
-        let block = (nrows / 64).max(2048);
-        let starts: Vec<usize> = (0..nrows).step_by(block).collect();
-        let scratch: std::sync::Mutex<Vec<(Vec<u32>, Vec<f64>)>> = Default::default();
-        let blocks: Vec<Block<T>> = starts
-            .par_iter()
-            .map(|&b0| {
-                let b1 = (b0 + block).min(nrows);
-                // a free scratch pair, or a new one: at most one per concurrent block
-                let taken = scratch.lock().map(|mut s| s.pop()).unwrap_or(None);
-                let (mut c, mut v) = taken.unwrap_or_default();
-                let out = build(b0, b1, &mut c, &mut v);
-                if let Ok(mut s) = scratch.lock() {
-                    s.push((c, v));
+        impl<T> Default for Block<T> {
+            fn default() -> Self {
+                Self {
+                    lengths: Vec::new(),
+                    extra: Vec::new(),
+                    cols: Vec::new(),
+                    vals: Vec::new(),
                 }
-                out
-            })
-            .collect();
-        drop(scratch);
+            }
+        }
+        /// What the blocks share: the unclaimed rest of the final arrays, the blocks waiting
+        /// for their turn, and what is collected in row order.
+        struct Out<'a, T> {
+            next: usize,
+            waiting: std::collections::BTreeMap<usize, Block<T>>,
+            free: Vec<Block<T>>,
+            row_ptr: Vec<usize>,
+            extra: Vec<T>,
+            cols: &'a mut [u32],
+            vals: &'a mut [f64],
+            claimed: usize,
+            /// Blocks that did not fit, in order.
+            beyond: Vec<Block<T>>,
+        }
+        let block = (nrows / 64).max(2048);
+        let nblocks = nrows.div_ceil(block);
+        let build = |k: usize, b: &mut Block<T>| {
+            for i in k * block..((k + 1) * block).min(nrows) {
+                let before = b.cols.len();
+                b.extra.push(fill(i, &mut b.cols, &mut b.vals));
+                assert_eq!(
+                    b.cols.len(),
+                    b.vals.len(),
+                    "par_build: row {i}: cols/vals length"
+                );
+                b.lengths.push(b.cols.len() - before);
+            }
+        };
         let mut row_ptr = Vec::with_capacity(nrows + 1);
         row_ptr.push(0);
-        let mut extra = Vec::with_capacity(nrows);
-        for b in &blocks {
+        if nblocks <= 1 {
+            // one block: its buffers are the final arrays
+            let mut b = Block::default();
+            build(0, &mut b);
             for &l in &b.lengths {
                 row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
             }
+            return (
+                Self::from_parts(nrows, ncols, row_ptr, b.cols, b.vals),
+                b.extra,
+            );
         }
-        let cols = par_concat(&blocks.iter().map(|b| &b.cols[..]).collect::<Vec<_>>());
-        let vals = par_concat(&blocks.iter().map(|b| &b.vals[..]).collect::<Vec<_>>());
-        for b in blocks {
-            extra.extend(b.extra);
+        let predicted = nnz.unwrap_or_else(|| {
+            let (mut c, mut v) = (Vec::new(), Vec::new());
+            for k in 0..64 {
+                fill(k * nrows / 64, &mut c, &mut v);
+            }
+            (c.len() as f64 / 64.0 * nrows as f64 * 1.1) as usize + 64
+        });
+        let (mut cols, mut vals) = (vec![0u32; predicted], vec![0.0f64; predicted]);
+        let out = std::sync::Mutex::new(Out {
+            next: 0,
+            waiting: Default::default(),
+            free: Vec::new(),
+            row_ptr,
+            extra: Vec::with_capacity(nrows),
+            cols: &mut cols,
+            vals: &mut vals,
+            claimed: 0,
+            beyond: Vec::new(),
+        });
+        let lock = || out.lock().unwrap_or_else(|e| e.into_inner());
+        let taken = std::sync::atomic::AtomicUsize::new(0);
+        let work = || loop {
+            let k = taken.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            if k >= nblocks {
+                break;
+            }
+            let mut b = lock().free.pop().unwrap_or_default();
+            build(k, &mut b);
+            // claim a stretch for this block and every waiting one after it, in order
+            let mut copies = Vec::new();
+            {
+                let mut o = lock();
+                o.waiting.insert(k, b);
+                while let Some(mut b) = {
+                    let next = o.next;
+                    o.waiting.remove(&next)
+                } {
+                    o.next += 1;
+                    for &l in &b.lengths {
+                        let last = o.row_ptr[o.row_ptr.len() - 1];
+                        o.row_ptr.push(last + l);
+                    }
+                    o.extra.append(&mut b.extra);
+                    let n = b.cols.len();
+                    if o.beyond.is_empty() && n <= o.cols.len() {
+                        let (c, rest) = std::mem::take(&mut o.cols).split_at_mut(n);
+                        o.cols = rest;
+                        let (v, rest) = std::mem::take(&mut o.vals).split_at_mut(n);
+                        o.vals = rest;
+                        o.claimed += n;
+                        copies.push((c, v, b));
+                    } else {
+                        o.beyond.push(b);
+                    }
+                }
+            }
+            for (c, v, mut b) in copies {
+                c.copy_from_slice(&b.cols);
+                v.copy_from_slice(&b.vals);
+                b.lengths.clear();
+                b.cols.clear();
+                b.vals.clear();
+                lock().free.push(b);
+            }
+        };
+        rayon::scope(|s| {
+            for _ in 0..rayon::current_num_threads().min(nblocks) {
+                s.spawn(|_| work());
+            }
+        });
+        let Out {
+            row_ptr,
+            extra,
+            claimed,
+            beyond,
+            ..
+        } = out.into_inner().unwrap_or_else(|e| e.into_inner());
+        cols.truncate(claimed);
+        vals.truncate(claimed);
+        for b in beyond {
+            cols.extend_from_slice(&b.cols);
+            vals.extend_from_slice(&b.vals);
         }
+        cols.shrink_to_fit();
+        vals.shrink_to_fit();
         (Self::from_parts(nrows, ncols, row_ptr, cols, vals), extra)
     }
 
@@ -262,5 +364,61 @@ impl CsrMatrix {
             let (c, v) = self.row(i);
             c.iter().zip(v).map(move |(&j, &a)| (i, j as usize, a))
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CsrMatrix;
+
+    /// Row `i`: a few columns after `i`, more of them further down (so the final arrays
+    /// outgrow the density of the first blocks), none every seventh row; the extra value is
+    /// `i`.
+    fn row(i: usize, cols: &mut Vec<u32>, vals: &mut Vec<f64>) -> usize {
+        if i == 0 {
+            // the first block finishes last: later blocks wait for their turn
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let len = if i % 7 == 3 { 0 } else { 1 + i / 3000 + i % 5 };
+        for k in 0..len {
+            cols.push((i + 3 * k) as u32);
+            vals.push(i as f64 + 0.25 * k as f64);
+        }
+        i
+    }
+
+    #[test]
+    fn par_build_equals_sequential_rows_for_any_thread_count() {
+        let n = 40_000; // 19 blocks of 2048 rows
+        let want = CsrMatrix::from_rows(
+            (0..n)
+                .map(|i| {
+                    let (mut c, mut v) = (Vec::new(), Vec::new());
+                    row(i, &mut c, &mut v);
+                    (c, v)
+                })
+                .collect(),
+            n + 64,
+        );
+        for threads in [1, 2, 5] {
+            let (got, extra) = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| CsrMatrix::par_build_with(n, n + 64, row));
+            assert_eq!(got, want, "{threads} threads");
+            assert_eq!(extra, (0..n).collect::<Vec<_>>(), "{threads} threads");
+        }
+        for nnz in [0, 1000, want.nnz() / 2] {
+            let (got, extra) = rayon::ThreadPoolBuilder::new()
+                .num_threads(3)
+                .build()
+                .unwrap()
+                .install(|| CsrMatrix::par_build_sized(n, n + 64, Some(nnz), row));
+            assert_eq!(got, want, "final arrays sized for {nnz}");
+            assert_eq!(extra, (0..n).collect::<Vec<_>>());
+        }
+        let (empty, none) = CsrMatrix::par_build_with(0, 3, row);
+        assert_eq!((empty.nrows(), empty.nnz(), none.len()), (0, 0, 0));
     }
 }

@@ -245,38 +245,88 @@ impl StencilRow {
         self.values[j] += v;
     }
 
+    /// Adds $c\cdot g_k$ to column `cols[k]` for every `k` and returns the sum of what it
+    /// added: one neighbour row of a gradient, dotted with `c`. Same bits as calling
+    /// [`StencilRow::add`] in turn; the buffer's fields stay in registers across the loop and
+    /// the row bounds are updated once (the deviatoric part's hot loop: about 460 of these
+    /// adds per full-scheme row in 2D).
+    ///
+    /// # Panics
+    /// If `cols` is not ascending (debug builds) or a column is out of range.
+    #[inline]
+    pub fn add_dots<const D: usize>(&mut self, cols: &[u32], g: &[[f64; D]], c: &[f64; D]) -> f64 {
+        let (Some(&first), Some(&last)) = (cols.first(), cols.last()) else {
+            return 0.0;
+        };
+        debug_assert!(
+            cols.windows(2).all(|w| w[0] < w[1]),
+            "add_dots: cols ascending"
+        );
+        // ascending columns keep the row in order iff the first comes after every column so
+        // far (or is the largest one already touched)
+        self.unsorted |= self.high > first;
+        self.high = self.high.max(last);
+        self.low = self.low.min(first);
+        let (touched, bits, values) = (&mut self.touched, &mut self.bits[..], &mut self.values[..]);
+        let mut sum = 0.0;
+        for (&j, g) in cols.iter().zip(g) {
+            let w = crate::geometry::dot(c, g);
+            let (word, bit) = (j as usize >> 6, 1u64 << (j & 63));
+            let old = bits[word];
+            if old & bit == 0 {
+                bits[word] = old | bit;
+                touched.push(j);
+            }
+            values[j as usize] += w;
+            sum += w;
+        }
+        sum
+    }
+
     /// Moves the row out as sorted `(columns, values)` and clears the buffer.
     pub fn drain_sorted(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
-        let start = cols.len();
+        self.drain_with(|j, v| {
+            cols.push(j);
+            vals.push(v);
+        });
+    }
+
+    /// Calls `f(column, value)` for the row's entries in increasing column order and clears
+    /// the buffer.
+    pub fn drain_with(&mut self, mut f: impl FnMut(u32, f64)) {
         let len = self.touched.len();
+        let values = &mut self.values[..];
+        let mut emit = |j: u32| f(j, std::mem::take(&mut values[j as usize]));
         if !self.unsorted {
-            cols.extend_from_slice(&self.touched);
             for &j in &self.touched {
                 self.bits[j as usize >> 6] = 0;
+                emit(j);
             }
         } else {
             let (w0, w1) = (self.low as usize >> 6, self.high as usize >> 6);
             if w1 - w0 < 4 * len {
-                for (w, word) in self.bits[w0..=w1].iter_mut().enumerate() {
-                    let mut b = std::mem::take(word);
-                    while b != 0 {
-                        cols.push(((w0 + w) * 64 + b.trailing_zeros() as usize) as u32);
-                        b &= b - 1;
+                // most words are empty (a 2D full-scheme row: about 15 of 160): skip them
+                // eight at a time
+                for (c, chunk) in self.bits[w0..=w1].chunks_mut(8).enumerate() {
+                    if chunk.iter().fold(0, |a, &b| a | b) == 0 {
+                        continue;
+                    }
+                    for (w, word) in chunk.iter_mut().enumerate() {
+                        let mut b = std::mem::take(word);
+                        while b != 0 {
+                            emit(((w0 + 8 * c + w) * 64 + b.trailing_zeros() as usize) as u32);
+                            b &= b - 1;
+                        }
                     }
                 }
             } else {
                 self.touched.sort_unstable();
-                cols.extend_from_slice(&self.touched);
                 for &j in &self.touched {
                     self.bits[j as usize >> 6] = 0;
+                    emit(j);
                 }
             }
         }
-        vals.extend(
-            cols[start..]
-                .iter()
-                .map(|&j| std::mem::take(&mut self.values[j as usize])),
-        );
         self.touched.clear();
         self.low = u32::MAX;
         self.high = 0;
@@ -341,13 +391,48 @@ mod tests {
         assert!(row.values.iter().all(|&x| x == 0.0));
     }
 
+    /// Adds `adds` as batches of ascending columns through [`StencilRow::add_dots`] (each
+    /// batch must return the sum it added, and the row must equal the same adds one by one).
+    fn check_dots(row: &mut StencilRow, adds: &[(usize, f64)]) {
+        let c = [1.5, -0.25];
+        let mut single = Vec::new();
+        for batch in adds.chunks(7) {
+            let mut b: Vec<(u32, [f64; 2])> = batch
+                .iter()
+                .map(|&(j, v)| ((5_000 + 40 * (j % 7) + j) as u32, [v, 0.5 - v]))
+                .collect();
+            b.sort_by_key(|p| p.0);
+            b.dedup_by_key(|p| p.0);
+            let (cols, g): (Vec<u32>, Vec<[f64; 2]>) = b.into_iter().unzip();
+            let mut want = 0.0;
+            for (&j, g) in cols.iter().zip(&g) {
+                let w = c[0] * g[0] + c[1] * g[1];
+                single.push((j as usize, w));
+                want += w;
+            }
+            assert_eq!(row.add_dots(&cols, &g, &c), want);
+        }
+        let mut by_one = StencilRow::new(row.values.len());
+        let (mut c1, mut v1) = (Vec::new(), Vec::new());
+        for &(j, w) in &single {
+            by_one.add(j, w);
+        }
+        by_one.drain_sorted(&mut c1, &mut v1);
+        let (mut c2, mut v2) = (Vec::new(), Vec::new());
+        row.drain_sorted(&mut c2, &mut v2);
+        assert_eq!((c1, v1), (c2, v2));
+        assert!(row.touched.is_empty() && row.bits.iter().all(|&b| b == 0));
+        assert!(row.values.iter().all(|&x| x == 0.0));
+    }
+
     proptest! {
-        /// Narrow rows (the bitmap scan), wide rows (the sort), in-order rows (neither), one
-        /// buffer for all of them in turn: each comes out sorted, summed, and the buffer clean.
+        /// Narrow rows (the bitmap scan), wide rows (the sort), in-order rows (neither), rows of
+        /// gradient batches ([`StencilRow::add_dots`]), one buffer for all of them in turn:
+        /// each comes out sorted, summed, and the buffer clean.
         #[test]
         fn rows_come_out_sorted_and_summed(
             rows in prop::collection::vec(
-                (0usize..3, prop::collection::vec((0usize..200, -1.0f64..1.0), 0..60)),
+                (0usize..4, prop::collection::vec((0usize..200, -1.0f64..1.0), 0..60)),
                 1..12,
             )
         ) {
@@ -357,10 +442,14 @@ mod tests {
                 let adds: Vec<(usize, f64)> = match kind {
                     0 => adds.iter().map(|&(j, v)| (5_000 + j, v)).collect(),
                     1 => adds.iter().map(|&(j, v)| (j * 97 % n, v)).collect(),
-                    _ => {
+                    2 => {
                         let mut a: Vec<_> = adds.iter().map(|&(j, v)| (j * 3, v)).collect();
                         a.sort_by_key(|p| p.0);
                         a
+                    }
+                    _ => {
+                        check_dots(&mut row, &adds);
+                        continue;
                     }
                 };
                 check(&mut row, &adds);

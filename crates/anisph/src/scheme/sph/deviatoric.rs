@@ -12,7 +12,7 @@
 //! # References
 //! A. Lukyanov (2010, 2012); Lukyanov & Vuik slide deck, "Deviatoric Part".
 
-use crate::geometry::{dot, mat_vec};
+use crate::geometry::mat_vec;
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 
 /// Div · M_D · Grad with the corrected gradient and divergence.
@@ -30,12 +30,7 @@ impl TwoStepDeviatoric {
     ) {
         let nl = ctx.ops.neighbours;
         let grad = ctx.ops.gradient_weights(ctx.gradient);
-        let mut diag = 0.0;
-        for (&l, g) in nl.row(k).iter().zip(&grad[nl.range(k)]) {
-            let w = dot(c, g);
-            row.add(l as usize, w);
-            diag += w;
-        }
+        let diag = row.add_dots(nl.row(k), &grad[nl.range(k)], c);
         row.add(k, -diag);
     }
 }
