@@ -178,11 +178,16 @@ impl CsrMatrix {
             );
         }
         let predicted = nnz.unwrap_or_else(|| {
-            let (mut c, mut v) = (Vec::new(), Vec::new());
-            for k in 0..64 {
-                fill(k * nrows / 64, &mut c, &mut v);
-            }
-            (c.len() as f64 / 64.0 * nrows as f64 * 1.1) as usize + 64
+            // on the pool's threads, whose row buffers exist anyway (not the caller's)
+            let sampled: usize = (0..64)
+                .into_par_iter()
+                .map(|k| {
+                    let (mut c, mut v) = (Vec::new(), Vec::new());
+                    fill(k * nrows / 64, &mut c, &mut v);
+                    c.len()
+                })
+                .sum();
+            (sampled as f64 / 64.0 * nrows as f64 * 1.1) as usize + 64
         });
         let (mut cols, mut vals) = (vec![0u32; predicted], vec![0.0f64; predicted]);
         let out = std::sync::Mutex::new(Out {
