@@ -20,6 +20,15 @@ pub(crate) fn par_concat<T: Copy + Default + Send + Sync>(pieces: &[&[T]]) -> Ve
     out
 }
 
+/// Appends the row ends for rows of `lengths` entries after the last one in `row_ptr`.
+fn extend_row_ptr(row_ptr: &mut Vec<usize>, lengths: &[usize]) {
+    let mut end = row_ptr[row_ptr.len() - 1];
+    row_ptr.extend(lengths.iter().map(|&l| {
+        end += l;
+        end
+    }));
+}
+
 /// A sparse matrix in CSR form; rows sorted by column.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CsrMatrix {
@@ -169,9 +178,7 @@ impl CsrMatrix {
             // one block: its buffers are the final arrays
             let mut b = Block::default();
             build(0, &mut b);
-            for &l in &b.lengths {
-                row_ptr.push(row_ptr[row_ptr.len() - 1] + l);
-            }
+            extend_row_ptr(&mut row_ptr, &b.lengths);
             return (
                 Self::from_parts(nrows, ncols, row_ptr, b.cols, b.vals),
                 b.extra,
@@ -220,10 +227,7 @@ impl CsrMatrix {
                     o.waiting.remove(&next)
                 } {
                     o.next += 1;
-                    for &l in &b.lengths {
-                        let last = o.row_ptr[o.row_ptr.len() - 1];
-                        o.row_ptr.push(last + l);
-                    }
+                    extend_row_ptr(&mut o.row_ptr, &b.lengths);
                     o.extra.append(&mut b.extra);
                     let n = b.cols.len();
                     if o.beyond.is_empty() && n <= o.cols.len() {

@@ -246,38 +246,16 @@ impl StencilRow {
     }
 
     /// Adds $c\cdot g_k$ to column `cols[k]` for every `k` and returns the sum of what it
-    /// added: one neighbour row of a gradient, dotted with `c`. Same bits as calling
-    /// [`StencilRow::add`] in turn; the buffer's fields stay in registers across the loop and
-    /// the row bounds are updated once (the deviatoric part's hot loop: about 460 of these
-    /// adds per full-scheme row in 2D).
-    ///
-    /// # Panics
-    /// If `cols` is not ascending (debug builds) or a column is out of range.
+    /// added: one neighbour row of a gradient, dotted with `c` (the deviatoric part's hot
+    /// loop: about 460 of these adds per full-scheme row in 2D). The same bits as
+    /// [`StencilRow::add`] in turn, because that is what it does: a copy of `add`'s
+    /// bookkeeping with the buffer's fields held in locals measured the same.
     #[inline]
     pub fn add_dots<const D: usize>(&mut self, cols: &[u32], g: &[[f64; D]], c: &[f64; D]) -> f64 {
-        let (Some(&first), Some(&last)) = (cols.first(), cols.last()) else {
-            return 0.0;
-        };
-        debug_assert!(
-            cols.windows(2).all(|w| w[0] < w[1]),
-            "add_dots: cols ascending"
-        );
-        // ascending columns keep the row in order iff the first comes after every column so
-        // far (or is the largest one already touched)
-        self.unsorted |= self.high > first;
-        self.high = self.high.max(last);
-        self.low = self.low.min(first);
-        let (touched, bits, values) = (&mut self.touched, &mut self.bits[..], &mut self.values[..]);
         let mut sum = 0.0;
         for (&j, g) in cols.iter().zip(g) {
             let w = crate::geometry::dot(c, g);
-            let (word, bit) = (j as usize >> 6, 1u64 << (j & 63));
-            let old = bits[word];
-            if old & bit == 0 {
-                bits[word] = old | bit;
-                touched.push(j);
-            }
-            values[j as usize] += w;
+            self.add(j as usize, w);
             sum += w;
         }
         sum
