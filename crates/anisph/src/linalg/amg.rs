@@ -158,7 +158,7 @@ impl super::precond::Preconditioner for Amg {
 fn gauss_seidel(a: &CsrMatrix, diag: &[f64], b: &[f64], x: &mut [f64], backward: bool) {
     let n = a.nrows();
     let mut step = |i: usize| {
-        let (c, v) = a.row(i);
+        let (c, v) = a.row_streamed(i, backward);
         let mut s = b[i];
         for (&j, &aij) in c.iter().zip(v) {
             if j as usize != i {

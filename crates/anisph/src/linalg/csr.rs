@@ -324,6 +324,22 @@ impl CsrMatrix {
         (&self.cols[r.clone()], &self.vals[r])
     }
 
+    /// Row `i`, after hinting the CPU to fetch the entries [`AHEAD`](super::prefetch::AHEAD)
+    /// places further on: for loops that stream the rows in order (either direction).
+    #[inline(always)]
+    pub(crate) fn row_streamed(&self, i: usize, backward: bool) -> (&[u32], &[f64]) {
+        use super::prefetch::{prefetch, AHEAD};
+        let (s, e) = (self.row_ptr[i], self.row_ptr[i + 1]);
+        let (from, to) = if backward {
+            (s.saturating_sub(AHEAD), e.saturating_sub(AHEAD))
+        } else {
+            (s + AHEAD, e + AHEAD)
+        };
+        prefetch(&self.vals, from, to);
+        prefetch(&self.cols, from, to);
+        (&self.cols[s..e], &self.vals[s..e])
+    }
+
     /// Entry `(i, j)`, zero if not stored.
     pub fn get(&self, i: usize, j: usize) -> f64 {
         let (c, v) = self.row(i);
@@ -349,7 +365,7 @@ impl CsrMatrix {
         const BLOCK: usize = 512;
         y.par_chunks_mut(BLOCK).enumerate().for_each(|(b, yb)| {
             for (k, yi) in yb.iter_mut().enumerate() {
-                let (c, v) = self.row(b * BLOCK + k);
+                let (c, v) = self.row_streamed(b * BLOCK + k, false);
                 let mut acc = [0.0; 4];
                 let (c4, v4) = (c.chunks_exact(4), v.chunks_exact(4));
                 let (cr, vr) = (c4.remainder(), v4.remainder());
@@ -429,5 +445,27 @@ mod tests {
         }
         let (empty, none) = CsrMatrix::par_build_with(0, 3, row);
         assert_eq!((empty.nrows(), empty.nnz(), none.len()), (0, 0, 0));
+    }
+
+    #[test]
+    fn streamed_rows_and_spmv_read_the_matrix_as_stored() {
+        let n = 3000;
+        let (a, _) = CsrMatrix::par_build_with(n, n + 64, row);
+        for i in [0, 1, 2, n / 2, n - 2, n - 1] {
+            for backward in [false, true] {
+                assert_eq!(a.row_streamed(i, backward), a.row(i), "row {i}");
+            }
+        }
+        let x: Vec<f64> = (0..n + 64).map(|j| 1.0 + (j % 7) as f64 / 8.0).collect();
+        let mut want = vec![0.0; n];
+        for (i, j, v) in a.triplets() {
+            want[i] += v * x[j];
+        }
+        for (i, (y, w)) in a.mul_vec(&x).iter().zip(&want).enumerate() {
+            assert!(
+                (y - w).abs() <= 1e-12 * w.abs().max(1.0),
+                "row {i}: {y} vs {w}"
+            );
+        }
     }
 }

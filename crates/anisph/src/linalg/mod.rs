@@ -8,6 +8,7 @@ mod direct;
 pub mod hypre;
 pub mod krylov;
 pub mod precond;
+mod prefetch;
 mod solver;
 
 pub(crate) use csr::par_concat;

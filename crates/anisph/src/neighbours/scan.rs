@@ -10,8 +10,8 @@
 //! separate multiplies and adds (no fused multiply-add), so a pair on the edge of the ball is
 //! decided the same way by both.
 //!
-//! This module is the one place in the library with `unsafe` (STYLE: a measured hot path): the
-//! vector loads and stores take raw pointers. Every block says why it is sound.
+//! One of the two places in the library with `unsafe` (STYLE: a measured hot path; the other
+//! is `linalg/prefetch.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
 #![allow(unsafe_code)]
 
 /// Which candidate loop to run.
