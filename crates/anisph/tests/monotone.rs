@@ -91,6 +91,67 @@ fn full_scheme_is_flagged_non_monotone_at_1000_to_1_with_the_undershoot_measured
     assert!(mild.bouchon.unwrap().ratio < 0.2);
 }
 
+/// Above `AUTO_DIRECT_LIMIT` non-zeros the analysis solves with GMRES + AMG; its DMP numbers
+/// and certificates match the sparse LU's.
+#[test]
+fn analysis_by_gmres_amg_matches_the_direct_one() {
+    let iso = "1 + 0.5*sin(2*x + y)";
+    let cases = [
+        (
+            Problem::manufactured(deck::EXACT, &[[iso, "0"], ["0", iso]]).unwrap(),
+            SchemeKind::ClearyMonaghan,
+        ),
+        (problem(rotated(4.0, 30.0)), SchemeKind::LukyanovVuik),
+    ];
+    let direct = MonotoneParams {
+        solver: anisph::linalg::SolverKind::Direct,
+        ..MonotoneParams::default()
+    };
+    for (p, scheme) in cases {
+        let s = setup(
+            p,
+            scheme,
+            Distribution::Jitter {
+                amplitude: 0.2,
+                seed: 5,
+            },
+        );
+        let (auto, lu) = with_discretisation(&s, 60, |d| {
+            Ok((
+                analyse(d, &MonotoneParams::default())?,
+                analyse(d, &direct)?,
+            ))
+        })
+        .unwrap();
+        assert!(
+            auto.solves.contains("gmres+amg"),
+            "{scheme}: {}",
+            auto.solves
+        );
+        assert!(lu.solves.starts_with("direct"), "{scheme}: {}", lu.solves);
+        assert_eq!(
+            auto.m_matrix_certificate, lu.m_matrix_certificate,
+            "{scheme}"
+        );
+        for (a, b, what) in [
+            (auto.dmp_overshoot, lu.dmp_overshoot, "overshoot"),
+            (auto.dmp_undershoot, lu.dmp_undershoot, "undershoot"),
+            (
+                auto.source_undershoot,
+                lu.source_undershoot,
+                "source undershoot",
+            ),
+        ] {
+            assert!((a - b).abs() <= 1e-10, "{scheme} {what}: {a:e} vs {b:e}");
+        }
+        assert_eq!(
+            auto.bouchon.map(|b| b.spherical_m_matrix),
+            lu.bouchon.map(|b| b.spherical_m_matrix),
+            "{scheme}"
+        );
+    }
+}
+
 #[test]
 fn seibold_is_an_m_matrix_wherever_its_lp_is_feasible() {
     let mut feasible_cases = 0;

@@ -67,6 +67,9 @@ pub fn print_report(r: &MonotoneReport) {
         r.inverse_min_over_max
             .map_or(String::new(), |m| format!(" (min/max = {m:.2e})"))
     );
+    if !r.solves.is_empty() {
+        println!("  solves (items 5, 7)              {}", r.solves);
+    }
     println!("  DMP test (g = 0, p_D in [0,1])   overshoot {:.2e}, undershoot {:.2e} (0: within the data range)", r.dmp_overshoot.max(0.0), r.dmp_undershoot.max(0.0));
     println!("  point source at the centre       undershoot {:.2e} of max p (p_D = 0; negative p violates g >= 0 => p >= 0)", r.source_undershoot);
     println!(
@@ -104,6 +107,19 @@ pub fn print_report(r: &MonotoneReport) {
     );
 }
 
+/// `auto (relative residual 1e-13)`: the analysis's solver as the parameter line prints it.
+fn solver_label(s: &anisph::linalg::SolverKind) -> String {
+    use anisph::linalg::SolverKind;
+    match s {
+        SolverKind::Direct => s.label(),
+        SolverKind::Krylov { params, .. }
+        | SolverKind::Hypre { params, .. }
+        | SolverKind::Auto { params } => {
+            format!("{} (relative residual {:.0e})", s.label(), params.tolerance)
+        }
+    }
+}
+
 /// `anisph monotone CASE.toml`.
 pub fn run(args: &MonotoneArgs) -> Result<()> {
     let mut case = Case::from_path(&args.case)?;
@@ -117,8 +133,12 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
     );
     let params = MonotoneParams::default();
     println!(
-        "  (dense inverse up to {} unknowns; DMP seed {}; eta threshold {:.0e}; tolerance {:.0e})",
-        params.inverse_limit, params.dmp_seed, params.eta_threshold, params.tolerance
+        "  (dense inverse up to {} unknowns; DMP seed {}; eta threshold {:.0e}; tolerance {:.0e}; solver {})",
+        params.inverse_limit,
+        params.dmp_seed,
+        params.eta_threshold,
+        params.tolerance,
+        solver_label(&params.solver)
     );
     let report = match case.dimension {
         1 => with_discretisation(&case.setup::<1>()?, n, |d| analyse(d, &params))?,

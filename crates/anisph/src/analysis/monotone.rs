@@ -8,9 +8,9 @@ use crate::assembly::{restrict, system_rows};
 use crate::error::Result;
 use crate::geometry::dot;
 use crate::linalg::dense::dense_inverse;
-use crate::linalg::{CsrMatrix, LinearSolver, SolverKind};
+use crate::linalg::{CsrMatrix, KrylovParams, SolveInfo, SolverKind};
 use crate::problem::FluxRow;
-use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SchemeKind, SphericalPart};
+use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SphericalPart};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -26,6 +26,16 @@ pub struct MonotoneParams {
     pub eta_threshold: f64,
     /// Relative tolerance for signs and dominance (default 1e-12).
     pub tolerance: f64,
+    /// The solver of items 5 and 7 (and of the spherical part's certificate): `auto` with
+    /// relative residual 1e-13 by default, so the sparse LU on small systems and GMRES + AMG
+    /// (of the spherical part, for the full scheme) above [`crate::linalg::AUTO_DIRECT_LIMIT`]
+    /// non-zeros, where the LU took 70 s for 10⁵ particles of the deck's full scheme.
+    #[serde(serialize_with = "label")]
+    pub solver: SolverKind,
+}
+
+fn label<S: serde::Serializer>(s: &SolverKind, ser: S) -> std::result::Result<S::Ok, S::Error> {
+    ser.serialize_str(&s.label())
 }
 
 impl Default for MonotoneParams {
@@ -35,6 +45,12 @@ impl Default for MonotoneParams {
             dmp_seed: 1,
             eta_threshold: 1e-3,
             tolerance: 1e-12,
+            solver: SolverKind::Auto {
+                params: KrylovParams {
+                    tolerance: 1e-13,
+                    ..KrylovParams::default()
+                },
+            },
         }
     }
 }
@@ -121,6 +137,9 @@ pub struct MonotoneReport {
     pub infeasible_rows: usize,
     /// Seibold rows that needed a wider neighbourhood.
     pub widened_rows: usize,
+    /// The solver of items 5 and 7 as it reported itself, with the largest true relative
+    /// residual of those solves (empty if none ran).
+    pub solves: String,
     /// Per-particle flags.
     #[serde(skip)]
     pub flags: ParticleFlags,
@@ -160,8 +179,8 @@ impl MonotoneReport {
                 format!("; seibold: {} widened, {} infeasible (least squares) rows", self.widened_rows, self.infeasible_rows)
             } else {
                 String::new()
-            }
-        )
+            },
+        ) + &if self.solves.is_empty() { String::new() } else { format!(" (solves: {})", self.solves) }
     }
 }
 
@@ -233,6 +252,22 @@ pub fn analyse<const D: usize>(
     }
     let sys = restrict(l.clone(), cloud, &zero, &pd);
     let a = &sys.matrix;
+    // the spherical part: Bouchon's A_S (item 8), and what the AMG is built from
+    let spherical = (d.scheme.has_deviatoric() && d.ctx.is_anisotropic()).then(|| {
+        assemble_part(
+            &SphericalPart(d.scheme),
+            d,
+            &d.problem.boundary.rows,
+            &pd,
+            &zero,
+        )
+    });
+    let mut solves = Solves {
+        solver: params.solver,
+        a,
+        spherical: spherical.as_ref(),
+        done: Vec::new(),
+    };
 
     // items 3-4
     let mut flags = ParticleFlags {
@@ -276,8 +311,8 @@ pub fn analyse<const D: usize>(
     // item 5
     let m_matrix_certificate = if z_matrix {
         let ones = vec![1.0; a.nrows()];
-        Some(match SolverKind::Direct.solve(a, &ones) {
-            Ok((u, _)) => u.iter().all(|&x| x > 0.0),
+        Some(match solves.solve(&ones) {
+            Ok(u) => u.iter().all(|&x| x > 0.0),
             Err(_) => false,
         })
     } else {
@@ -303,7 +338,7 @@ pub fn analyse<const D: usize>(
         };
 
     // item 7
-    let (x, _) = SolverKind::Direct.solve(a, &sys.rhs)?;
+    let x = solves.solve(&sys.rhs)?;
     let bmax = (0..n_all)
         .filter(|&j| !cloud.is_unknown(j))
         .map(|j| pd[j])
@@ -339,7 +374,7 @@ pub fn analyse<const D: usize>(
             .unwrap_or(0);
         let mut e = vec![0.0; a.nrows()];
         e[c] = 1.0;
-        let (y, _) = SolverKind::Direct.solve(a, &e)?;
+        let y = solves.solve(&e)?;
         let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
         for (r, &v) in y.iter().enumerate() {
@@ -353,8 +388,9 @@ pub fn analyse<const D: usize>(
     };
 
     // item 8
-    let bouchon = (d.scheme.has_deviatoric() && d.ctx.is_anisotropic())
-        .then(|| bouchon(d, &pd, &zero, params.eta_threshold))
+    let bouchon = spherical
+        .as_ref()
+        .map(|a_s| bouchon(d, a_s, &pd, &zero, params))
         .transpose()?;
 
     let (mut infeasible_rows, mut widened_rows) = (0, 0);
@@ -390,8 +426,53 @@ pub fn analyse<const D: usize>(
         bouchon,
         infeasible_rows,
         widened_rows,
+        solves: solves.summary(),
         flags,
     })
+}
+
+/// The analysis's solves with one matrix: [`MonotoneParams::solver`], with the AMG built from
+/// the spherical part where that solver wants it; keeps what each solve reported.
+struct Solves<'a> {
+    solver: SolverKind,
+    a: &'a CsrMatrix,
+    spherical: Option<&'a CsrMatrix>,
+    done: Vec<SolveInfo>,
+}
+
+impl Solves<'_> {
+    fn solve(&mut self, b: &[f64]) -> Result<Vec<f64>> {
+        let spherical = self
+            .spherical
+            .filter(|_| self.solver.wants_spherical_part(self.a))
+            .cloned();
+        let (x, info) = self.solver.solve_with(self.a, b, spherical)?;
+        self.done.push(info);
+        Ok(x)
+    }
+
+    /// `auto: gmres+amg (AMG of the spherical part), residual ≤ 3.1e-14` (the last solver's
+    /// name, the largest residual).
+    fn summary(&self) -> String {
+        let Some(last) = self.done.last() else {
+            return String::new();
+        };
+        let worst = self.done.iter().map(|i| i.residual).fold(0.0, f64::max);
+        format!("{}, residual <= {worst:.1e}", last.solver)
+    }
+}
+
+/// The restricted matrix of one part of the scheme; the spherical part keeps the flux
+/// particles' boundary rows (`flux`), the deviatoric part has none.
+fn assemble_part<const D: usize, S: Scheme<D>>(
+    s: &S,
+    d: &Discretisation<'_, D>,
+    flux: &[FluxRow<D>],
+    pd: &[f64],
+    zero: &[f64],
+) -> CsrMatrix {
+    let l = system_rows(s, d.ctx, d.cloud, &d.problem.mobility, flux);
+    restrict(l, d.cloud, zero, pd).matrix
 }
 
 /// Unknowns that cannot reach, along the directed graph of $A$, a row coupled to a Dirichlet
@@ -431,22 +512,12 @@ fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool)
 
 fn bouchon<const D: usize>(
     d: &Discretisation<'_, D>,
+    a_s: &CsrMatrix,
     pd: &[f64],
     zero: &[f64],
-    threshold: f64,
+    params: &MonotoneParams,
 ) -> Result<Bouchon> {
-    // the spherical part keeps the flux particles' boundary rows; the deviatoric part has none
-    fn assemble_part<const D: usize, S: Scheme<D>>(
-        s: &S,
-        d: &Discretisation<'_, D>,
-        flux: &[FluxRow<D>],
-        pd: &[f64],
-        zero: &[f64],
-    ) -> CsrMatrix {
-        let l = system_rows(s, d.ctx, d.cloud, &d.problem.mobility, flux);
-        restrict(l, d.cloud, zero, pd).matrix
-    }
-    let kind: SchemeKind = d.scheme;
+    let threshold = params.eta_threshold;
     let flux = &d.problem.boundary.rows;
     let no_rows: Vec<FluxRow<D>> = flux
         .iter()
@@ -456,7 +527,6 @@ fn bouchon<const D: usize>(
             ..*r
         })
         .collect();
-    let a_s = assemble_part(&SphericalPart(kind), d, flux, pd, zero);
     let a_d = assemble_part(&TwoStepDeviatoric, d, &no_rows, pd, zero);
     let mut m = f64::INFINITY;
     let (mut eta_raw, mut eta_thr) = (1.0_f64, 1.0_f64);
@@ -488,8 +558,9 @@ fn bouchon<const D: usize>(
         .sum();
     let spherical_m_matrix = (spherical_positive_offdiagonals == 0).then(|| {
         let ones = vec![1.0; a_s.nrows()];
-        SolverKind::Direct
-            .solve(&a_s, &ones)
+        params
+            .solver
+            .solve_with(a_s, &ones, None)
             .is_ok_and(|(u, _)| u.iter().all(|&x| x > 0.0))
     });
     Ok(Bouchon {
