@@ -9,11 +9,16 @@
 //! iteration) on the filtered matrix (weak entries lumped onto the diagonal), restriction $R = P^T$ and the Galerkin product $A_c = R A P$ (parallel sparse
 //! products). Coarsening stops at `max_coarse` unknowns, where a dense LU (inverse) solves.
 //! Cycle: V(1,1) with forward Gauss–Seidel before and backward Gauss–Seidel after the coarse
-//! correction.
+//! correction. On levels of at least `smoother_blocks` × 4096 rows the sweep is hybrid, as
+//! hypre's default smoother is across processes: the rows are cut into `smoother_blocks` fixed
+//! blocks swept in parallel, each a Gauss–Seidel sweep of its own rows that reads the other
+//! blocks' values from before the sweep. The blocks depend on the size alone, so the result
+//! does not depend on the number of threads.
 
 use super::dense::dense_inverse;
 use super::CsrMatrix;
 use crate::error::{Error, Result};
+use rayon::prelude::*;
 
 /// Parameters of the AMG set-up.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -26,6 +31,9 @@ pub struct AmgParams {
     pub max_levels: usize,
     /// Gauss–Seidel sweeps before and after the coarse correction (default 1).
     pub sweeps: usize,
+    /// Blocks of the hybrid Gauss–Seidel sweep on large levels (default 16 (SPEC tag INF); 1:
+    /// plain sequential Gauss–Seidel everywhere).
+    pub smoother_blocks: usize,
 }
 
 impl Default for AmgParams {
@@ -35,6 +43,7 @@ impl Default for AmgParams {
             max_coarse: 400,
             max_levels: 25,
             sweeps: 1,
+            smoother_blocks: 16,
         }
     }
 }
@@ -134,7 +143,7 @@ impl Amg {
         let l = &self.levels[k];
         x.iter_mut().for_each(|v| *v = 0.0);
         for _ in 0..self.params.sweeps {
-            gauss_seidel(&l.a, &l.diag, b, x, false);
+            gauss_seidel(&l.a, &l.diag, b, x, false, self.params.smoother_blocks);
         }
         let ax = l.a.mul_vec(x);
         let res: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
@@ -144,7 +153,7 @@ impl Amg {
         let corr = l.p.mul_vec(&xc);
         x.iter_mut().zip(&corr).for_each(|(x, c)| *x += c);
         for _ in 0..self.params.sweeps {
-            gauss_seidel(&l.a, &l.diag, b, x, true);
+            gauss_seidel(&l.a, &l.diag, b, x, true, self.params.smoother_blocks);
         }
     }
 }
@@ -155,23 +164,53 @@ impl super::precond::Preconditioner for Amg {
     }
 }
 
-fn gauss_seidel(a: &CsrMatrix, diag: &[f64], b: &[f64], x: &mut [f64], backward: bool) {
+/// Rows per block at least, for the hybrid sweep.
+const MIN_BLOCK_ROWS: usize = 4096;
+
+/// One Gauss–Seidel sweep (backward: last row first); hybrid over `blocks` fixed blocks of rows
+/// where the matrix has at least `blocks` × [`MIN_BLOCK_ROWS`] rows (see the module notes).
+fn gauss_seidel(
+    a: &CsrMatrix,
+    diag: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+    backward: bool,
+    blocks: usize,
+) {
     let n = a.nrows();
-    let mut step = |i: usize| {
-        let (c, v) = a.row_streamed(i, backward);
-        let mut s = b[i];
-        for (&j, &aij) in c.iter().zip(v) {
-            if j as usize != i {
-                s -= aij * x[j as usize];
+    // the rows lo.. of x are `own`; every other value is read from `others`
+    let sweep = |lo: usize, own: &mut [f64], others: &[f64]| {
+        let len = own.len();
+        let mut step = |r: usize| {
+            let i = lo + r;
+            let (c, v) = a.row_streamed(i, backward);
+            let mut s = b[i];
+            for (&j, &aij) in c.iter().zip(v) {
+                let j = j as usize;
+                if j != i {
+                    let xj = match j.wrapping_sub(lo) {
+                        q if q < len => own[q],
+                        _ => others[j],
+                    };
+                    s -= aij * xj;
+                }
             }
+            own[r] = s / diag[i];
+        };
+        if backward {
+            (0..len).rev().for_each(&mut step);
+        } else {
+            (0..len).for_each(&mut step);
         }
-        x[i] = s / diag[i];
     };
-    if backward {
-        (0..n).rev().for_each(&mut step);
-    } else {
-        (0..n).for_each(&mut step);
+    if blocks <= 1 || n < blocks * MIN_BLOCK_ROWS {
+        sweep(0, x, &[]);
+        return;
     }
+    let before = x.to_vec();
+    x.par_chunks_mut(n.div_ceil(blocks))
+        .enumerate()
+        .for_each(|(k, own)| sweep(k * n.div_ceil(blocks), own, &before));
 }
 
 /// Strong off-diagonal neighbours of every row: $|a_{ij}| \ge \theta \max_{k \ne i} |a_{ik}|$.
@@ -415,4 +454,122 @@ pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
             acc.drain_sorted(c, v);
         })
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{gauss_seidel, MIN_BLOCK_ROWS};
+    use crate::linalg::CsrMatrix;
+
+    /// The 5-point Laplacian on an m × m grid, slightly non-symmetric.
+    fn laplacian(m: usize) -> CsrMatrix {
+        let rows = (0..m * m)
+            .map(|i| {
+                let (x, y) = (i % m, i / m);
+                let mut r = vec![];
+                if y > 0 {
+                    r.push(((i - m) as u32, -1.0));
+                }
+                if x > 0 {
+                    r.push(((i - 1) as u32, -1.1));
+                }
+                r.push((i as u32, 4.2));
+                if x + 1 < m {
+                    r.push(((i + 1) as u32, -0.9));
+                }
+                if y + 1 < m {
+                    r.push(((i + m) as u32, -1.0));
+                }
+                r.into_iter().unzip()
+            })
+            .collect();
+        CsrMatrix::from_rows(rows, m * m)
+    }
+
+    /// The hybrid sweep by its definition: block by block, own rows updated in order, the
+    /// other blocks' values from before the sweep.
+    fn by_definition(a: &CsrMatrix, b: &[f64], x: &mut [f64], backward: bool, blocks: usize) {
+        let n = a.nrows();
+        let len = n.div_ceil(blocks);
+        let before = x.to_vec();
+        for lo in (0..n).step_by(len) {
+            let hi = (lo + len).min(n);
+            let order: Vec<usize> = if backward {
+                (lo..hi).rev().collect()
+            } else {
+                (lo..hi).collect()
+            };
+            for i in order {
+                let (c, v) = a.row(i);
+                let mut s = b[i];
+                let mut d = 0.0;
+                for (&j, &aij) in c.iter().zip(v) {
+                    let j = j as usize;
+                    if j == i {
+                        d = aij;
+                    } else if (lo..hi).contains(&j) {
+                        s -= aij * x[j];
+                    } else {
+                        s -= aij * before[j];
+                    }
+                }
+                x[i] = s / d;
+            }
+        }
+    }
+
+    fn residual(a: &CsrMatrix, b: &[f64], x: &[f64]) -> f64 {
+        let ax = a.mul_vec(x);
+        b.iter()
+            .zip(&ax)
+            .map(|(p, q)| (p - q) * (p - q))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    #[test]
+    fn hybrid_gauss_seidel_is_its_definition_for_any_thread_count_and_still_smooths() {
+        let m = 260; // 67 600 rows: 16 blocks of at least MIN_BLOCK_ROWS
+        let a = laplacian(m);
+        let n = a.nrows();
+        assert!(n >= 16 * MIN_BLOCK_ROWS);
+        let diag: Vec<f64> = (0..n).map(|i| a.get(i, i)).collect();
+        let b: Vec<f64> = (0..n)
+            .map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0)
+            .collect();
+        for backward in [false, true] {
+            let start: Vec<f64> = (0..n).map(|i| (i % 13) as f64 / 13.0).collect();
+            let mut want = start.clone();
+            by_definition(&a, &b, &mut want, backward, 16);
+            for threads in [1, 2, 3] {
+                let mut x = start.clone();
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| gauss_seidel(&a, &diag, &b, &mut x, backward, 16));
+                assert_eq!(x, want, "{threads} threads, backward {backward}");
+            }
+            // one block is plain Gauss–Seidel
+            let (mut plain, mut want1) = (start.clone(), start.clone());
+            gauss_seidel(&a, &diag, &b, &mut plain, backward, 1);
+            by_definition(&a, &b, &mut want1, backward, 1);
+            assert_eq!(plain, want1);
+            assert_ne!(plain, want, "the hybrid sweep differs from the plain one");
+        }
+        // as a smoother it loses little: 10 symmetric sweeps each
+        let (mut hybrid, mut plain) = (vec![0.0; n], vec![0.0; n]);
+        for _ in 0..10 {
+            for backward in [false, true] {
+                gauss_seidel(&a, &diag, &b, &mut hybrid, backward, 16);
+                gauss_seidel(&a, &diag, &b, &mut plain, backward, 1);
+            }
+        }
+        let (r0, rh, rp) = (
+            residual(&a, &b, &vec![0.0; n]),
+            residual(&a, &b, &hybrid),
+            residual(&a, &b, &plain),
+        );
+        assert!(rh < 0.2 * r0 && rh < 1.2 * rp, "{r0:e} {rh:e} {rp:e}");
+    }
 }
