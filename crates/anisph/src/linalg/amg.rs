@@ -208,9 +208,10 @@ fn gauss_seidel(
         return;
     }
     let before = x.to_vec();
-    x.par_chunks_mut(n.div_ceil(blocks))
+    let len = n.div_ceil(blocks);
+    x.par_chunks_mut(len)
         .enumerate()
-        .for_each(|(k, own)| sweep(k * n.div_ceil(blocks), own, &before));
+        .for_each(|(k, own)| sweep(k * len, own, &before));
 }
 
 /// Strong off-diagonal neighbours of every row: $|a_{ij}| \ge \theta \max_{k \ne i} |a_{ik}|$.
