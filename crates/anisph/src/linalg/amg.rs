@@ -460,6 +460,7 @@ pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
 #[cfg(test)]
 mod tests {
     use super::{gauss_seidel, MIN_BLOCK_ROWS};
+    use crate::linalg::solver::relative_residual;
     use crate::linalg::CsrMatrix;
 
     /// The 5-point Laplacian on an m × m grid, slightly non-symmetric.
@@ -519,15 +520,6 @@ mod tests {
         }
     }
 
-    fn residual(a: &CsrMatrix, b: &[f64], x: &[f64]) -> f64 {
-        let ax = a.mul_vec(x);
-        b.iter()
-            .zip(&ax)
-            .map(|(p, q)| (p - q) * (p - q))
-            .sum::<f64>()
-            .sqrt()
-    }
-
     #[test]
     fn hybrid_gauss_seidel_is_its_definition_for_any_thread_count_and_still_smooths() {
         let m = 260; // 67 600 rows: 16 blocks of at least MIN_BLOCK_ROWS
@@ -567,9 +559,9 @@ mod tests {
             }
         }
         let (r0, rh, rp) = (
-            residual(&a, &b, &vec![0.0; n]),
-            residual(&a, &b, &hybrid),
-            residual(&a, &b, &plain),
+            relative_residual(&a, &vec![0.0; n], &b),
+            relative_residual(&a, &hybrid, &b),
+            relative_residual(&a, &plain, &b),
         );
         assert!(rh < 0.2 * r0 && rh < 1.2 * rp, "{r0:e} {rh:e} {rp:e}");
     }
