@@ -267,11 +267,25 @@ fn restricted_system<const D: usize, S: Scheme<D>>(
                 let i = unknowns[k];
                 fill(i, acc);
                 let mut b = base[i];
-                acc.drain_with(|j, v| match index[j as usize] {
-                    u32::MAX => b += v * problem.dirichlet[j as usize],
-                    k => {
-                        cols.push(k);
-                        vals.push(-v);
+                acc.drain_into(|c, v| {
+                    let start = cols.len();
+                    cols.extend(c.iter().map(|&j| index[j as usize]));
+                    vals.extend(v.iter().map(|&v| -v));
+                    if cols[start..].contains(&u32::MAX) {
+                        // Dirichlet columns move to the right-hand side (near the boundary)
+                        let mut kept = start;
+                        for (&j, &v) in c.iter().zip(v) {
+                            match index[j as usize] {
+                                u32::MAX => b += v * problem.dirichlet[j as usize],
+                                k => {
+                                    cols[kept] = k;
+                                    vals[kept] = -v;
+                                    kept += 1;
+                                }
+                            }
+                        }
+                        cols.truncate(kept);
+                        vals.truncate(kept);
                     }
                 });
                 b

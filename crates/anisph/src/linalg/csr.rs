@@ -51,9 +51,35 @@ impl CsrMatrix {
         cols: Vec<u32>,
         vals: Vec<f64>,
     ) -> Self {
+        let a = Self::from_checked_rows(nrows, ncols, row_ptr, cols, vals);
+        a.check_rows();
+        a
+    }
+
+    /// [`CsrMatrix::from_parts`] for rows already checked one by one (sorted, in range).
+    fn from_checked_rows(
+        nrows: usize,
+        ncols: usize,
+        row_ptr: Vec<usize>,
+        cols: Vec<u32>,
+        vals: Vec<f64>,
+    ) -> Self {
         assert_eq!(row_ptr.len(), nrows + 1, "row_ptr length");
         assert_eq!(cols.len(), vals.len(), "cols/vals length");
         assert_eq!(*row_ptr.last().unwrap_or(&0), cols.len(), "row_ptr end");
+        Self {
+            nrows,
+            ncols,
+            row_ptr,
+            cols,
+            vals,
+        }
+    }
+
+    /// Panics unless every row's pointers ascend and its columns are strictly sorted and in
+    /// range.
+    fn check_rows(&self) {
+        let (nrows, ncols, row_ptr, cols) = (self.nrows, self.ncols, &self.row_ptr, &self.cols);
         // parallel: at 10^7 rows a serial check costs as much as building a two-point row set
         if let Some(r) = (0..nrows).into_par_iter().find_first(|&r| {
             let (a, b) = (row_ptr[r], row_ptr[r + 1]);
@@ -69,13 +95,6 @@ impl CsrMatrix {
                 "row {r} not strictly sorted"
             );
             panic!("row {r}: column out of range");
-        }
-        Self {
-            nrows,
-            ncols,
-            row_ptr,
-            cols,
-            vals,
         }
     }
 
@@ -169,7 +188,18 @@ impl CsrMatrix {
                     b.vals.len(),
                     "par_build: row {i}: cols/vals length"
                 );
-                b.lengths.push(b.cols.len() - before);
+                // checked here, while the row is in cache, rather than in a pass over the
+                // whole matrix at the end (measured: 4 % of a full-scheme assembly)
+                let row = &b.cols[before..];
+                assert!(
+                    row.windows(2).all(|w| w[0] < w[1]),
+                    "row {i} not strictly sorted"
+                );
+                assert!(
+                    row.last().is_none_or(|&j| (j as usize) < ncols),
+                    "row {i}: column out of range"
+                );
+                b.lengths.push(row.len());
             }
         };
         let mut row_ptr = Vec::with_capacity(nrows + 1);
@@ -180,7 +210,7 @@ impl CsrMatrix {
             build(0, &mut b);
             extend_row_ptr(&mut row_ptr, &b.lengths);
             return (
-                Self::from_parts(nrows, ncols, row_ptr, b.cols, b.vals),
+                Self::from_checked_rows(nrows, ncols, row_ptr, b.cols, b.vals),
                 b.extra,
             );
         }
@@ -271,7 +301,10 @@ impl CsrMatrix {
         }
         cols.shrink_to_fit();
         vals.shrink_to_fit();
-        (Self::from_parts(nrows, ncols, row_ptr, cols, vals), extra)
+        (
+            Self::from_checked_rows(nrows, ncols, row_ptr, cols, vals),
+            extra,
+        )
     }
 
     /// Builds from one `(columns, values)` pair per row, in row order (each sorted).
@@ -445,6 +478,47 @@ mod tests {
         }
         let (empty, none) = CsrMatrix::par_build_with(0, 3, row);
         assert_eq!((empty.nrows(), empty.nnz(), none.len()), (0, 0, 0));
+    }
+
+    /// `par_build` (which checks each row as it is built, not in a pass at the end) rejects a
+    /// bad row with the messages of `from_parts`, in the single-block and the many-block
+    /// paths.
+    #[test]
+    fn par_build_rejects_unsorted_rows_and_columns_out_of_range() {
+        let message = |n: usize, bad: usize, cols: &'static [u32]| {
+            let e = std::panic::catch_unwind(|| {
+                CsrMatrix::par_build(n, 100, |i, c, v| {
+                    let row: &[u32] = if i == bad { cols } else { &[1, 2] };
+                    c.extend_from_slice(row);
+                    v.extend(row.iter().map(|_| 1.0));
+                })
+            })
+            .expect_err("a bad row must panic");
+            e.downcast_ref::<String>().cloned().unwrap_or_default()
+        };
+        for n in [10, 40_000] {
+            let bad = n - 3;
+            assert_eq!(
+                message(n, bad, &[5, 5]),
+                format!("row {bad} not strictly sorted")
+            );
+            assert_eq!(
+                message(n, bad, &[7, 3]),
+                format!("row {bad} not strictly sorted")
+            );
+            assert_eq!(
+                message(n, bad, &[3, 100]),
+                format!("row {bad}: column out of range")
+            );
+        }
+        let e = std::panic::catch_unwind(|| {
+            CsrMatrix::from_parts(2, 4, vec![0, 2, 3], vec![1, 0, 3], vec![1.0; 3])
+        })
+        .expect_err("unsorted");
+        assert_eq!(
+            e.downcast_ref::<String>().unwrap(),
+            "row 0 not strictly sorted"
+        );
     }
 
     #[test]

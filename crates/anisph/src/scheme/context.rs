@@ -173,7 +173,8 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
 /// Accumulates one row of a sparse matrix: a dense value buffer plus the set of touched
 /// columns, so rows reaching neighbours of neighbours are summed without hashing.
 ///
-/// The set is a bitmap over the columns and a list in the order first touched. A row whose
+/// The set is a byte per column (the test of the hot loop), and for the first touch of a
+/// column a bit in a bitmap and an entry in a list in the order first touched. A row whose
 /// columns came in increasing order (a two-point row) is drained from the list; otherwise,
 /// when the touched columns span few enough bitmap words, they come out sorted from a scan of
 /// those words, which is cheaper than sorting them (a full-scheme row of the 10⁶-particle 2D
@@ -182,9 +183,19 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
 #[derive(Debug)]
 pub struct StencilRow {
     values: Vec<f64>,
-    /// Bit `j` set: column `j` touched in this row.
+    /// `seen[j] != 0`: column `j` touched in this row.
+    seen: Vec<u8>,
+    pattern: Pattern,
+    /// The drained values, in the order of the sorted columns.
+    out: Vec<f64>,
+}
+
+/// The touched columns of a [`StencilRow`], recorded at their first touch.
+#[derive(Debug)]
+struct Pattern {
+    /// Bit `j` set: column `j` touched (for the sorted drain).
     bits: Vec<u64>,
-    /// The touched columns, in the order first touched.
+    /// The touched columns, in the order first touched (sorted while draining).
     touched: Vec<u32>,
     /// The smallest and largest touched columns.
     low: u32,
@@ -193,9 +204,8 @@ pub struct StencilRow {
     unsorted: bool,
 }
 
-impl StencilRow {
-    const EMPTY: StencilRow = StencilRow {
-        values: Vec::new(),
+impl Pattern {
+    const EMPTY: Pattern = Pattern {
         bits: Vec::new(),
         touched: Vec::new(),
         low: u32::MAX,
@@ -203,11 +213,76 @@ impl StencilRow {
         unsorted: false,
     };
 
+    #[inline(always)]
+    fn record(&mut self, j: usize) {
+        self.bits[j >> 6] |= 1u64 << (j & 63);
+        let j32 = j as u32;
+        self.unsorted |= self.high > j32;
+        self.high = self.high.max(j32);
+        self.low = self.low.min(j32);
+        self.touched.push(j32);
+    }
+
+    /// Puts the touched list in increasing order and clears the bitmap.
+    fn sort(&mut self) {
+        let touched = &mut self.touched[..];
+        if !self.unsorted {
+            for &j in touched.iter() {
+                self.bits[j as usize >> 6] = 0;
+            }
+            return;
+        }
+        let (w0, w1) = (self.low as usize >> 6, self.high as usize >> 6);
+        if w1 - w0 < 4 * touched.len() {
+            // most words are empty (a 2D full-scheme row: about 15 of 160): skip them eight
+            // at a time, and write the columns back over the list (the same number of them)
+            let mut p = 0;
+            for (c, chunk) in self.bits[w0..=w1].chunks_mut(8).enumerate() {
+                if chunk.iter().fold(0, |a, &b| a | b) == 0 {
+                    continue;
+                }
+                for (w, word) in chunk.iter_mut().enumerate() {
+                    let base = ((w0 + 8 * c + w) * 64) as u32;
+                    let mut b = std::mem::take(word);
+                    while b != 0 {
+                        touched[p] = base + b.trailing_zeros();
+                        p += 1;
+                        b &= b - 1;
+                    }
+                }
+            }
+            debug_assert_eq!(p, touched.len());
+        } else {
+            touched.sort_unstable();
+            for &j in touched.iter() {
+                self.bits[j as usize >> 6] = 0;
+            }
+        }
+    }
+
+    fn clear(&mut self) {
+        self.touched.clear();
+        (self.low, self.high, self.unsorted) = (u32::MAX, 0, false);
+    }
+}
+
+impl StencilRow {
+    const EMPTY: StencilRow = StencilRow {
+        values: Vec::new(),
+        seen: Vec::new(),
+        pattern: Pattern::EMPTY,
+        out: Vec::new(),
+    };
+
     /// A buffer for rows with `n` columns.
     pub fn new(n: usize) -> Self {
         Self {
             values: vec![0.0; n],
-            bits: vec![0; n.div_ceil(64)],
+            seen: vec![0; n],
+            pattern: Pattern {
+                bits: vec![0; n.div_ceil(64)],
+                ..Pattern::EMPTY
+            },
             ..Self::EMPTY
         }
     }
@@ -225,90 +300,76 @@ impl StencilRow {
             if b.values.len() < n {
                 *b = StencilRow::new(n);
             }
-            debug_assert!(b.touched.is_empty(), "stencil buffer not drained");
+            debug_assert!(b.pattern.touched.is_empty(), "stencil buffer not drained");
             f(&mut b)
         })
+    }
+
+    /// The buffer's parts, borrowed apart: a loop over them keeps the slices in registers
+    /// rather than reloading them from the buffer after every store.
+    #[inline(always)]
+    fn parts(&mut self) -> (&mut [f64], &mut [u8], &mut Pattern) {
+        let values = &mut self.values[..];
+        let seen = &mut self.seen[..values.len()];
+        (values, seen, &mut self.pattern)
+    }
+
+    #[inline(always)]
+    fn add_to(values: &mut [f64], seen: &mut [u8], pattern: &mut Pattern, j: usize, v: f64) {
+        if seen[j] == 0 {
+            seen[j] = 1;
+            pattern.record(j);
+        }
+        values[j] += v;
     }
 
     /// Adds `v` to column `j`.
     #[inline(always)]
     pub fn add(&mut self, j: usize, v: f64) {
-        let (word, bit) = (j >> 6, 1u64 << (j & 63));
-        if self.bits[word] & bit == 0 {
-            self.bits[word] |= bit;
-            let j32 = j as u32;
-            self.unsorted |= self.high > j32;
-            self.high = self.high.max(j32);
-            self.low = self.low.min(j32);
-            self.touched.push(j32);
-        }
-        self.values[j] += v;
+        let (values, seen, pattern) = self.parts();
+        Self::add_to(values, seen, pattern, j, v);
     }
 
     /// Adds $c\cdot g_k$ to column `cols[k]` for every `k` and returns the sum of what it
     /// added: one neighbour row of a gradient, dotted with `c` (the deviatoric part's hot
     /// loop: about 460 of these adds per full-scheme row in 2D). The same bits as
-    /// [`StencilRow::add`] in turn, because that is what it does: a copy of `add`'s
-    /// bookkeeping with the buffer's fields held in locals measured the same.
+    /// [`StencilRow::add`] in turn. (With the byte test and the parts borrowed apart, an add
+    /// that finds its column touched is 19 instructions here, against 28 with the bitmap test
+    /// on the whole buffer.)
     #[inline]
     pub fn add_dots<const D: usize>(&mut self, cols: &[u32], g: &[[f64; D]], c: &[f64; D]) -> f64 {
+        let (values, seen, pattern) = self.parts();
         let mut sum = 0.0;
         for (&j, g) in cols.iter().zip(g) {
             let w = crate::geometry::dot(c, g);
-            self.add(j as usize, w);
+            Self::add_to(values, seen, pattern, j as usize, w);
             sum += w;
         }
         sum
     }
 
-    /// Moves the row out as sorted `(columns, values)` and clears the buffer.
+    /// Moves the row out as sorted `(columns, values)` (appended) and clears the buffer.
     pub fn drain_sorted(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
-        self.drain_with(|j, v| {
-            cols.push(j);
-            vals.push(v);
-        });
+        self.drain_into(|c, v| {
+            cols.extend_from_slice(c);
+            vals.extend_from_slice(v);
+        })
     }
 
-    /// Calls `f(column, value)` for the row's entries in increasing column order and clears
-    /// the buffer.
-    pub fn drain_with(&mut self, mut f: impl FnMut(u32, f64)) {
-        let len = self.touched.len();
-        let values = &mut self.values[..];
-        let mut emit = |j: u32| f(j, std::mem::take(&mut values[j as usize]));
-        if !self.unsorted {
-            for &j in &self.touched {
-                self.bits[j as usize >> 6] = 0;
-                emit(j);
-            }
-        } else {
-            let (w0, w1) = (self.low as usize >> 6, self.high as usize >> 6);
-            if w1 - w0 < 4 * len {
-                // most words are empty (a 2D full-scheme row: about 15 of 160): skip them
-                // eight at a time
-                for (c, chunk) in self.bits[w0..=w1].chunks_mut(8).enumerate() {
-                    if chunk.iter().fold(0, |a, &b| a | b) == 0 {
-                        continue;
-                    }
-                    for (w, word) in chunk.iter_mut().enumerate() {
-                        let mut b = std::mem::take(word);
-                        while b != 0 {
-                            emit(((w0 + 8 * c + w) * 64 + b.trailing_zeros() as usize) as u32);
-                            b &= b - 1;
-                        }
-                    }
-                }
-            } else {
-                self.touched.sort_unstable();
-                for &j in &self.touched {
-                    self.bits[j as usize >> 6] = 0;
-                    emit(j);
-                }
-            }
-        }
-        self.touched.clear();
-        self.low = u32::MAX;
-        self.high = 0;
-        self.unsorted = false;
+    /// Calls `f(columns, values)` with the row's entries in increasing column order and
+    /// clears the buffer. The caller gets whole slices, so it can copy them at once rather
+    /// than push entry by entry.
+    pub fn drain_into<T>(&mut self, f: impl FnOnce(&[u32], &[f64]) -> T) -> T {
+        self.pattern.sort();
+        let (values, seen) = (&mut self.values[..], &mut self.seen[..]);
+        self.out.clear();
+        self.out.extend(self.pattern.touched.iter().map(|&j| {
+            seen[j as usize] = 0;
+            std::mem::take(&mut values[j as usize])
+        }));
+        let r = f(&self.pattern.touched, &self.out);
+        self.pattern.clear();
+        r
     }
 }
 
@@ -365,7 +426,8 @@ mod tests {
         row.drain_sorted(&mut c, &mut v);
         assert_eq!(c[1..], want.keys().copied().collect::<Vec<_>>()[..]);
         assert_eq!(v[1..], want.values().copied().collect::<Vec<_>>()[..]);
-        assert!(row.touched.is_empty() && row.bits.iter().all(|&b| b == 0));
+        assert!(row.pattern.touched.is_empty() && row.pattern.bits.iter().all(|&b| b == 0));
+        assert!(row.seen.iter().all(|&b| b == 0));
         assert!(row.values.iter().all(|&x| x == 0.0));
     }
 
@@ -399,7 +461,8 @@ mod tests {
         let (mut c2, mut v2) = (Vec::new(), Vec::new());
         row.drain_sorted(&mut c2, &mut v2);
         assert_eq!((c1, v1), (c2, v2));
-        assert!(row.touched.is_empty() && row.bits.iter().all(|&b| b == 0));
+        assert!(row.pattern.touched.is_empty() && row.pattern.bits.iter().all(|&b| b == 0));
+        assert!(row.seen.iter().all(|&b| b == 0));
         assert!(row.values.iter().all(|&x| x == 0.0));
     }
 
