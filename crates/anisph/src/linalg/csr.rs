@@ -39,6 +39,25 @@ pub struct CsrMatrix {
     vals: Vec<f64>,
 }
 
+/// What is wrong with the columns of a row, if anything: not strictly increasing, or not all
+/// below `ncols`.
+fn row_fault(cols: &[u32], ncols: usize) -> Option<&'static str> {
+    if !cols.windows(2).all(|w| w[0] < w[1]) {
+        Some(" not strictly sorted")
+    } else if cols.last().is_some_and(|&j| j as usize >= ncols) {
+        Some(": column out of range")
+    } else {
+        None
+    }
+}
+
+/// Panics, naming row `r`, if its columns have a [`row_fault`].
+fn check_row(r: usize, cols: &[u32], ncols: usize) {
+    if let Some(fault) = row_fault(cols, ncols) {
+        panic!("row {r}{fault}");
+    }
+}
+
 impl CsrMatrix {
     /// Builds from raw parts.
     ///
@@ -83,18 +102,11 @@ impl CsrMatrix {
         // parallel: at 10^7 rows a serial check costs as much as building a two-point row set
         if let Some(r) = (0..nrows).into_par_iter().find_first(|&r| {
             let (a, b) = (row_ptr[r], row_ptr[r + 1]);
-            a > b
-                || b > cols.len()
-                || !cols[a..b].windows(2).all(|w| w[0] < w[1])
-                || !cols[a..b].iter().all(|&j| (j as usize) < ncols)
+            a > b || b > cols.len() || row_fault(&cols[a..b], ncols).is_some()
         }) {
             let (a, b) = (row_ptr[r], row_ptr[r + 1]);
             assert!(a <= b && b <= cols.len(), "row {r}: row_ptr not ascending");
-            assert!(
-                cols[a..b].windows(2).all(|w| w[0] < w[1]),
-                "row {r} not strictly sorted"
-            );
-            panic!("row {r}: column out of range");
+            check_row(r, &cols[a..b], ncols);
         }
     }
 
@@ -191,14 +203,7 @@ impl CsrMatrix {
                 // checked here, while the row is in cache, rather than in a pass over the
                 // whole matrix at the end (measured: 4 % of a full-scheme assembly)
                 let row = &b.cols[before..];
-                assert!(
-                    row.windows(2).all(|w| w[0] < w[1]),
-                    "row {i} not strictly sorted"
-                );
-                assert!(
-                    row.last().is_none_or(|&j| (j as usize) < ncols),
-                    "row {i}: column out of range"
-                );
+                check_row(i, row, ncols);
                 b.lengths.push(row.len());
             }
         };
