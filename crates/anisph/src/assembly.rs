@@ -24,7 +24,6 @@ use crate::error::{Error, Result};
 use crate::linalg::CsrMatrix;
 use crate::problem::{FluxRow, SampledProblem};
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
-use rayon::prelude::*;
 
 /// The assembled system over the unknowns.
 #[derive(Clone, Debug)]
@@ -242,23 +241,41 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
     Ok(system)
 }
 
-/// [`restrict`]`(`[`system_rows`]`(..))` in one parallel pass: each row is restricted as it
-/// is built, so the unrestricted matrix is never stored and no serial pass follows. The same
-/// bits as the two steps (tested).
+/// [`restricted_rows`] with the problem's own data: its mobility, boundary rows, right-hand
+/// side ([`base_rhs`]) and Dirichlet values.
 fn restricted_system<const D: usize, S: Scheme<D>>(
     scheme: &S,
     ctx: &SchemeContext<'_, D>,
     cloud: &ParticleCloud<D>,
     problem: &SampledProblem<D>,
 ) -> LinearSystem {
-    let fill = system_row_filler(
+    restricted_rows(
         scheme,
         ctx,
         cloud,
         &problem.mobility,
         &problem.boundary.rows,
-    );
-    let base = base_rhs(cloud, problem);
+        &base_rhs(cloud, problem),
+        &problem.dirichlet,
+    )
+}
+
+/// [`restrict`]`(`[`system_rows`]`(..), cloud, base, dirichlet)` in one parallel pass: each
+/// row is restricted as it is built, so the unrestricted matrix is never stored and no serial
+/// pass follows. The same bits as the two steps (tested).
+///
+/// # Panics
+/// As [`system_rows`].
+pub fn restricted_rows<const D: usize, S: Scheme<D>>(
+    scheme: &S,
+    ctx: &SchemeContext<'_, D>,
+    cloud: &ParticleCloud<D>,
+    mobility: &[crate::geometry::SymTensor<D>],
+    flux: &[FluxRow<D>],
+    base: &[f64],
+    dirichlet: &[f64],
+) -> LinearSystem {
+    let fill = system_row_filler(scheme, ctx, cloud, mobility, flux);
     let (unknowns, index) = unknown_index(cloud);
     let n = cloud.len();
     let (matrix, rhs) =
@@ -267,27 +284,7 @@ fn restricted_system<const D: usize, S: Scheme<D>>(
                 let i = unknowns[k];
                 fill(i, acc);
                 let mut b = base[i];
-                acc.drain_into(|c, v| {
-                    let start = cols.len();
-                    cols.extend(c.iter().map(|&j| index[j as usize]));
-                    vals.extend(v.iter().map(|&v| -v));
-                    if cols[start..].contains(&u32::MAX) {
-                        // Dirichlet columns move to the right-hand side (near the boundary)
-                        let mut kept = start;
-                        for (&j, &v) in c.iter().zip(v) {
-                            match index[j as usize] {
-                                u32::MAX => b += v * problem.dirichlet[j as usize],
-                                k => {
-                                    cols[kept] = k;
-                                    vals[kept] = -v;
-                                    kept += 1;
-                                }
-                            }
-                        }
-                        cols.truncate(kept);
-                        vals.truncate(kept);
-                    }
-                });
+                acc.drain_into(|c, v| push_restricted(c, v, &index, dirichlet, &mut b, cols, vals));
                 b
             })
         });
@@ -296,6 +293,40 @@ fn restricted_system<const D: usize, S: Scheme<D>>(
         rhs,
         unknowns,
         neumann: None,
+    }
+}
+
+/// Appends row `(c, v)` of $\mathcal{L}$ (particle columns, increasing) restricted to the
+/// unknowns: $-v$ at the unknown columns (`index`), and $v\,p_D$ added to `b` at the Dirichlet
+/// ones, in column order. The common row (no Dirichlet column) is copied whole.
+#[inline]
+fn push_restricted(
+    c: &[u32],
+    v: &[f64],
+    index: &[u32],
+    dirichlet: &[f64],
+    b: &mut f64,
+    cols: &mut Vec<u32>,
+    vals: &mut Vec<f64>,
+) {
+    let start = cols.len();
+    cols.extend(c.iter().map(|&j| index[j as usize]));
+    vals.extend(v.iter().map(|&v| -v));
+    if cols[start..].contains(&u32::MAX) {
+        // Dirichlet columns move to the right-hand side (near the boundary)
+        let mut kept = start;
+        for (&j, &v) in c.iter().zip(v) {
+            match index[j as usize] {
+                u32::MAX => *b += v * dirichlet[j as usize],
+                k => {
+                    cols[kept] = k;
+                    vals[kept] = -v;
+                    kept += 1;
+                }
+            }
+        }
+        cols.truncate(kept);
+        vals.truncate(kept);
     }
 }
 
@@ -345,12 +376,13 @@ impl LinearSystem {
 
 /// Forms $A p = b$ from the rows `l` of the unknowns of `cloud` (as built by [`system_rows`]
 /// or, without flux particles, [`operator_rows`] for `cloud.unknowns()`): $A = -$`l` on the
-/// unknown columns, $b = $ `base` $+\, l_{ID}\, p_D$.
+/// unknown columns, $b = $ `base` $+\, l_{ID}\, p_D$. Parallel over rows; `l` is only read
+/// (the monotonicity analysis keeps it).
 ///
 /// # Panics
 /// If `l` does not have one row per unknown.
 pub fn restrict<const D: usize>(
-    l: CsrMatrix,
+    l: &CsrMatrix,
     cloud: &ParticleCloud<D>,
     base: &[f64],
     dirichlet: &[f64],
@@ -361,47 +393,15 @@ pub fn restrict<const D: usize>(
         unknowns.len(),
         "restrict: one operator row per unknown"
     );
-    // the right-hand side and the kept length of every row, in parallel
-    let (rhs, kept): (Vec<f64>, Vec<usize>) = (0..unknowns.len())
-        .into_par_iter()
-        .map(|r| {
-            let (c, v) = l.row(r);
-            let mut b = base[unknowns[r]];
-            let mut kept = 0;
-            for (&j, &lij) in c.iter().zip(v) {
-                if index[j as usize] == u32::MAX {
-                    b += lij * dirichlet[j as usize];
-                } else {
-                    kept += 1;
-                }
-            }
-            (b, kept)
-        })
-        .unzip();
-    // then compact in place (A = -L on the unknown columns): no second copy of the matrix
     let n = unknowns.len();
-    let (row_ptr, mut cols, mut vals) = l.into_parts();
-    let mut new_ptr = Vec::with_capacity(n + 1);
-    new_ptr.push(0);
-    let mut w = 0;
-    for r in 0..n {
-        for k in row_ptr[r]..row_ptr[r + 1] {
-            let j = index[cols[k] as usize];
-            if j != u32::MAX {
-                cols[w] = j;
-                vals[w] = -vals[k];
-                w += 1;
-            }
-        }
-        debug_assert_eq!(w - new_ptr[r], kept[r]);
-        new_ptr.push(w);
-    }
-    cols.truncate(w);
-    vals.truncate(w);
-    cols.shrink_to_fit();
-    vals.shrink_to_fit();
+    let (matrix, rhs) = CsrMatrix::par_build_with(n, n, |r, cols, vals| {
+        let (c, v) = l.row(r);
+        let mut b = base[unknowns[r]];
+        push_restricted(c, v, &index, dirichlet, &mut b, cols, vals);
+        b
+    });
     LinearSystem {
-        matrix: CsrMatrix::from_parts(n, n, new_ptr, cols, vals),
+        matrix,
         rhs,
         unknowns,
         neumann: None,

@@ -195,7 +195,7 @@ fn fused_assembly_equals_rows_then_restriction_bit_for_bit() {
                 &d.problem.boundary.rows,
             );
             let two_step = restrict(
-                rows,
+                &rows,
                 d.cloud,
                 &base_rhs(d.cloud, d.problem),
                 &d.problem.dirichlet,

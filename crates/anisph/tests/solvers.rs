@@ -261,3 +261,74 @@ fn hypre_solvers_without_the_feature_are_a_clear_error() {
         assert!(e.contains("--features hypre"), "{spec}: {e}");
     }
 }
+
+/// A solver prepared once for a matrix gives, for each of several right-hand sides, the same
+/// bits as a set-up per solve (direct, GMRES + AMG, GMRES + AMG of the spherical part, and
+/// `auto` on both sides of its LU limit), and reports the set-up with its first solve only.
+#[test]
+fn a_prepared_solver_equals_a_set_up_per_solve() {
+    let full = deck_2d(SchemeKind::LukyanovVuik, 40);
+    let spherical = {
+        let p = Problem::<2>::manufactured(
+            anisph::analysis::deck::EXACT,
+            &anisph::analysis::deck::tensor("N"),
+        )
+        .unwrap();
+        system(p, SchemeKind::LvSpherical, 40)
+    };
+    let small = deck_2d(SchemeKind::LukyanovVuik, 12);
+    let spherical_amg = SolverKind::Krylov {
+        method: KrylovMethod::Gmres,
+        preconditioner: PrecondKind::Amg,
+        params: KrylovParams {
+            amg_matrix: anisph::linalg::AmgMatrix::Spherical,
+            ..KrylovParams::default()
+        },
+    };
+    let cases = [
+        (SolverKind::Direct, &small, None, "direct"),
+        (
+            krylov(KrylovMethod::Gmres, PrecondKind::Amg),
+            &full,
+            None,
+            "gmres+amg",
+        ),
+        (
+            spherical_amg,
+            &full,
+            Some(spherical.matrix.clone()),
+            "gmres+amg (AMG of the spherical part)",
+        ),
+        (SolverKind::default(), &small, None, "auto: direct"),
+        (SolverKind::default(), &full, None, "auto: gmres+amg"),
+    ];
+    for (solver, sys, part, name) in cases {
+        let n = sys.matrix.nrows();
+        let rhs: Vec<Vec<f64>> = vec![
+            sys.rhs.clone(),
+            vec![1.0; n],
+            (0..n).map(|i| ((i * 7) % 11) as f64 - 5.0).collect(),
+        ];
+        let prepared = solver.prepare(&sys.matrix, part.clone()).unwrap();
+        for (k, b) in rhs.iter().enumerate() {
+            let (x, info) = prepared.solve(b).unwrap();
+            let (want, once) = solver.solve_with(&sys.matrix, b, part.clone()).unwrap();
+            assert_eq!(x, want, "{name}, right-hand side {k}");
+            assert_eq!(info.solver, name);
+            assert_eq!(
+                info.iterations, once.iterations,
+                "{name}, right-hand side {k}"
+            );
+            assert_eq!(info.residual, once.residual, "{name}, right-hand side {k}");
+            if k == 0 {
+                assert!(info.setup_seconds > 0.0, "{name}: set-up not reported");
+            } else {
+                assert_eq!(info.setup_seconds, 0.0, "{name}: set-up reported twice");
+            }
+        }
+        assert!(
+            prepared.solve(&[1.0]).is_err(),
+            "{name}: wrong length accepted"
+        );
+    }
+}

@@ -4,11 +4,11 @@
 //! schemes with a deviatoric part.
 
 use super::Discretisation;
-use crate::assembly::{restrict, system_rows};
+use crate::assembly::{restrict, restricted_rows, system_rows};
 use crate::error::Result;
 use crate::geometry::dot;
 use crate::linalg::dense::dense_inverse;
-use crate::linalg::{CsrMatrix, KrylovParams, SolveInfo, SolverKind};
+use crate::linalg::{CsrMatrix, KrylovParams, PreparedSolver, SolveInfo, SolverKind};
 use crate::problem::FluxRow;
 use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SphericalPart};
 use rand::{Rng, SeedableRng};
@@ -250,7 +250,7 @@ pub fn analyse<const D: usize>(
     if unknowns.len() == n_all {
         return Err(crate::Error::NoDirichlet);
     }
-    let sys = restrict(l.clone(), cloud, &zero, &pd);
+    let sys = restrict(&l, cloud, &zero, &pd);
     let a = &sys.matrix;
     // the spherical part: Bouchon's A_S (item 8), and what the AMG is built from
     let spherical = (d.scheme.has_deviatoric() && d.ctx.is_anisotropic()).then(|| {
@@ -266,6 +266,7 @@ pub fn analyse<const D: usize>(
         solver: params.solver,
         a,
         spherical: spherical.as_ref(),
+        prepared: None,
         done: Vec::new(),
     };
 
@@ -387,6 +388,8 @@ pub fn analyse<const D: usize>(
         0.0
     };
 
+    let solves = solves.finish();
+
     // item 8
     let bouchon = spherical
         .as_ref()
@@ -426,29 +429,45 @@ pub fn analyse<const D: usize>(
         bouchon,
         infeasible_rows,
         widened_rows,
-        solves: solves.summary(),
+        solves,
         flags,
     })
 }
 
 /// The analysis's solves with one matrix: [`MonotoneParams::solver`], with the AMG built from
-/// the spherical part where that solver wants it; keeps what each solve reported.
+/// the spherical part where that solver wants it, set up at the first solve and reused by the
+/// others (the same results as a set-up per solve); keeps what each solve reported.
 struct Solves<'a> {
     solver: SolverKind,
     a: &'a CsrMatrix,
     spherical: Option<&'a CsrMatrix>,
+    prepared: Option<PreparedSolver<'a>>,
     done: Vec<SolveInfo>,
 }
 
 impl Solves<'_> {
     fn solve(&mut self, b: &[f64]) -> Result<Vec<f64>> {
-        let spherical = self
-            .spherical
-            .filter(|_| self.solver.wants_spherical_part(self.a))
-            .cloned();
-        let (x, info) = self.solver.solve_with(self.a, b, spherical)?;
+        let prepared = match self.prepared.take() {
+            Some(p) => p,
+            None => {
+                let spherical = self
+                    .spherical
+                    .filter(|_| self.solver.wants_spherical_part(self.a))
+                    .cloned();
+                self.solver.prepare(self.a, spherical)?
+            }
+        };
+        let solved = prepared.solve(b);
+        self.prepared = Some(prepared);
+        let (x, info) = solved?;
         self.done.push(info);
         Ok(x)
+    }
+
+    /// Frees the solver's set-up and returns [`Solves::summary`].
+    fn finish(mut self) -> String {
+        self.prepared = None;
+        self.summary()
     }
 
     /// `auto: gmres+amg (AMG of the spherical part), residual ≤ 3.1e-14` (the last solver's
@@ -471,22 +490,36 @@ fn assemble_part<const D: usize, S: Scheme<D>>(
     pd: &[f64],
     zero: &[f64],
 ) -> CsrMatrix {
-    let l = system_rows(s, d.ctx, d.cloud, &d.problem.mobility, flux);
-    restrict(l, d.cloud, zero, pd).matrix
+    restricted_rows(s, d.ctx, d.cloud, &d.problem.mobility, flux, zero, pd).matrix
 }
 
 /// Unknowns that cannot reach, along the directed graph of $A$, a row coupled to a Dirichlet
 /// particle (reverse breadth-first search from those rows).
 fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool) -> usize {
     let n = a.nrows();
-    let mut reverse: Vec<Vec<u32>> = vec![Vec::new(); n];
+    // the reverse graph as flat arrays (the pattern of A^T without the diagonal)
+    let mut start = vec![0usize; n + 1];
     for r in 0..n {
         for &j in a.row(r).0 {
             if j as usize != r {
-                reverse[j as usize].push(r as u32);
+                start[j as usize + 1] += 1;
             }
         }
     }
+    for j in 0..n {
+        start[j + 1] += start[j];
+    }
+    let mut fill = start[..n].to_vec();
+    let mut from = vec![0u32; start[n]];
+    for r in 0..n {
+        for &j in a.row(r).0 {
+            if j as usize != r {
+                from[fill[j as usize]] = r as u32;
+                fill[j as usize] += 1;
+            }
+        }
+    }
+    drop(fill);
     let mut seen = vec![false; n];
     let mut queue: Vec<usize> = (0..n)
         .filter(|&r| {
@@ -500,7 +533,7 @@ fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool)
         seen[r] = true;
     }
     while let Some(r) = queue.pop() {
-        for &p in &reverse[r] {
+        for &p in &from[start[r]..start[r + 1]] {
             if !seen[p as usize] {
                 seen[p as usize] = true;
                 queue.push(p as usize);
@@ -572,4 +605,65 @@ fn bouchon<const D: usize>(
         spherical_positive_offdiagonals,
         spherical_m_matrix,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::unconnected;
+    use crate::linalg::CsrMatrix;
+
+    /// Rows 0-2 reach row 0, which is coupled to the Dirichlet column 5 (row 2 only through
+    /// row 1: the graph is directed); rows 3 and 4 only reach each other.
+    #[test]
+    fn unknowns_that_cannot_reach_a_dirichlet_row_are_counted() {
+        let row = |c: &[u32]| (c.to_vec(), vec![1.0; c.len()]);
+        let a = CsrMatrix::from_rows(
+            vec![
+                row(&[0]),
+                row(&[0, 1]),
+                row(&[1, 2]),
+                row(&[3, 4]),
+                row(&[3, 4]),
+            ],
+            5,
+        );
+        let mut l_rows: Vec<_> = (0..5)
+            .map(|r| a.row(r))
+            .map(|(c, v)| (c.to_vec(), v.to_vec()))
+            .collect();
+        l_rows[0].0.push(5);
+        l_rows[0].1.push(-1.0);
+        let l = CsrMatrix::from_rows(l_rows.clone(), 6);
+        assert_eq!(unconnected(&a, &l, |j| j < 5), 2);
+        // a zero coupling to the Dirichlet column connects nothing
+        l_rows[0].1[1] = 0.0;
+        let l = CsrMatrix::from_rows(l_rows, 6);
+        assert_eq!(unconnected(&a, &l, |j| j < 5), 5);
+        // with row 3 depending on row 2, rows 3 and 4 reach row 0 through it
+        let a2 = CsrMatrix::from_rows(
+            vec![
+                row(&[0]),
+                row(&[0, 1]),
+                row(&[1, 2]),
+                row(&[2, 3, 4]),
+                row(&[3, 4]),
+            ],
+            5,
+        );
+        let l2 = CsrMatrix::from_rows(
+            (0..5)
+                .map(|r| {
+                    let (c, v) = a2.row(r);
+                    let (mut c, mut v) = (c.to_vec(), v.to_vec());
+                    if r == 0 {
+                        c.push(5);
+                        v.push(-1.0);
+                    }
+                    (c, v)
+                })
+                .collect(),
+            6,
+        );
+        assert_eq!(unconnected(&a2, &l2, |j| j < 5), 0);
+    }
 }

@@ -13,16 +13,35 @@ pub struct DirectLu;
 
 impl LinearSolver for DirectLu {
     fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
-        let fail = |message: String| Error::Solver {
-            solver: "direct".into(),
-            message,
-        };
-        if a.nrows() != a.ncols() || b.len() != a.nrows() {
+        LuFactors::new(a)?.solve(a, b, true)
+    }
+}
+
+/// The LU factors of one matrix, for any number of right-hand sides.
+#[derive(Debug)]
+pub struct LuFactors {
+    lu: faer::sparse::linalg::solvers::Lu<usize, f64>,
+    setup_seconds: f64,
+}
+
+fn fail(message: String) -> Error {
+    Error::Solver {
+        solver: "direct".into(),
+        message,
+    }
+}
+
+impl LuFactors {
+    /// Factorises `a`.
+    ///
+    /// # Errors
+    /// [`Error::Solver`] if `a` is not square or the factorisation fails.
+    pub fn new(a: &CsrMatrix) -> Result<Self> {
+        if a.nrows() != a.ncols() {
             return Err(fail(format!(
-                "matrix is {}x{} and right-hand side has {} entries",
+                "matrix is {}x{}, not square",
                 a.nrows(),
-                a.ncols(),
-                b.len()
+                a.ncols()
             )));
         }
         let t0 = Instant::now();
@@ -35,10 +54,30 @@ impl LinearSolver for DirectLu {
         let lu = m
             .sp_lu()
             .map_err(|e| fail(format!("factorisation failed (singular matrix?): {e:?}")))?;
-        let setup_seconds = t0.elapsed().as_secs_f64();
+        Ok(Self {
+            lu,
+            setup_seconds: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Solves $Ax = b$ with the factors of `a`; the report's set-up time is the factorisation's
+    /// if `first`, else 0 (the factors were paid for by an earlier solve).
+    ///
+    /// # Errors
+    /// [`Error::Solver`] if `b` has the wrong length, or the solution is not finite or misses
+    /// a relative residual of 1e-6 (a singular or badly conditioned matrix).
+    pub fn solve(&self, a: &CsrMatrix, b: &[f64], first: bool) -> Result<(Vec<f64>, SolveInfo)> {
+        if b.len() != a.nrows() {
+            return Err(fail(format!(
+                "matrix is {}x{} and right-hand side has {} entries",
+                a.nrows(),
+                a.ncols(),
+                b.len()
+            )));
+        }
         let t1 = Instant::now();
         let rhs = faer::Mat::<f64>::from_fn(b.len(), 1, |i, _| b[i]);
-        let sol = lu.solve(&rhs);
+        let sol = self.lu.solve(&rhs);
         let x: Vec<f64> = (0..b.len()).map(|i| sol[(i, 0)]).collect();
         let solve_seconds = t1.elapsed().as_secs_f64();
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
@@ -58,7 +97,7 @@ impl LinearSolver for DirectLu {
                 solver: "direct".into(),
                 iterations: 1,
                 residual,
-                setup_seconds,
+                setup_seconds: if first { self.setup_seconds } else { 0.0 },
                 solve_seconds,
                 history: Vec::new(),
             },

@@ -13,8 +13,8 @@ mod solver;
 
 pub(crate) use csr::par_concat;
 pub use csr::CsrMatrix;
-pub use direct::DirectLu;
+pub use direct::{DirectLu, LuFactors};
 pub use hypre::HypreMethod;
 pub use krylov::{AmgMatrix, KrylovMethod, KrylovParams};
 pub use precond::{PrecondKind, Preconditioner};
-pub use solver::{LinearSolver, SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};
+pub use solver::{LinearSolver, PreparedSolver, SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};

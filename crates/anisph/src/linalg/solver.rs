@@ -1,9 +1,10 @@
 //! The solver interface.
 
+use super::direct::LuFactors;
 use super::hypre::{self, HypreMethod};
 use super::krylov::{self, AmgMatrix, KrylovMethod, KrylovParams};
 use super::precond::PrecondKind;
-use super::{CsrMatrix, DirectLu};
+use super::CsrMatrix;
 use crate::error::{Error, Result};
 
 /// What a solve reports.
@@ -232,7 +233,8 @@ impl SolverKind {
     /// Solves $Ax = b$; where anisph's AMG is the preconditioner and `spherical` is given (the
     /// spherical part of a full scheme, same unknowns), the AMG is built from it (taking it
     /// over as its finest level) and Krylov runs on `a` (strategy (b) of `anisph bench`). The
-    /// report's solver name says so.
+    /// report's solver name says so. ([`SolverKind::prepare`] then
+    /// [`PreparedSolver::solve`].)
     ///
     /// # Errors
     /// As [`LinearSolver::solve`].
@@ -242,29 +244,54 @@ impl SolverKind {
         b: &[f64],
         spherical: Option<CsrMatrix>,
     ) -> Result<(Vec<f64>, SolveInfo)> {
-        match *self {
-            SolverKind::Direct => DirectLu.solve(a, b),
-            SolverKind::Hypre { method, params } => hypre::solve(method, a, b, &params),
+        self.prepare(a, spherical)?.solve(b)
+    }
+
+    /// Sets the solver up for `a` (and `spherical`, as in [`SolverKind::solve_with`]): the LU
+    /// factors or the preconditioner are built once, here, and serve every right-hand side
+    /// given to [`PreparedSolver::solve`], with the same results, bit for bit, as a
+    /// [`SolverKind::solve_with`] per right-hand side.
+    ///
+    /// # Errors
+    /// As [`LinearSolver::solve`] (a failed factorisation or preconditioner set-up); `auto`
+    /// falls back to LU instead where GMRES + AMG cannot be set up.
+    pub fn prepare<'a>(
+        &self,
+        a: &'a CsrMatrix,
+        spherical: Option<CsrMatrix>,
+    ) -> Result<PreparedSolver<'a>> {
+        let stage = match *self {
+            SolverKind::Direct => Stage::Direct {
+                lu: LuFactors::new(a)?,
+                label: "direct".into(),
+            },
+            SolverKind::Hypre { method, params } => Stage::Hypre { method, params },
             SolverKind::Auto { params } => {
                 if a.nnz() <= AUTO_DIRECT_LIMIT || has_zero_diagonal(a) {
-                    let (x, mut info) = DirectLu.solve(a, b)?;
-                    info.solver = "auto: direct".into();
-                    return Ok((x, info));
-                }
-                let krylov = SolverKind::Krylov {
-                    method: KrylovMethod::Gmres,
-                    preconditioner: PrecondKind::Amg,
-                    params,
-                };
-                match krylov.solve_with(a, b, spherical) {
-                    Ok((x, mut info)) => {
-                        info.solver = format!("auto: {}", info.solver);
-                        Ok((x, info))
+                    Stage::Direct {
+                        lu: LuFactors::new(a)?,
+                        label: "auto: direct".into(),
                     }
-                    Err(e) => {
-                        let (x, mut info) = DirectLu.solve(a, b)?;
-                        info.solver = format!("auto: direct (gmres+amg failed: {e})");
-                        Ok((x, info))
+                } else {
+                    let krylov = SolverKind::Krylov {
+                        method: KrylovMethod::Gmres,
+                        preconditioner: PrecondKind::Amg,
+                        params,
+                    };
+                    match krylov.prepare(a, spherical) {
+                        Ok(PreparedSolver {
+                            stage: Stage::Krylov(mut k),
+                            ..
+                        }) => {
+                            k.label = format!("auto: {}", k.label);
+                            k.fallback = Some(std::sync::OnceLock::new());
+                            Stage::Krylov(k)
+                        }
+                        Ok(_) => unreachable!("a Krylov solver prepares a Krylov stage"),
+                        Err(e) => Stage::Direct {
+                            lu: LuFactors::new(a)?,
+                            label: format!("auto: direct (gmres+amg failed: {e})"),
+                        },
                     }
                 }
             }
@@ -285,10 +312,113 @@ impl SolverKind {
                         }
                         _ => (preconditioner.build(a)?, self.label()),
                     };
-                let setup = t0.elapsed().as_secs_f64();
-                let (x, mut info) = krylov::solve(method, a, b, &params, m.as_ref(), setup)?;
-                info.solver = label;
+                Stage::Krylov(KrylovStage {
+                    method,
+                    params,
+                    m,
+                    setup_seconds: t0.elapsed().as_secs_f64(),
+                    label,
+                    fallback: None,
+                })
+            }
+        };
+        Ok(PreparedSolver {
+            a,
+            stage,
+            solved: std::sync::atomic::AtomicBool::new(false),
+        })
+    }
+}
+
+/// A solver set up for one matrix by [`SolverKind::prepare`].
+pub struct PreparedSolver<'a> {
+    a: &'a CsrMatrix,
+    stage: Stage,
+    /// A solve has reported the set-up time already.
+    solved: std::sync::atomic::AtomicBool,
+}
+
+enum Stage {
+    Direct {
+        lu: LuFactors,
+        label: String,
+    },
+    Krylov(KrylovStage),
+    /// hypre sets itself up per solve.
+    Hypre {
+        method: HypreMethod,
+        params: KrylovParams,
+    },
+}
+
+struct KrylovStage {
+    method: KrylovMethod,
+    params: KrylovParams,
+    m: Box<dyn super::Preconditioner>,
+    setup_seconds: f64,
+    label: String,
+    /// `auto`: the LU to fall back on where GMRES fails, factorised at the first failure.
+    fallback: Option<std::sync::OnceLock<LuFactors>>,
+}
+
+impl PreparedSolver<'_> {
+    /// The solver's name as its reports give it.
+    pub fn label(&self) -> &str {
+        match &self.stage {
+            Stage::Direct { label, .. } => label,
+            Stage::Krylov(k) => &k.label,
+            Stage::Hypre { .. } => "hypre",
+        }
+    }
+
+    /// Solves $Ax = b$ and reports; the set-up time is reported by the first solve only.
+    ///
+    /// # Errors
+    /// As [`LinearSolver::solve`].
+    pub fn solve(&self, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
+        let a = self.a;
+        if b.len() != a.nrows() {
+            return Err(Error::Solver {
+                solver: self.label().into(),
+                message: format!(
+                    "matrix is {}x{} and right-hand side has {} entries",
+                    a.nrows(),
+                    a.ncols(),
+                    b.len()
+                ),
+            });
+        }
+        let first = !self.solved.swap(true, std::sync::atomic::Ordering::Relaxed);
+        match &self.stage {
+            Stage::Direct { lu, label } => {
+                let (x, mut info) = lu.solve(a, b, first)?;
+                info.solver.clone_from(label);
                 Ok((x, info))
+            }
+            Stage::Hypre { method, params } => hypre::solve(*method, a, b, params),
+            Stage::Krylov(k) => {
+                let setup = if first { k.setup_seconds } else { 0.0 };
+                match krylov::solve(k.method, a, b, &k.params, k.m.as_ref(), setup) {
+                    Ok((x, mut info)) => {
+                        info.solver.clone_from(&k.label);
+                        Ok((x, info))
+                    }
+                    Err(e) => {
+                        let Some(fallback) = &k.fallback else {
+                            return Err(e);
+                        };
+                        let (lu, fresh) = match fallback.get() {
+                            Some(lu) => (lu, false),
+                            None => {
+                                let lu = LuFactors::new(a)?;
+                                (fallback.get_or_init(|| lu), true)
+                            }
+                        };
+                        let (x, mut info) = lu.solve(a, b, fresh)?;
+                        info.solver = format!("auto: direct (gmres+amg failed: {e})");
+                        Ok((x, info))
+                    }
+                }
             }
         }
     }
