@@ -273,21 +273,20 @@ impl SolverKind {
                         label: "auto: direct".into(),
                     }
                 } else {
-                    let krylov = SolverKind::Krylov {
-                        method: KrylovMethod::Gmres,
-                        preconditioner: PrecondKind::Amg,
+                    let gmres = krylov_stage(
+                        KrylovMethod::Gmres,
+                        PrecondKind::Amg,
                         params,
-                    };
-                    match krylov.prepare(a, spherical) {
-                        Ok(PreparedSolver {
-                            stage: Stage::Krylov(mut k),
-                            ..
-                        }) => {
+                        format!("{}+{}", KrylovMethod::Gmres.name(), PrecondKind::Amg.name()),
+                        a,
+                        spherical,
+                    );
+                    match gmres {
+                        Ok(mut k) => {
                             k.label = format!("auto: {}", k.label);
                             k.fallback = Some(std::sync::OnceLock::new());
                             Stage::Krylov(k)
                         }
-                        Ok(_) => unreachable!("a Krylov solver prepares a Krylov stage"),
                         Err(e) => Stage::Direct {
                             lu: LuFactors::new(a)?,
                             label: format!("auto: direct (gmres+amg failed: {e})"),
@@ -299,28 +298,14 @@ impl SolverKind {
                 method,
                 preconditioner,
                 params,
-            } => {
-                let t0 = std::time::Instant::now();
-                let (m, label): (Box<dyn super::Preconditioner>, _) =
-                    match (preconditioner, params.amg_matrix, spherical) {
-                        (PrecondKind::Amg, AmgMatrix::Spherical, Some(s)) => {
-                            assert_eq!(s.nrows(), a.nrows(), "spherical part: wrong size");
-                            (
-                                Box::new(super::amg::Amg::from_matrix(s, &Default::default())?),
-                                format!("{} (AMG of the spherical part)", self.label()),
-                            )
-                        }
-                        _ => (preconditioner.build(a)?, self.label()),
-                    };
-                Stage::Krylov(KrylovStage {
-                    method,
-                    params,
-                    m,
-                    setup_seconds: t0.elapsed().as_secs_f64(),
-                    label,
-                    fallback: None,
-                })
-            }
+            } => Stage::Krylov(krylov_stage(
+                method,
+                preconditioner,
+                params,
+                self.label(),
+                a,
+                spherical,
+            )?),
         };
         Ok(PreparedSolver {
             a,
@@ -328,6 +313,38 @@ impl SolverKind {
             solved: std::sync::atomic::AtomicBool::new(false),
         })
     }
+}
+
+/// The Krylov stage of a [`PreparedSolver`]: the preconditioner built for `a` (or, for AMG
+/// with `amg_matrix = "spherical"`, from `spherical`); `label` is the solver's name.
+fn krylov_stage(
+    method: KrylovMethod,
+    preconditioner: PrecondKind,
+    params: KrylovParams,
+    label: String,
+    a: &CsrMatrix,
+    spherical: Option<CsrMatrix>,
+) -> Result<KrylovStage> {
+    let t0 = std::time::Instant::now();
+    let (m, label): (Box<dyn super::Preconditioner>, _) =
+        match (preconditioner, params.amg_matrix, spherical) {
+            (PrecondKind::Amg, AmgMatrix::Spherical, Some(s)) => {
+                assert_eq!(s.nrows(), a.nrows(), "spherical part: wrong size");
+                (
+                    Box::new(super::amg::Amg::from_matrix(s, &Default::default())?),
+                    format!("{label} (AMG of the spherical part)"),
+                )
+            }
+            _ => (preconditioner.build(a)?, label),
+        };
+    Ok(KrylovStage {
+        method,
+        params,
+        m,
+        setup_seconds: t0.elapsed().as_secs_f64(),
+        label,
+        fallback: None,
+    })
 }
 
 /// A solver set up for one matrix by [`SolverKind::prepare`].
