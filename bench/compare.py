@@ -187,6 +187,10 @@ def main():
     for dim in (2, 3):
         bench_json = os.path.join(a.workdir, f"anisph_bench_{dim}d.json")
         print(f"anisph bench at N = {sizes[dim]:.0e}, dimension {dim}", flush=True)
+        # before every timed program: write back what the builds and the exports left dirty
+        # (measured: a 2D 1e6 full-scheme assembly right after 1.5 GB written without a sync
+        # took 0.98 s, twice, against 0.89 and 0.79 s after one)
+        os.sync()
         subprocess.check_call([anisph, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
                                "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
                                "--json", bench_json, "--export-matrix", a.workdir,
@@ -198,6 +202,7 @@ def main():
         if a.hypre:
             hypre_json = os.path.join(a.workdir, f"anisph_bench_{dim}d_hypre.json")
             print(f"hypre rows (hypre-linked binary) at N = {sizes[dim]:.0e}, dimension {dim}", flush=True)
+            os.sync()
             subprocess.check_call([anisph_hypre, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
                                    "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
                                    "--json", hypre_json, "--no-locality"]
@@ -206,6 +211,7 @@ def main():
             for key in ("hypre_two_point", "hypre_full"):
                 ours[dim][key] = hr.get(key)
     peers = {}
+    os.sync()
     for dim in (2, 3):
         r = ours[dim]
         tag = f"{dim}d_{r['particles']}"
