@@ -226,7 +226,8 @@ fn gmres(
                 h[j][k] = dot(&w, vj);
                 axpy(&mut w, -h[j][k], vj);
             }
-            h[k + 1][k] = norm(&w);
+            let hk1 = norm(&w);
+            h[k + 1][k] = hk1;
             for j in 0..k {
                 let t = cs[j] * h[j][k] + sn[j] * h[j + 1][k];
                 h[j + 1][k] = -sn[j] * h[j][k] + cs[j] * h[j + 1][k];
@@ -250,11 +251,12 @@ fn gmres(
             let res = g[k + 1].abs() / nb;
             hist.push(res);
             non_finite("gmres", res, it)?;
-            let hk1 = norm(&w);
             if res <= p.tolerance || it >= p.max_iterations || hk1 == 0.0 {
                 break;
             }
-            v.push(w.iter().map(|x| x / hk1).collect());
+            // the next basis vector is w itself, scaled in place (no second vector per step)
+            w.par_iter_mut().for_each(|x| *x /= hk1);
+            v.push(w);
         }
         // y = H^-1 g, x += M^-1 V y
         let mut y = vec![0.0; k_done];
