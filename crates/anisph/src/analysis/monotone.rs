@@ -464,9 +464,8 @@ impl Solves<'_> {
         Ok(x)
     }
 
-    /// Frees the solver's set-up and returns [`Solves::summary`].
-    fn finish(mut self) -> String {
-        self.prepared = None;
+    /// Returns [`Solves::summary`] and frees the solver's set-up (with `self`).
+    fn finish(self) -> String {
         self.summary()
     }
 
@@ -497,29 +496,9 @@ fn assemble_part<const D: usize, S: Scheme<D>>(
 /// particle (reverse breadth-first search from those rows).
 fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool) -> usize {
     let n = a.nrows();
-    // the reverse graph as flat arrays (the pattern of A^T without the diagonal)
-    let mut start = vec![0usize; n + 1];
-    for r in 0..n {
-        for &j in a.row(r).0 {
-            if j as usize != r {
-                start[j as usize + 1] += 1;
-            }
-        }
-    }
-    for j in 0..n {
-        start[j + 1] += start[j];
-    }
-    let mut fill = start[..n].to_vec();
-    let mut from = vec![0u32; start[n]];
-    for r in 0..n {
-        for &j in a.row(r).0 {
-            if j as usize != r {
-                from[fill[j as usize]] = r as u32;
-                fill[j as usize] += 1;
-            }
-        }
-    }
-    drop(fill);
+    // the reverse graph: row j of A^T lists the rows whose equations use unknown j (its
+    // diagonal entry is a self-loop, which the search skips as already seen)
+    let reverse = crate::linalg::amg::transpose(a);
     let mut seen = vec![false; n];
     let mut queue: Vec<usize> = (0..n)
         .filter(|&r| {
@@ -533,7 +512,7 @@ fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool)
         seen[r] = true;
     }
     while let Some(r) = queue.pop() {
-        for &p in &from[start[r]..start[r + 1]] {
+        for &p in reverse.row(r).0 {
             if !seen[p as usize] {
                 seen[p as usize] = true;
                 queue.push(p as usize);
