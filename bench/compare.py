@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """anisph side by side with scipy/numpy/pyamg on the same particles and the same matrices.
 
-    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3] [--hypre]
+    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3] [--pairs 7] [--hypre]
 
 Makes its own virtual environment (target/bench-venv, from bench/requirements.txt) and
 re-runs itself inside it. Then, in one run on one machine:
@@ -13,7 +13,8 @@ re-runs itself inside it. Then, in one run on one machine:
    (linked with OpenMPI, which keeps freed memory, anisph's own allocation-heavy phases ran up
    to 1.8x slower there in an earlier session);
 2. on the exported particles: scipy cKDTree build + query_pairs (the neighbour search a Python
-   user writes) and the numpy assembly of the same two-point SPH operator, 2D and 3D;
+   user writes) and the numpy assembly of the same two-point SPH operator, 2D and 3D; in 2D
+   also `--pairs` back-to-back pairs of `anisph bench --repeat 1` and the numpy assembly;
 3. on the exported matrices: pyamg, Ruge-Stueben and smoothed aggregation, each with GMRES and
    BiCGStab to the same relative residual, best of the four, with OPENBLAS_NUM_THREADS=1
    (2D: the two-point and the full-scheme matrix; 3D: the two-point matrix);
@@ -21,7 +22,9 @@ re-runs itself inside it. Then, in one run on one machine:
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
-"solve_2d", "solve_2d_full", "solve_3d", "spmv_fraction_of_triad"}, ...} plus the raw timings;
+"solve_2d", "solve_2d_full", "solve_3d", "spmv_fraction_of_triad", "assembly_2d_paired",
+"assembly_2d_full_paired"}, ...} plus the raw timings (the *_paired ones are medians over
+back-to-back pairs of runs, `--pairs`, robust to the machine's drift);
 with `--hypre` also "solve_2d_hypre", "solve_2d_full_hypre", "solve_3d_hypre" (hypre GMRES +
 BoomerAMG time / anisph time, from `anisph bench`). For the full scheme anisph's time is the
 faster of its two preconditioning strategies (AMG of the full matrix, or AMG of its spherical
@@ -101,6 +104,47 @@ def numpy_assembly(x, vol, bnd, h, pairs, np, sp):
     return a + sp.diags(diag[unknown])
 
 
+def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
+    """The 2D assembly ratios from back-to-back runs: `a.pairs` times, one `anisph bench
+    --repeat 1` (its two-point and full-scheme assembly times) and one numpy assembly, the one
+    or the other first in turn, so that both sides of a pair see the machine in the same state.
+    The ratios are the medians of the per-pair ratios. (The machine drifts: over the runs of
+    one session the numpy assembly took 2.6 to 5.8 s for the same code.)"""
+    out = os.path.join(a.workdir, "anisph_bench_paired.json")
+    runs = []
+
+    def ours():
+        os.sync()
+        subprocess.check_call([anisph, "bench", "--sizes", str(size), "--dims", "2", "--repeat", "1",
+                               "--tolerance", str(a.tolerance), "--full", "spherical", "--no-locality",
+                               "--json", out], stdout=subprocess.DEVNULL)
+        r = json.load(open(out))["rows"][0]
+        return r["assembly_two_point_seconds"], r["assembly_full_seconds"]
+
+    def peer():
+        os.sync()
+        t = time.perf_counter()
+        numpy_assembly(x, vol, bnd, meta["smoothing_length"], pairs, np, sp)
+        return time.perf_counter() - t
+    print(f"  paired runs: anisph bench --repeat 1 and the numpy assembly, back to back, {a.pairs} times",
+          flush=True)
+    for k in range(a.pairs):
+        if k % 2 == 0:
+            (two, full), t_np = ours(), peer()
+        else:
+            t_np = peer()
+            two, full = ours()
+        runs.append({"order": "anisph first" if k % 2 == 0 else "numpy first", "numpy_seconds": t_np,
+                     "anisph_two_point_seconds": two, "anisph_full_seconds": full})
+        print(f"    pair {k + 1}: numpy {t_np:.3f} s, anisph two-point {two:.3f} s, full {full:.3f} s "
+              f"(ratios {t_np / two:.2f}, {t_np / full:.2f})", flush=True)
+    two_point = [r["numpy_seconds"] / r["anisph_two_point_seconds"] for r in runs]
+    full = [r["numpy_seconds"] / r["anisph_full_seconds"] for r in runs]
+    return {"runs": runs, "assembly_2d": median(two_point), "assembly_2d_full": median(full),
+            "assembly_2d_range": [min(two_point), max(two_point)],
+            "assembly_2d_full_range": [min(full), max(full)]}
+
+
 def pyamg_best(a, b, tol, reps, pyamg, sla, np):
     results = {}
     nb = np.linalg.norm(b)
@@ -160,6 +204,9 @@ def main():
     p.add_argument("--tolerance", type=float, default=1e-8)
     p.add_argument("--json", default="")
     p.add_argument("--workdir", default=os.path.join(ROOT, "target", "bench-compare"))
+    p.add_argument("--pairs", type=int, default=7,
+                   help="2D assembly: back-to-back runs of anisph bench and the numpy assembly, "
+                        "in alternating order (0: none)")
     p.add_argument("--hypre", action="store_true",
                    help="build anisph with the hypre feature and report anisph against BoomerAMG")
     a = p.parse_args()
@@ -233,7 +280,10 @@ def main():
         print(f"    numpy two-point assembly {t_asm:.3f} s ({mat.nnz} non-zeros)", flush=True)
         entry["numpy_assembly_seconds"] = t_asm
         entry["numpy_assembly_nnz"] = int(mat.nnz)
-        del mat, pairs
+        del mat
+        if dim == 2 and a.pairs > 0:
+            entry["paired"] = paired_assembly(a, anisph, sizes[dim], x, vol, bnd, meta, pairs, np, sp)
+        del pairs
 
         def load(name):
             stem = os.path.join(wd, meta[name])
@@ -278,6 +328,10 @@ def main():
         "solve_3d": peer_solve("two_point", 3) / ours_solve(r3, "two_point"),
         "spmv_fraction_of_triad": r2["spmv_gb_per_s"] / triad,
     }
+    paired = peers[2].get("paired")
+    if paired:
+        ratios["assembly_2d_paired"] = paired["assembly_2d"]
+        ratios["assembly_2d_full_paired"] = paired["assembly_2d_full"]
     if a.hypre:
         ratios["solve_2d_hypre"] = hypre_time(r2, "two_point") / ours_solve(r2, "two_point")
         ratios["solve_2d_full_hypre"] = hypre_time(r2, "full") / ours_solve(r2, "full")
