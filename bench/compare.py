@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """anisph side by side with scipy/numpy/pyamg on the same particles and the same matrices.
 
-    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3] [--pairs 7] [--hypre]
+    python3 bench/compare.py [--quick] [--sizes 1e6] [--json FILE] [--repeat 3] [--pairs 8] [--hypre]
 
 Makes its own virtual environment (target/bench-venv, from bench/requirements.txt) and
 re-runs itself inside it. Then, in one run on one machine:
@@ -22,9 +22,9 @@ re-runs itself inside it. Then, in one run on one machine:
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
-"solve_2d", "solve_2d_full", "solve_3d", "spmv_fraction_of_triad", "assembly_2d_paired",
-"assembly_2d_full_paired"}, ...} plus the raw timings (the *_paired ones are medians over
-back-to-back pairs of runs, `--pairs`, robust to the machine's drift);
+"solve_2d", "solve_2d_full", "solve_3d", "spmv_fraction_of_triad", "assembly_2d_warm",
+"assembly_2d_full_warm", "assembly_2d_cold", "assembly_2d_full_cold"}, ...} plus the raw
+timings (the warm and cold ones from back-to-back runs, `--pairs`: see paired_assembly);
 with `--hypre` also "solve_2d_hypre", "solve_2d_full_hypre", "solve_3d_hypre" (hypre GMRES +
 BoomerAMG time / anisph time, from `anisph bench`). For the full scheme anisph's time is the
 faster of its two preconditioning strategies (AMG of the full matrix, or AMG of its spherical
@@ -105,13 +105,15 @@ def numpy_assembly(x, vol, bnd, h, pairs, np, sp):
 
 
 def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
-    """The 2D assembly ratios from back-to-back runs: `a.pairs` times, one `anisph bench
+    """The 2D assembly ratios from back-to-back runs, `a.pairs` pairs of one `anisph bench
     --repeat 1` (its two-point and full-scheme assembly times) and one numpy assembly, the one
-    or the other first in turn, so that both sides of a pair see the machine in the same state.
-    The ratios are the medians of the per-pair ratios. (The machine drifts: over the runs of
-    one session the numpy assembly took 2.6 to 5.8 s for the same code.)"""
+    or the other first in turn: O N N O O N ... Each run is classed by the run just before it.
+    "warm" compares numpy after numpy with anisph after anisph, "cold" numpy after anisph with
+    anisph after numpy (medians of each class). On this virtual machine the class matters:
+    measured, numpy's 10^6 assembly took 2.2-2.5 s after itself and 7.6-8.1 s right after an
+    `anisph bench` process (fresh pages are slow to come back after another process freed
+    3 GB), while anisph's full-scheme assembly took 0.75-0.80 s and 0.77-0.86 s."""
     out = os.path.join(a.workdir, "anisph_bench_paired.json")
-    runs = []
 
     def ours():
         os.sync()
@@ -119,30 +121,42 @@ def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
                                "--tolerance", str(a.tolerance), "--full", "spherical", "--no-locality",
                                "--json", out], stdout=subprocess.DEVNULL)
         r = json.load(open(out))["rows"][0]
-        return r["assembly_two_point_seconds"], r["assembly_full_seconds"]
+        return {"side": "anisph", "two_point_seconds": r["assembly_two_point_seconds"],
+                "full_seconds": r["assembly_full_seconds"]}
 
     def peer():
         os.sync()
         t = time.perf_counter()
         numpy_assembly(x, vol, bnd, meta["smoothing_length"], pairs, np, sp)
-        return time.perf_counter() - t
-    print(f"  paired runs: anisph bench --repeat 1 and the numpy assembly, back to back, {a.pairs} times",
-          flush=True)
-    for k in range(a.pairs):
-        if k % 2 == 0:
-            (two, full), t_np = ours(), peer()
-        else:
-            t_np = peer()
-            two, full = ours()
-        runs.append({"order": "anisph first" if k % 2 == 0 else "numpy first", "numpy_seconds": t_np,
-                     "anisph_two_point_seconds": two, "anisph_full_seconds": full})
-        print(f"    pair {k + 1}: numpy {t_np:.3f} s, anisph two-point {two:.3f} s, full {full:.3f} s "
-              f"(ratios {t_np / two:.2f}, {t_np / full:.2f})", flush=True)
-    two_point = [r["numpy_seconds"] / r["anisph_two_point_seconds"] for r in runs]
-    full = [r["numpy_seconds"] / r["anisph_full_seconds"] for r in runs]
-    return {"runs": runs, "assembly_2d": median(two_point), "assembly_2d_full": median(full),
-            "assembly_2d_range": [min(two_point), max(two_point)],
-            "assembly_2d_full_range": [min(full), max(full)]}
+        return {"side": "numpy", "seconds": time.perf_counter() - t}
+    print(f"  paired runs: anisph bench --repeat 1 and the numpy assembly, {a.pairs} pairs, "
+          "in the order O N N O O N ...", flush=True)
+    runs, before = [], None
+    for k in range(2 * a.pairs):
+        r = ours() if (k + 1) % 4 in (0, 1) else peer()
+        r["after"] = before
+        before = r["side"]
+        runs.append(r)
+        t = (f"two-point {r['two_point_seconds']:.3f} s, full {r['full_seconds']:.3f} s"
+             if r["side"] == "anisph" else f"{r['seconds']:.3f} s")
+        print(f"    {k + 1:2}. {r['side']:<6} after {r['after'] or '-':<6} {t}", flush=True)
+
+    def med(side, after, key):
+        v = [r[key] for r in runs if r["side"] == side and r["after"] == after]
+        return median(v) if v else None
+    res = {"runs": runs}
+    for state, (n_after, o_after) in (("warm", ("numpy", "anisph")), ("cold", ("anisph", "numpy"))):
+        t_np = med("numpy", n_after, "seconds")
+        two, full = med("anisph", o_after, "two_point_seconds"), med("anisph", o_after, "full_seconds")
+        if t_np is None or two is None:
+            print(f"  {state}: too few pairs for both sides", flush=True)
+            continue
+        res[state] = {"numpy_seconds": t_np, "anisph_two_point_seconds": two,
+                      "anisph_full_seconds": full, "assembly_2d": t_np / two,
+                      "assembly_2d_full": t_np / full}
+        print(f"  {state}: numpy {t_np:.3f} s, anisph two-point {two:.3f} s, full {full:.3f} s: "
+              f"ratios {t_np / two:.2f}, {t_np / full:.2f}", flush=True)
+    return res
 
 
 def pyamg_best(a, b, tol, reps, pyamg, sla, np):
@@ -204,9 +218,10 @@ def main():
     p.add_argument("--tolerance", type=float, default=1e-8)
     p.add_argument("--json", default="")
     p.add_argument("--workdir", default=os.path.join(ROOT, "target", "bench-compare"))
-    p.add_argument("--pairs", type=int, default=7,
-                   help="2D assembly: back-to-back runs of anisph bench and the numpy assembly, "
-                        "in alternating order (0: none)")
+    p.add_argument("--pairs", type=int, default=8,
+                   help="2D assembly: pairs of back-to-back runs of anisph bench and the numpy "
+                        "assembly, in the order O N N O O N ... (3 or more for both the warm "
+                        "and the cold ratios; 0: none)")
     p.add_argument("--hypre", action="store_true",
                    help="build anisph with the hypre feature and report anisph against BoomerAMG")
     a = p.parse_args()
@@ -330,8 +345,9 @@ def main():
     }
     paired = peers[2].get("paired")
     if paired:
-        ratios["assembly_2d_paired"] = paired["assembly_2d"]
-        ratios["assembly_2d_full_paired"] = paired["assembly_2d_full"]
+        for state in (s for s in ("warm", "cold") if s in paired):
+            ratios[f"assembly_2d_{state}"] = paired[state]["assembly_2d"]
+            ratios[f"assembly_2d_full_{state}"] = paired[state]["assembly_2d_full"]
     if a.hypre:
         ratios["solve_2d_hypre"] = hypre_time(r2, "two_point") / ours_solve(r2, "two_point")
         ratios["solve_2d_full_hypre"] = hypre_time(r2, "full") / ours_solve(r2, "full")
