@@ -110,9 +110,10 @@ def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
     or the other first in turn: O N N O O N ... Each run is classed by the run just before it.
     "warm" compares numpy after numpy with anisph after anisph, "cold" numpy after anisph with
     anisph after numpy (medians of each class). On this virtual machine the class matters:
-    measured, numpy's 10^6 assembly took 2.2-2.5 s after itself and 7.6-8.1 s right after an
-    `anisph bench` process (fresh pages are slow to come back after another process freed
-    3 GB), while anisph's full-scheme assembly took 0.75-0.80 s and 0.77-0.86 s."""
+    measured (two runs of this script), numpy's 10^6 assembly took 2.2-2.7 s after itself and
+    7.4-8.5 s right after an `anisph bench` process (freed pages go back to the host, free page
+    reporting, and are slow to come back), while anisph's full-scheme assembly took
+    0.75-0.80 s and 0.77-0.93 s."""
     out = os.path.join(a.workdir, "anisph_bench_paired.json")
 
     def ours():
