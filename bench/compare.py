@@ -104,9 +104,15 @@ def numpy_assembly(x, vol, bnd, h, pairs, np, sp):
     return a + sp.diags(diag[unknown])
 
 
-def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
+def bench_command(binary, size, dim, repeat, tolerance, json_file):
+    """`anisph bench` at one size and dimension, writing its JSON to `json_file`."""
+    return [binary, "bench", "--sizes", str(size), "--dims", str(dim), "--repeat", str(repeat),
+            "--tolerance", str(tolerance), "--json", json_file]
+
+
+def paired_assembly(a, anisph, size, assemble):
     """The 2D assembly ratios from back-to-back runs, `a.pairs` pairs of one `anisph bench
-    --repeat 1` (its two-point and full-scheme assembly times) and one numpy assembly, the one
+    --repeat 1` (its two-point and full-scheme assembly times) and one numpy assembly (`assemble()`), the one
     or the other first in turn: O N N O O N ... Each run is classed by the run just before it.
     "warm" compares numpy after numpy with anisph after anisph, "cold" numpy after anisph with
     anisph after numpy (medians of each class). On this virtual machine the class matters:
@@ -118,9 +124,8 @@ def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
 
     def ours():
         os.sync()
-        subprocess.check_call([anisph, "bench", "--sizes", str(size), "--dims", "2", "--repeat", "1",
-                               "--tolerance", str(a.tolerance), "--full", "spherical", "--no-locality",
-                               "--json", out], stdout=subprocess.DEVNULL)
+        subprocess.check_call(bench_command(anisph, size, 2, 1, a.tolerance, out)
+                              + ["--full", "spherical", "--no-locality"], stdout=subprocess.DEVNULL)
         r = json.load(open(out))["rows"][0]
         return {"side": "anisph", "two_point_seconds": r["assembly_two_point_seconds"],
                 "full_seconds": r["assembly_full_seconds"]}
@@ -128,7 +133,7 @@ def paired_assembly(a, anisph, size, x, vol, bnd, meta, pairs, np, sp):
     def peer():
         os.sync()
         t = time.perf_counter()
-        numpy_assembly(x, vol, bnd, meta["smoothing_length"], pairs, np, sp)
+        assemble()
         return {"side": "numpy", "seconds": time.perf_counter() - t}
     print(f"  paired runs: anisph bench --repeat 1 and the numpy assembly, {a.pairs} pairs, "
           "in the order O N N O O N ...", flush=True)
@@ -254,10 +259,8 @@ def main():
         # (measured: a 2D 1e6 full-scheme assembly right after 1.5 GB written without a sync
         # took 0.98 s, twice, against 0.89 and 0.79 s after one)
         os.sync()
-        subprocess.check_call([anisph, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
-                               "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
-                               "--json", bench_json, "--export-matrix", a.workdir,
-                               "--export-format", "binary"]
+        subprocess.check_call(bench_command(anisph, sizes[dim], dim, a.repeat, a.tolerance, bench_json)
+                              + ["--export-matrix", a.workdir, "--export-format", "binary"]
                               # 3D is compared on the two-point matrix only; the full 3D scheme
                               # with AMG of the full matrix does not fit in 24 GiB at 1e6
                               + (["--full", "none"] if dim == 3 else []))
@@ -266,9 +269,8 @@ def main():
             hypre_json = os.path.join(a.workdir, f"anisph_bench_{dim}d_hypre.json")
             print(f"hypre rows (hypre-linked binary) at N = {sizes[dim]:.0e}, dimension {dim}", flush=True)
             os.sync()
-            subprocess.check_call([anisph_hypre, "bench", "--sizes", str(sizes[dim]), "--dims", str(dim),
-                                   "--repeat", str(a.repeat), "--tolerance", str(a.tolerance),
-                                   "--json", hypre_json, "--no-locality"]
+            subprocess.check_call(bench_command(anisph_hypre, sizes[dim], dim, a.repeat, a.tolerance,
+                                                hypre_json) + ["--no-locality"]
                                   + (["--full", "none"] if dim == 3 else []))
             hr = json.load(open(hypre_json))["rows"][0]
             for key in ("hypre_two_point", "hypre_full"):
@@ -291,14 +293,15 @@ def main():
         pairs, t_search = timed(a.repeat, search)
         print(f"    {t_search:.3f} s ({len(pairs)} pairs)", flush=True)
         entry = {"particles": len(x), "ckdtree_seconds": t_search, "pairs": int(len(pairs))}
-        mat, t_asm = timed(a.repeat, lambda: numpy_assembly(x, vol, bnd, meta["smoothing_length"],
-                                                            pairs, np, sp))
+        def assemble():
+            return numpy_assembly(x, vol, bnd, meta["smoothing_length"], pairs, np, sp)
+        mat, t_asm = timed(a.repeat, assemble)
         print(f"    numpy two-point assembly {t_asm:.3f} s ({mat.nnz} non-zeros)", flush=True)
         entry["numpy_assembly_seconds"] = t_asm
         entry["numpy_assembly_nnz"] = int(mat.nnz)
         del mat
         if dim == 2 and a.pairs > 0:
-            entry["paired"] = paired_assembly(a, anisph, sizes[dim], x, vol, bnd, meta, pairs, np, sp)
+            entry["paired"] = paired_assembly(a, anisph, sizes[dim], assemble)
         del pairs
 
         def load(name):
