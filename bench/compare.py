@@ -112,14 +112,14 @@ def bench_command(binary, size, dim, repeat, tolerance, json_file):
 
 def paired_assembly(a, anisph, size, assemble):
     """The 2D assembly ratios from back-to-back runs, `a.pairs` pairs of one `anisph bench
-    --repeat 1` (its two-point and full-scheme assembly times) and one numpy assembly (`assemble()`), the one
-    or the other first in turn: O N N O O N ... Each run is classed by the run just before it.
-    "warm" compares numpy after numpy with anisph after anisph, "cold" numpy after anisph with
-    anisph after numpy (medians of each class). On this virtual machine the class matters:
-    measured (two runs of this script), numpy's 10^6 assembly took 2.2-2.7 s after itself and
-    7.4-8.5 s right after an `anisph bench` process (freed pages go back to the host, free page
-    reporting, and are slow to come back), while anisph's full-scheme assembly took
-    0.75-0.80 s and 0.77-0.93 s."""
+    --repeat 1` (its two-point and full-scheme assembly times) and one numpy assembly
+    (`assemble()`), the one or the other first in turn: O N N O O N ... Each run is classed by
+    the run just before it. "warm" compares numpy after numpy with anisph after anisph, "cold"
+    numpy after anisph with anisph after numpy (medians of each class). On this virtual
+    machine the class matters: measured (runs M, N and O in the README), numpy's 10^6 assembly
+    took 2.2-4.1 s after itself and 5.5-8.5 s right after an `anisph bench` process (freed
+    pages go back to the host, free page reporting, and are slow to come back), while
+    anisph's full-scheme assembly took 0.75-0.81 s and 0.77-0.93 s."""
     out = os.path.join(a.workdir, "anisph_bench_paired.json")
 
     def ours():
