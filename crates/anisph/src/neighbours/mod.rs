@@ -155,12 +155,14 @@ mod tests {
             prop_assert_eq!(cell_grid(&p, r), brute_force(&p, r));
         }
 
-        /// The scalar candidate loop and sort, which CPUs without AVX-512 run (on this one,
-        /// `cell_grid` runs the vector ones).
+        /// Every candidate loop and sort this CPU runs (`cell_grid` runs only the fastest):
+        /// the scalar ones, and AVX2 and AVX-512 where the CPU has them.
         #[test]
-        fn scalar_cell_grid_equals_brute_force(p in points3(300), q in points2(300), r in 0.01f64..0.6) {
-            prop_assert_eq!(cell_grid::cell_grid_with(&p, r, scan::Scan::Scalar), brute_force(&p, r));
-            prop_assert_eq!(cell_grid::cell_grid_with(&q, r, scan::Scan::Scalar), brute_force(&q, r));
+        fn every_scan_cell_grid_equals_brute_force(p in points3(300), q in points2(300), r in 0.01f64..0.6) {
+            for s in scan::Scan::available() {
+                prop_assert_eq!(cell_grid::cell_grid_with(&p, r, s), brute_force(&p, r), "{:?}", s);
+                prop_assert_eq!(cell_grid::cell_grid_with(&q, r, s), brute_force(&q, r), "{:?}", s);
+            }
         }
 
         #[test]
@@ -179,11 +181,9 @@ mod tests {
         let expect = brute_force(&p, 2.0);
         // an interior point has 26 lattice points strictly within 2 (and 6 exactly at 2)
         assert_eq!(expect.row(2 + 2 * 6 + 2 * 36).len(), 26);
-        assert_eq!(cell_grid(&p, 2.0), expect);
-        assert_eq!(
-            cell_grid::cell_grid_with(&p, 2.0, scan::Scan::Scalar),
-            expect
-        );
+        for s in scan::Scan::available() {
+            assert_eq!(cell_grid::cell_grid_with(&p, 2.0, s), expect, "{s:?}");
+        }
     }
 
     /// The search reserves room for each chunk's rows from the mean density; a cluster far
@@ -205,7 +205,9 @@ mod tests {
         let l = cell_grid(&p, 0.03);
         assert!(l.mean_count() > 100.0, "the cluster is dense");
         assert_eq!(l, brute_force(&p, 0.03));
-        assert_eq!(cell_grid::cell_grid_with(&p, 0.03, scan::Scan::Scalar), l);
+        for s in scan::Scan::available() {
+            assert_eq!(cell_grid::cell_grid_with(&p, 0.03, s), l, "{s:?}");
+        }
     }
 
     #[test]

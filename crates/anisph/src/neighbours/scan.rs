@@ -1,14 +1,21 @@
 //! The innermost work of the cell-list search: test one point's runs of candidates and keep
 //! the indices within the radius, then sort the row.
 //!
-//! Two versions that return the same rows, bit for bit: a scalar one, and one with AVX-512
-//! (`avx512f` + `avx512vl`, chosen at run time) that tests eight candidates per instruction,
-//! packs the hits with `vpcompressd`, and sorts rows of up to 128 entries by rank. The scalar
-//! loop is bound by its instruction count (about 20 per candidate). On the bench's 3D 10⁶
-//! cloud the whole search took 0.41–0.47 s with the vector version and 0.72–0.73 s with the
-//! scalar one (CHANGELOG). Both compute the squared distance as `((0 + t₀²) + t₁²) + t₂²` with
-//! separate multiplies and adds (no fused multiply-add), so a pair on the edge of the ball is
-//! decided the same way by both.
+//! Three versions that return the same rows, bit for bit, chosen at run time ([`Scan::detect`]):
+//! - AVX-512 (`avx512f` + `avx512vl`): eight candidates per instruction, the hits packed with
+//!   `vpcompressd`; rows of up to 128 entries sorted by rank (16 compares at a time);
+//! - AVX2: four candidates per instruction, the hits packed with `pshufb` from a table of the
+//!   16 masks; rows of up to 128 entries sorted by rank (8 compares at a time, on entries
+//!   offset by 2³¹ since AVX2 compares signed integers);
+//! - scalar, and `sort_unstable`: any target. Its loop is bound by its instruction count
+//!   (about 20 per candidate).
+//!
+//! `cell_grid` alone on the bench's 10⁶ clouds (medians of 5, alternating three times; the
+//! environment variable `ANISPH_SCAN=scalar|avx2` caps the choice): 3D 0.41–0.46 s with
+//! AVX-512, 0.47–0.50 s with AVX2, 0.69–0.74 s scalar; 2D 0.117–0.129 s, 0.117–0.120 s and
+//! 0.131–0.148 s. All compute the squared distance as `((0 + t₀²) + t₁²) + t₂²` with separate
+//! multiplies and adds (no fused multiply-add), so a pair on the edge of the ball is decided
+//! the same way by all.
 //!
 //! One of the two places in the library with `unsafe` (STYLE: a measured hot path; the other
 //! is `linalg/prefetch.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
@@ -19,26 +26,46 @@
 pub(crate) enum Scan {
     /// Plain Rust, any target.
     Scalar,
+    /// AVX2; only constructed by [`Scan::detect`] when the CPU has it.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
     /// AVX-512F/VL; only constructed by [`Scan::detect`] when the CPU has it.
     #[cfg(target_arch = "x86_64")]
     Avx512,
 }
 
 impl Scan {
-    /// The fastest loop this CPU runs; the scalar one if the environment variable
-    /// `ANISPH_SCALAR` is set (to compare, or to rule the vector code out).
+    /// The fastest loop this CPU runs, at most the one the environment variable `ANISPH_SCAN`
+    /// names (`scalar`, `avx2` or `avx512`; to compare, or to rule the vector code out).
     pub(crate) fn detect() -> Self {
-        if std::env::var_os("ANISPH_SCALAR").is_some() {
-            return Scan::Scalar;
-        }
+        let cap = std::env::var("ANISPH_SCAN").unwrap_or_default();
+        Self::available()
+            .into_iter()
+            .rev()
+            .find(|s| match cap.as_str() {
+                "scalar" => *s == Scan::Scalar,
+                #[cfg(target_arch = "x86_64")]
+                "avx2" => *s != Scan::Avx512,
+                _ => true,
+            })
+            .unwrap_or(Scan::Scalar)
+    }
+
+    /// The loops this CPU runs, slowest first.
+    pub(crate) fn available() -> Vec<Self> {
+        #[allow(unused_mut)]
+        let mut all = vec![Scan::Scalar];
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("popcnt")
         {
-            return Scan::Avx512;
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx2") && has!("popcnt") {
+                all.push(Scan::Avx2);
+            }
+            if has!("avx512f") && has!("avx512vl") && has!("popcnt") {
+                all.push(Scan::Avx512);
+            }
         }
-        Scan::Scalar
+        all
     }
 
     /// Slack that `dst` needs past `pos + candidates` (the vector loop stores eight lanes at a
@@ -82,6 +109,10 @@ impl Scan {
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
             Scan::Avx512 => unsafe { avx512(coords, js, runs, p, r2, own, dst, pos) },
+            // SAFETY: `Avx2` is only built by `detect` after checking the features; the
+            // lengths were checked above.
+            #[cfg(target_arch = "x86_64")]
+            Scan::Avx2 => unsafe { avx2(coords, js, runs, p, r2, own, dst, pos) },
         }
     }
 }
@@ -100,6 +131,11 @@ impl Scan {
             Scan::Avx512 if row.len() <= 128 => {
                 // SAFETY: `Avx512` is only built by `detect` after checking the features.
                 unsafe { rank_sort_avx512(row) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Scan::Avx2 if row.len() <= 128 => {
+                // SAFETY: `Avx2` is only built by `detect` after checking the features.
+                unsafe { rank_sort_avx2(row) }
             }
             _ => row.sort_unstable(),
         }
@@ -174,6 +210,78 @@ unsafe fn rank_sort_blocks<const B: usize>(row: &mut [u32]) {
         };
     }
     row.copy_from_slice(&sorted[..n]);
+}
+
+/// # Safety
+/// The CPU must have `avx2`; `row.len() <= 128` and its entries distinct.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn rank_sort_avx2(row: &mut [u32]) {
+    match row.len().div_ceil(16) {
+        0 | 1 => rank_sort_blocks_avx2::<2>(row),
+        2 => rank_sort_blocks_avx2::<4>(row),
+        3 => rank_sort_blocks_avx2::<6>(row),
+        4 => rank_sort_blocks_avx2::<8>(row),
+        5 => rank_sort_blocks_avx2::<10>(row),
+        6 => rank_sort_blocks_avx2::<12>(row),
+        7 => rank_sort_blocks_avx2::<14>(row),
+        _ => rank_sort_blocks_avx2::<16>(row),
+    }
+}
+
+/// [`rank_sort_blocks`] with AVX2: `B` registers of 8 entries. AVX2 compares signed
+/// integers only, so both sides are offset by 2³¹ first; the ranks are stored and the entries
+/// placed by scalar stores (no scatter).
+///
+/// # Safety
+/// The CPU must have `avx2`; `row.len() <= 8 * B <= 128` and its entries distinct.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn rank_sort_blocks_avx2<const B: usize>(row: &mut [u32]) {
+    use std::arch::x86_64::*;
+    let n = row.len();
+    debug_assert!(n <= 8 * B && B <= 16);
+    let bias = _mm256_set1_epi32(i32::MIN);
+    let v: [__m256i; B] = std::array::from_fn(|k| {
+        let x = if 8 * k + 8 <= n {
+            // SAFETY: reads row[8k..8k + 8], inside.
+            unsafe { _mm256_loadu_si256(row.as_ptr().add(8 * k).cast::<__m256i>()) }
+        } else {
+            let mut part = [0u32; 8];
+            let live = n.saturating_sub(8 * k);
+            if live > 0 {
+                part[..live].copy_from_slice(&row[8 * k..n]);
+            }
+            // SAFETY: reads the 8 entries of `part`.
+            unsafe { _mm256_loadu_si256(part.as_ptr().cast::<__m256i>()) }
+        };
+        _mm256_xor_si256(x, bias)
+    });
+    let mut rank = [_mm256_setzero_si256(); B];
+    for &y in row.iter() {
+        let y = _mm256_set1_epi32((y ^ 0x8000_0000) as i32);
+        for k in 0..B {
+            // lanes above y are all ones (-1): subtracting counts y below them
+            rank[k] = _mm256_sub_epi32(rank[k], _mm256_cmpgt_epi32(v[k], y));
+        }
+    }
+    // the ranks of the live lanes are a permutation of 0..n (distinct entries); every entry is
+    // in `v`, so the row can be written over
+    for k in 0..B.min(n.div_ceil(8)) {
+        let (mut x, mut r) = ([0u32; 8], [0u32; 8]);
+        // SAFETY: writes the 8 entries of `x` and of `r`.
+        unsafe {
+            _mm256_storeu_si256(
+                x.as_mut_ptr().cast::<__m256i>(),
+                _mm256_xor_si256(v[k], bias),
+            );
+            _mm256_storeu_si256(r.as_mut_ptr().cast::<__m256i>(), rank[k]);
+        }
+        for l in 0..(n - 8 * k).min(8) {
+            row[r[l] as usize] = x[l];
+        }
+    }
 }
 
 /// Branch-free compaction: every candidate is written, the count advances only for a
@@ -254,29 +362,118 @@ unsafe fn avx512<const D: usize>(
     pos
 }
 
+/// For each mask of 4 lanes, the `pshufb` control that packs the 32-bit lanes of the mask to
+/// the front, in order (the rest zero).
+#[cfg(target_arch = "x86_64")]
+const PACK4: [[u8; 16]; 16] = {
+    let mut table = [[0x80u8; 16]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut lane, mut out) = (0, 0);
+        while lane < 4 {
+            if m >> lane & 1 != 0 {
+                let mut b = 0;
+                while b < 4 {
+                    table[m][4 * out + b] = (4 * lane + b) as u8;
+                    b += 1;
+                }
+                out += 1;
+            }
+            lane += 1;
+        }
+        m += 1;
+    }
+    table
+};
+
+/// The candidate loop with AVX2: four candidates at a time, packed with `pshufb` from a table
+/// of the 16 masks; a run's last one to three candidates by the scalar loop.
+///
+/// # Safety
+/// The CPU must have `avx2` and `popcnt`; `dst.len() >= pos + (candidates) + Scan::SLACK`
+/// and every range inside `js` and every `coords[k]`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn avx2<const D: usize>(
+    coords: [&[f64]; D],
+    js: &[u32],
+    runs: &[std::ops::Range<usize>],
+    p: &[f64; D],
+    r2: f64,
+    own: u32,
+    dst: &mut [u32],
+    mut pos: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    let pv: [__m256d; D] = std::array::from_fn(|k| _mm256_set1_pd(p[k]));
+    let r2v = _mm256_set1_pd(r2);
+    let ownv = _mm_set1_epi32(own as i32);
+    for r in runs {
+        let mut c = r.start;
+        while c + 4 <= r.end {
+            let mut d2 = _mm256_setzero_pd();
+            for k in 0..D {
+                // SAFETY: reads coords[k][c..c + 4], inside (c + 4 <= r.end <= len).
+                let x = unsafe { _mm256_loadu_pd(coords[k].as_ptr().add(c)) };
+                let t = _mm256_sub_pd(x, pv[k]);
+                d2 = _mm256_add_pd(d2, _mm256_mul_pd(t, t));
+            }
+            // SAFETY: reads js[c..c + 4], inside.
+            let j = unsafe { _mm_loadu_si128(js.as_ptr().add(c).cast::<__m128i>()) };
+            let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, r2v));
+            let same = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(j, ownv)));
+            let keep = (near & !same & 0xf) as usize;
+            // SAFETY: reads the 16 bytes of one table row.
+            let control = unsafe { _mm_loadu_si128(PACK4[keep].as_ptr().cast::<__m128i>()) };
+            let packed = _mm_shuffle_epi8(j, control);
+            // SAFETY: writes dst[pos..pos + 4]; pos is at most pos₀ plus the candidates before
+            // this block, so pos + 4 <= pos₀ + (candidates) + SLACK <= dst.len().
+            unsafe { _mm_storeu_si128(dst.as_mut_ptr().add(pos).cast::<__m128i>(), packed) };
+            pos += keep.count_ones() as usize;
+            c += 4;
+        }
+        let tail = c..r.end;
+        pos = scalar(
+            coords,
+            js,
+            std::slice::from_ref(&tail),
+            p,
+            r2,
+            own,
+            dst,
+            pos,
+        );
+    }
+    pos
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
 
     proptest! {
-        /// The detected sort (the rank sort on AVX-512 for rows up to 128) sorts distinct
-        /// entries, of every length around the block edges.
+        /// Every sort this CPU runs (the rank sorts with AVX2 and AVX-512 for rows up to 128)
+        /// sorts distinct entries, of every length around the block edges.
         #[test]
-        fn detected_sort_sorts_distinct_rows(
+        fn every_sort_sorts_distinct_rows(
             set in prop::collection::hash_set(any::<u32>(), 0..200),
         ) {
-            let mut row: Vec<u32> = set.into_iter().collect();
+            let row: Vec<u32> = set.into_iter().collect();
             let mut expect = row.clone();
             expect.sort_unstable();
-            Scan::detect().sort(&mut row);
-            prop_assert_eq!(row, expect);
+            for scan in Scan::available() {
+                let mut sorted = row.clone();
+                scan.sort(&mut sorted);
+                prop_assert_eq!(&sorted, &expect, "{:?}", scan);
+            }
         }
 
-        /// The vector loop returns exactly the scalar loop's indices (on a CPU without
-        /// AVX-512 both sides are the scalar loop), including pairs exactly on the radius.
+        /// Every vector loop this CPU runs returns exactly the scalar loop's indices,
+        /// including pairs exactly on the radius.
         #[test]
-        fn detected_scan_equals_scalar(
+        fn every_scan_equals_scalar(
             pts in prop::collection::vec((-2i32..=2, -2i32..=2, -2i32..=2), 0..40),
             own in 0u32..40,
         ) {
@@ -285,13 +482,16 @@ mod tests {
             let ys: Vec<f64> = pts.iter().map(|q| f64::from(q.1) * 0.5).collect();
             let zs: Vec<f64> = pts.iter().map(|q| f64::from(q.2) * 0.5).collect();
             let js: Vec<u32> = (0..pts.len() as u32).collect();
-            let p = [0.25, 0.0, -0.5];
+            let p = [0.5, 0.0, -0.5];
             let mut a = vec![u32::MAX; 3 + js.len() + Scan::SLACK];
             let mut b = a.clone();
             let runs = [0..js.len() / 3, js.len() / 2..js.len()];
             let na = Scan::Scalar.point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut a, 3);
-            let nb = Scan::detect().point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut b, 3);
-            prop_assert_eq!(&a[..na], &b[..nb]);
+            for scan in Scan::available() {
+                b.fill(u32::MAX);
+                let nb = scan.point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut b, 3);
+                prop_assert_eq!(&a[..na], &b[..nb], "{:?}", scan);
+            }
             let expect: Vec<u32> = runs.iter().flat_map(|r| js[r.clone()].iter().copied()).filter(|&j| {
                 let c = j as usize;
                 let d2 = (xs[c] - p[0]).powi(2) + (ys[c] - p[1]).powi(2) + (zs[c] - p[2]).powi(2);
