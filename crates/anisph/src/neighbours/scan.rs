@@ -146,21 +146,30 @@ impl Scan {
     }
 }
 
+/// `$f::<B>($row)` with the fewest registers `B` that hold the row (at most 128 entries),
+/// `$per` registers for every 16 entries.
+#[cfg(target_arch = "x86_64")]
+macro_rules! by_sixteen {
+    ($f:ident, $row:expr, $per:literal) => {
+        match $row.len().div_ceil(16) {
+            0 | 1 => $f::<$per>($row),
+            2 => $f::<{ 2 * $per }>($row),
+            3 => $f::<{ 3 * $per }>($row),
+            4 => $f::<{ 4 * $per }>($row),
+            5 => $f::<{ 5 * $per }>($row),
+            6 => $f::<{ 6 * $per }>($row),
+            7 => $f::<{ 7 * $per }>($row),
+            _ => $f::<{ 8 * $per }>($row),
+        }
+    };
+}
+
 /// # Safety
 /// The CPU must have `avx512f`; `row.len() <= 128` and its entries distinct.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn rank_sort_avx512(row: &mut [u32]) {
-    match row.len().div_ceil(16) {
-        0 | 1 => rank_sort_blocks::<1>(row),
-        2 => rank_sort_blocks::<2>(row),
-        3 => rank_sort_blocks::<3>(row),
-        4 => rank_sort_blocks::<4>(row),
-        5 => rank_sort_blocks::<5>(row),
-        6 => rank_sort_blocks::<6>(row),
-        7 => rank_sort_blocks::<7>(row),
-        _ => rank_sort_blocks::<8>(row),
-    }
+    by_sixteen!(rank_sort_blocks, row, 1)
 }
 
 /// Rank sort of `row` (at most `16 * B` distinct entries) held in `B` registers.
@@ -217,16 +226,7 @@ unsafe fn rank_sort_blocks<const B: usize>(row: &mut [u32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn rank_sort_avx2(row: &mut [u32]) {
-    match row.len().div_ceil(16) {
-        0 | 1 => rank_sort_blocks_avx2::<2>(row),
-        2 => rank_sort_blocks_avx2::<4>(row),
-        3 => rank_sort_blocks_avx2::<6>(row),
-        4 => rank_sort_blocks_avx2::<8>(row),
-        5 => rank_sort_blocks_avx2::<10>(row),
-        6 => rank_sort_blocks_avx2::<12>(row),
-        7 => rank_sort_blocks_avx2::<14>(row),
-        _ => rank_sort_blocks_avx2::<16>(row),
-    }
+    by_sixteen!(rank_sort_blocks_avx2, row, 2)
 }
 
 /// [`rank_sort_blocks`] with AVX2: `B` registers of 8 entries. AVX2 compares signed
