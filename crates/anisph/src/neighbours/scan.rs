@@ -26,10 +26,10 @@
 pub(crate) enum Scan {
     /// Plain Rust, any target.
     Scalar,
-    /// AVX2; only constructed by [`Scan::detect`] when the CPU has it.
+    /// AVX2; only constructed by [`Scan::available`] when the CPU has it.
     #[cfg(target_arch = "x86_64")]
     Avx2,
-    /// AVX-512F/VL; only constructed by [`Scan::detect`] when the CPU has it.
+    /// AVX-512F/VL; only constructed by [`Scan::available`] when the CPU has it.
     #[cfg(target_arch = "x86_64")]
     Avx512,
 }
@@ -68,8 +68,8 @@ impl Scan {
         all
     }
 
-    /// Slack that `dst` needs past `pos + candidates` (the vector loop stores eight lanes at a
-    /// time, of which only the hits are kept).
+    /// Slack that `dst` needs past `pos + candidates` (the vector loops store four or eight
+    /// lanes at a time, of which only the hits are kept).
     pub(crate) const SLACK: usize = 8;
 
     /// For each range `r` of `runs` in turn, writes into `dst[pos..]` the indices `js[c]`
@@ -105,11 +105,11 @@ impl Scan {
         );
         match self {
             Scan::Scalar => scalar(coords, js, runs, p, r2, own, dst, pos),
-            // SAFETY: `Avx512` is only built by `detect` after checking the features; the
+            // SAFETY: `Avx512` is only built by `available` after checking the features; the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
             Scan::Avx512 => unsafe { avx512(coords, js, runs, p, r2, own, dst, pos) },
-            // SAFETY: `Avx2` is only built by `detect` after checking the features; the
+            // SAFETY: `Avx2` is only built by `available` after checking the features; the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
             Scan::Avx2 => unsafe { avx2(coords, js, runs, p, r2, own, dst, pos) },
@@ -129,12 +129,12 @@ impl Scan {
         match self {
             #[cfg(target_arch = "x86_64")]
             Scan::Avx512 if row.len() <= 128 => {
-                // SAFETY: `Avx512` is only built by `detect` after checking the features.
+                // SAFETY: `Avx512` is only built by `available` after checking the features.
                 unsafe { rank_sort_avx512(row) }
             }
             #[cfg(target_arch = "x86_64")]
             Scan::Avx2 if row.len() <= 128 => {
-                // SAFETY: `Avx2` is only built by `detect` after checking the features.
+                // SAFETY: `Avx2` is only built by `available` after checking the features.
                 unsafe { rank_sort_avx2(row) }
             }
             _ => row.sort_unstable(),
