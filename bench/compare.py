@@ -264,7 +264,10 @@ def main():
                               # 3D is compared on the two-point matrix only; the full 3D scheme
                               # with AMG of the full matrix does not fit in 24 GiB at 1e6
                               + (["--full", "none"] if dim == 3 else []))
-        ours[dim] = json.load(open(bench_json))["rows"][0]
+        bench = json.load(open(bench_json))
+        ours[dim] = bench["rows"][0]
+        # which candidate loop ran (ANISPH_SCAN caps it), so the neighbour ratios say what they measure
+        ours[dim]["neighbour_search"] = bench["neighbour_search"]
         if a.hypre:
             hypre_json = os.path.join(a.workdir, f"anisph_bench_{dim}d_hypre.json")
             print(f"hypre rows (hypre-linked binary) at N = {sizes[dim]:.0e}, dimension {dim}", flush=True)
@@ -366,7 +369,8 @@ def main():
         m = ours[dim].get("assembly_two_point_memory_ratio")
         if m:
             print(f"{dim}D two-point assembly: resident memory growth {m:.2f}x the matrix")
-    print(f"\nSTREAM triad {triad:.1f} GB/s ({how}); anisph SpMV {r2['spmv_gb_per_s']:.1f} GB/s (2D full)")
+    print(f"\nanisph neighbour search: {ours[2]['neighbour_search']} (2D), {ours[3]['neighbour_search']} (3D)")
+    print(f"STREAM triad {triad:.1f} GB/s ({how}); anisph SpMV {r2['spmv_gb_per_s']:.1f} GB/s (2D full)")
     print("ratios (peer time / anisph time; spmv: fraction of triad):")
     for k, v in ratios.items():
         print(f"  {k:<24} {v:8.2f}")

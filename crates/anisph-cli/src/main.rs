@@ -37,7 +37,21 @@ enum Command {
 fn main() -> ExitCode {
     quiet_on_broken_pipe();
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result = anisph::neighbours::check_environment()
+        .map_err(anyhow::Error::from)
+        .and_then(|()| run(cli.command));
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(exit_code(&e))
+        }
+    }
+}
+
+/// Runs one subcommand.
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Study(args) => commands::study::run(&args),
         Command::Monotone(args) => commands::monotone::run(&args),
         Command::Solve(args) => commands::solve::run(&args),
@@ -46,13 +60,6 @@ fn main() -> ExitCode {
         Command::Schemes => {
             commands::schemes::run();
             Ok(())
-        }
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(exit_code(&e))
         }
     }
 }

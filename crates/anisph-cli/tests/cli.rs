@@ -762,6 +762,62 @@ fn new_studies_run_and_write_json() {
 }
 
 #[test]
+fn anisph_scan_caps_the_reported_neighbour_search_and_a_bad_value_is_an_input_error() {
+    let run = |value: Option<&str>, args: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_anisph"));
+        match value {
+            Some(v) => c.env("ANISPH_SCAN", v),
+            None => c.env_remove("ANISPH_SCAN"),
+        };
+        c.args(args).output().unwrap()
+    };
+    let out = run(Some("avx3"), &["schemes"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("ANISPH_SCAN") && err.contains("`avx3`"),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    let d = scratch("scan");
+    let j = d.join("bench.json");
+    let bench = [
+        "bench",
+        "--sizes",
+        "400",
+        "--dims",
+        "2",
+        "--repeat",
+        "1",
+        "--full",
+        "none",
+        "--no-locality",
+        "--json",
+        j.to_str().unwrap(),
+    ];
+    let version = |value| {
+        assert_ok(&run(value, &bench));
+        read_json(&j)["neighbour_search"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(version(Some("scalar")), "scalar");
+    let fastest = version(None);
+    assert!(
+        ["scalar", "avx2", "avx512"].contains(&fastest.as_str()),
+        "{fastest}"
+    );
+    // a cap above what the CPU has caps nothing; an empty value is no cap
+    assert_eq!(version(Some("avx512")), fastest);
+    assert_eq!(version(Some("")), fastest);
+    let capped = version(Some("avx2"));
+    assert!(["scalar", "avx2"].contains(&capped.as_str()), "{capped}");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
 fn bench_writes_json_and_the_exported_systems() {
     let d = scratch("bench");
     let j = d.join("bench.json");

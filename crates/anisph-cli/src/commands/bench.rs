@@ -543,10 +543,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         "anisph bench: jittered lattice (eps 0.1), kappa 1.3, cubic spline; two-point = cleary-monaghan with m = 1 + 0.5 sin(2x + y), full = lukyanov-vuik with the deck's N tensor"
     );
     println!(
-        "  medians of {} runs; solves: GMRES(50) + smoothed-aggregation AMG to relative residual {:e}; {} rayon threads",
+        "  medians of {} runs; solves: GMRES(50) + smoothed-aggregation AMG to relative residual {:e}; {} rayon threads; neighbour search: {}",
         args.repeat,
         args.tolerance,
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        anisph::neighbours::search_version()
     );
     let mut rows = Vec::new();
     for &d in &args.dims {
@@ -563,6 +564,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&serde_json::json!({
             "threads": rayon::current_num_threads(),
+            "neighbour_search": anisph::neighbours::search_version(),
             "repeat": args.repeat,
             "tolerance": args.tolerance,
             "rows": rows,

@@ -3,7 +3,7 @@
 //! $R$ (30 % fewer distance tests in 2D, 42 % in 3D). The coordinates are copied in cell order,
 //! one array per axis, so the cells along the first axis are one contiguous run: $5^{D-1}$
 //! runs per point, read sequentially. The candidate loop and the sort of each row are in
-//! `scan.rs`: AVX-512 where the CPU has it, else scalar, with the same result. Parallel
+//! `scan.rs`: AVX-512 or AVX2 where the CPU has it, else scalar, with the same result. Parallel
 //! over points (rayon); the result does not depend on the number of threads.
 
 use super::scan::Scan;

@@ -10,6 +10,33 @@ mod scan;
 pub use brute_force::brute_force;
 pub use cell_grid::cell_grid;
 
+/// The candidate loop [`cell_grid`] runs here: `"avx512"`, `"avx2"` or `"scalar"` (the
+/// fastest this CPU has, at most the one the environment variable `ANISPH_SCAN` names). All
+/// three give the same lists, bit for bit.
+pub fn search_version() -> &'static str {
+    scan::Scan::detect().name()
+}
+
+/// Checks the environment variable `ANISPH_SCAN`: unset, empty, or one of `scalar`, `avx2`
+/// and `avx512`.
+///
+/// # Errors
+/// [`crate::Error::InvalidParameter`] naming the value if it is none of those ([`cell_grid`]
+/// would then ignore it).
+pub fn check_environment() -> crate::Result<()> {
+    match scan::Scan::unknown_cap() {
+        None => Ok(()),
+        Some(v) => Err(crate::Error::InvalidParameter {
+            name: "ANISPH_SCAN".into(),
+            message: format!(
+                "`{v}` is not one of {} (the environment variable caps the neighbour \
+                 search's vector code)",
+                scan::Scan::NAMES.join(", ")
+            ),
+        }),
+    }
+}
+
 /// A neighbour list in compressed sparse row form (rows sorted, no self entries).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct NeighbourList {

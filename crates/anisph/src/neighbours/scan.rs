@@ -35,19 +35,42 @@ pub(crate) enum Scan {
 }
 
 impl Scan {
+    /// The values `ANISPH_SCAN` takes, slowest version first.
+    pub(crate) const NAMES: [&'static str; 3] = ["scalar", "avx2", "avx512"];
+
+    /// The version's name, as `ANISPH_SCAN` spells it.
+    pub(crate) fn name(self) -> &'static str {
+        Self::NAMES[self.rank()]
+    }
+
+    /// The version's place in [`Scan::NAMES`].
+    fn rank(self) -> usize {
+        match self {
+            Scan::Scalar => 0,
+            #[cfg(target_arch = "x86_64")]
+            Scan::Avx2 => 1,
+            #[cfg(target_arch = "x86_64")]
+            Scan::Avx512 => 2,
+        }
+    }
+
+    /// The value of `ANISPH_SCAN` if it names no version (unset or empty is fine).
+    pub(crate) fn unknown_cap() -> Option<String> {
+        let cap = std::env::var("ANISPH_SCAN").unwrap_or_default();
+        (!cap.is_empty() && !Self::NAMES.contains(&cap.as_str())).then_some(cap)
+    }
+
     /// The fastest loop this CPU runs, at most the one the environment variable `ANISPH_SCAN`
-    /// names (`scalar`, `avx2` or `avx512`; to compare, or to rule the vector code out).
+    /// names (`scalar`, `avx2` or `avx512`; to compare, or to rule the vector code out). A
+    /// value that names no version caps nothing here; [`crate::neighbours::check_environment`]
+    /// reports it (the CLI does so before any work).
     pub(crate) fn detect() -> Self {
         let cap = std::env::var("ANISPH_SCAN").unwrap_or_default();
+        let cap = Self::NAMES.iter().position(|n| *n == cap);
         Self::available()
             .into_iter()
             .rev()
-            .find(|s| match cap.as_str() {
-                "scalar" => *s == Scan::Scalar,
-                #[cfg(target_arch = "x86_64")]
-                "avx2" => *s != Scan::Avx512,
-                _ => true,
-            })
+            .find(|s| cap.is_none_or(|c| s.rank() <= c))
             .unwrap_or(Scan::Scalar)
     }
 
