@@ -782,20 +782,11 @@ fn anisph_scan_caps_the_reported_neighbour_search_and_a_bad_value_is_an_input_er
     assert_eq!(err.lines().count(), 1, "{err}");
     let d = scratch("scan");
     let j = d.join("bench.json");
-    let bench = [
-        "bench",
-        "--sizes",
-        "400",
-        "--dims",
-        "2",
-        "--repeat",
-        "1",
-        "--full",
-        "none",
-        "--no-locality",
-        "--json",
-        j.to_str().unwrap(),
-    ];
+    let mut bench: Vec<&str> =
+        "bench --sizes 400 --dims 2 --repeat 1 --full none --no-locality --json"
+            .split(' ')
+            .collect();
+    bench.push(j.to_str().unwrap());
     let version = |value| {
         assert_ok(&run(value, &bench));
         read_json(&j)["neighbour_search"]
