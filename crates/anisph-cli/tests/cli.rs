@@ -780,6 +780,18 @@ fn anisph_scan_caps_the_reported_neighbour_search_and_a_bad_value_is_an_input_er
         "{err}"
     );
     assert_eq!(err.lines().count(), 1, "{err}");
+    // a value that is not UTF-8 names no version either
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        let out = Command::new(env!("CARGO_BIN_EXE_anisph"))
+            .env("ANISPH_SCAN", std::ffi::OsStr::from_bytes(b"avx\xff"))
+            .arg("schemes")
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("ANISPH_SCAN"));
+    }
     let d = scratch("scan");
     let j = d.join("bench.json");
     let mut bench: Vec<&str> =

@@ -54,10 +54,13 @@ impl Scan {
         }
     }
 
-    /// The value of `ANISPH_SCAN` if it names no version (unset or empty is fine).
+    /// The value of `ANISPH_SCAN` if it names no version (unset or empty is fine; a value that
+    /// is not UTF-8 names none, shown lossily).
     pub(crate) fn unknown_cap() -> Option<String> {
-        let cap = std::env::var("ANISPH_SCAN").unwrap_or_default();
-        (!cap.is_empty() && !Self::NAMES.contains(&cap.as_str())).then_some(cap)
+        let cap = std::env::var_os("ANISPH_SCAN")?;
+        let text = cap.to_string_lossy();
+        (!text.is_empty() && cap.to_str().is_none_or(|c| !Self::NAMES.contains(&c)))
+            .then(|| text.into_owned())
     }
 
     /// The fastest loop this CPU runs, at most the one the environment variable `ANISPH_SCAN`
