@@ -6,7 +6,7 @@
 //! `scan.rs`: AVX-512 or AVX2 where the CPU has it, else scalar, with the same result. Parallel
 //! over points (rayon); the result does not depend on the number of threads.
 
-use super::scan::Scan;
+use super::scan::{Candidates, Scan};
 use super::NeighbourList;
 use crate::geometry::Point;
 use rayon::prelude::*;
@@ -157,7 +157,15 @@ pub(crate) fn cell_grid_with<const D: usize>(
                     }
                     None => mine,
                 };
-                end = scan.point(coords, &sorted, &ranges, &p, r2, i, out, start);
+                let q = Candidates {
+                    coords,
+                    js: &sorted,
+                    runs: &ranges,
+                    p: &p,
+                    r2,
+                    own: i,
+                };
+                end = scan.point(q, out, start);
                 scan.sort(&mut out[start..end]);
                 lens.push(end - start);
             }

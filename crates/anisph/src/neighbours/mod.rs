@@ -24,17 +24,16 @@ pub fn search_version() -> &'static str {
 /// [`crate::Error::InvalidParameter`] naming the value if it is none of those ([`cell_grid`]
 /// would then ignore it).
 pub fn check_environment() -> crate::Result<()> {
-    match scan::Scan::unknown_cap() {
-        None => Ok(()),
-        Some(v) => Err(crate::Error::InvalidParameter {
+    scan::Scan::cap()
+        .map(|_| ())
+        .map_err(|v| crate::Error::InvalidParameter {
             name: "ANISPH_SCAN".into(),
             message: format!(
                 "`{v}` is not one of {} (the environment variable caps the neighbour \
                  search's vector code)",
                 scan::Scan::NAMES.join(", ")
             ),
-        }),
-    }
+        })
 }
 
 /// A neighbour list in compressed sparse row form (rows sorted, no self entries).

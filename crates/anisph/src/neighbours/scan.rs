@@ -34,6 +34,23 @@ pub(crate) enum Scan {
     Avx512,
 }
 
+/// One point's candidates: runs of entries of the cell-ordered arrays, tested against the point.
+#[derive(Clone, Copy)]
+pub(crate) struct Candidates<'a, const D: usize> {
+    /// The entries' coordinates, one array per axis.
+    pub coords: [&'a [f64]; D],
+    /// The entries' point indices.
+    pub js: &'a [u32],
+    /// The runs of entries to test.
+    pub runs: &'a [std::ops::Range<usize>],
+    /// The point.
+    pub p: &'a [f64; D],
+    /// The squared radius (a neighbour is strictly inside).
+    pub r2: f64,
+    /// The point's own index, never a neighbour.
+    pub own: u32,
+}
+
 impl Scan {
     /// The values `ANISPH_SCAN` takes, slowest version first.
     pub(crate) const NAMES: [&'static str; 3] = ["scalar", "avx2", "avx512"];
@@ -54,13 +71,21 @@ impl Scan {
         }
     }
 
-    /// The value of `ANISPH_SCAN` if it names no version (unset or empty is fine; a value that
-    /// is not UTF-8 names none, shown lossily).
-    pub(crate) fn unknown_cap() -> Option<String> {
-        let cap = std::env::var_os("ANISPH_SCAN")?;
-        let text = cap.to_string_lossy();
-        (!text.is_empty() && cap.to_str().is_none_or(|c| !Self::NAMES.contains(&c)))
-            .then(|| text.into_owned())
+    /// The environment variable `ANISPH_SCAN`: `Ok(None)` unset or empty, `Ok(Some(rank))` a
+    /// version's name, `Err(value)` anything else (a value that is not UTF-8 shown lossily).
+    pub(crate) fn cap() -> Result<Option<usize>, String> {
+        let Some(value) = std::env::var_os("ANISPH_SCAN") else {
+            return Ok(None);
+        };
+        match value.to_str() {
+            Some("") => Ok(None),
+            Some(v) => Self::NAMES
+                .iter()
+                .position(|n| *n == v)
+                .map(Some)
+                .ok_or_else(|| v.to_string()),
+            None => Err(value.to_string_lossy().into_owned()),
+        }
     }
 
     /// The fastest loop this CPU runs, at most the one the environment variable `ANISPH_SCAN`
@@ -68,8 +93,7 @@ impl Scan {
     /// value that names no version caps nothing here; [`crate::neighbours::check_environment`]
     /// reports it (the CLI does so before any work).
     pub(crate) fn detect() -> Self {
-        let cap = std::env::var("ANISPH_SCAN").unwrap_or_default();
-        let cap = Self::NAMES.iter().position(|n| *n == cap);
+        let cap = Self::cap().ok().flatten();
         Self::available()
             .into_iter()
             .rev()
@@ -98,7 +122,7 @@ impl Scan {
     /// lanes at a time, of which only the hits are kept).
     pub(crate) const SLACK: usize = 8;
 
-    /// For each range `r` of `runs` in turn, writes into `dst[pos..]` the indices `js[c]`
+    /// For each range `r` of `q.runs` in turn, writes into `dst[pos..]` the indices `js[c]`
     /// (`c` in `r`, in order) of the candidates at `coords[k][c]` with squared distance to `p`
     /// below `r2`, skipping `js[c] == own`, and returns the new end. `dst` past the end may be
     /// overwritten up to `pos + (candidates) + SLACK`.
@@ -107,18 +131,15 @@ impl Scan {
     /// If `dst` is shorter than `pos + (candidates) + SLACK`, or a range is outside `js` or a
     /// coordinate array.
     #[inline]
-    #[allow(clippy::too_many_arguments)]
     pub(crate) fn point<const D: usize>(
         self,
-        coords: [&[f64]; D],
-        js: &[u32],
-        runs: &[std::ops::Range<usize>],
-        p: &[f64; D],
-        r2: f64,
-        own: u32,
+        q: Candidates<'_, D>,
         dst: &mut [u32],
         pos: usize,
     ) -> usize {
+        let Candidates {
+            coords, js, runs, ..
+        } = q;
         let total: usize = runs.iter().map(|r| r.len()).sum();
         assert!(
             dst.len() >= pos + total + Self::SLACK,
@@ -130,15 +151,15 @@ impl Scan {
             "scan: range outside"
         );
         match self {
-            Scan::Scalar => scalar(coords, js, runs, p, r2, own, dst, pos),
+            Scan::Scalar => scalar(q, dst, pos),
             // SAFETY: `Avx512` is only built by `available` after checking the features; the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Scan::Avx512 => unsafe { avx512(coords, js, runs, p, r2, own, dst, pos) },
+            Scan::Avx512 => unsafe { avx512(q, dst, pos) },
             // SAFETY: `Avx2` is only built by `available` after checking the features; the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Scan::Avx2 => unsafe { avx2(coords, js, runs, p, r2, own, dst, pos) },
+            Scan::Avx2 => unsafe { avx2(q, dst, pos) },
         }
     }
 }
@@ -313,17 +334,15 @@ unsafe fn rank_sort_blocks_avx2<const B: usize>(row: &mut [u32]) {
 /// Branch-free compaction: every candidate is written, the count advances only for a
 /// neighbour (about half of them are not: no branch to mispredict).
 #[inline]
-#[allow(clippy::too_many_arguments)]
-fn scalar<const D: usize>(
-    coords: [&[f64]; D],
-    js: &[u32],
-    runs: &[std::ops::Range<usize>],
-    p: &[f64; D],
-    r2: f64,
-    own: u32,
-    dst: &mut [u32],
-    mut pos: usize,
-) -> usize {
+fn scalar<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize) -> usize {
+    let Candidates {
+        coords,
+        js,
+        runs,
+        p,
+        r2,
+        own,
+    } = q;
     for r in runs {
         for c in r.clone() {
             let mut d2 = 0.0;
@@ -344,17 +363,15 @@ fn scalar<const D: usize>(
 /// Scan::SLACK` and every range inside `js` and every `coords[k]`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn avx512<const D: usize>(
-    coords: [&[f64]; D],
-    js: &[u32],
-    runs: &[std::ops::Range<usize>],
-    p: &[f64; D],
-    r2: f64,
-    own: u32,
-    dst: &mut [u32],
-    mut pos: usize,
-) -> usize {
+unsafe fn avx512<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize) -> usize {
+    let Candidates {
+        coords,
+        js,
+        runs,
+        p,
+        r2,
+        own,
+    } = q;
     use std::arch::x86_64::*;
     let pv: [__m512d; D] = std::array::from_fn(|k| _mm512_set1_pd(p[k]));
     let r2v = _mm512_set1_pd(r2);
@@ -420,17 +437,15 @@ const PACK4: [[u8; 16]; 16] = {
 /// and every range inside `js` and every `coords[k]`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn avx2<const D: usize>(
-    coords: [&[f64]; D],
-    js: &[u32],
-    runs: &[std::ops::Range<usize>],
-    p: &[f64; D],
-    r2: f64,
-    own: u32,
-    dst: &mut [u32],
-    mut pos: usize,
-) -> usize {
+unsafe fn avx2<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize) -> usize {
+    let Candidates {
+        coords,
+        js,
+        runs,
+        p,
+        r2,
+        own,
+    } = q;
     use std::arch::x86_64::*;
     let pv: [__m256d; D] = std::array::from_fn(|k| _mm256_set1_pd(p[k]));
     let r2v = _mm256_set1_pd(r2);
@@ -460,16 +475,8 @@ unsafe fn avx2<const D: usize>(
             c += 4;
         }
         let tail = c..r.end;
-        pos = scalar(
-            coords,
-            js,
-            std::slice::from_ref(&tail),
-            p,
-            r2,
-            own,
-            dst,
-            pos,
-        );
+        let runs = std::slice::from_ref(&tail);
+        pos = scalar(Candidates { runs, ..q }, dst, pos);
     }
     pos
 }
@@ -512,10 +519,11 @@ mod tests {
             let mut a = vec![u32::MAX; 3 + js.len() + Scan::SLACK];
             let mut b = a.clone();
             let runs = [0..js.len() / 3, js.len() / 2..js.len()];
-            let na = Scan::Scalar.point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut a, 3);
+            let q = Candidates { coords: [&xs, &ys, &zs], js: &js, runs: &runs, p: &p, r2: 1.0, own };
+            let na = Scan::Scalar.point(q, &mut a, 3);
             for scan in Scan::available() {
                 b.fill(u32::MAX);
-                let nb = scan.point([&xs, &ys, &zs], &js, &runs, &p, 1.0, own, &mut b, 3);
+                let nb = scan.point(q, &mut b, 3);
                 prop_assert_eq!(&a[..na], &b[..nb], "{:?}", scan);
             }
             let expect: Vec<u32> = runs.iter().flat_map(|r| js[r.clone()].iter().copied()).filter(|&j| {
