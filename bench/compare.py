@@ -116,7 +116,7 @@ def paired_assembly(a, anisph, size, assemble):
     (`assemble()`), the one or the other first in turn: O N N O O N ... Each run is classed by
     the run just before it. "warm" compares numpy after numpy with anisph after anisph, "cold"
     numpy after anisph with anisph after numpy (medians of each class). On this virtual
-    machine the class matters: measured (runs M-Q in the README), numpy's 10^6 assembly took
+    machine the class matters: measured (runs M-S in the README), numpy's 10^6 assembly took
     2.2-5.3 s after itself and 5.5-8.5 s right after an `anisph bench` process (freed pages go
     back to the host, free page reporting, and are slow to come back), while anisph's
     full-scheme assembly took 0.75-1.19 s and 0.76-1.04 s."""
