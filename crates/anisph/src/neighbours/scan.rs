@@ -335,24 +335,16 @@ unsafe fn rank_sort_blocks_avx2<const B: usize>(row: &mut [u32]) {
 /// neighbour (about half of them are not: no branch to mispredict).
 #[inline]
 fn scalar<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize) -> usize {
-    let Candidates {
-        coords,
-        js,
-        runs,
-        p,
-        r2,
-        own,
-    } = q;
-    for r in runs {
+    for r in q.runs {
         for c in r.clone() {
             let mut d2 = 0.0;
             for k in 0..D {
-                let t = coords[k][c] - p[k];
+                let t = q.coords[k][c] - q.p[k];
                 d2 += t * t;
             }
-            let j = js[c];
+            let j = q.js[c];
             dst[pos] = j;
-            pos += usize::from((d2 < r2) & (j != own));
+            pos += usize::from((d2 < q.r2) & (j != q.own));
         }
     }
     pos
@@ -364,19 +356,11 @@ fn scalar<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize)
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt")]
 unsafe fn avx512<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize) -> usize {
-    let Candidates {
-        coords,
-        js,
-        runs,
-        p,
-        r2,
-        own,
-    } = q;
     use std::arch::x86_64::*;
-    let pv: [__m512d; D] = std::array::from_fn(|k| _mm512_set1_pd(p[k]));
-    let r2v = _mm512_set1_pd(r2);
-    let ownv = _mm256_set1_epi32(own as i32);
-    for r in runs {
+    let pv: [__m512d; D] = std::array::from_fn(|k| _mm512_set1_pd(q.p[k]));
+    let r2v = _mm512_set1_pd(q.r2);
+    let ownv = _mm256_set1_epi32(q.own as i32);
+    for r in q.runs {
         let n = r.end;
         let mut c = r.start;
         while c < n {
@@ -384,14 +368,14 @@ unsafe fn avx512<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos:
             let m: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
             let mut d2 = _mm512_setzero_pd();
             for k in 0..D {
-                // SAFETY: the masked load reads lanes c..c + min(8, left), inside coords[k]
+                // SAFETY: the masked load reads lanes c..c + min(8, left), inside q.coords[k]
                 // (len >= n); masked-off lanes are not read (fault suppression).
-                let x = unsafe { _mm512_maskz_loadu_pd(m, coords[k].as_ptr().add(c)) };
+                let x = unsafe { _mm512_maskz_loadu_pd(m, q.coords[k].as_ptr().add(c)) };
                 let t = _mm512_sub_pd(x, pv[k]);
                 d2 = _mm512_add_pd(d2, _mm512_mul_pd(t, t));
             }
-            // SAFETY: as above, inside js.
-            let j = unsafe { _mm256_maskz_loadu_epi32(m, js.as_ptr().add(c).cast::<i32>()) };
+            // SAFETY: as above, inside q.js.
+            let j = unsafe { _mm256_maskz_loadu_epi32(m, q.js.as_ptr().add(c).cast::<i32>()) };
             let near = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, d2, r2v);
             let keep = _mm256_mask_cmpneq_epi32_mask(near, j, ownv);
             let packed = _mm256_maskz_compress_epi32(keep, j);
@@ -438,30 +422,22 @@ const PACK4: [[u8; 16]; 16] = {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt")]
 unsafe fn avx2<const D: usize>(q: Candidates<'_, D>, dst: &mut [u32], mut pos: usize) -> usize {
-    let Candidates {
-        coords,
-        js,
-        runs,
-        p,
-        r2,
-        own,
-    } = q;
     use std::arch::x86_64::*;
-    let pv: [__m256d; D] = std::array::from_fn(|k| _mm256_set1_pd(p[k]));
-    let r2v = _mm256_set1_pd(r2);
-    let ownv = _mm_set1_epi32(own as i32);
-    for r in runs {
+    let pv: [__m256d; D] = std::array::from_fn(|k| _mm256_set1_pd(q.p[k]));
+    let r2v = _mm256_set1_pd(q.r2);
+    let ownv = _mm_set1_epi32(q.own as i32);
+    for r in q.runs {
         let mut c = r.start;
         while c + 4 <= r.end {
             let mut d2 = _mm256_setzero_pd();
             for k in 0..D {
-                // SAFETY: reads coords[k][c..c + 4], inside (c + 4 <= r.end <= len).
-                let x = unsafe { _mm256_loadu_pd(coords[k].as_ptr().add(c)) };
+                // SAFETY: reads q.coords[k][c..c + 4], inside (c + 4 <= r.end <= len).
+                let x = unsafe { _mm256_loadu_pd(q.coords[k].as_ptr().add(c)) };
                 let t = _mm256_sub_pd(x, pv[k]);
                 d2 = _mm256_add_pd(d2, _mm256_mul_pd(t, t));
             }
-            // SAFETY: reads js[c..c + 4], inside.
-            let j = unsafe { _mm_loadu_si128(js.as_ptr().add(c).cast::<__m128i>()) };
+            // SAFETY: reads q.js[c..c + 4], inside.
+            let j = unsafe { _mm_loadu_si128(q.js.as_ptr().add(c).cast::<__m128i>()) };
             let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, r2v));
             let same = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(j, ownv)));
             let keep = (near & !same & 0xf) as usize;
