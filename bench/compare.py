@@ -18,7 +18,11 @@ re-runs itself inside it. Then, in one run on one machine:
 3. on the exported matrices: pyamg, Ruge-Stueben and smoothed aggregation, each with GMRES and
    BiCGStab to the same relative residual, best of the four, with OPENBLAS_NUM_THREADS=1
    (2D: the two-point and the full-scheme matrix; 3D: the two-point matrix);
-4. STREAM triad bandwidth (bench/stream.c with gcc -fopenmp, 2 threads; numpy if no gcc).
+4. STREAM triad bandwidth (bench/stream.c with gcc -fopenmp, 2 threads; numpy if no gcc);
+5. the cost of fresh memory, at the start and at the end (bench/fresh_pages.c with gcc, 2
+   threads: the time to take the page faults of a fresh 1 GiB region). The full-scheme
+   assembly writes its matrix (0.8 GB at 1e6) to fresh pages, and this cost moved by a factor
+   of about 3 between sessions on the machine the README's figures come from.
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
@@ -214,6 +218,23 @@ def triad_gbps(np):
     return 24.0 * n / t / 1e9, "numpy, 1 thread"
 
 
+def fresh_pages():
+    """Median seconds and microseconds per 4 KiB page (per thread) to fault in a fresh 1 GiB
+    region with 2 threads (bench/fresh_pages.c), or None without gcc."""
+    src = os.path.join(ROOT, "bench", "fresh_pages.c")
+    exe = os.path.join(ROOT, "target", "bench-fresh-pages")
+    if not shutil.which("gcc"):
+        return None
+    subprocess.check_call(["gcc", "-O2", "-fopenmp", src, "-o", exe])
+    out = subprocess.run([exe, "1024", "5"], capture_output=True, text=True,
+                         env=dict(os.environ, OMP_NUM_THREADS="2"), check=True).stdout
+    for line in out.splitlines():
+        if line.startswith("fresh"):
+            f = line.split()
+            return {"seconds_per_gib": float(f[2]), "us_per_page": float(f[4].lstrip("("))}
+    raise RuntimeError(f"fresh_pages printed no 'fresh' line:\n{out}")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="N = 1e5 (a few minutes)")
@@ -251,6 +272,10 @@ def main():
                               env=dict(os.environ, CARGO_TARGET_DIR=hypre_target))
         anisph_hypre = os.path.join(hypre_target, "release", "anisph")
     sizes = {2: size, 3: (1e5 if a.quick else (a.size_3d or size))}
+    pages = {"start": fresh_pages()}
+    if pages["start"]:
+        print(f"fresh pages: {pages['start']['seconds_per_gib']:.3f} s per GiB with 2 threads "
+              f"({pages['start']['us_per_page']:.2f} us per 4 KiB page per thread)", flush=True)
     ours = {}
     for dim in (2, 3):
         bench_json = os.path.join(a.workdir, f"anisph_bench_{dim}d.json")
@@ -324,6 +349,7 @@ def main():
             del A, b
         peers[dim] = entry
     triad, how = triad_gbps(np)
+    pages["end"] = fresh_pages()
     r2, r3 = ours[2], ours[3]
 
     def ours_solve(r, name):
@@ -371,12 +397,17 @@ def main():
             print(f"{dim}D two-point assembly: resident memory growth {m:.2f}x the matrix")
     print(f"\nanisph neighbour search: {ours[2]['neighbour_search']} (2D), {ours[3]['neighbour_search']} (3D)")
     print(f"STREAM triad {triad:.1f} GB/s ({how}); anisph SpMV {r2['spmv_gb_per_s']:.1f} GB/s (2D full)")
+    if pages["start"] and pages["end"]:
+        print("fresh pages (s per GiB, 2 threads): "
+              f"{pages['start']['seconds_per_gib']:.3f} at the start, {pages['end']['seconds_per_gib']:.3f} at the end "
+              f"({pages['start']['us_per_page']:.2f} and {pages['end']['us_per_page']:.2f} us per 4 KiB page per thread)")
     print("ratios (peer time / anisph time; spmv: fraction of triad):")
     for k, v in ratios.items():
         print(f"  {k:<24} {v:8.2f}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"ratios": ratios, "size": size, "sizes": sizes, "triad_gb_per_s": triad, "triad_method": how,
+                       "fresh_pages": pages,
                        "anisph": ours, "peers": peers}, f, indent=1)
         print(f"wrote {a.json}")
 
