@@ -21,8 +21,9 @@ re-runs itself inside it. Then, in one run on one machine:
 4. STREAM triad bandwidth (bench/stream.c with gcc -fopenmp, 2 threads; numpy if no gcc);
 5. the cost of fresh memory, at the start and at the end (bench/fresh_pages.c with gcc, 2
    threads: the time to take the page faults of a fresh 1 GiB region). The full-scheme
-   assembly writes its matrix (0.8 GB at 1e6) to fresh pages, and this cost moved by a factor
-   of about 3 between sessions on the machine the README's figures come from.
+   assembly writes its matrix (0.8 GB at 1e6) to fresh pages, and this cost differs between
+   machines: 3.7-4.1 us per 4 KiB page per thread on the AMD machine of the README's run T,
+   against about 1.2 us estimated from perf on the Xeon of runs I-S.
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
