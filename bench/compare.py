@@ -203,13 +203,21 @@ def pyamg_best(a, b, tol, reps, pyamg, sla, np):
     return best, results
 
 
+def run_c(name, flags, args):
+    """Builds bench/NAME.c with gcc (-fopenmp and FLAGS) into target/bench-NAME, runs it with
+    ARGS on 2 OpenMP threads and returns its output; None without gcc."""
+    if not shutil.which("gcc"):
+        return None
+    src = os.path.join(ROOT, "bench", f"{name}.c")
+    exe = os.path.join(ROOT, "target", f"bench-{name.replace('_', '-')}")
+    subprocess.check_call(["gcc", *flags, "-fopenmp", src, "-o", exe])
+    return subprocess.run([exe, *args], capture_output=True, text=True,
+                          env=dict(os.environ, OMP_NUM_THREADS="2"), check=True).stdout
+
+
 def triad_gbps(np):
-    src = os.path.join(ROOT, "bench", "stream.c")
-    exe = os.path.join(ROOT, "target", "bench-stream")
-    if shutil.which("gcc"):
-        subprocess.check_call(["gcc", "-O3", "-march=native", "-fopenmp", src, "-o", exe])
-        out = subprocess.run([exe, "26", "20"], capture_output=True, text=True,
-                             env=dict(os.environ, OMP_NUM_THREADS="2"), check=True).stdout
+    out = run_c("stream", ["-O3", "-march=native"], ["26", "20"])
+    if out is not None:
         for line in out.splitlines():
             if line.startswith("triad"):
                 return float(line.split("median")[1].split("GB/s")[0]), "stream.c, 2 threads"
@@ -222,13 +230,9 @@ def triad_gbps(np):
 def fresh_pages():
     """Median seconds and microseconds per 4 KiB page (per thread) to fault in a fresh 1 GiB
     region with 2 threads (bench/fresh_pages.c), or None without gcc."""
-    src = os.path.join(ROOT, "bench", "fresh_pages.c")
-    exe = os.path.join(ROOT, "target", "bench-fresh-pages")
-    if not shutil.which("gcc"):
+    out = run_c("fresh_pages", ["-O2"], ["1024", "5"])
+    if out is None:
         return None
-    subprocess.check_call(["gcc", "-O2", "-fopenmp", src, "-o", exe])
-    out = subprocess.run([exe, "1024", "5"], capture_output=True, text=True,
-                         env=dict(os.environ, OMP_NUM_THREADS="2"), check=True).stdout
     for line in out.splitlines():
         if line.startswith("fresh"):
             f = line.split()
