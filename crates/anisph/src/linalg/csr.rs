@@ -134,9 +134,11 @@ impl CsrMatrix {
     /// As soon as every block before it is in, a block claims the next stretch of them under a
     /// lock and copies itself there outside the lock, in parallel with the other threads. So
     /// every entry is copied once, the final arrays are the only fresh memory, and their pages
-    /// are first touched by two threads. (First touches of fresh pages cost as much as the
-    /// arithmetic of a two-point assembly on these machines, and inside `anisph bench` a
-    /// second copy of every block into fresh arrays measured 4× slower than alone.) Blocks
+    /// are mapped by two threads, each stretch in one call just before its copy
+    /// (`MADV_POPULATE_WRITE`, `linalg/populate.rs`). (First touches of fresh pages cost as
+    /// much as the arithmetic of a two-point assembly on these machines, and inside `anisph
+    /// bench` a second copy of every block into fresh arrays measured 4× slower than alone.)
+    /// Blocks
     /// beyond the prediction are appended at the end. The peak memory is the matrix and a few
     /// blocks.
     ///
@@ -278,6 +280,8 @@ impl CsrMatrix {
                 }
             }
             for (c, v, mut b) in copies {
+                super::populate(c);
+                super::populate(v);
                 c.copy_from_slice(&b.cols);
                 v.copy_from_slice(&b.vals);
                 b.lengths.clear();

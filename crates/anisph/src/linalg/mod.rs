@@ -7,7 +7,9 @@ pub mod dense;
 mod direct;
 pub mod hypre;
 pub mod krylov;
+mod populate;
 pub mod precond;
+pub(crate) use populate::populate;
 mod prefetch;
 mod solver;
 

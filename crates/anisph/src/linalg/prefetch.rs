@@ -6,8 +6,8 @@
 //! first asks for the entries [`AHEAD`] places further on (CHANGELOG). Prefetching changes
 //! no result: the arithmetic is untouched.
 //!
-//! One of the two places in the library with `unsafe` (STYLE: a measured hot path; the other is
-//! the neighbour scan): `_mm_prefetch` takes a raw pointer. On targets other than x86-64 the
+//! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
+//! are the neighbour scan and `populate.rs`): `_mm_prefetch` takes a raw pointer. On targets other than x86-64 the
 //! hint is a no-op.
 #![allow(unsafe_code)]
 

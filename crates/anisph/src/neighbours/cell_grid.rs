@@ -4,7 +4,14 @@
 //! one array per axis, so the cells along the first axis are one contiguous run: $5^{D-1}$
 //! runs per point, read sequentially. The candidate loop and the sort of each row are in
 //! `scan.rs`: AVX-512 or AVX2 where the CPU has it, else scalar, with the same result. Parallel
-//! over points (rayon); the result does not depend on the number of threads.
+//! over points (rayon); the result does not depend on the number of threads. The runs' shifts
+//! of the linear cell index are computed once, and each chunk maps its region of the result
+//! ahead of its writes (`linalg/populate.rs`).
+//!
+//! Tried and dropped (measured, AVX2, 3D 10⁶): skipping the cells of the $5^D$ that the ball
+//! around the point cannot reach (84 of 125 on average in 3D, 21.6 of 25 in 2D) cut the
+//! candidates by a third but made `cell_grid` about 8 % slower: the candidate loop's time fell
+//! by 4 % only, and the per-point trimming cost more than that.
 
 use super::scan::{Candidates, Scan};
 use super::NeighbourList;
@@ -13,6 +20,8 @@ use rayon::prelude::*;
 
 /// Cells per search radius along each axis.
 const SPLIT: usize = 2;
+/// Entries of a chunk's region mapped at a time, ahead of its writes (256 KiB).
+const MAP_STEP: usize = 1 << 16;
 
 /// All pairs within `radius` (strictly), rows sorted.
 ///
@@ -78,6 +87,39 @@ pub(crate) fn cell_grid_with<const D: usize>(
 
     let span = 2 * SPLIT + 1;
     let runs = span.pow(D as u32 - 1);
+    // run o: the offsets o_k - SPLIT along axes 1..D (o in base `span`), as a shift of the
+    // linear cell index, the same for every point
+    let offsets = |o: usize| -> [isize; D] {
+        let mut rest = o;
+        std::array::from_fn(|k| {
+            if k == 0 {
+                return 0;
+            }
+            let d = (rest % span) as isize - SPLIT as isize;
+            rest /= span;
+            d
+        })
+    };
+    let shifts: Vec<isize> = (0..runs)
+        .map(|o| {
+            let d = offsets(o);
+            let mut stride = 1isize;
+            let mut shift = 0;
+            for k in 0..D {
+                shift += d[k] * stride;
+                stride *= dims[k] as isize;
+            }
+            shift
+        })
+        .collect();
+    // run o of a point in cell cc lies inside the grid (always, away from its faces)
+    let run_inside = |o: usize, cc: &[usize; D]| -> bool {
+        let d = offsets(o);
+        (1..D).all(|k| {
+            let v = cc[k] as isize + d[k];
+            v >= 0 && v < dims[k] as isize
+        })
+    };
     let r2 = radius * radius;
     // rows in chunks of points; at most 64 chunks
     let chunk_len = (points.len() / 64).max(2048);
@@ -109,6 +151,8 @@ pub(crate) fn cell_grid_with<const D: usize>(
             // beyond `end` is scratch
             let mut spill: Option<Vec<u32>> = None;
             let mut end = 0;
+            // entries of the region mapped so far
+            let mut mapped = 0;
             let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(runs);
             for (k, &p) in chunk.iter().enumerate() {
                 let i = (ci * chunk_len + k) as u32;
@@ -119,34 +163,27 @@ pub(crate) fn cell_grid_with<const D: usize>(
                 let x_lo = cc[0].saturating_sub(SPLIT);
                 let x_hi = (cc[0] + SPLIT).min(dims[0] - 1);
                 ranges.clear();
-                for o in 0..runs {
-                    // offsets along axes 1..D
-                    let mut rest = o;
-                    let mut base = c as isize - cc[0] as isize;
-                    let mut stride = dims[0] as isize;
-                    let mut inside = true;
-                    for k in 1..D {
-                        let d = (rest % span) as isize - SPLIT as isize;
-                        rest /= span;
-                        let v = cc[k] as isize + d;
-                        if v < 0 || v >= dims[k] as isize {
-                            inside = false;
-                            break;
-                        }
-                        base += d * stride;
-                        stride *= dims[k] as isize;
+                let interior = (1..D).all(|k| cc[k] >= SPLIT && cc[k] + SPLIT < dims[k]);
+                for (o, &shift) in shifts.iter().enumerate() {
+                    let base = c as isize - cc[0] as isize + shift;
+                    if !interior && !run_inside(o, &cc) {
+                        continue;
                     }
-                    if inside {
-                        let first = base as usize + x_lo;
-                        let last = base as usize + x_hi;
-                        ranges.push(cell_start[first]..cell_start[last + 1]);
-                    }
+                    let first = base as usize + x_lo;
+                    let last = base as usize + x_hi;
+                    ranges.push(cell_start[first]..cell_start[last + 1]);
                 }
                 // room for all of this point's candidates past the rows so far
                 let total: usize = ranges.iter().map(|r| r.len()).sum();
                 let need = start + total + Scan::SLACK;
                 if spill.is_none() && need > mine.len() {
                     spill = Some(mine[..end].to_vec());
+                }
+                if spill.is_none() && need > mapped {
+                    // map the region ahead of the writes, 256 KiB at a time (linalg::populate)
+                    let to = need.max(mapped + MAP_STEP).min(mine.len());
+                    crate::linalg::populate(&mut mine[mapped..to]);
+                    mapped = to;
                 }
                 let out: &mut [u32] = match &mut spill {
                     Some(own) => {

@@ -74,7 +74,8 @@ impl NeighbourList {
 
     /// Fills a per-pair array (`out[range(i)]` belongs to row `i`) in parallel over blocks of
     /// rows, in place, and returns `f`'s per-row results in row order. No per-row allocation,
-    /// and the same bits for any thread count.
+    /// and the same bits for any thread count. Each block's part of `out` is mapped before it
+    /// is filled (`MADV_POPULATE_WRITE`: one call instead of a page fault per 4 KiB).
     ///
     /// # Panics
     /// If `out` does not have one entry per pair.
@@ -98,6 +99,8 @@ impl NeighbourList {
         let per_block: Vec<Vec<R>> = pieces
             .into_par_iter()
             .map(|(b0, b1, slice)| {
+                // a fresh array's pages, mapped in one call per block (linalg/populate.rs)
+                crate::linalg::populate(slice);
                 let base = self.offsets[b0];
                 (b0..b1)
                     .map(|i| {

@@ -17,8 +17,8 @@
 //! multiplies and adds (no fused multiply-add), so a pair on the edge of the ball is decided
 //! the same way by all.
 //!
-//! One of the two places in the library with `unsafe` (STYLE: a measured hot path; the other
-//! is `linalg/prefetch.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
+//! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
+//! are `linalg/prefetch.rs` and `linalg/populate.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
 #![allow(unsafe_code)]
 
 /// Which candidate loop to run.

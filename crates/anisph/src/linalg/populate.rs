@@ -1,0 +1,61 @@
+//! Mapping fresh memory ahead of its first writes, one system call for many pages.
+//!
+//! A fresh allocation is mapped lazily: the first write to every 4 KiB page traps into the
+//! kernel, which zeroes the page (on a virtual machine the host may first have to back it).
+//! Linux's `MADV_POPULATE_WRITE` (kernel 5.14 and later) maps a whole range in one call.
+//! Measured on the AMD machine of the README's run T (`bench/fresh_pages.c` and a variant, 1 GiB,
+//! 2 threads, medians of 5): 0.38–0.44 s by first writes against 0.24–0.28 s populated in pieces
+//! of 64 KiB to 2 MiB. Contents are unchanged (fresh memory stays zero); where the call is not
+//! available it fails and the pages are mapped by the first writes as before.
+//!
+//! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
+//! are the neighbour scan and `prefetch.rs`): `madvise` takes a raw pointer.
+#![allow(unsafe_code)]
+
+/// Maps the whole pages inside `s` writable, as a write to each would (Linux; elsewhere, or
+/// on a kernel without `MADV_POPULATE_WRITE`, nothing happens). Call it on memory about to be
+/// written for the first time, in pieces of at least 64 KiB.
+pub(crate) fn populate<T>(s: &mut [T]) {
+    #[cfg(target_os = "linux")]
+    {
+        const PAGE: usize = 4096;
+        let start = s.as_mut_ptr() as usize;
+        let end = start + std::mem::size_of_val(s);
+        let (lo, hi) = (start.next_multiple_of(PAGE), end / PAGE * PAGE);
+        if hi > lo {
+            // SAFETY: [lo, hi) lies inside `s`, memory this process owns and may write (the
+            // `&mut`); MADV_POPULATE_WRITE maps it as if written and changes no byte of it.
+            // The result is ignored on purpose: on failure the first writes map the pages.
+            let _ = unsafe {
+                libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_POPULATE_WRITE)
+            };
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = s;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::populate;
+
+    /// Mapping changes no value: fresh zeros stay zero, written data stays, in whole slices,
+    /// unaligned sub-slices and slices shorter than a page.
+    #[test]
+    fn populate_keeps_contents() {
+        let n = 3 << 20;
+        let mut fresh = vec![0.0f64; n];
+        populate(&mut fresh[..]);
+        assert!(fresh.iter().all(|&x| x == 0.0));
+        let mut data: Vec<u32> = (0..n as u32).map(|i| i.wrapping_mul(2654435761)).collect();
+        let expect = data.clone();
+        populate(&mut data[..]);
+        populate(&mut data[1..n - 3]);
+        populate(&mut data[5..700]);
+        populate(&mut data[7..7]);
+        assert_eq!(data, expect);
+        // and the mapped memory takes writes
+        fresh[n - 1] = 1.0;
+        assert_eq!(fresh.iter().sum::<f64>(), 1.0);
+    }
+}
