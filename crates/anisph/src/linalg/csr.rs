@@ -138,9 +138,8 @@ impl CsrMatrix {
     /// (`MADV_POPULATE_WRITE`, `linalg/populate.rs`). (First touches of fresh pages cost as
     /// much as the arithmetic of a two-point assembly on these machines, and inside `anisph
     /// bench` a second copy of every block into fresh arrays measured 4× slower than alone.)
-    /// Blocks
-    /// beyond the prediction are appended at the end. The peak memory is the matrix and a few
-    /// blocks.
+    /// Blocks beyond the prediction are appended at the end. The peak memory is the matrix and
+    /// a few blocks.
     ///
     /// # Panics
     /// As [`CsrMatrix::from_parts`].

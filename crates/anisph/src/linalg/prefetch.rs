@@ -7,8 +7,8 @@
 //! no result: the arithmetic is untouched.
 //!
 //! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
-//! are the neighbour scan and `populate.rs`): `_mm_prefetch` takes a raw pointer. On targets other than x86-64 the
-//! hint is a no-op.
+//! are the neighbour scan and `populate.rs`): `_mm_prefetch` takes a raw pointer. On targets
+//! other than x86-64 the hint is a no-op.
 #![allow(unsafe_code)]
 
 /// How many entries ahead of the current row a streaming loop asks for: 4 KiB of values and
