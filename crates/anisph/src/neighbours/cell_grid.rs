@@ -87,39 +87,28 @@ pub(crate) fn cell_grid_with<const D: usize>(
 
     let span = 2 * SPLIT + 1;
     let runs = span.pow(D as u32 - 1);
-    // run o: the offsets o_k - SPLIT along axes 1..D (o in base `span`), as a shift of the
-    // linear cell index, the same for every point
-    let offsets = |o: usize| -> [isize; D] {
-        let mut rest = o;
-        std::array::from_fn(|k| {
-            if k == 0 {
-                return 0;
-            }
-            let d = (rest % span) as isize - SPLIT as isize;
-            rest /= span;
-            d
-        })
-    };
-    let shifts: Vec<isize> = (0..runs)
+    // per run: its offsets o_k - SPLIT along axes 1..D (the run's index in base `span`) and
+    // their shift of the linear cell index, the same for every point
+    let run_table: Vec<([isize; D], isize)> = (0..runs)
         .map(|o| {
-            let d = offsets(o);
+            let mut rest = o;
+            let d: [isize; D] = std::array::from_fn(|k| {
+                if k == 0 {
+                    return 0;
+                }
+                let d = (rest % span) as isize - SPLIT as isize;
+                rest /= span;
+                d
+            });
             let mut stride = 1isize;
             let mut shift = 0;
             for k in 0..D {
                 shift += d[k] * stride;
                 stride *= dims[k] as isize;
             }
-            shift
+            (d, shift)
         })
         .collect();
-    // run o of a point in cell cc lies inside the grid (always, away from its faces)
-    let run_inside = |o: usize, cc: &[usize; D]| -> bool {
-        let d = offsets(o);
-        (1..D).all(|k| {
-            let v = cc[k] as isize + d[k];
-            v >= 0 && v < dims[k] as isize
-        })
-    };
     let r2 = radius * radius;
     // rows in chunks of points; at most 64 chunks
     let chunk_len = (points.len() / 64).max(2048);
@@ -163,12 +152,15 @@ pub(crate) fn cell_grid_with<const D: usize>(
                 let x_lo = cc[0].saturating_sub(SPLIT);
                 let x_hi = (cc[0] + SPLIT).min(dims[0] - 1);
                 ranges.clear();
+                // every run lies inside the grid for a point away from its faces
                 let interior = (1..D).all(|k| cc[k] >= SPLIT && cc[k] + SPLIT < dims[k]);
-                for (o, &shift) in shifts.iter().enumerate() {
-                    let base = c as isize - cc[0] as isize + shift;
-                    if !interior && !run_inside(o, &cc) {
+                for (d, shift) in &run_table {
+                    let inside =
+                        |k: usize| (0..dims[k] as isize).contains(&(cc[k] as isize + d[k]));
+                    if !interior && !(1..D).all(inside) {
                         continue;
                     }
+                    let base = c as isize - cc[0] as isize + shift;
                     let first = base as usize + x_lo;
                     let last = base as usize + x_hi;
                     ranges.push(cell_start[first]..cell_start[last + 1]);
