@@ -12,7 +12,7 @@
 //! A. Lukyanov, C. Vuik, arXiv:1711.11351 and the slide deck ("Modified SPH discretization").
 
 use super::add_two_point;
-use crate::geometry::dot;
+use crate::geometry::{dot, mat_vec, sub};
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 
 /// The deck's spherical part.
@@ -21,19 +21,48 @@ pub struct LvSpherical;
 
 impl<const D: usize> Scheme<D> for LvSpherical {
     fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
-        let range = ctx.ops.neighbours.range(i);
-        let nb = ctx.ops.neighbours.row(i);
-        let v = &ctx.ops.cloud.volumes;
-        let (tau, n) = (ctx.normalisation[i], &ctx.boundary_vector[i]);
-        let a = nb
-            .iter()
-            .zip(ctx.ops.corrected_weights(i))
-            .zip(&ctx.ops.gradient_weight[range])
-            .map(|((&j, fs), g)| {
-                let j = j as usize;
-                let (me, mn) = ctx.pair_mobilities(i, j);
-                tau * (4.0 * v[j] * me * fs - mn * dot(n, g))
-            });
-        add_two_point(i, nb, a, row);
+        let ops = ctx.ops;
+        let range = ops.neighbours.range(i);
+        let nb = ops.neighbours.row(i);
+        let (x, v, m) = (&ops.cloud.positions, &ops.cloud.volumes, &ctx.spherical);
+        let (f, g) = (
+            &ops.weight[range.clone()],
+            &ops.gradient_weight[range.clone()],
+        );
+        let a = &ops.renormalisation[i];
+        let (tau, n, mi) = (ctx.normalisation[i], &ctx.boundary_vector[i], m[i]);
+        // x_IJ . A_I x_IJ and |x_IJ|^2 of the pair: F*_IJ = F_IJ x.Ax / |x|^2
+        let moments = move |j: usize| {
+            let xij = sub(&x[j], &x[i]);
+            (dot(&xij, &mat_vec(a, &xij)), dot(&xij, &xij))
+        };
+        match &ctx.pair_spherical {
+            // the deck's harmonic mean m_I m_J / (m_I + m_J) and F*_IJ under one division
+            None => {
+                let c = nb.iter().zip(f).zip(g).map(|((&j, &fij), gij)| {
+                    let j = j as usize;
+                    let (xax, r2) = moments(j);
+                    let mj = m[j];
+                    let fs = if r2 > 0.0 {
+                        4.0 * v[j] * mi * mj * fij * xax / ((mi + mj) * r2)
+                    } else {
+                        0.0
+                    };
+                    tau * (fs - mi * dot(n, gij))
+                });
+                add_two_point(i, nb, c, row);
+            }
+            Some(pairs) => {
+                let c = nb.iter().zip(f).zip(g).zip(&pairs[range.clone()]).map(
+                    |(((&j, &fij), gij), &(me, mn))| {
+                        let j = j as usize;
+                        let (xax, r2) = moments(j);
+                        let fs = if r2 > 0.0 { fij * xax / r2 } else { 0.0 };
+                        tau * (4.0 * v[j] * me * fs - mn * dot(n, gij))
+                    },
+                );
+                add_two_point(i, nb, c, row);
+            }
+        }
     }
 }
