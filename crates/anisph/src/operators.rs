@@ -311,13 +311,17 @@ impl<'a, const D: usize> SphOperators<'a, D> {
             .collect()
     }
 
-    /// Schwaiger's corrected moments at particle `i` (SPEC §2.5): the corrected weights
-    /// $F^*_{IJ} = F_{IJ}\, e_{IJ}\cdot A_I e_{IJ}$ (written to `fstar`, aligned with row `i`),
-    /// $N^*_I = 2\sum_J V_J F^*_{IJ} x_{IJ}$ and $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
-    ///
     /// $F^*_{IJ} = F_{IJ}\, e_{IJ}\cdot A_I e_{IJ}$ for the neighbours of `i`, in row order,
     /// computed on the fly (not stored: at 10⁷ particles the array would take 1.6 GB).
     pub fn corrected_weights(&self, i: usize) -> impl Iterator<Item = f64> + '_ {
+        self.corrected_weight_parts(i)
+            .map(|(num, r2)| if r2 > 0.0 { num / r2 } else { 0.0 })
+    }
+
+    /// [`SphOperators::corrected_weights`] before its division: $(F_{IJ}\, x_{IJ}\cdot A_I
+    /// x_{IJ},\ |x_{IJ}|^2)$ for the neighbours of `i`, in row order, so that a scheme can fold
+    /// the division into one of its own. $F^*_{IJ}$ is the quotient, or 0 where $|x_{IJ}| = 0$.
+    pub fn corrected_weight_parts(&self, i: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
         let a = &self.renormalisation[i];
         self.neighbours
             .row(i)
@@ -325,15 +329,14 @@ impl<'a, const D: usize> SphOperators<'a, D> {
             .zip(&self.weight[self.neighbours.range(i)])
             .map(move |(&j, &f)| {
                 let xij = self.offset(i, j as usize);
-                let r2 = dot(&xij, &xij);
-                if r2 > 0.0 {
-                    f * dot(&xij, &mat_vec(a, &xij)) / r2
-                } else {
-                    0.0
-                }
+                (f * dot(&xij, &mat_vec(a, &xij)), dot(&xij, &xij))
             })
     }
 
+    /// Schwaiger's corrected moments at particle `i` (SPEC §2.5): the corrected weights
+    /// $F^*_{IJ} = F_{IJ}\, e_{IJ}\cdot A_I e_{IJ}$ (written to `fstar`, aligned with row `i`),
+    /// $N^*_I = 2\sum_J V_J F^*_{IJ} x_{IJ}$ and $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
+    ///
     /// Returns `None` for $\tau$ if $\Gamma^*_I$ is singular.
     pub fn corrected_moments(&self, i: usize, fstar: &mut Vec<f64>) -> (Vector<D>, Option<f64>) {
         fstar.clear();

@@ -12,7 +12,7 @@
 //! A. Lukyanov, C. Vuik, arXiv:1711.11351 and the slide deck ("Modified SPH discretization").
 
 use super::add_two_point;
-use crate::geometry::{dot, mat_vec, sub};
+use crate::geometry::dot;
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 
 /// The deck's spherical part.
@@ -24,27 +24,17 @@ impl<const D: usize> Scheme<D> for LvSpherical {
         let ops = ctx.ops;
         let range = ops.neighbours.range(i);
         let nb = ops.neighbours.row(i);
-        let (x, v, m) = (&ops.cloud.positions, &ops.cloud.volumes, &ctx.spherical);
-        let (f, g) = (
-            &ops.weight[range.clone()],
-            &ops.gradient_weight[range.clone()],
-        );
-        let a = &ops.renormalisation[i];
+        let (v, m) = (&ops.cloud.volumes, &ctx.spherical);
+        let g = &ops.gradient_weight[range.clone()];
         let (tau, n, mi) = (ctx.normalisation[i], &ctx.boundary_vector[i], m[i]);
-        // x_IJ . A_I x_IJ and |x_IJ|^2 of the pair: F*_IJ = F_IJ x.Ax / |x|^2
-        let moments = move |j: usize| {
-            let xij = sub(&x[j], &x[i]);
-            (dot(&xij, &mat_vec(a, &xij)), dot(&xij, &xij))
-        };
+        let pairs = nb.iter().zip(ops.corrected_weight_parts(i)).zip(g);
         match &ctx.pair_spherical {
             // the deck's harmonic mean m_I m_J / (m_I + m_J) and F*_IJ under one division
             None => {
-                let c = nb.iter().zip(f).zip(g).map(|((&j, &fij), gij)| {
-                    let j = j as usize;
-                    let (xax, r2) = moments(j);
-                    let mj = m[j];
+                let c = pairs.map(|((&j, (num, r2)), gij)| {
+                    let (vj, mj) = (v[j as usize], m[j as usize]);
                     let fs = if r2 > 0.0 {
-                        4.0 * v[j] * mi * mj * fij * xax / ((mi + mj) * r2)
+                        4.0 * vj * mi * mj * num / ((mi + mj) * r2)
                     } else {
                         0.0
                     };
@@ -52,15 +42,14 @@ impl<const D: usize> Scheme<D> for LvSpherical {
                 });
                 add_two_point(i, nb, c, row);
             }
-            Some(pairs) => {
-                let c = nb.iter().zip(f).zip(g).zip(&pairs[range.clone()]).map(
-                    |(((&j, &fij), gij), &(me, mn))| {
-                        let j = j as usize;
-                        let (xax, r2) = moments(j);
-                        let fs = if r2 > 0.0 { fij * xax / r2 } else { 0.0 };
-                        tau * (4.0 * v[j] * me * fs - mn * dot(n, gij))
-                    },
-                );
+            // a layered medium's pair mobilities, aligned with the pairs
+            Some(p) => {
+                let c = pairs
+                    .zip(&p[range])
+                    .map(|(((&j, (num, r2)), gij), &(me, mn))| {
+                        let fs = if r2 > 0.0 { num / r2 } else { 0.0 };
+                        tau * (4.0 * v[j as usize] * me * fs - mn * dot(n, gij))
+                    });
                 add_two_point(i, nb, c, row);
             }
         }
