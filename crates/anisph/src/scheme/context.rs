@@ -122,8 +122,22 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                 return p[self.ops.neighbours.range(i).start + k];
             }
         }
-        let (a, b) = (self.spherical[i], self.spherical[j]);
-        (a * b / (a + b), a)
+        two_point_mobilities(self.spherical[i], self.spherical[j])
+    }
+
+    /// [`SchemeContext::pair_mobilities`] for every neighbour of `i`, in row order, each pair's
+    /// slot read directly rather than searched for in the row.
+    pub fn row_pair_mobilities(&self, i: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let nl = self.ops.neighbours;
+        let pairs = self.pair_spherical.as_deref().map(|p| &p[nl.range(i)]);
+        let (m, a) = (&self.spherical, self.spherical[i]);
+        nl.row(i)
+            .iter()
+            .enumerate()
+            .map(move |(k, &j)| match pairs {
+                Some(p) => p[k],
+                None => two_point_mobilities(a, m[j as usize]),
+            })
     }
 
     /// For a medium whose mobility jumps (layers): replaces the two-point harmonic mean of
@@ -152,7 +166,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                         let j = j as usize;
                         let (a, b) = (self.spherical[i], self.spherical[j]);
                         if (a - b).abs() <= 0.01 * a.max(b) {
-                            return (a * b / (a + b), a);
+                            return two_point_mobilities(a, b);
                         }
                         let at = |s: f64| -> f64 {
                             let p: [f64; D] =
@@ -168,6 +182,13 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
         self.pair_spherical = Some(per_row.into_iter().flatten().collect());
         self
     }
+}
+
+/// The deck's harmonic mean $m_I m_J / (m_I + m_J)$ of a pair and its first-moment mobility
+/// $m_I$ (see [`SchemeContext::pair_mobilities`]).
+#[inline]
+fn two_point_mobilities(a: f64, b: f64) -> (f64, f64) {
+    (a * b / (a + b), a)
 }
 
 /// Accumulates one row of a sparse matrix: a dense value buffer plus the set of touched

@@ -22,7 +22,8 @@ impl<const D: usize> Scheme<D> for ClearyMonaghan {
         let a = nb
             .iter()
             .zip(f)
-            .map(|(&j, &fij)| 4.0 * v[j as usize] * ctx.effective_spherical(i, j as usize) * fij);
+            .zip(ctx.row_pair_mobilities(i))
+            .map(|((&j, &fij), (me, _))| 4.0 * v[j as usize] * me * fij);
         add_two_point(i, nb, a, row);
     }
 }

@@ -25,29 +25,32 @@ impl<const D: usize> Scheme<D> for LvSpherical {
         let range = ops.neighbours.range(i);
         let nb = ops.neighbours.row(i);
         let (v, m) = (&ops.cloud.volumes, &ctx.spherical);
-        let g = &ops.gradient_weight[range.clone()];
+        let g = &ops.gradient_weight[range];
         let (tau, n, mi) = (ctx.normalisation[i], &ctx.boundary_vector[i], m[i]);
-        let pairs = nb.iter().zip(ops.corrected_weight_parts(i)).zip(g);
         match &ctx.pair_spherical {
             // the deck's harmonic mean m_I m_J / (m_I + m_J) and F*_IJ under one division
             None => {
-                let c = pairs.map(|((&j, (num, r2)), gij)| {
-                    let (vj, mj) = (v[j as usize], m[j as usize]);
-                    let fs = if r2 > 0.0 {
-                        4.0 * vj * mi * mj * num / ((mi + mj) * r2)
-                    } else {
-                        0.0
-                    };
-                    tau * (fs - mi * dot(n, gij))
-                });
+                let c = nb.iter().zip(ops.corrected_weight_parts(i)).zip(g).map(
+                    |((&j, (num, r2)), gij)| {
+                        let (vj, mj) = (v[j as usize], m[j as usize]);
+                        let fs = if r2 > 0.0 {
+                            4.0 * vj * mi * mj * num / ((mi + mj) * r2)
+                        } else {
+                            0.0
+                        };
+                        tau * (fs - mi * dot(n, gij))
+                    },
+                );
                 add_two_point(i, nb, c, row);
             }
-            // a layered medium's pair mobilities, aligned with the pairs
-            Some(p) => {
-                let c = pairs
-                    .zip(&p[range])
-                    .map(|(((&j, (num, r2)), gij), &(me, mn))| {
-                        let fs = if r2 > 0.0 { num / r2 } else { 0.0 };
+            // a layered medium's pair mobilities
+            Some(_) => {
+                let c = nb
+                    .iter()
+                    .zip(ops.corrected_weights(i))
+                    .zip(g)
+                    .zip(ctx.row_pair_mobilities(i))
+                    .map(|(((&j, fs), gij), (me, mn))| {
                         tau * (4.0 * v[j as usize] * me * fs - mn * dot(n, gij))
                     });
                 add_two_point(i, nb, c, row);

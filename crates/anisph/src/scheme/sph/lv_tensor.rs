@@ -144,7 +144,8 @@ impl<const D: usize> Scheme<D> for LvTensor {
             .iter()
             .zip(&ops.weight[range.clone()])
             .zip(&ops.gradient_weight[range])
-            .map(|((&j, &fij), gij)| {
+            .zip(ctx.row_pair_mobilities(i))
+            .map(|(((&j, &fij), gij), (me, mb))| {
                 let j = j as usize;
                 let x = ops.offset(i, j);
                 let r2 = dot(&x, &x);
@@ -153,7 +154,6 @@ impl<const D: usize> Scheme<D> for LvTensor {
                 } else {
                     0.0
                 };
-                let (me, mb) = ctx.pair_mobilities(i, j);
                 4.0 * v[j] * me * fij * ece - mb * dot(b, gij)
             });
         super::add_two_point(i, nb, a, row);
