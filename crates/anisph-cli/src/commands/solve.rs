@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 pub struct SolveArgs {
     /// The case file (TOML).
     case: PathBuf,
-    /// Write outputs to DIR (default: the case's [output] directory; none: no files).
+    /// Write outputs to DIR (default: the case's [output] directory; with neither, no files are
+    /// written).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Also write the assembled system: <case>_A.mtx, <case>_b.mtx and the solution <case>_x.mtx.
