@@ -22,8 +22,8 @@ re-runs itself inside it. Then, in one run on one machine:
 5. the cost of fresh memory, at the start and at the end (bench/fresh_pages.c with gcc, 2
    threads: the time to take the page faults of a fresh 1 GiB region). The full-scheme
    assembly writes its matrix (0.8 GB at 1e6) to fresh pages, and this cost differs between
-   machines: 3.7-4.1 us per 4 KiB page per thread on the AMD machine of the README's run T,
-   against about 1.2 us estimated from perf on the Xeon of runs I-S.
+   machines: 3.7-4.1 us per 4 KiB page per thread on the AMD machine of run T
+   (docs/performance.md), against about 1.2 us estimated from perf on the Xeon of runs I-S.
 
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
@@ -121,9 +121,9 @@ def paired_assembly(a, anisph, size, assemble):
     (`assemble()`), the one or the other first in turn: O N N O O N ... Each run is classed by
     the run just before it. "warm" compares numpy after numpy with anisph after anisph, "cold"
     numpy after anisph with anisph after numpy (medians of each class). On this virtual
-    machine the class matters: measured (runs M-S in the README), numpy's 10^6 assembly took
-    2.2-5.3 s after itself and 5.5-8.5 s right after an `anisph bench` process (freed pages go
-    back to the host, free page reporting, and are slow to come back), while anisph's
+    machine the class matters: measured (runs M-S in docs/performance.md), numpy's 10^6
+    assembly took 2.2-5.3 s after itself and 5.5-8.5 s right after an `anisph bench` process
+    (freed pages go back to the host, free page reporting, and are slow to come back), while anisph's
     full-scheme assembly took 0.75-1.19 s and 0.76-1.04 s."""
     out = os.path.join(a.workdir, "anisph_bench_paired.json")
 

@@ -3,9 +3,9 @@
 //! A fresh allocation is mapped lazily: the first write to every 4 KiB page traps into the
 //! kernel, which zeroes the page (on a virtual machine the host may first have to back it).
 //! Linux's `MADV_POPULATE_WRITE` (kernel 5.14 and later) maps a whole range in one call.
-//! Measured on the AMD machine of the README's run T (`bench/fresh_pages.c` and a variant,
-//! 1 GiB, 2 threads, medians of 5): 0.38–0.44 s by first writes against 0.24–0.28 s populated
-//! in pieces of 64 KiB to 2 MiB. Contents are unchanged (fresh memory stays zero); where the
+//! Measured on the AMD machine of run T in docs/performance.md (`bench/fresh_pages.c` and a
+//! variant, 1 GiB, 2 threads, medians of 5): 0.38–0.44 s by first writes against 0.24–0.28 s
+//! populated in pieces of 64 KiB to 2 MiB. Contents are unchanged (fresh memory stays zero); where the
 //! call is not available it fails and the pages are mapped by the first writes as before.
 //!
 //! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
