@@ -43,7 +43,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", message(&e));
             ExitCode::from(exit_code(&e))
         }
     }
@@ -85,6 +85,22 @@ fn quiet_on_broken_pipe() {
 }
 
 /// 2 for bad input, 1 for numerical failures.
+/// The error and its causes on one line, `a: b: c`, leaving out a cause whose text the line
+/// already ends with (`anisph::Error::Io` shows its cause in its own message and also gives it
+/// as its source, which printed "No such file or directory" twice).
+fn message(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.is_empty() {
+            line = text;
+        } else if !line.ends_with(&text) {
+            line = format!("{line}: {text}");
+        }
+    }
+    line
+}
+
 fn exit_code(e: &anyhow::Error) -> u8 {
     match e.downcast_ref::<anisph::Error>() {
         Some(err) if !err.is_input_error() => 1,

@@ -144,9 +144,18 @@ fn bad_case_files_fail_with_one_line_and_exit_code_2() {
 
 #[test]
 fn missing_case_file_is_an_input_error() {
-    let out = anisph(&["study", "/nonexistent/case.toml"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/case.toml"));
+    for command in ["study", "solve", "monotone"] {
+        let out = anisph(&[command, "/nonexistent/case.toml"]);
+        assert_eq!(out.status.code(), Some(2), "{command}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("/nonexistent/case.toml"), "{command}: {err}");
+        // the cause once, not once from the message and again from the error's source
+        assert_eq!(
+            err.matches("No such file or directory").count(),
+            1,
+            "{command}: {err}"
+        );
+    }
 }
 
 /// A reader that closes the pipe early (`anisph schemes | head -1`) must not make the CLI
@@ -464,6 +473,14 @@ fn bad_inputs_of_solve_fail_clearly() {
             vec!["--out", "/proc/anisph-cannot-write"],
             2,
             vec!["/proc/anisph-cannot-write"],
+        ),
+        (
+            "n-too-small",
+            GOOD.into(),
+            None,
+            vec!["--n", "1"],
+            2,
+            vec!["--n 1", "at least 2 cells per side"],
         ),
     ];
     for (name, case, points, extra, code, expect) in cases {

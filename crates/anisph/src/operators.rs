@@ -104,6 +104,8 @@ impl<'a, const D: usize> SphOperators<'a, D> {
                 *slot = kernel.weight::<D>(norm(&sub(&x[j as usize], &x[i])), h);
             }
         });
+        // the lowest singular particle, whatever order the threads met them in
+        let singular = std::sync::atomic::AtomicUsize::new(usize::MAX);
         let renormalisation: Vec<Matrix<D>> = (0..cloud.len())
             .into_par_iter()
             .map(|i| {
@@ -118,13 +120,20 @@ impl<'a, const D: usize> SphOperators<'a, D> {
                         }
                     }
                 }
-                inverse(&b).ok_or_else(|| Error::SingularRenormalisation {
-                    particle: i,
-                    position: x[i].to_vec(),
-                    neighbours: neighbours.row(i).len(),
+                inverse(&b).unwrap_or_else(|| {
+                    singular.fetch_min(i, std::sync::atomic::Ordering::Relaxed);
+                    [[f64::NAN; D]; D]
                 })
             })
-            .collect::<Result<_>>()?;
+            .collect();
+        let i = singular.into_inner();
+        if i != usize::MAX {
+            return Err(Error::SingularRenormalisation {
+                particle: i,
+                position: x[i].to_vec(),
+                neighbours: neighbours.row(i).len(),
+            });
+        }
         let mut gradient_weight = vec![[0.0; D]; neighbours.pairs()];
         neighbours.par_map_rows(&mut gradient_weight, |i, out| {
             let a = &renormalisation[i];

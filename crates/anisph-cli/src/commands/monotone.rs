@@ -126,7 +126,7 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
     if let Some(s) = args.scheme {
         case.scheme = s;
     }
-    let n = args.n.unwrap_or(case.n);
+    let n = super::cells_per_side(args.n, &case)?;
     println!(
         "anisph monotone {}: scheme {}, n = {n}, kappa {}, {}",
         case.source, case.scheme, case.kappa, case.distribution

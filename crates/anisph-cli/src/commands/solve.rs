@@ -186,13 +186,7 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     if let Some(s) = args.solver {
         case.solver = s;
     }
-    let n = args.n.unwrap_or(case.n);
-    if case.points.is_none() && n < 2 {
-        anyhow::bail!(anisph::Error::InvalidParameter {
-            name: "n".into(),
-            message: format!("{} has no `n` or `levels`; give --n", case.source)
-        });
-    }
+    let n = super::cells_per_side(args.n, &case)?;
     let out = args.out.clone().or_else(|| case.output.directory.clone());
     let name = stem(&args.case);
     let mut phases = Phases::new(args.quiet);
