@@ -184,5 +184,9 @@ pub fn run(
             progress(&out);
             Ok(out)
         })
+        // in order, so the error returned is the first combination's, not whichever failed
+        // first on the threads
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect()
 }

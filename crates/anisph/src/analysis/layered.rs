@@ -153,6 +153,10 @@ pub fn run(
                 not_applicable: None,
             })
         })
+        // in order, so the error returned is the first combination's, not whichever failed
+        // first on the threads
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect()
 }
 
