@@ -84,7 +84,6 @@ fn quiet_on_broken_pipe() {
     }));
 }
 
-/// 2 for bad input, 1 for numerical failures.
 /// The error and its causes on one line, `a: b: c`, leaving out a cause whose text the line
 /// already ends with (`anisph::Error::Io` shows its cause in its own message and also gives it
 /// as its source, which printed "No such file or directory" twice).
@@ -101,6 +100,7 @@ fn message(e: &anyhow::Error) -> String {
     line
 }
 
+/// 2 for bad input, 1 for numerical failures.
 fn exit_code(e: &anyhow::Error) -> u8 {
     match e.downcast_ref::<anisph::Error>() {
         Some(err) if !err.is_input_error() => 1,

@@ -5,8 +5,9 @@
 //! Linux's `MADV_POPULATE_WRITE` (kernel 5.14 and later) maps a whole range in one call.
 //! Measured on the AMD machine of run T in docs/performance.md (`bench/fresh_pages.c` and a
 //! variant, 1 GiB, 2 threads, medians of 5): 0.38–0.44 s by first writes against 0.24–0.28 s
-//! populated in pieces of 64 KiB to 2 MiB. Contents are unchanged (fresh memory stays zero); where the
-//! call is not available it fails and the pages are mapped by the first writes as before.
+//! populated in pieces of 64 KiB to 2 MiB. Contents are unchanged (fresh memory stays zero);
+//! where the call is not available it fails and the pages are mapped by the first writes as
+//! before.
 //!
 //! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
 //! are the neighbour scan and `prefetch.rs`): `madvise` takes a raw pointer.
