@@ -856,6 +856,12 @@ fn bench_writes_json_and_the_exported_systems() {
         m.to_str().unwrap(),
     ]);
     assert_ok(&out);
+    // the progress line is drawn on a terminal only, never into a redirected stderr
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v = read_json(&j);
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2);

@@ -15,8 +15,9 @@ use anisph::operators::SphOperators;
 use anisph::problem::Problem;
 use anisph::scheme::{SchemeContext, SchemeKind};
 use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Arguments of `anisph bench`.
 #[derive(clap::Args)]
@@ -52,6 +53,47 @@ pub struct BenchArgs {
     /// after Morton reordering).
     #[arg(long)]
     no_locality: bool,
+    /// No progress line (it goes to stderr, and only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// The phase being timed, on a spinner line on stderr (drawn only when stderr is a terminal,
+/// hidden with `--quiet`). The message changes between phases, never inside a timed one.
+struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    fn new(quiet: bool) -> Self {
+        let bar = if quiet {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new_spinner()
+        };
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {prefix}: {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
+        bar.enable_steady_tick(Duration::from_secs(1));
+        Self { bar }
+    }
+
+    /// The size now measured (`2D, N = 1e6`).
+    fn size(&self, dimension: usize, size: f64) {
+        self.bar.set_prefix(format!("{dimension}D, N = {size:.0e}"));
+    }
+
+    fn phase(&self, name: &str) {
+        self.bar.set_message(name.to_string());
+    }
+}
+
+impl Drop for Progress {
+    /// Clears the line, on an error too (the error is printed after it).
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
 }
 
 /// `--full`.
@@ -238,6 +280,7 @@ fn locality<const D: usize>(
     cloud: &ParticleCloud<D>,
     kernel: &KernelKind,
     repeat: usize,
+    progress: &Progress,
 ) -> Result<Locality> {
     let radius = kernel.support() * cloud.smoothing_length;
     let (nl, nb_s) = timed(repeat, || Ok(cell_grid(&cloud.positions, radius)))?;
@@ -248,6 +291,7 @@ fn locality<const D: usize>(
     let problem = Problem::<D>::manufactured("x", &iso)?.sample(cloud)?;
     let ctx = SchemeContext::new(&ops, &problem.mobility)?;
     let sys = assemble(&SchemeKind::ClearyMonaghan, &ctx, cloud, &problem, 1e-2)?;
+    progress.phase("SpMV");
     let t = spmv_time(&sys.matrix, repeat)?;
     Ok(Locality {
         neighbours_seconds: nb_s,
@@ -256,7 +300,9 @@ fn locality<const D: usize>(
     })
 }
 
-fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
+fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> Result<BenchRow> {
+    progress.size(D, size);
+    progress.phase("cloud generation");
     let n = (size.powf(1.0 / D as f64).round() as usize).max(2) - 1;
     let domain = Aabb::<D>::unit();
     let dist = Distribution::Jitter {
@@ -267,7 +313,9 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     let (cloud, cloud_s): (ParticleCloud<D>, f64) =
         timed(args.repeat, || Ok(lattice(&domain, n, 1.3, dist)?))?;
     let radius = kernel.support() * cloud.smoothing_length;
+    progress.phase("neighbour search");
     let (nl, nb_s) = timed(args.repeat, || Ok(cell_grid(&cloud.positions, radius)))?;
+    progress.phase("operators");
     let (ops, ops_s) = timed(args.repeat, || Ok(SphOperators::new(&cloud, &nl, &kernel)?))?;
     let tensor_text: Vec<Vec<String>> = match D {
         2 => deck::tensor("N")
@@ -301,6 +349,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         )?)
     };
     // the resident-memory growth of one two-point assembly (the matrix included), measured alone
+    progress.phase("assembly, two-point scheme");
     let (probe, assembly_growth) = memory_growth(assemble_two)?;
     let assembly_memory_ratio = assembly_growth.map(|g| g as f64 / matrix_bytes(&probe.matrix));
     drop(probe);
@@ -308,6 +357,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     let (sys_full, af_s) = if args.full == FullMode::None {
         (None, None)
     } else {
+        progress.phase("assembly, full scheme");
         let (s, t) = timed(args.repeat, || {
             Ok(assemble(
                 &SchemeKind::LukyanovVuik,
@@ -324,6 +374,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         (Some(f), true) => (&f.matrix, "full"),
         _ => (&sys_two.matrix, "two-point"),
     };
+    progress.phase(&format!("AMG set-up ({amg_matrix})"));
     // the hierarchy is dropped at once: only its shape is kept
     let ((amg_levels, amg_complexity), amg_s) = timed(args.repeat, || {
         let amg = Amg::new(amg_target, &Default::default())?;
@@ -343,15 +394,20 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
     let solve = |sys: &anisph::assembly::LinearSystem| {
         median_solve(args.repeat, || Ok(solver.solve(&sys.matrix, &sys.rhs)?.1))
     };
+    progress.phase("GMRES+AMG, two-point");
     let solve_two = solve(&sys_two)?;
     let solve_full = match (&sys_full, full_amg) {
-        (Some(f), true) => Some(solve(f)?),
+        (Some(f), true) => {
+            progress.phase("GMRES+AMG, full");
+            Some(solve(f)?)
+        }
         _ => None,
     };
     // strategy (b): AMG on the spherical M-matrix-like part, Krylov on the full operator
     let solve_full_spherical_amg = match &sys_full {
         None => None,
         Some(sys_full) => {
+            progress.phase("GMRES+AMG, full, AMG of spherical part");
             let sys_s = assemble(
                 &anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik),
                 &ctx_full,
@@ -380,6 +436,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
             method: anisph::linalg::HypreMethod::Gmres,
             params,
         };
+        progress.phase("hypre GMRES+BoomerAMG");
         let run = |sys: &anisph::assembly::LinearSystem| {
             median_solve(args.repeat, || Ok(hypre.solve(&sys.matrix, &sys.rhs)?.1))
         };
@@ -395,9 +452,11 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         Some(f) => (&f.matrix, "full"),
         None => (&sys_two.matrix, "two-point"),
     };
+    progress.phase("SpMV");
     let spmv_s = spmv_time(spmv_a, args.repeat)?;
     let spmv_gb = spmv_bytes(spmv_a) / spmv_s / 1e9;
     if let Some(dir) = &args.export_matrix {
+        progress.phase(&format!("exporting to {}", dir.display()));
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let tag = format!("{D}d_{}", cloud.len());
         let binary = args.export_format == ExportFormat::Binary;
@@ -484,7 +543,9 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         // then sorted along the Morton curve
         let shuffled = cloud.permuted(&anisph::cloud::order::random_order(cloud.len(), 1));
         drop(cloud);
-        let before = locality(&shuffled, &kernel, args.repeat)?;
+        progress.phase("random numbering");
+        let before = locality(&shuffled, &kernel, args.repeat, progress)?;
+        progress.phase("Morton reordering");
         let (order, order_s) = timed(args.repeat, || {
             Ok(anisph::cloud::morton_order(&shuffled.positions))
         })?;
@@ -492,7 +553,10 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64) -> Result<BenchRow> {
         drop(shuffled);
         Some(LocalityRows {
             shuffled: before,
-            morton: locality(&morton, &kernel, args.repeat)?,
+            morton: {
+                progress.phase("after Morton reordering");
+                locality(&morton, &kernel, args.repeat, progress)?
+            },
             morton_order_seconds: order_s,
         })
     };
@@ -550,17 +614,19 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         anisph::neighbours::search_version()
     );
     let mut rows = Vec::new();
+    let progress = Progress::new(args.quiet);
     for &d in &args.dims {
         for &s in &args.sizes {
             let row = if d == 2 {
-                run_dim::<2>(args, s)?
+                run_dim::<2>(args, s, &progress)?
             } else {
-                run_dim::<3>(args, s)?
+                run_dim::<3>(args, s, &progress)?
             };
-            print_row(&row);
+            progress.bar.suspend(|| print_row(&row));
             rows.push(row);
         }
     }
+    drop(progress);
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&serde_json::json!({
             "threads": rayon::current_num_threads(),
