@@ -274,6 +274,18 @@ fn bad_flags_are_input_errors() {
     let out = anisph(&["study", "deck", "--kappa", "-1"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("kappa"));
+    // before any work: no header on stdout
+    for (flag, value) in [
+        ("--repeat", "0"),
+        ("--tolerance", "0"),
+        ("--tolerance", "1.5"),
+    ] {
+        let out = anisph(&["bench", "--sizes", "1000", "--dims", "2", flag, value]);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(&flag[2..]), "{flag} {value}: {err}");
+        assert!(out.stdout.is_empty(), "{flag} {value}");
+    }
 }
 
 #[test]

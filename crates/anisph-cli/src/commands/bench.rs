@@ -597,6 +597,21 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             message: format!("dimensions 2 and 3 only, got {d}")
         });
     }
+    if args.repeat == 0 {
+        anyhow::bail!(anisph::Error::InvalidParameter {
+            name: "repeat".into(),
+            message: "need at least 1 run of every phase, got 0".into()
+        });
+    }
+    if !(args.tolerance > 0.0 && args.tolerance < 1.0) {
+        anyhow::bail!(anisph::Error::InvalidParameter {
+            name: "tolerance".into(),
+            message: format!(
+                "the relative residual must be in (0, 1), got {}",
+                args.tolerance
+            )
+        });
+    }
     if let Some(s) = args.sizes.iter().find(|s| !(s.is_finite() && **s >= 100.0)) {
         anyhow::bail!(anisph::Error::InvalidParameter {
             name: "sizes".into(),
