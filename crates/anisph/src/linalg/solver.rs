@@ -123,10 +123,18 @@ impl SolverKind {
                 format!("must be in (0, 1), got {tolerance}"),
             ));
         }
+        for (key, value) in [
+            ("solver.max_iterations", max_iterations),
+            ("solver.restart", restart),
+        ] {
+            if value == Some(0) {
+                return Err(Error::parameter(key, "must be at least 1, got 0"));
+            }
+        }
         let params = KrylovParams {
             tolerance,
-            max_iterations: max_iterations.unwrap_or(10_000).max(1),
-            restart: restart.unwrap_or(50).max(1),
+            max_iterations: max_iterations.unwrap_or(10_000),
+            restart: restart.unwrap_or(50),
             amg_matrix: AmgMatrix::default(),
         };
         if let Some(method) = HypreMethod::from_name(name) {
@@ -465,5 +473,27 @@ pub(crate) fn relative_residual(a: &CsrMatrix, x: &[f64], b: &[f64]) -> f64 {
         r / nb
     } else {
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_iterative_parameters_are_named() {
+        let spec = |t, m, r| SolverKind::from_spec("gmres", None, t, m, r).map(|_| ());
+        for (t, m, r, key) in [
+            (Some(0.0), None, None, "solver.tolerance"),
+            (Some(1.0), None, None, "solver.tolerance"),
+            (Some(f64::NAN), None, None, "solver.tolerance"),
+            (None, Some(0), None, "solver.max_iterations"),
+            (None, None, Some(0), "solver.restart"),
+        ] {
+            let e = spec(t, m, r).unwrap_err().to_string();
+            assert!(e.contains(key), "{key}: {e}");
+        }
+        assert!(spec(Some(1e-8), Some(1), Some(1)).is_ok());
+        assert!(spec(None, None, None).is_ok());
     }
 }
