@@ -26,7 +26,7 @@ enum Command {
     Solve(commands::solve::SolveArgs),
     /// Monotonicity report (M-matrix, inverse sign, DMP, Bouchon) of a case's system.
     Monotone(commands::monotone::MonotoneArgs),
-    /// Draw the particles of a result CSV coloured by a field (PNG).
+    /// Draw the particles of a result CSV coloured by a field (PNG or SVG).
     Plot(commands::plot::PlotArgs),
     /// Time every phase (neighbours, assembly, AMG, solve, SpMV) at given sizes.
     Bench(commands::bench::BenchArgs),

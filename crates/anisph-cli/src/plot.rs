@@ -216,12 +216,70 @@ pub fn convergence(
 }
 
 /// Particles of a 2D (or the x–y projection of a 3D) result coloured by `values` (blue = low,
-/// red = high), written as PNG.
+/// red = high), written as PNG or SVG by the extension of `path`. Written atomically: drawn to
+/// a temporary file beside `path` and renamed, so a failure leaves no partial file.
 ///
 /// # Errors
-/// If drawing or writing fails.
+/// An input error for another extension; [`anisph::Error::Io`] naming `path` if it cannot be
+/// written; a drawing failure.
 pub fn field(path: &Path, points: &[(f64, f64)], values: &[f64], title: &str) -> Result<()> {
-    let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let svg = match ext.as_deref() {
+        Some("png") => false,
+        Some("svg") => true,
+        _ => {
+            return Err(anisph::Error::InvalidParameter {
+                name: "out".into(),
+                message: format!(
+                    "{}: a plot is written as PNG or SVG, chosen by the extension .png or .svg",
+                    path.display()
+                ),
+            }
+            .into())
+        }
+    };
+    if svg {
+        let mut text = String::new();
+        draw_field(
+            SVGBackend::with_string(&mut text, (900, 800)).into_drawing_area(),
+            points,
+            values,
+            title,
+        )?;
+        return Ok(anisph::io::write_atomic(path, text.as_bytes())?);
+    }
+    // the image encoder picks the format by the extension, so the temporary name keeps it
+    let io_err = |source| anisph::Error::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "plot".into(), |s| s.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{stem}.tmp-{}.png", std::process::id()));
+    std::fs::File::create(&tmp).map_err(io_err)?;
+    let result = draw_field(
+        BitMapBackend::new(&tmp, (900, 800)).into_drawing_area(),
+        points,
+        values,
+        title,
+    )
+    .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| io_err(e).into()));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn draw_field<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    points: &[(f64, f64)],
+    values: &[f64],
+    title: &str,
+) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,

@@ -1007,3 +1007,57 @@ fn a_hypre_solver_without_the_feature_is_an_input_error_naming_the_rebuild() {
     assert!(err.contains("--features hypre"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn plot_writes_png_or_svg_by_extension_and_fails_cleanly() {
+    let d = scratch("plot");
+    std::fs::write(d.join("case.toml"), GOOD).unwrap();
+    let out = d.join("out");
+    let r = anisph(&[
+        "solve",
+        d.join("case.toml").to_str().unwrap(),
+        "--n",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+        "--no-monotone",
+    ]);
+    assert_ok(&r);
+    let csv = out.join("case.csv");
+    let plot = |dest: &std::path::Path| {
+        anisph(&[
+            "plot",
+            csv.to_str().unwrap(),
+            "--field",
+            "p_error",
+            "--out",
+            dest.to_str().unwrap(),
+        ])
+    };
+    let png = d.join("p.png");
+    assert_ok(&plot(&png));
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+    let svg = d.join("p.svg");
+    assert_ok(&plot(&svg));
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    // another extension, or a folder that does not exist: one line, exit code 2, no file
+    for (dest, expect) in [
+        (d.join("p.jpg"), "PNG or SVG"),
+        (d.join("missing").join("p.png"), "missing"),
+    ] {
+        let r = plot(&dest);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{err}");
+        assert!(err.contains(expect), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!dest.exists());
+    }
+    // nothing but the two plots, the case and the outputs: no temporary file left over
+    let mut names: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["case.toml", "out", "p.png", "p.svg"]);
+}

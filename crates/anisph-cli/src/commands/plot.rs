@@ -11,7 +11,7 @@ pub struct PlotArgs {
     /// The column to colour by (e.g. p, p_error, u_x, volume, flag_dmp_violation).
     #[arg(long, default_value = "p")]
     field: String,
-    /// The PNG to write (default: RESULT with `_<field>.png`).
+    /// The image to write, PNG or SVG by its extension (default: RESULT with `_<field>.png`).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
 }
