@@ -1061,3 +1061,54 @@ fn plot_writes_png_or_svg_by_extension_and_fails_cleanly() {
     names.sort();
     assert_eq!(names, ["case.toml", "out", "p.png", "p.svg"]);
 }
+
+/// An output path that cannot be written fails before any work (no header, no solve), not at
+/// the end of a long run; a folder that does not exist yet but can be made is fine.
+#[test]
+fn unwritable_outputs_fail_before_any_work() {
+    let d = scratch("early");
+    let case = d.join("case.toml");
+    std::fs::write(&case, GOOD).unwrap();
+    let c = case.to_str().unwrap();
+    let missing = d.join("missing").join("x.json");
+    let m = missing.to_str().unwrap();
+    let file_as_dir = d.join("case.toml").join("sub");
+    let f = file_as_dir.to_str().unwrap();
+    for args in [
+        vec!["study", c, "--json", m],
+        vec!["study", c, "--report", f],
+        vec!["study", "deck", "--json", m],
+        vec!["monotone", c, "--n", "8", "--json", m],
+        vec!["bench", "--json", m],
+        vec!["bench", "--export-matrix", f],
+        vec!["solve", c, "--n", "8", "--out", f],
+    ] {
+        let out = anisph(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}: work was done");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(
+            err.contains("missing") || err.contains("not a folder"),
+            "{args:?}: {err}"
+        );
+    }
+    let fresh = d.join("new").join("sub");
+    let out = anisph(&[
+        "solve",
+        c,
+        "--n",
+        "8",
+        "--out",
+        fresh.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_ok(&out);
+    assert!(fresh.join("case.csv").exists());
+    // no probe file left behind
+    assert!(std::fs::read_dir(&d).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .contains("probe")));
+}

@@ -612,6 +612,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             )
         });
     }
+    if let Some(path) = &args.json {
+        super::check_output_file(path)?;
+    }
+    if let Some(dir) = &args.export_matrix {
+        super::check_output_dir(dir)?;
+    }
     if let Some(s) = args.sizes.iter().find(|s| !(s.is_finite() && **s >= 100.0)) {
         anyhow::bail!(anisph::Error::InvalidParameter {
             name: "sizes".into(),

@@ -28,3 +28,70 @@ pub fn cells_per_side(given: Option<usize>, case: &anisph::io::Case) -> anyhow::
         message
     })
 }
+
+/// Checks, before any work, that the folder `dir` can be made and written: the nearest part of
+/// it that exists must be a folder that takes a new file. So a long run does not fail at its
+/// end for an output path it was given. Creates nothing (a probe file is removed at once).
+///
+/// # Errors
+/// [`anisph::Error::Io`] naming `dir`.
+pub fn check_output_dir(dir: &std::path::Path) -> anyhow::Result<()> {
+    let io_err = |source| anisph::Error::Io {
+        path: dir.display().to_string(),
+        source,
+    };
+    let mut existing = dir;
+    while !existing.as_os_str().is_empty() && !existing.exists() {
+        existing = existing.parent().unwrap_or(std::path::Path::new(""));
+    }
+    if existing.as_os_str().is_empty() {
+        existing = std::path::Path::new(".");
+    }
+    if !existing.is_dir() {
+        return Err(io_err(std::io::Error::new(
+            std::io::ErrorKind::NotADirectory,
+            format!("{} is not a folder", existing.display()),
+        ))
+        .into());
+    }
+    let probe = existing.join(format!(".anisph-probe-{}", std::process::id()));
+    std::fs::File::create(&probe).map_err(|e| {
+        io_err(std::io::Error::new(
+            e.kind(),
+            format!("cannot write in {}: {e}", existing.display()),
+        ))
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// [`check_output_dir`] for the folder of the file `path`.
+///
+/// # Errors
+/// [`anisph::Error::Io`] naming `path`.
+pub fn check_output_file(path: &std::path::Path) -> anyhow::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => std::path::Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(anisph::Error::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                format!("the folder {} does not exist", dir.display()),
+            ),
+        }
+        .into());
+    }
+    check_output_dir(dir).map_err(|_| {
+        anisph::Error::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::PermissionDenied,
+                format!("cannot write in {}", dir.display()),
+            ),
+        }
+        .into()
+    })
+}

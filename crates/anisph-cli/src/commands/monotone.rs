@@ -127,6 +127,9 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
         case.scheme = s;
     }
     let n = super::cells_per_side(args.n, &case)?;
+    if let Some(path) = &args.json {
+        super::check_output_file(path)?;
+    }
     println!(
         "anisph monotone {}: scheme {}, n = {n}, kappa {}, {}",
         case.source, case.scheme, case.kappa, case.distribution

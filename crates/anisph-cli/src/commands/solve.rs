@@ -188,6 +188,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     }
     let n = super::cells_per_side(args.n, &case)?;
     let out = args.out.clone().or_else(|| case.output.directory.clone());
+    if let Some(dir) = &out {
+        super::check_output_dir(dir)?;
+    }
     let name = stem(&args.case);
     let mut phases = Phases::new(args.quiet);
     let (r, mono, written) = match case.dimension {

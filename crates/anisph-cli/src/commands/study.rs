@@ -98,6 +98,13 @@ pub fn run(args: &StudyArgs) -> Result<()> {
             });
         }
     }
+    // before hours of solves: the outputs must be writable
+    if let Some(path) = &args.json {
+        super::check_output_file(path)?;
+    }
+    if let Some(dir) = &args.report {
+        super::check_output_dir(dir)?;
+    }
     if args.target == "distortion" {
         return crate::commands::distortion::run(&crate::commands::distortion::Options {
             levels: args.levels.clone(),
