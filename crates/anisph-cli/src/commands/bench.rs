@@ -15,7 +15,7 @@ use anisph::operators::SphOperators;
 use anisph::problem::Problem;
 use anisph::scheme::{SchemeContext, SchemeKind};
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -66,17 +66,9 @@ struct Progress {
 
 impl Progress {
     fn new(quiet: bool) -> Self {
-        let bar = if quiet {
-            ProgressBar::hidden()
-        } else {
-            ProgressBar::new_spinner()
-        };
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {prefix}: {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-        );
-        bar.enable_steady_tick(Duration::from_secs(1));
-        Self { bar }
+        Self {
+            bar: super::spinner(quiet, "{prefix}: {msg}", Duration::from_secs(1)),
+        }
     }
 
     /// The size now measured (`2D, N = 1e6`).

@@ -9,6 +9,24 @@ pub mod schemes;
 pub mod solve;
 pub mod study;
 
+/// A spinner line on stderr with the elapsed time and `template`'s fields after it (indicatif
+/// draws it only when stderr is a terminal), or a hidden one when `quiet`.
+pub fn spinner(quiet: bool, template: &str, tick: std::time::Duration) -> indicatif::ProgressBar {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new_spinner()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} [{{elapsed_precise}}] {template}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
+    bar.enable_steady_tick(tick);
+    bar
+}
+
 /// The cells per side of a one-level command (`solve`, `monotone`): `--n`, else the case's `n`
 /// or first level. A point-file case does not use it.
 ///

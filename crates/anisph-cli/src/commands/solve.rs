@@ -7,7 +7,7 @@ use anisph::io::case::OutputOptions;
 use anisph::io::{csv, mtx, output, vtk, Case};
 use anisph::scheme::SchemeKind;
 use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -53,18 +53,8 @@ struct Phases {
 
 impl Phases {
     fn new(quiet: bool) -> Self {
-        let bar = if quiet {
-            ProgressBar::hidden()
-        } else {
-            ProgressBar::new_spinner()
-        };
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-        );
-        bar.enable_steady_tick(Duration::from_millis(200));
         Self {
-            bar,
+            bar: super::spinner(quiet, "{msg}", Duration::from_millis(200)),
             start: Instant::now(),
             lines: Vec::new(),
         }
