@@ -112,7 +112,8 @@ fn draw_convergence<DB: DrawingBackend>(
     Ok(())
 }
 
-/// A linear-axes line plot of named series, written as PNG.
+/// A linear-axes line plot of named series, written as PNG or SVG by the extension of `path`
+/// (atomically, as [`field`]).
 ///
 /// # Errors
 /// If there is nothing finite to plot, or drawing or writing fails.
@@ -123,7 +124,21 @@ pub fn lines(
     y_desc: &str,
     title: &str,
 ) -> Result<()> {
-    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+    write_image(
+        path,
+        (1000, 700),
+        |root| draw_lines(root, series, x_desc, y_desc, title),
+        |root| draw_lines(root, series, x_desc, y_desc, title),
+    )
+}
+
+fn draw_lines<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    series: &[(String, Vec<(f64, f64)>)],
+    x_desc: &str,
+    y_desc: &str,
+    title: &str,
+) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     let all: Vec<(f64, f64)> = series
         .iter()
@@ -187,7 +202,8 @@ pub fn lines(
     Ok(())
 }
 
-/// Writes `stem.png` and `stem.svg` with the errors of every row against h.
+/// Writes `stem.png` and `stem.svg` with the errors of every row against h (each atomically,
+/// as [`field`]).
 ///
 /// # Errors
 /// If drawing or writing fails.
@@ -198,20 +214,14 @@ pub fn convergence(
     q: Quantity,
     title: &str,
 ) -> Result<()> {
-    let png = dir.join(format!("{stem}.png"));
-    let svg = dir.join(format!("{stem}.svg"));
-    draw_convergence(
-        BitMapBackend::new(&png, (1000, 700)).into_drawing_area(),
-        rows,
-        q,
-        title,
-    )?;
-    draw_convergence(
-        SVGBackend::new(&svg, (1000, 700)).into_drawing_area(),
-        rows,
-        q,
-        title,
-    )?;
+    for ext in ["png", "svg"] {
+        write_image(
+            &dir.join(format!("{stem}.{ext}")),
+            (1000, 700),
+            |root| draw_convergence(root, rows, q, title),
+            |root| draw_convergence(root, rows, q, title),
+        )?;
+    }
     Ok(())
 }
 
@@ -223,11 +233,33 @@ pub fn convergence(
 /// An input error for another extension; [`anisph::Error::Io`] naming `path` if it cannot be
 /// written; a drawing failure.
 pub fn field(path: &Path, points: &[(f64, f64)], values: &[f64], title: &str) -> Result<()> {
+    write_image(
+        path,
+        (900, 800),
+        |root| draw_field(root, points, values, title),
+        |root| draw_field(root, points, values, title),
+    )
+}
+
+/// Draws an image of `size` pixels to `path`, with `png` or `svg` by the extension `.png` or
+/// `.svg`. Atomically: drawn to a temporary file beside `path` (the image encoder picks the
+/// format by the extension, so the temporary name keeps it) and renamed, so a failure leaves no
+/// partial file.
+///
+/// # Errors
+/// An input error for another extension; [`anisph::Error::Io`] naming `path` if it cannot be
+/// written; a drawing failure.
+fn write_image(
+    path: &Path,
+    size: (u32, u32),
+    png: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+    svg: impl FnOnce(DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
-    let svg = match ext.as_deref() {
+    let is_svg = match ext.as_deref() {
         Some("png") => false,
         Some("svg") => true,
         _ => {
@@ -241,17 +273,11 @@ pub fn field(path: &Path, points: &[(f64, f64)], values: &[f64], title: &str) ->
             .into())
         }
     };
-    if svg {
+    if is_svg {
         let mut text = String::new();
-        draw_field(
-            SVGBackend::with_string(&mut text, (900, 800)).into_drawing_area(),
-            points,
-            values,
-            title,
-        )?;
+        svg(SVGBackend::with_string(&mut text, size).into_drawing_area())?;
         return Ok(anisph::io::write_atomic(path, text.as_bytes())?);
     }
-    // the image encoder picks the format by the extension, so the temporary name keeps it
     let io_err = |source| anisph::Error::Io {
         path: path.display().to_string(),
         source,
@@ -261,13 +287,8 @@ pub fn field(path: &Path, points: &[(f64, f64)], values: &[f64], title: &str) ->
         .map_or_else(|| "plot".into(), |s| s.to_string_lossy().into_owned());
     let tmp = path.with_file_name(format!(".{stem}.tmp-{}.png", std::process::id()));
     std::fs::File::create(&tmp).map_err(io_err)?;
-    let result = draw_field(
-        BitMapBackend::new(&tmp, (900, 800)).into_drawing_area(),
-        points,
-        values,
-        title,
-    )
-    .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| io_err(e).into()));
+    let result = png(BitMapBackend::new(&tmp, size).into_drawing_area())
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| io_err(e).into()));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }

@@ -5,7 +5,7 @@
 use crate::plot::{convergence, Quantity};
 use anisph::analysis::study::StudyReport;
 use anisph::io::write_atomic;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -33,15 +33,8 @@ fn plots(dir: &Path, report: &StudyReport) -> Result<()> {
             "velocity: relative L2 error against h",
         ),
     ] {
-        let tmp = format!(".{stem}.tmp");
-        convergence(dir, &tmp, &report.rows, q, title)?;
-        for ext in ["png", "svg"] {
-            let (from, to) = (
-                dir.join(format!("{tmp}.{ext}")),
-                dir.join(format!("{stem}.{ext}")),
-            );
-            std::fs::rename(&from, &to).with_context(|| format!("renaming {}", from.display()))?;
-        }
+        // each file drawn beside its name and renamed (plot::convergence)
+        convergence(dir, stem, &report.rows, q, title)?;
     }
     Ok(())
 }
