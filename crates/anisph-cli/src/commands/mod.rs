@@ -54,10 +54,6 @@ pub fn cells_per_side(given: Option<usize>, case: &anisph::io::Case) -> anyhow::
 /// # Errors
 /// [`anisph::Error::Io`] naming `dir`.
 pub fn check_output_dir(dir: &std::path::Path) -> anyhow::Result<()> {
-    let io_err = |source| anisph::Error::Io {
-        path: dir.display().to_string(),
-        source,
-    };
     let mut existing = dir;
     while !existing.as_os_str().is_empty() && !existing.exists() {
         existing = existing.parent().unwrap_or(std::path::Path::new(""));
@@ -66,24 +62,16 @@ pub fn check_output_dir(dir: &std::path::Path) -> anyhow::Result<()> {
         existing = std::path::Path::new(".");
     }
     if !existing.is_dir() {
-        return Err(io_err(std::io::Error::new(
+        return Err(output_error(
+            dir,
             std::io::ErrorKind::NotADirectory,
             format!("{} is not a folder", existing.display()),
-        ))
-        .into());
+        ));
     }
-    let probe = existing.join(format!(".anisph-probe-{}", std::process::id()));
-    std::fs::File::create(&probe).map_err(|e| {
-        io_err(std::io::Error::new(
-            e.kind(),
-            format!("cannot write in {}: {e}", existing.display()),
-        ))
-    })?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+    probe(existing, dir)
 }
 
-/// [`check_output_dir`] for the folder of the file `path`.
+/// As [`check_output_dir`] for a file: its folder must exist already.
 ///
 /// # Errors
 /// [`anisph::Error::Io`] naming `path`.
@@ -93,23 +81,37 @@ pub fn check_output_file(path: &std::path::Path) -> anyhow::Result<()> {
         _ => std::path::Path::new("."),
     };
     if !dir.is_dir() {
-        return Err(anisph::Error::Io {
-            path: path.display().to_string(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::NotFound,
-                format!("the folder {} does not exist", dir.display()),
-            ),
-        }
-        .into());
+        return Err(output_error(
+            path,
+            std::io::ErrorKind::NotFound,
+            format!("the folder {} does not exist", dir.display()),
+        ));
     }
-    check_output_dir(dir).map_err(|_| {
-        anisph::Error::Io {
-            path: path.display().to_string(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::PermissionDenied,
-                format!("cannot write in {}", dir.display()),
-            ),
-        }
-        .into()
-    })
+    probe(dir, path)
+}
+
+/// Creates and removes a probe file in the folder `dir`; an error names `output`.
+fn probe(dir: &std::path::Path, output: &std::path::Path) -> anyhow::Result<()> {
+    let probe = dir.join(format!(".anisph-probe-{}", std::process::id()));
+    std::fs::File::create(&probe).map_err(|e| {
+        output_error(
+            output,
+            e.kind(),
+            format!("cannot write in {}: {e}", dir.display()),
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+fn output_error(
+    output: &std::path::Path,
+    kind: std::io::ErrorKind,
+    message: String,
+) -> anyhow::Error {
+    anisph::Error::Io {
+        path: output.display().to_string(),
+        source: std::io::Error::new(kind, message),
+    }
+    .into()
 }
