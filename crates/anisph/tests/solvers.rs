@@ -167,6 +167,99 @@ fn too_few_iterations_is_a_no_convergence_error_with_the_residual() {
     }
 }
 
+/// BiCGStab's recurrence drifts from the true residual near a tight tolerance: on this system
+/// (Brookshaw, 40 401 jittered particles, Jacobi) it met 1e-13 at iteration 545 while the true
+/// residual was 2.9e-13, which the solver returned as converged. The solvers now restart
+/// from the true residual until it meets the tolerance.
+#[test]
+fn a_tight_tolerance_is_met_by_the_true_residual() {
+    let p = Problem::<2>::manufactured(
+        anisph::analysis::deck::EXACT,
+        &anisph::analysis::deck::tensor("N"),
+    )
+    .unwrap();
+    let setup = Setup {
+        scheme: SchemeKind::Brookshaw,
+        distribution: anisph::cloud::Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 3,
+        },
+        ..Setup::new(p)
+    };
+    let sys = with_discretisation(&setup, 200, |d| {
+        assemble(&d.scheme, d.ctx, d.cloud, d.problem, 1e-2)
+    })
+    .unwrap();
+    for (method, preconditioner) in [
+        (KrylovMethod::Bicgstab, PrecondKind::Jacobi),
+        (KrylovMethod::Gmres, PrecondKind::Ilu0),
+    ] {
+        let tolerance = 1e-13;
+        let s = SolverKind::Krylov {
+            method,
+            preconditioner,
+            params: KrylovParams {
+                tolerance,
+                max_iterations: 3000,
+                ..KrylovParams::default()
+            },
+        };
+        let (x, info) = s.solve(&sys.matrix, &sys.rhs).unwrap();
+        assert!(
+            info.residual <= tolerance,
+            "{}: true residual {:.3e} above {tolerance:e} after {} iterations",
+            info.solver,
+            info.residual,
+            info.iterations
+        );
+        // the residual reported is that of the x returned
+        let ax = sys.matrix.mul_vec(&x);
+        let r: f64 = ax
+            .iter()
+            .zip(&sys.rhs)
+            .map(|(p, q)| (q - p) * (q - p))
+            .sum();
+        let nb: f64 = sys.rhs.iter().map(|q| q * q).sum();
+        let rel = (r / nb).sqrt();
+        assert!(
+            (rel - info.residual).abs() <= 1e-3 * rel,
+            "{rel} against {}",
+            info.residual
+        );
+    }
+}
+
+/// A tolerance below what the arithmetic attains stops after a few restarts from the true
+/// residual, not at the iteration limit, with the residual reached.
+#[test]
+fn an_unattainable_tolerance_stops_early_with_the_residual() {
+    let sys = deck_2d(SchemeKind::LukyanovVuik, 60);
+    for method in [KrylovMethod::Bicgstab, KrylovMethod::Gmres] {
+        let s = SolverKind::Krylov {
+            method,
+            preconditioner: PrecondKind::Amg,
+            params: KrylovParams {
+                tolerance: 1e-19,
+                max_iterations: 5000,
+                ..KrylovParams::default()
+            },
+        };
+        match s.solve(&sys.matrix, &sys.rhs) {
+            Err(anisph::Error::NoConvergence {
+                iterations,
+                residual,
+            }) => {
+                assert!(iterations < 500, "{method:?}: {iterations} iterations");
+                assert!(
+                    residual < 1e-12 && residual > 1e-18,
+                    "{method:?}: {residual:e}"
+                );
+            }
+            other => panic!("{method:?}: expected NoConvergence, got {other:?}"),
+        }
+    }
+}
+
 /// AMG-GMRES iterations from 10^4 to 10^5 unknowns (2D full scheme): measured 10 and 10.
 /// Logarithmic growth would allow the ratio log(10^5)/log(10^4) = 1.25.
 #[test]

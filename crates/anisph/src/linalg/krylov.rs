@@ -1,6 +1,8 @@
-//! Krylov solvers for $Ax = b$, right-preconditioned, each ending with a check of the true
-//! residual: restarted GMRES(m) (Saad & Schultz 1986, Givens rotations), BiCGStab (van der
-//! Vorst 1992) for non-symmetric systems, and CG for symmetric positive-definite ones.
+//! Krylov solvers for $Ax = b$, right-preconditioned, each stopping on the true residual:
+//! restarted GMRES(m) (Saad & Schultz 1986, Givens rotations), BiCGStab (van der Vorst 1992)
+//! for non-symmetric systems, and CG for symmetric positive-definite ones. Each restarts from
+//! the true residual when its recurrence met the tolerance and the true residual did not
+//! ([`solve`]).
 
 use super::precond::Preconditioner;
 use super::solver::relative_residual;
@@ -121,8 +123,7 @@ struct Outcome<'a> {
     tolerance: f64,
 }
 
-fn finish(a: &CsrMatrix, b: &[f64], x: Vec<f64>, o: Outcome<'_>) -> Result<(Vec<f64>, SolveInfo)> {
-    let residual = relative_residual(a, &x, b);
+fn finish(x: Vec<f64>, residual: f64, o: Outcome<'_>) -> Result<(Vec<f64>, SolveInfo)> {
     let info = SolveInfo {
         solver: o.name.into(),
         iterations: o.iterations,
@@ -131,8 +132,9 @@ fn finish(a: &CsrMatrix, b: &[f64], x: Vec<f64>, o: Outcome<'_>) -> Result<(Vec<
         solve_seconds: o.started.elapsed().as_secs_f64(),
         history: o.history,
     };
-    // the recurrence can drift from the true residual; allow a factor 10
-    if residual.is_finite() && residual <= 10.0 * o.tolerance {
+    // where the true residual stops falling short of the tolerance (the attainable accuracy
+    // of a tight tolerance), allow a factor 10; `info.residual` says what was reached
+    if residual.is_finite() && residual <= SLACK * o.tolerance {
         Ok((x, info))
     } else {
         Err(Error::NoConvergence {
@@ -142,7 +144,19 @@ fn finish(a: &CsrMatrix, b: &[f64], x: Vec<f64>, o: Outcome<'_>) -> Result<(Vec<
     }
 }
 
+/// How far above the tolerance a true residual that no longer falls is still accepted.
+const SLACK: f64 = 10.0;
+
+/// Restarts after a cycle whose recurrence met the tolerance while the true residual did not.
+const DRIFT_RESTARTS: usize = 3;
+
 /// Solves with `method` and the preconditioner `m` (built in `setup_seconds`).
+///
+/// Each method's recurrence estimates the residual. When the estimate meets the tolerance,
+/// the true residual $\|b - Ax\|/\|b\|$ is computed; if it does not meet it, the method
+/// restarts from $x$ with the true residual, up to three times while the true residual keeps
+/// falling. A true residual within 10× the tolerance after that is accepted (it is what the
+/// arithmetic attains) and reported in [`SolveInfo::residual`].
 ///
 /// # Errors
 /// [`Error::NoConvergence`] with the iterations and the true residual reached;
@@ -168,17 +182,97 @@ pub fn solve(
         tolerance: params.tolerance,
     };
     if nb == 0.0 {
-        return finish(a, b, vec![0.0; n], outcome(0, vec![0.0]));
+        let x = vec![0.0; n];
+        let residual = relative_residual(a, &x, b);
+        return finish(x, residual, outcome(0, vec![0.0]));
     }
-    let (x, it, hist) = match method {
-        KrylovMethod::Gmres => gmres(a, b, params, m, nb)?,
-        KrylovMethod::Bicgstab => bicgstab(a, b, params, m, nb)?,
-        KrylovMethod::Cg => cg(a, b, params, m, nb)?,
+    let cycle = match method {
+        KrylovMethod::Gmres => gmres_cycle,
+        KrylovMethod::Bicgstab => bicgstab_cycle,
+        KrylovMethod::Cg => cg_cycle,
     };
-    finish(a, b, x, outcome(it, hist))
+    let run = restarted(a, b, params, m, nb, cycle)?;
+    finish(run.x, run.residual, outcome(run.iterations, run.history))
 }
 
-type Run = (Vec<f64>, usize, Vec<f64>);
+/// A finished run: the iterate, the iterations, the recurrence's residual history and the
+/// true relative residual of `x`.
+struct Run {
+    x: Vec<f64>,
+    iterations: usize,
+    history: Vec<f64>,
+    residual: f64,
+}
+
+/// What one cycle of a method is given: the system, the parameters, the preconditioner,
+/// $\|b\|$, the iterate to improve (in place), its true residual $r = b - Ax$ and $\|r\|$,
+/// the iterations left, and the history to extend.
+struct Cycle<'a> {
+    a: &'a CsrMatrix,
+    p: &'a KrylovParams,
+    m: &'a dyn Preconditioner,
+    nb: f64,
+    x: &'a mut [f64],
+    r: Vec<f64>,
+    beta: f64,
+    budget: usize,
+    history: &'a mut Vec<f64>,
+}
+
+/// How a cycle ended: its iterations, and whether its recurrence met the tolerance.
+type CycleEnd = (usize, bool);
+
+/// Runs cycles of a method from $x = 0$, each from the true residual of the last, until the
+/// true residual meets the tolerance, the iterations run out, or (after a cycle whose
+/// recurrence met the tolerance) [`DRIFT_RESTARTS`] restarts have not got it there or the true
+/// residual stopped falling.
+fn restarted(
+    a: &CsrMatrix,
+    b: &[f64],
+    p: &KrylovParams,
+    m: &dyn Preconditioner,
+    nb: f64,
+    cycle: fn(Cycle<'_>) -> Result<CycleEnd>,
+) -> Result<Run> {
+    let mut x = vec![0.0; a.nrows()];
+    let mut history = vec![1.0];
+    let (mut iterations, mut drifts, mut met) = (0, 0, false);
+    let mut at_last_drift = f64::INFINITY;
+    loop {
+        let ax = a.mul_vec(&x);
+        let r: Vec<f64> = b.par_iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let beta = norm(&r);
+        let residual = beta / nb;
+        let mut stop = residual <= p.tolerance || iterations >= p.max_iterations;
+        if met && !stop {
+            // the recurrence met the tolerance, the true residual did not
+            drifts += 1;
+            stop = drifts > DRIFT_RESTARTS || residual >= at_last_drift;
+            at_last_drift = residual;
+        }
+        if stop {
+            return Ok(Run {
+                x,
+                iterations,
+                history,
+                residual,
+            });
+        }
+        let done;
+        (done, met) = cycle(Cycle {
+            a,
+            p,
+            m,
+            nb,
+            x: &mut x,
+            r,
+            beta,
+            budget: p.max_iterations - iterations,
+            history: &mut history,
+        })?;
+        iterations += done;
+    }
+}
 
 /// Stops at a NaN or infinite residual (a failed preconditioner, an overflow) instead of
 /// iterating on to the limit.
@@ -192,112 +286,109 @@ fn non_finite(solver: &str, res: f64, it: usize) -> Result<()> {
     })
 }
 
-fn gmres(
-    a: &CsrMatrix,
-    b: &[f64],
-    p: &KrylovParams,
-    m: &dyn Preconditioner,
-    nb: f64,
-) -> Result<Run> {
+/// One GMRES(m) cycle: at most `restart` steps from the given residual.
+fn gmres_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
+    let Cycle {
+        a,
+        p,
+        m,
+        nb,
+        x,
+        r,
+        beta,
+        budget,
+        history,
+    } = c;
     let n = a.nrows();
     let restart = p.restart.max(1);
-    let mut x = vec![0.0; n];
-    let mut hist = vec![1.0];
-    let mut it = 0;
     let mut z = vec![0.0; n];
-    loop {
-        let ax = a.mul_vec(&x);
-        let r: Vec<f64> = b.par_iter().zip(&ax).map(|(b, a)| b - a).collect();
-        let beta = norm(&r);
-        if beta / nb <= p.tolerance || it >= p.max_iterations {
-            return Ok((x, it, hist));
+    let mut v: Vec<Vec<f64>> = vec![r.par_iter().map(|v| v / beta).collect()];
+    let mut h = vec![vec![0.0; restart]; restart + 1];
+    let (mut cs, mut sn) = (vec![0.0; restart], vec![0.0; restart]);
+    let mut g = vec![0.0; restart + 1];
+    g[0] = beta;
+    let (mut k_done, mut met) = (0, false);
+    for k in 0..restart.min(budget) {
+        m.apply(&v[k], &mut z);
+        let mut w = a.mul_vec(&z);
+        // modified Gram-Schmidt
+        for (j, vj) in v.iter().enumerate() {
+            h[j][k] = dot(&w, vj);
+            axpy(&mut w, -h[j][k], vj);
         }
-        let mut v: Vec<Vec<f64>> = vec![r.iter().map(|v| v / beta).collect()];
-        let mut h = vec![vec![0.0; restart]; restart + 1];
-        let (mut cs, mut sn) = (vec![0.0; restart], vec![0.0; restart]);
-        let mut g = vec![0.0; restart + 1];
-        g[0] = beta;
-        let mut k_done = 0;
-        for k in 0..restart {
-            m.apply(&v[k], &mut z);
-            let mut w = a.mul_vec(&z);
-            // modified Gram-Schmidt
-            for (j, vj) in v.iter().enumerate() {
-                h[j][k] = dot(&w, vj);
-                axpy(&mut w, -h[j][k], vj);
-            }
-            let hk1 = norm(&w);
-            h[k + 1][k] = hk1;
-            for j in 0..k {
-                let t = cs[j] * h[j][k] + sn[j] * h[j + 1][k];
-                h[j + 1][k] = -sn[j] * h[j][k] + cs[j] * h[j + 1][k];
-                h[j][k] = t;
-            }
-            let d = (h[k][k] * h[k][k] + h[k + 1][k] * h[k + 1][k]).sqrt();
-            if d == 0.0 {
-                return Err(Error::Solver {
-                    solver: "gmres".into(),
-                    message: format!("breakdown at iteration {}", it + 1),
-                });
-            }
-            cs[k] = h[k][k] / d;
-            sn[k] = h[k + 1][k] / d;
-            h[k][k] = d;
-            h[k + 1][k] = 0.0;
-            g[k + 1] = -sn[k] * g[k];
-            g[k] *= cs[k];
-            it += 1;
-            k_done = k + 1;
-            let res = g[k + 1].abs() / nb;
-            hist.push(res);
-            non_finite("gmres", res, it)?;
-            if res <= p.tolerance || it >= p.max_iterations || hk1 == 0.0 {
-                break;
-            }
-            // the next basis vector is w itself, scaled in place (no second vector per step)
-            w.par_iter_mut().for_each(|x| *x /= hk1);
-            v.push(w);
+        let hk1 = norm(&w);
+        h[k + 1][k] = hk1;
+        for j in 0..k {
+            let t = cs[j] * h[j][k] + sn[j] * h[j + 1][k];
+            h[j + 1][k] = -sn[j] * h[j][k] + cs[j] * h[j + 1][k];
+            h[j][k] = t;
         }
-        // y = H^-1 g, x += M^-1 V y
-        let mut y = vec![0.0; k_done];
-        for i in (0..k_done).rev() {
-            let s: f64 = (i + 1..k_done).map(|j| h[i][j] * y[j]).sum();
-            y[i] = (g[i] - s) / h[i][i];
+        let d = (h[k][k] * h[k][k] + h[k + 1][k] * h[k + 1][k]).sqrt();
+        if d == 0.0 {
+            return Err(Error::Solver {
+                solver: "gmres".into(),
+                message: format!("breakdown at iteration {}", history.len()),
+            });
         }
-        let mut u = vec![0.0; n];
-        for (j, yj) in y.iter().enumerate() {
-            axpy(&mut u, *yj, &v[j]);
+        cs[k] = h[k][k] / d;
+        sn[k] = h[k + 1][k] / d;
+        h[k][k] = d;
+        h[k + 1][k] = 0.0;
+        g[k + 1] = -sn[k] * g[k];
+        g[k] *= cs[k];
+        k_done = k + 1;
+        let res = g[k + 1].abs() / nb;
+        history.push(res);
+        non_finite("gmres", res, history.len() - 1)?;
+        met = res <= p.tolerance;
+        if met || hk1 == 0.0 {
+            break;
         }
-        m.apply(&u, &mut z);
-        axpy(&mut x, 1.0, &z);
-        if hist.last().is_some_and(|&r| r <= p.tolerance) || it >= p.max_iterations {
-            return Ok((x, it, hist));
-        }
+        // the next basis vector is w itself, scaled in place (no second vector per step)
+        w.par_iter_mut().for_each(|x| *x /= hk1);
+        v.push(w);
     }
+    // y = H^-1 g, x += M^-1 V y
+    let mut y = vec![0.0; k_done];
+    for i in (0..k_done).rev() {
+        let s: f64 = (i + 1..k_done).map(|j| h[i][j] * y[j]).sum();
+        y[i] = (g[i] - s) / h[i][i];
+    }
+    let mut u = vec![0.0; n];
+    for (j, yj) in y.iter().enumerate() {
+        axpy(&mut u, *yj, &v[j]);
+    }
+    m.apply(&u, &mut z);
+    axpy(x, 1.0, &z);
+    Ok((k_done, met))
 }
 
-fn bicgstab(
-    a: &CsrMatrix,
-    b: &[f64],
-    p: &KrylovParams,
-    m: &dyn Preconditioner,
-    nb: f64,
-) -> Result<Run> {
+/// BiCGStab from the given residual (its own shadow residual) until the recurrence meets the
+/// tolerance or the budget runs out.
+fn bicgstab_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
+    let Cycle {
+        a,
+        p,
+        m,
+        nb,
+        x,
+        mut r,
+        budget,
+        history,
+        ..
+    } = c;
     let n = a.nrows();
-    let mut x = vec![0.0; n];
-    let mut r = b.to_vec();
     let r0 = r.clone();
     let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
     let mut v = vec![0.0; n];
     let mut pv = vec![0.0; n];
     let (mut ph, mut sh) = (vec![0.0; n], vec![0.0; n]);
-    let mut hist = vec![1.0];
-    for it in 1..=p.max_iterations {
+    for it in 1..=budget {
         let rho_new = dot(&r0, &r);
         if rho_new == 0.0 || omega == 0.0 {
             return Err(Error::Solver {
                 solver: "bicgstab".into(),
-                message: format!("breakdown at iteration {it}"),
+                message: format!("breakdown at iteration {}", history.len()),
             });
         }
         let beta = (rho_new / rho) * (alpha / omega);
@@ -313,47 +404,57 @@ fn bicgstab(
         let t = a.mul_vec(&sh);
         let tt = dot(&t, &t);
         omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
-        axpy(&mut x, alpha, &ph);
-        axpy(&mut x, omega, &sh);
+        axpy(x, alpha, &ph);
+        axpy(x, omega, &sh);
         r.par_iter_mut()
             .zip(s.par_iter().zip(&t))
             .for_each(|(r, (s, t))| *r = s - omega * t);
         let res = norm(&r) / nb;
-        hist.push(res);
-        non_finite("bicgstab", res, it)?;
+        history.push(res);
+        non_finite("bicgstab", res, history.len() - 1)?;
         if res <= p.tolerance {
-            return Ok((x, it, hist));
+            return Ok((it, true));
         }
     }
-    Ok((x, p.max_iterations, hist))
+    Ok((budget, false))
 }
 
-fn cg(a: &CsrMatrix, b: &[f64], p: &KrylovParams, m: &dyn Preconditioner, nb: f64) -> Result<Run> {
+/// CG from the given residual until the recurrence meets the tolerance or the budget runs
+/// out.
+fn cg_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
+    let Cycle {
+        a,
+        p,
+        m,
+        nb,
+        x,
+        mut r,
+        budget,
+        history,
+        ..
+    } = c;
     let n = a.nrows();
-    let mut x = vec![0.0; n];
-    let mut r = b.to_vec();
     let mut z = vec![0.0; n];
     m.apply(&r, &mut z);
     let mut d = z.clone();
     let mut rz = dot(&r, &z);
-    let mut hist = vec![1.0];
-    for it in 1..=p.max_iterations {
+    for it in 1..=budget {
         let q = a.mul_vec(&d);
         let dq = dot(&d, &q);
         if dq <= 0.0 {
             return Err(Error::Solver {
                 solver: "cg".into(),
-                message: format!("d.Ad = {dq:.3e} <= 0 at iteration {it}: the matrix is not symmetric positive definite (use gmres or bicgstab)"),
+                message: format!("d.Ad = {dq:.3e} <= 0 at iteration {}: the matrix is not symmetric positive definite (use gmres or bicgstab)", history.len()),
             });
         }
         let alpha = rz / dq;
-        axpy(&mut x, alpha, &d);
+        axpy(x, alpha, &d);
         axpy(&mut r, -alpha, &q);
         let res = norm(&r) / nb;
-        hist.push(res);
-        non_finite("cg", res, it)?;
+        history.push(res);
+        non_finite("cg", res, history.len() - 1)?;
         if res <= p.tolerance {
-            return Ok((x, it, hist));
+            return Ok((it, true));
         }
         m.apply(&r, &mut z);
         let rz_new = dot(&r, &z);
@@ -363,5 +464,5 @@ fn cg(a: &CsrMatrix, b: &[f64], p: &KrylovParams, m: &dyn Preconditioner, nb: f6
             .zip(&z)
             .for_each(|(d, z)| *d = z + beta * *d);
     }
-    Ok((x, p.max_iterations, hist))
+    Ok((budget, false))
 }
