@@ -260,6 +260,47 @@ fn an_unattainable_tolerance_stops_early_with_the_residual() {
     }
 }
 
+/// At the iteration limit the true residual must meet the tolerance itself: the factor 10 of
+/// slack is for drift near a tight tolerance, not for a solve cut short.
+#[test]
+fn the_iteration_limit_just_short_of_the_tolerance_is_no_convergence() {
+    let sys = deck_2d(SchemeKind::LukyanovVuik, 30);
+    let tolerance = 1e-8;
+    let gmres = |max_iterations| SolverKind::Krylov {
+        method: KrylovMethod::Gmres,
+        preconditioner: PrecondKind::Jacobi,
+        params: KrylovParams {
+            tolerance,
+            max_iterations,
+            ..KrylovParams::default()
+        },
+    };
+    let (_, info) = gmres(3000).solve(&sys.matrix, &sys.rhs).unwrap();
+    // the first iteration whose residual estimate is within 2-8 times the tolerance
+    let k = info
+        .history
+        .iter()
+        .position(|&r| r > 2.0 * tolerance && r < 8.0 * tolerance)
+        .expect("an iteration between 2 and 8 times the tolerance");
+    match gmres(k).solve(&sys.matrix, &sys.rhs) {
+        Err(anisph::Error::NoConvergence {
+            iterations,
+            residual,
+        }) => {
+            assert_eq!(iterations, k);
+            assert!(
+                residual > tolerance && residual < 10.0 * tolerance,
+                "{residual:e}"
+            );
+        }
+        Ok((_, info)) => panic!(
+            "expected NoConvergence at {k} iterations, got a solution at residual {:e}",
+            info.residual
+        ),
+        Err(e) => panic!("expected NoConvergence at {k} iterations, got {e}"),
+    }
+}
+
 /// AMG-GMRES iterations from 10^4 to 10^5 unknowns (2D full scheme): measured 10 and 10.
 /// Logarithmic growth would allow the ratio log(10^5)/log(10^4) = 1.25.
 #[test]

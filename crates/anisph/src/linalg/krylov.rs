@@ -123,7 +123,15 @@ struct Outcome<'a> {
     tolerance: f64,
 }
 
-fn finish(x: Vec<f64>, residual: f64, o: Outcome<'_>) -> Result<(Vec<f64>, SolveInfo)> {
+/// The solution and its record, or [`Error::NoConvergence`]: the true `residual` must meet the
+/// tolerance, or come within [`SLACK`] of it where the restarts from the true residual stopped
+/// (`drifted`).
+fn finish(
+    x: Vec<f64>,
+    residual: f64,
+    drifted: bool,
+    o: Outcome<'_>,
+) -> Result<(Vec<f64>, SolveInfo)> {
     let info = SolveInfo {
         solver: o.name.into(),
         iterations: o.iterations,
@@ -132,9 +140,8 @@ fn finish(x: Vec<f64>, residual: f64, o: Outcome<'_>) -> Result<(Vec<f64>, Solve
         solve_seconds: o.started.elapsed().as_secs_f64(),
         history: o.history,
     };
-    // where the true residual stops falling short of the tolerance (the attainable accuracy
-    // of a tight tolerance), allow a factor 10; `info.residual` says what was reached
-    if residual.is_finite() && residual <= SLACK * o.tolerance {
+    let limit = if drifted { SLACK } else { 1.0 } * o.tolerance;
+    if residual.is_finite() && residual <= limit {
         Ok((x, info))
     } else {
         Err(Error::NoConvergence {
@@ -144,7 +151,9 @@ fn finish(x: Vec<f64>, residual: f64, o: Outcome<'_>) -> Result<(Vec<f64>, Solve
     }
 }
 
-/// How far above the tolerance a true residual that no longer falls is still accepted.
+/// How far above the tolerance a true residual is still accepted when the recurrence met the
+/// tolerance and the restarts from the true residual no longer brought it down (what the
+/// arithmetic attains near a tight tolerance).
 const SLACK: f64 = 10.0;
 
 /// Restarts after a cycle whose recurrence met the tolerance while the true residual did not.
@@ -156,7 +165,8 @@ const DRIFT_RESTARTS: usize = 3;
 /// the true residual $\|b - Ax\|/\|b\|$ is computed; if it does not meet it, the method
 /// restarts from $x$ with the true residual, up to three times while the true residual keeps
 /// falling. A true residual within 10× the tolerance after that is accepted (it is what the
-/// arithmetic attains) and reported in [`SolveInfo::residual`].
+/// arithmetic attains) and reported in [`SolveInfo::residual`]; at the iteration limit the
+/// true residual must meet the tolerance itself.
 ///
 /// # Errors
 /// [`Error::NoConvergence`] with the iterations and the true residual reached;
@@ -184,7 +194,7 @@ pub fn solve(
     if nb == 0.0 {
         let x = vec![0.0; n];
         let residual = relative_residual(a, &x, b);
-        return finish(x, residual, outcome(0, vec![0.0]));
+        return finish(x, residual, false, outcome(0, vec![0.0]));
     }
     let cycle = match method {
         KrylovMethod::Gmres => gmres_cycle,
@@ -192,16 +202,23 @@ pub fn solve(
         KrylovMethod::Cg => cg_cycle,
     };
     let run = restarted(a, b, params, m, nb, cycle)?;
-    finish(run.x, run.residual, outcome(run.iterations, run.history))
+    finish(
+        run.x,
+        run.residual,
+        run.drifted,
+        outcome(run.iterations, run.history),
+    )
 }
 
-/// A finished run: the iterate, the iterations, the recurrence's residual history and the
-/// true relative residual of `x`.
+/// A finished run: the iterate, the iterations, the recurrence's residual history, the
+/// true relative residual of `x`, and whether the last cycle's recurrence met the tolerance
+/// (so a true residual above it is drift, not too few iterations).
 struct Run {
     x: Vec<f64>,
     iterations: usize,
     history: Vec<f64>,
     residual: f64,
+    drifted: bool,
 }
 
 /// What one cycle of a method is given: the system, the parameters, the preconditioner,
@@ -256,6 +273,7 @@ fn restarted(
                 iterations,
                 history,
                 residual,
+                drifted: met,
             });
         }
         let done;
