@@ -5,7 +5,6 @@
 //! ([`solve`]).
 
 use super::precond::Preconditioner;
-use super::solver::relative_residual;
 use super::{CsrMatrix, SolveInfo};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
@@ -192,9 +191,8 @@ pub fn solve(
         tolerance: params.tolerance,
     };
     if nb == 0.0 {
-        let x = vec![0.0; n];
-        let residual = relative_residual(a, &x, b);
-        return finish(x, residual, false, outcome(0, vec![0.0]));
+        // x = 0 solves b = 0 exactly
+        return finish(vec![0.0; n], 0.0, false, outcome(0, vec![0.0]));
     }
     let cycle = match method {
         KrylovMethod::Gmres => gmres_cycle,
@@ -221,14 +219,19 @@ struct Run {
     drifted: bool,
 }
 
-/// What one cycle of a method is given: the system, the parameters, the preconditioner,
-/// $\|b\|$, the iterate to improve (in place), its true residual $r = b - Ax$ and $\|r\|$,
-/// the iterations left, and the history to extend.
-struct Cycle<'a> {
+/// What every cycle of a solve shares: the matrix, the parameters, the preconditioner and
+/// $\|b\|$.
+#[derive(Clone, Copy)]
+struct System<'a> {
     a: &'a CsrMatrix,
     p: &'a KrylovParams,
     m: &'a dyn Preconditioner,
     nb: f64,
+}
+
+/// Where one cycle starts: the iterate to improve (in place), its true residual $r = b - Ax$
+/// and $\|r\|$, the iterations left, and the history to extend.
+struct Cycle<'a> {
     x: &'a mut [f64],
     r: Vec<f64>,
     beta: f64,
@@ -249,8 +252,9 @@ fn restarted(
     p: &KrylovParams,
     m: &dyn Preconditioner,
     nb: f64,
-    cycle: fn(Cycle<'_>) -> Result<CycleEnd>,
+    cycle: fn(System<'_>, Cycle<'_>) -> Result<CycleEnd>,
 ) -> Result<Run> {
+    let system = System { a, p, m, nb };
     let mut x = vec![0.0; a.nrows()];
     let mut history = vec![1.0];
     let (mut iterations, mut drifts, mut met) = (0, 0, false);
@@ -277,17 +281,16 @@ fn restarted(
             });
         }
         let done;
-        (done, met) = cycle(Cycle {
-            a,
-            p,
-            m,
-            nb,
-            x: &mut x,
-            r,
-            beta,
-            budget: p.max_iterations - iterations,
-            history: &mut history,
-        })?;
+        (done, met) = cycle(
+            system,
+            Cycle {
+                x: &mut x,
+                r,
+                beta,
+                budget: p.max_iterations - iterations,
+                history: &mut history,
+            },
+        )?;
         iterations += done;
     }
 }
@@ -305,18 +308,9 @@ fn non_finite(solver: &str, res: f64, it: usize) -> Result<()> {
 }
 
 /// One GMRES(m) cycle: at most `restart` steps from the given residual.
-fn gmres_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
-    let Cycle {
-        a,
-        p,
-        m,
-        nb,
-        x,
-        r,
-        beta,
-        budget,
-        history,
-    } = c;
+fn gmres_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
+    let System { a, p, m, nb } = s;
+    let (x, r, beta, budget, history) = (c.x, c.r, c.beta, c.budget, c.history);
     let n = a.nrows();
     let restart = p.restart.max(1);
     let mut z = vec![0.0; n];
@@ -383,18 +377,9 @@ fn gmres_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
 
 /// BiCGStab from the given residual (its own shadow residual) until the recurrence meets the
 /// tolerance or the budget runs out.
-fn bicgstab_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
-    let Cycle {
-        a,
-        p,
-        m,
-        nb,
-        x,
-        mut r,
-        budget,
-        history,
-        ..
-    } = c;
+fn bicgstab_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
+    let System { a, p, m, nb } = s;
+    let (x, mut r, budget, history) = (c.x, c.r, c.budget, c.history);
     let n = a.nrows();
     let r0 = r.clone();
     let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
@@ -439,18 +424,9 @@ fn bicgstab_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
 
 /// CG from the given residual until the recurrence meets the tolerance or the budget runs
 /// out.
-fn cg_cycle(c: Cycle<'_>) -> Result<CycleEnd> {
-    let Cycle {
-        a,
-        p,
-        m,
-        nb,
-        x,
-        mut r,
-        budget,
-        history,
-        ..
-    } = c;
+fn cg_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
+    let System { a, p, m, nb } = s;
+    let (x, mut r, budget, history) = (c.x, c.r, c.budget, c.history);
     let n = a.nrows();
     let mut z = vec![0.0; n];
     m.apply(&r, &mut z);
