@@ -40,23 +40,11 @@ fn run<const D: usize>(problem: Problem<D>, n: usize, scheme: SchemeKind) -> ani
             if name == "direct" && sys.matrix.nrows() > 200_000 {
                 continue;
             }
-            let solver: SolverKind = name.parse()?;
-            let solver = match solver {
-                SolverKind::Krylov {
-                    method,
-                    preconditioner,
-                    mut params,
-                } => {
-                    params.tolerance = 1e-8;
-                    params.max_iterations = 2000;
-                    SolverKind::Krylov {
-                        method,
-                        preconditioner,
-                        params,
-                    }
-                }
-                s => s,
-            };
+            let mut solver: SolverKind = name.parse()?;
+            if let Some(params) = solver.params_mut() {
+                params.tolerance = 1e-8;
+                params.max_iterations = 2000;
+            }
             match solver.solve(&sys.matrix, &sys.rhs) {
                 Ok((x, info)) => {
                     let diff = reference.as_ref().map(|r| {

@@ -1,9 +1,11 @@
 //! Whether each iterative solver meets the tolerance asked for on the true residual: the
 //! deck's 2D N case (Brookshaw and Lukyanov–Vuik schemes, n = 50, 100, 200, uniform and 30 %
 //! jittered particles) solved with five solver pairs at four tolerances, printing the true
-//! relative residual over the tolerance. A line ends in `ABOVE` where it is above 1.
+//! relative residual over the tolerance. A line ends in `ABOVE` where it is above 1. Built
+//! with the `hypre` feature, hypre's three solvers run too.
 //!
 //! `cargo run --release -p anisph --example tolerances`
+//! `cargo run --release -p anisph --features hypre --example tolerances`
 
 use anisph::analysis::{with_discretisation, Setup};
 use anisph::assembly::assemble;
@@ -17,6 +19,16 @@ fn main() -> anisph::Result<()> {
         anisph::analysis::deck::EXACT,
         &anisph::analysis::deck::tensor("N"),
     )?;
+    let mut names = vec![
+        "gmres+amg",
+        "bicgstab+amg",
+        "gmres+ilu0",
+        "gmres+jacobi",
+        "bicgstab+jacobi",
+    ];
+    if anisph::linalg::hypre::AVAILABLE {
+        names.extend(["hypre-gmres", "hypre-bicgstab", "hypre-amg"]);
+    }
     let (mut above, mut total) = (0, 0);
     for scheme in [SchemeKind::Brookshaw, SchemeKind::LukyanovVuik] {
         for n in [50, 100, 200] {
@@ -34,30 +46,13 @@ fn main() -> anisph::Result<()> {
                 };
                 with_discretisation(&setup, n, |d| {
                     let sys = assemble(&d.scheme, d.ctx, d.cloud, d.problem, 1e-2)?;
-                    for name in [
-                        "gmres+amg",
-                        "bicgstab+amg",
-                        "gmres+ilu0",
-                        "gmres+jacobi",
-                        "bicgstab+jacobi",
-                    ] {
+                    for &name in &names {
                         for tolerance in [1e-8, 1e-10, 1e-12, 1e-13] {
-                            let solver = match name.parse()? {
-                                SolverKind::Krylov {
-                                    method,
-                                    preconditioner,
-                                    mut params,
-                                } => {
-                                    params.tolerance = tolerance;
-                                    params.max_iterations = 5000;
-                                    SolverKind::Krylov {
-                                        method,
-                                        preconditioner,
-                                        params,
-                                    }
-                                }
-                                s => s,
-                            };
+                            let mut solver: SolverKind = name.parse()?;
+                            if let Some(params) = solver.params_mut() {
+                                params.tolerance = tolerance;
+                                params.max_iterations = 5000;
+                            }
                             let label =
                                 format!("{scheme} n={n} {distribution} {name} tol={tolerance:e}");
                             total += 1;

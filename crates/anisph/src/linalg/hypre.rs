@@ -101,7 +101,10 @@ pub fn solve(
         )
         .map_err(|e| failed(method.name(), e))?;
         let residual = super::solver::relative_residual(a, &x, b);
-        // hypre's own stopping test is on its recurrence; allow the true residual a factor 10.
+        // hypre's GMRES and BiCGStab compute the true residual (with hypre's own product)
+        // before they report convergence, and BoomerAMG iterates on it: `converged` means it
+        // met the tolerance there. Ours is the same residual summed in another order, so a
+        // factor 10 is allowed where hypre converged, none where it stopped at its limit.
         if !rep.converged || residual > 10.0 * params.tolerance {
             return Err(Error::NoConvergence {
                 iterations: rep.iterations,

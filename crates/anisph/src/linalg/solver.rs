@@ -210,13 +210,21 @@ impl SolverKind {
     /// The same solver with `[solver] amg_matrix` set (no effect on solvers without anisph's
     /// AMG).
     pub fn with_amg_matrix(mut self, m: AmgMatrix) -> Self {
-        match &mut self {
-            SolverKind::Krylov { params, .. }
-            | SolverKind::Auto { params }
-            | SolverKind::Hypre { params, .. } => params.amg_matrix = m,
-            SolverKind::Direct => {}
+        if let Some(params) = self.params_mut() {
+            params.amg_matrix = m;
         }
         self
+    }
+
+    /// The iterative parameters (tolerance, iteration limit, restart, AMG matrix), `None` for
+    /// the direct solver. For `auto` they apply above [`AUTO_DIRECT_LIMIT`].
+    pub fn params_mut(&mut self) -> Option<&mut KrylovParams> {
+        match self {
+            SolverKind::Krylov { params, .. }
+            | SolverKind::Auto { params }
+            | SolverKind::Hypre { params, .. } => Some(params),
+            SolverKind::Direct => None,
+        }
     }
 
     /// Whether solving `a` would build anisph's AMG from a spherical-part matrix if the caller
@@ -495,5 +503,23 @@ mod tests {
         }
         assert!(spec(Some(1e-8), Some(1), Some(1)).is_ok());
         assert!(spec(None, None, None).is_ok());
+    }
+
+    #[test]
+    fn params_mut_reaches_every_iterative_solver_and_not_lu() {
+        for name in ["auto", "gmres+amg", "cg+jacobi", "hypre-gmres", "direct"] {
+            let mut s: SolverKind = name.parse().unwrap();
+            match s.params_mut() {
+                Some(p) => p.tolerance = 1e-3,
+                None => assert_eq!(s, SolverKind::Direct, "{name}"),
+            }
+            let t = match s {
+                SolverKind::Krylov { params, .. }
+                | SolverKind::Auto { params }
+                | SolverKind::Hypre { params, .. } => params.tolerance,
+                SolverKind::Direct => 1e-3,
+            };
+            assert_eq!(t, 1e-3, "{name}");
+        }
     }
 }
