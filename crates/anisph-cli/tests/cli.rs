@@ -1112,3 +1112,38 @@ fn unwritable_outputs_fail_before_any_work() {
         .to_string_lossy()
         .contains("probe")));
 }
+
+#[test]
+fn no_output_writes_nothing_even_with_an_output_directory_and_conflicts_with_out() {
+    let d = scratch("no-output");
+    let case = d.join("case.toml");
+    std::fs::write(&case, format!("{GOOD}[output]\ndirectory = \"res\"\n")).unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["solve", case.to_str().unwrap(), "--no-monotone"];
+        args.extend_from_slice(extra);
+        Command::new(env!("CARGO_BIN_EXE_anisph"))
+            .args(&args)
+            .current_dir(&d)
+            .output()
+            .unwrap()
+    };
+    let out = run(&["--no-output"]);
+    assert_ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("(no outputs: --no-output)"));
+    assert!(
+        !d.join("res").exists(),
+        "--no-output wrote {}",
+        d.join("res").display()
+    );
+    // without the flag the case's directory is written (the test above can fail)
+    assert_ok(&run(&[]));
+    assert!(d.join("res").join("case.vtu").exists());
+    for clash in [
+        &["--no-output", "--out", "x"][..],
+        &["--no-output", "--export-matrix"],
+    ] {
+        let out = run(clash);
+        assert_eq!(out.status.code(), Some(2), "{clash:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
+    }
+}

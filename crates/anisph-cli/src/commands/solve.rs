@@ -20,6 +20,9 @@ pub struct SolveArgs {
     /// written).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Write no files, not even to the case's [output] directory.
+    #[arg(long, conflicts_with_all = ["out", "export_matrix"])]
+    no_output: bool,
     /// Also write the assembled system: <case>_A.mtx, <case>_b.mtx and the solution <case>_x.mtx.
     #[arg(long)]
     export_matrix: bool,
@@ -177,7 +180,10 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         case.solver = s;
     }
     let n = super::cells_per_side(args.n, &case)?;
-    let out = args.out.clone().or_else(|| case.output.directory.clone());
+    let out = match args.no_output {
+        true => None,
+        false => args.out.clone().or_else(|| case.output.directory.clone()),
+    };
     if let Some(dir) = &out {
         super::check_output_dir(dir)?;
     }
@@ -275,7 +281,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         }
     }
     if written.0.is_empty() {
-        if out.is_none() {
+        if args.no_output {
+            println!("  (no outputs: --no-output)");
+        } else if out.is_none() {
             println!("  (no outputs: give --out DIR or [output] directory)");
         }
     } else {
