@@ -85,8 +85,8 @@ fn quiet_on_broken_pipe() {
 }
 
 /// The error and its causes on one line, `a: b: c`, leaving out a cause whose text the line
-/// already ends with (`anisph::Error::Io` shows its cause in its own message and also gives it
-/// as its source, which printed "No such file or directory" twice).
+/// already ends with (an error that shows its cause in its own message and also gives it as
+/// its source would print it twice; `anisph::Error::Io` no longer does).
 fn message(e: &anyhow::Error) -> String {
     let mut line = String::new();
     for cause in e.chain() {

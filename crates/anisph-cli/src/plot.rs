@@ -278,9 +278,9 @@ fn write_image(
         svg(SVGBackend::with_string(&mut text, size).into_drawing_area())?;
         return Ok(anisph::io::write_atomic(path, text.as_bytes())?);
     }
-    let io_err = |source| anisph::Error::Io {
+    let io_err = |cause| anisph::Error::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     };
     let stem = path
         .file_stem()

@@ -49,9 +49,9 @@ pub fn write(
     header: &[String],
     monotone: &[(String, String)],
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|source| anisph::Error::Io {
+    std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::Io {
         path: dir.display().to_string(),
-        source,
+        cause,
     })?;
     plots(dir, report)?;
     write_atomic(

@@ -167,14 +167,15 @@ pub enum Error {
         /// Relative residual reached.
         residual: f64,
     },
-    /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    /// Reading or writing a file failed. The message includes the cause, so the cause is not
+    /// also given as [`std::error::Error::source`] (a reporter that walks the chain would
+    /// print it twice).
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// The cause.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -224,5 +225,20 @@ impl Error {
             name: name.into(),
             message: message.into(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_io_error_names_its_cause_once() {
+        let e = Error::Io {
+            path: "out/case.vtu".into(),
+            cause: std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder"),
+        };
+        assert_eq!(e.to_string(), "out/case.vtu: no such folder");
+        assert!(std::error::Error::source(&e).is_none());
     }
 }

@@ -111,7 +111,7 @@ fn output_error(
 ) -> anyhow::Error {
     anisph::Error::Io {
         path: output.display().to_string(),
-        source: std::io::Error::new(kind, message),
+        cause: std::io::Error::new(kind, message),
     }
     .into()
 }

@@ -120,9 +120,9 @@ fn solve<const D: usize>(
         let mut written = Vec::new();
         if let Some(dir) = out {
             phases.phase("writing outputs");
-            std::fs::create_dir_all(dir).map_err(|source| anisph::Error::Io {
+            std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::Io {
                 path: dir.display().to_string(),
-                source,
+                cause,
             })?;
             let mut data = output::solution_fields(d, &sol, report.as_ref().map(|m| &m.flags));
             if let Some(order) = &setup.input_order {

@@ -31,9 +31,9 @@ pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
-    let io_err = |source| Error::Io {
+    let io_err = |cause| Error::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     };
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -41,7 +41,7 @@ pub fn write_atomic_with(
     };
     let name = path.file_name().ok_or_else(|| Error::Io {
         path: path.display().to_string(),
-        source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"),
+        cause: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"),
     })?;
     let tmp = dir.join(format!(
         ".{}.tmp-{}",
