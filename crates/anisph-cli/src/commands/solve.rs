@@ -180,9 +180,10 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         case.solver = s;
     }
     let n = super::cells_per_side(args.n, &case)?;
-    let out = match args.no_output {
-        true => None,
-        false => args.out.clone().or_else(|| case.output.directory.clone()),
+    let out = if args.no_output {
+        None
+    } else {
+        args.out.clone().or_else(|| case.output.directory.clone())
     };
     if let Some(dir) = &out {
         super::check_output_dir(dir)?;

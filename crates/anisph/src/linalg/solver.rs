@@ -509,17 +509,14 @@ mod tests {
     fn params_mut_reaches_every_iterative_solver_and_not_lu() {
         for name in ["auto", "gmres+amg", "cg+jacobi", "hypre-gmres", "direct"] {
             let mut s: SolverKind = name.parse().unwrap();
+            let parsed = s;
             match s.params_mut() {
-                Some(p) => p.tolerance = 1e-3,
+                Some(p) => {
+                    p.tolerance = 1e-3;
+                    assert_ne!(s, parsed, "{name}: the change did not reach the solver");
+                }
                 None => assert_eq!(s, SolverKind::Direct, "{name}"),
             }
-            let t = match s {
-                SolverKind::Krylov { params, .. }
-                | SolverKind::Auto { params }
-                | SolverKind::Hypre { params, .. } => params.tolerance,
-                SolverKind::Direct => 1e-3,
-            };
-            assert_eq!(t, 1e-3, "{name}");
         }
     }
 }
