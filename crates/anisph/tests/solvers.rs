@@ -58,6 +58,19 @@ fn krylov(method: KrylovMethod, preconditioner: PrecondKind) -> SolverKind {
     }
 }
 
+/// [`krylov`] with another tolerance and iteration limit (restart 50 as there).
+fn krylov_to(
+    method: KrylovMethod,
+    preconditioner: PrecondKind,
+    tolerance: f64,
+    max_iterations: usize,
+) -> SolverKind {
+    let mut s = krylov(method, preconditioner);
+    let p = s.params_mut().expect("a Krylov solver has parameters");
+    (p.tolerance, p.max_iterations) = (tolerance, max_iterations);
+    s
+}
+
 fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
     let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
     let den: f64 = b.iter().map(|y| y * y).sum();
@@ -145,16 +158,7 @@ fn cg_solves_a_symmetric_system_and_rejects_an_indefinite_one() {
 #[test]
 fn too_few_iterations_is_a_no_convergence_error_with_the_residual() {
     let sys = deck_2d(SchemeKind::LukyanovVuik, 30);
-    let s = SolverKind::Krylov {
-        method: KrylovMethod::Gmres,
-        preconditioner: PrecondKind::Jacobi,
-        params: KrylovParams {
-            tolerance: 1e-12,
-            max_iterations: 3,
-            restart: 50,
-            ..KrylovParams::default()
-        },
-    };
+    let s = krylov_to(KrylovMethod::Gmres, PrecondKind::Jacobi, 1e-12, 3);
     match s.solve(&sys.matrix, &sys.rhs) {
         Err(anisph::Error::NoConvergence {
             iterations,
@@ -195,15 +199,7 @@ fn a_tight_tolerance_is_met_by_the_true_residual() {
         (KrylovMethod::Gmres, PrecondKind::Ilu0),
     ] {
         let tolerance = 1e-13;
-        let s = SolverKind::Krylov {
-            method,
-            preconditioner,
-            params: KrylovParams {
-                tolerance,
-                max_iterations: 3000,
-                ..KrylovParams::default()
-            },
-        };
+        let s = krylov_to(method, preconditioner, tolerance, 3000);
         let (x, info) = s.solve(&sys.matrix, &sys.rhs).unwrap();
         assert!(
             info.residual <= tolerance,
@@ -235,15 +231,7 @@ fn a_tight_tolerance_is_met_by_the_true_residual() {
 fn an_unattainable_tolerance_stops_early_with_the_residual() {
     let sys = deck_2d(SchemeKind::LukyanovVuik, 60);
     for method in [KrylovMethod::Bicgstab, KrylovMethod::Gmres] {
-        let s = SolverKind::Krylov {
-            method,
-            preconditioner: PrecondKind::Amg,
-            params: KrylovParams {
-                tolerance: 1e-19,
-                max_iterations: 5000,
-                ..KrylovParams::default()
-            },
-        };
+        let s = krylov_to(method, PrecondKind::Amg, 1e-19, 5000);
         match s.solve(&sys.matrix, &sys.rhs) {
             Err(anisph::Error::NoConvergence {
                 iterations,
@@ -266,14 +254,13 @@ fn an_unattainable_tolerance_stops_early_with_the_residual() {
 fn the_iteration_limit_just_short_of_the_tolerance_is_no_convergence() {
     let sys = deck_2d(SchemeKind::LukyanovVuik, 30);
     let tolerance = 1e-8;
-    let gmres = |max_iterations| SolverKind::Krylov {
-        method: KrylovMethod::Gmres,
-        preconditioner: PrecondKind::Jacobi,
-        params: KrylovParams {
+    let gmres = |max_iterations| {
+        krylov_to(
+            KrylovMethod::Gmres,
+            PrecondKind::Jacobi,
             tolerance,
             max_iterations,
-            ..KrylovParams::default()
-        },
+        )
     };
     let (_, info) = gmres(3000).solve(&sys.matrix, &sys.rhs).unwrap();
     // the first iteration whose residual estimate is within 2-8 times the tolerance

@@ -260,8 +260,13 @@ fn restarted(
     let (mut iterations, mut drifts, mut met) = (0, 0, false);
     let mut at_last_drift = f64::INFINITY;
     loop {
-        let ax = a.mul_vec(&x);
-        let r: Vec<f64> = b.par_iter().zip(&ax).map(|(b, a)| b - a).collect();
+        // from x = 0 the residual is b itself: no product before the first cycle
+        let r: Vec<f64> = if iterations == 0 {
+            b.to_vec()
+        } else {
+            let ax = a.mul_vec(&x);
+            b.par_iter().zip(&ax).map(|(b, a)| b - a).collect()
+        };
         let beta = norm(&r);
         let residual = beta / nb;
         let mut stop = residual <= p.tolerance || iterations >= p.max_iterations;
