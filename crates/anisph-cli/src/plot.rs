@@ -278,10 +278,7 @@ fn write_image(
         svg(SVGBackend::with_string(&mut text, size).into_drawing_area())?;
         return Ok(anisph::io::write_atomic(path, text.as_bytes())?);
     }
-    let io_err = |cause| anisph::Error::Io {
-        path: path.display().to_string(),
-        cause,
-    };
+    let io_err = |cause| anisph::Error::io(path, cause);
     let stem = path
         .file_stem()
         .map_or_else(|| "plot".into(), |s| s.to_string_lossy().into_owned());

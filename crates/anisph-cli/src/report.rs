@@ -49,10 +49,7 @@ pub fn write(
     header: &[String],
     monotone: &[(String, String)],
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::Io {
-        path: dir.display().to_string(),
-        cause,
-    })?;
+    std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::io(dir, cause))?;
     plots(dir, report)?;
     write_atomic(
         &dir.join("study.json"),

@@ -211,6 +211,14 @@ impl Error {
         )
     }
 
+    /// [`Error::Io`]: reading or writing `path` failed with `cause`.
+    pub fn io(path: &std::path::Path, cause: std::io::Error) -> Self {
+        Error::Io {
+            path: path.display().to_string(),
+            cause,
+        }
+    }
+
     /// A configuration error at `location`.
     pub(crate) fn config(location: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Config {

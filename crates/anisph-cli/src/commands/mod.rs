@@ -109,9 +109,5 @@ fn output_error(
     kind: std::io::ErrorKind,
     message: String,
 ) -> anyhow::Error {
-    anisph::Error::Io {
-        path: output.display().to_string(),
-        cause: std::io::Error::new(kind, message),
-    }
-    .into()
+    anisph::Error::io(output, std::io::Error::new(kind, message)).into()
 }

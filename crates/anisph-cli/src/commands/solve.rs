@@ -120,10 +120,7 @@ fn solve<const D: usize>(
         let mut written = Vec::new();
         if let Some(dir) = out {
             phases.phase("writing outputs");
-            std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::Io {
-                path: dir.display().to_string(),
-                cause,
-            })?;
+            std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::io(dir, cause))?;
             let mut data = output::solution_fields(d, &sol, report.as_ref().map(|m| &m.flags));
             if let Some(order) = &setup.input_order {
                 data.restore_order(order);

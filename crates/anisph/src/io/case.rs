@@ -360,10 +360,7 @@ impl Case {
     /// # Errors
     /// [`Error::Io`] if it cannot be read, [`Error::Config`] for anything wrong in it.
     pub fn from_path(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
-            path: path.display().to_string(),
-            cause,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| Error::io(path, cause))?;
         Self::from_toml(&text, &path.display().to_string())
     }
 

@@ -80,10 +80,7 @@ fn tensor_columns(d: usize) -> &'static [&'static str] {
 /// cloud with fewer than two particles or a flat bounding box.
 pub fn read_points<const D: usize>(path: &Path, kappa: f64) -> Result<PointFile<D>> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
-        path: name.clone(),
-        cause,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|cause| Error::io(path, cause))?;
     if path.extension().is_some_and(|e| e == "vtu") {
         let csv = super::vtk::vtu_points_as_csv(&text, &name, D)?;
         return read_points_str(&csv, &name, kappa);

@@ -31,17 +31,16 @@ pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
-    let io_err = |cause| Error::Io {
-        path: path.display().to_string(),
-        cause,
-    };
+    let io_err = |cause| Error::io(path, cause);
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let name = path.file_name().ok_or_else(|| Error::Io {
-        path: path.display().to_string(),
-        cause: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"),
+    let name = path.file_name().ok_or_else(|| {
+        io_err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a file name",
+        ))
     })?;
     let tmp = dir.join(format!(
         ".{}.tmp-{}",
