@@ -28,12 +28,19 @@ re-runs itself inside it. Then, in one run on one machine:
 It prints and writes the ratios peer time / anisph time (> 1: anisph is faster):
 {"ratios": {"neighbours_2d", "neighbours_3d", "assembly_2d", "assembly_3d", "assembly_2d_full",
 "solve_2d", "solve_2d_full", "solve_3d", "spmv_fraction_of_triad", "assembly_2d_warm",
-"assembly_2d_full_warm", "assembly_2d_cold", "assembly_2d_full_cold"}, ...} plus the raw
+"assembly_2d_full_warm", "assembly_2d_cold", "assembly_2d_full_cold", "assembly_2d_full_factored",
+"assembly_2d_full_factored_warm", "assembly_2d_full_factored_cold", "solve_2d_full_factored"},
+...} plus the raw
 timings (the warm and cold ones from back-to-back runs, `--pairs`: see paired_assembly);
 with `--hypre` also "solve_2d_hypre", "solve_2d_full_hypre", "solve_3d_hypre" (hypre GMRES +
 BoomerAMG time / anisph time, from `anisph bench`). For the full scheme anisph's time is the
 faster of its two preconditioning strategies (AMG of the full matrix, or AMG of its spherical
-part as preconditioner of GMRES on the full matrix); both are in the raw timings.
+part as preconditioner of GMRES on the full matrix); both are in the raw timings. The
+"_factored" ratios are the full scheme with its deviatoric part kept as the product
+Div M_D Grad (anisph::assembly::FactoredSystem): its assembly (the spherical part and the
+deviatoric part's Dirichlet columns) and GMRES with the AMG of the spherical part on that
+operator, against the same numpy two-point assembly and pyamg on the exported (multiplied-out)
+full matrix.
 """
 import argparse
 import json
@@ -133,7 +140,8 @@ def paired_assembly(a, anisph, size, assemble):
                               + ["--full", "spherical", "--no-locality"], stdout=subprocess.DEVNULL)
         r = json.load(open(out))["rows"][0]
         return {"side": "anisph", "two_point_seconds": r["assembly_two_point_seconds"],
-                "full_seconds": r["assembly_full_seconds"]}
+                "full_seconds": r["assembly_full_seconds"],
+                "factored_seconds": r["assembly_full_factored_seconds"]}
 
     def peer():
         os.sync()
@@ -148,7 +156,8 @@ def paired_assembly(a, anisph, size, assemble):
         r["after"] = before
         before = r["side"]
         runs.append(r)
-        t = (f"two-point {r['two_point_seconds']:.3f} s, full {r['full_seconds']:.3f} s"
+        t = (f"two-point {r['two_point_seconds']:.3f} s, full {r['full_seconds']:.3f} s, "
+             f"factored {r['factored_seconds']:.3f} s"
              if r["side"] == "anisph" else f"{r['seconds']:.3f} s")
         print(f"    {k + 1:2}. {r['side']:<6} after {r['after'] or '-':<6} {t}", flush=True)
 
@@ -159,14 +168,17 @@ def paired_assembly(a, anisph, size, assemble):
     for state, (n_after, o_after) in (("warm", ("numpy", "anisph")), ("cold", ("anisph", "numpy"))):
         t_np = med("numpy", n_after, "seconds")
         two, full = med("anisph", o_after, "two_point_seconds"), med("anisph", o_after, "full_seconds")
+        fac = med("anisph", o_after, "factored_seconds")
         if t_np is None or two is None:
             print(f"  {state}: too few pairs for both sides", flush=True)
             continue
         res[state] = {"numpy_seconds": t_np, "anisph_two_point_seconds": two,
                       "anisph_full_seconds": full, "assembly_2d": t_np / two,
-                      "assembly_2d_full": t_np / full}
-        print(f"  {state}: numpy {t_np:.3f} s, anisph two-point {two:.3f} s, full {full:.3f} s: "
-              f"ratios {t_np / two:.2f}, {t_np / full:.2f}", flush=True)
+                      "assembly_2d_full": t_np / full, "anisph_full_factored_seconds": fac,
+                      "assembly_2d_full_factored": t_np / fac}
+        print(f"  {state}: numpy {t_np:.3f} s, anisph two-point {two:.3f} s, full {full:.3f} s, "
+              f"factored {fac:.3f} s: ratios {t_np / two:.2f}, {t_np / full:.2f}, {t_np / fac:.2f}",
+              flush=True)
     return res
 
 
@@ -379,6 +391,9 @@ def main():
         "solve_2d": peer_solve("two_point") / ours_solve(r2, "two_point"),
         "solve_2d_full": peer_solve("full") / ours_solve(r2, "full"),
         "solve_3d": peer_solve("two_point", 3) / ours_solve(r3, "two_point"),
+        "assembly_2d_full_factored":
+            peers[2]["numpy_assembly_seconds"] / r2["assembly_full_factored_seconds"],
+        "solve_2d_full_factored": peer_solve("full") / ours_solve(r2, "full_factored"),
         "spmv_fraction_of_triad": r2["spmv_gb_per_s"] / triad,
     }
     paired = peers[2].get("paired")
@@ -386,6 +401,7 @@ def main():
         for state in (s for s in ("warm", "cold") if s in paired):
             ratios[f"assembly_2d_{state}"] = paired[state]["assembly_2d"]
             ratios[f"assembly_2d_full_{state}"] = paired[state]["assembly_2d_full"]
+            ratios[f"assembly_2d_full_factored_{state}"] = paired[state]["assembly_2d_full_factored"]
     if a.hypre:
         ratios["solve_2d_hypre"] = hypre_time(r2, "two_point") / ours_solve(r2, "two_point")
         ratios["solve_2d_full_hypre"] = hypre_time(r2, "full") / ours_solve(r2, "full")
@@ -406,6 +422,10 @@ def main():
         print("fresh pages (s per GiB, 2 threads): "
               f"{pages['start']['seconds_per_gib']:.3f} at the start, {pages['end']['seconds_per_gib']:.3f} at the end "
               f"({pages['start']['us_per_page']:.2f} and {pages['end']['us_per_page']:.2f} us per 4 KiB page per thread)")
+    fa, fs = r2["assembly_full_seconds"], ours_solve(r2, "full")
+    ga, gs = r2["assembly_full_factored_seconds"], ours_solve(r2, "full_factored")
+    print(f"2D full scheme, assembly + GMRES+AMG: multiplied out {fa:.3f} + {fs:.3f} = {fa + fs:.3f} s, "
+          f"factored {ga:.3f} + {gs:.3f} = {ga + gs:.3f} s")
     print("ratios (peer time / anisph time; spmv: fraction of triad):")
     for k, v in ratios.items():
         print(f"  {k:<24} {v:8.2f}")

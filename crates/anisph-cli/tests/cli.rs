@@ -331,6 +331,80 @@ fn solve_prints_the_monotonicity_line() {
     );
 }
 
+#[test]
+fn solve_keeps_the_deviatoric_part_factored_unless_told_or_writing_the_matrix() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/deck_2d.toml");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["solve", case, "--n", "60", "--no-monotone"];
+        args.extend_from_slice(extra);
+        let out = anisph(&args);
+        assert_ok(&out);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let line = |text: &str, key: &str| {
+        text.lines()
+            .find(|l| l.contains(key))
+            .unwrap_or_else(|| panic!("no `{key}` in {text}"))
+            .to_string()
+    };
+    // the default (auto: GMRES + AMG of the spherical part at this size) and the flag
+    let factored = run(&["--no-output"]);
+    assert!(
+        line(&factored, "non-zeros").contains("deviatoric part factored"),
+        "{factored}"
+    );
+    assert!(line(&factored, "solver").contains("deviatoric part factored"));
+    let assembled = run(&["--no-output", "--deviatoric", "assembled"]);
+    assert!(!assembled.contains("factored"), "{assembled}");
+    // the same solution: the same errors to the digits printed
+    assert_eq!(line(&factored, "errors"), line(&assembled, "errors"));
+    // the case key, and a bad value of either
+    let d = scratch("deviatoric");
+    let text = std::fs::read_to_string(case).unwrap();
+    let with_key = |v: &str| {
+        let p = d.join(format!("case_{v}.toml"));
+        std::fs::write(&p, format!("{text}\n[solver]\ndeviatoric = \"{v}\"\n")).unwrap();
+        p
+    };
+    let p = with_key("assembled");
+    let out = anisph(&[
+        "solve",
+        p.to_str().unwrap(),
+        "--n",
+        "60",
+        "--no-monotone",
+        "--no-output",
+    ]);
+    assert_ok(&out);
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("factored"));
+    let p = with_key("lazy");
+    let out = anisph(&["solve", p.to_str().unwrap(), "--no-monotone", "--no-output"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("solver.deviatoric") && err.contains("lazy"),
+        "{err}"
+    );
+    let out = anisph(&["solve", case, "--deviatoric", "lazy"]);
+    assert_eq!(out.status.code(), Some(2));
+    // writing the matrix out assembles it whole
+    let dir = d.join("res");
+    let exported = run(&["--out", dir.to_str().unwrap(), "--export-matrix"]);
+    assert!(!exported.contains("factored"), "{exported}");
+    let header = std::fs::read_to_string(dir.join("deck_2d_A.mtx")).unwrap();
+    let size = header
+        .lines()
+        .find(|l| !l.starts_with('%'))
+        .unwrap()
+        .to_string();
+    let nnz = line(&assembled, "non-zeros");
+    let nnz = nnz.split(", ").find(|s| s.ends_with("non-zeros")).unwrap();
+    assert!(
+        size.ends_with(nnz.trim_end_matches(" non-zeros")),
+        "{size} against {nnz}"
+    );
+}
+
 /// Runs `solve` on a case (and optional point file) in a scratch folder: (exit code, stderr).
 fn solve_case(name: &str, case: &str, points: Option<&str>, extra: &[&str]) -> (i32, String) {
     let d = scratch(name);
@@ -881,6 +955,8 @@ fn bench_writes_json_and_the_exported_systems() {
         for key in [
             "neighbours_seconds",
             "assembly_full_seconds",
+            "assembly_full_factored_seconds",
+            "factored_product_seconds",
             "amg_setup_seconds",
             "spmv_gb_per_s",
         ] {
@@ -888,6 +964,18 @@ fn bench_writes_json_and_the_exported_systems() {
         }
         assert!(r["solve_full"]["residual"].as_f64().unwrap() <= 1e-7);
         assert!(r["solve_full_spherical_amg"]["residual"].as_f64().unwrap() <= 1e-7);
+        // the factored operator: the same GMRES + AMG, so about the same iterations
+        let (fi, si) = (
+            r["solve_full_factored"]["iterations"].as_u64().unwrap(),
+            r["solve_full_spherical_amg"]["iterations"]
+                .as_u64()
+                .unwrap(),
+        );
+        assert!(r["solve_full_factored"]["residual"].as_f64().unwrap() <= 1e-7);
+        assert!(
+            fi.abs_diff(si) <= 1,
+            "factored {fi} against assembled {si} iterations"
+        );
         assert_eq!(r["amg_matrix"], "full");
         // the locality rows: the same cloud randomly numbered, then Morton-ordered
         for key in ["shuffled", "morton"] {
@@ -981,8 +1069,10 @@ fn bench_writes_json_and_the_exported_systems() {
     for key in [
         "nnz_full",
         "assembly_full_seconds",
+        "assembly_full_factored_seconds",
         "solve_full",
         "solve_full_spherical_amg",
+        "solve_full_factored",
         "hypre_full",
         "locality",
     ] {

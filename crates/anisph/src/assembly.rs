@@ -18,6 +18,9 @@
 //! Rows are computed in parallel (rayon), each into its own buffer, and concatenated in row
 //! order, so the result is bit-for-bit the same for any number of threads.
 
+mod factored;
+pub use factored::{assemble_factored, FactoredSystem};
+
 use crate::cloud::ParticleCloud;
 use crate::cloud::ParticleKind;
 use crate::error::{Error, Result};

@@ -91,3 +91,37 @@ fn amg_krylov_solves_are_bitwise_independent_of_thread_count() {
         assert_eq!(par, ser, "{name}");
     }
 }
+
+#[test]
+fn the_factored_full_scheme_is_bitwise_independent_of_thread_count() {
+    use anisph::assembly::assemble_factored;
+    use anisph::linalg::LinearOperator;
+    // right-hand side, products and the GMRES + AMG solution on the factored operator
+    let run = || {
+        let (c, nl) = cloud::<2>(
+            60,
+            Distribution::Jitter {
+                amplitude: 0.3,
+                seed: 5,
+            },
+        );
+        let tensor = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]];
+        let problem = Problem::<2>::manufactured("sin(x)*exp(y) + x*y", &tensor).unwrap();
+        let s = problem.sample(&c).unwrap();
+        let ops = SphOperators::new(&c, &nl, &KernelKind::CubicSpline).unwrap();
+        let ctx = SchemeContext::new(&ops, &s.mobility).unwrap();
+        let f = assemble_factored(SchemeKind::LukyanovVuik, &ctx, &c, &s, 0.0).unwrap();
+        let x: Vec<f64> = (0..f.nrows()).map(|k| (0.7 * k as f64).sin()).collect();
+        let solver = SolverKind::default();
+        let (p, _) = solver
+            .solve_operator(&f, f.system.matrix.clone(), &f.system.rhs)
+            .unwrap();
+        (f.system.rhs.clone(), f.apply(&x), p)
+    };
+    let par = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(run);
+    assert_eq!(par, serial(run));
+}

@@ -1,14 +1,14 @@
 //! `anisph bench`: times every phase of the pipeline at given sizes, medians of repeated runs.
 
 use anisph::analysis::deck;
-use anisph::assembly::assemble;
+use anisph::assembly::{assemble, assemble_factored};
 use anisph::cloud::{lattice, Distribution, ParticleCloud};
 use anisph::geometry::Aabb;
 use anisph::io::write_atomic;
 use anisph::kernel::{Kernel, KernelKind};
 use anisph::linalg::amg::Amg;
 use anisph::linalg::{
-    CsrMatrix, KrylovMethod, KrylovParams, LinearSolver, PrecondKind, SolverKind,
+    CsrMatrix, KrylovMethod, KrylovParams, LinearOperator, LinearSolver, PrecondKind, SolverKind,
 };
 use anisph::neighbours::cell_grid;
 use anisph::operators::SphOperators;
@@ -238,6 +238,12 @@ struct BenchRow {
     solve_full: Option<SolveRow>,
     /// GMRES on the full matrix preconditioned by AMG built on its spherical (two-point) part.
     solve_full_spherical_amg: Option<SolveRow>,
+    /// The full scheme with its deviatoric part factored ([`anisph::assembly::FactoredSystem`]):
+    /// assembly (the spherical part and the deviatoric part's Dirichlet columns), GMRES on the
+    /// factored operator with the AMG of the spherical part, and one product.
+    assembly_full_factored_seconds: Option<f64>,
+    solve_full_factored: Option<SolveRow>,
+    factored_product_seconds: Option<f64>,
     /// hypre's GMRES(50) + BoomerAMG (defaults, one MPI rank) on the same two systems, when
     /// built with the `hypre` feature.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -251,6 +257,20 @@ struct BenchRow {
     #[serde(skip_serializing_if = "Option::is_none")]
     locality: Option<LocalityRows>,
     peak_memory_bytes: Option<u64>,
+}
+
+/// Median seconds of one product with `a` (10 products per timed run).
+fn product_time(a: &dyn LinearOperator, repeat: usize) -> Result<f64> {
+    let x: Vec<f64> = (0..a.nrows()).map(|i| 1.0 + (i % 3) as f64).collect();
+    let mut y = vec![0.0; a.nrows()];
+    let reps = 10;
+    let (_, t) = timed(repeat, || {
+        for _ in 0..reps {
+            a.apply_into(&x, &mut y);
+        }
+        Ok(())
+    })?;
+    Ok(t / reps as f64)
 }
 
 /// Median seconds of one SpMV with `a` (10 products per timed run).
@@ -361,6 +381,22 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         })?;
         (Some(s), Some(t))
     };
+    // the full scheme with its deviatoric part factored: A_S assembled, Div M_D Grad applied
+    let factored = match &sys_full {
+        None => None,
+        Some(_) => {
+            progress.phase("assembly, full scheme, factored");
+            Some(timed(args.repeat, || {
+                Ok(assemble_factored(
+                    SchemeKind::LukyanovVuik,
+                    &ctx_full,
+                    &cloud,
+                    &full,
+                    1e-2,
+                )?)
+            })?)
+        }
+    };
     let full_amg = args.full == FullMode::Both;
     let (amg_target, amg_matrix) = match (&sys_full, full_amg) {
         (Some(f), true) => (&f.matrix, "full"),
@@ -423,6 +459,31 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
             })?)
         }
     };
+    // the same GMRES + AMG of the spherical part on the factored operator, and its product
+    let (assembly_full_factored_seconds, solve_full_factored, factored_product_seconds) =
+        match factored {
+            None => (None, None, None),
+            Some((f, t)) => {
+                progress.phase("GMRES+AMG, full, factored");
+                let s = median_solve(args.repeat, || {
+                    let t = Instant::now();
+                    let amg_s = Amg::new(&f.system.matrix, &Default::default())?;
+                    let setup = t.elapsed().as_secs_f64();
+                    Ok(anisph::linalg::krylov::solve(
+                        KrylovMethod::Gmres,
+                        &f,
+                        &f.system.rhs,
+                        &params,
+                        &amg_s,
+                        setup,
+                    )?
+                    .1)
+                })?;
+                progress.phase("product, factored");
+                let p = product_time(&f, args.repeat)?;
+                (Some(t), Some(s), Some(p))
+            }
+        };
     let (hypre_two_point, hypre_full) = if anisph::linalg::hypre::AVAILABLE {
         let hypre = SolverKind::Hypre {
             method: anisph::linalg::HypreMethod::Gmres,
@@ -571,6 +632,9 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         solve_two_point: solve_two,
         solve_full,
         solve_full_spherical_amg,
+        assembly_full_factored_seconds,
+        solve_full_factored,
+        factored_product_seconds,
         hypre_two_point,
         hypre_full,
         spmv_matrix,
@@ -679,6 +743,9 @@ fn print_row(r: &BenchRow) {
     if let Some(t) = r.assembly_full_seconds {
         lines.push(("assembly, full scheme".to_string(), t));
     }
+    if let Some(t) = r.assembly_full_factored_seconds {
+        lines.push(("assembly, full scheme, factored".to_string(), t));
+    }
     lines.push((
         format!("AMG set-up ({})", r.amg_matrix),
         r.amg_setup_seconds,
@@ -692,6 +759,9 @@ fn print_row(r: &BenchRow) {
     }
     if let Some(s) = &r.solve_full_spherical_amg {
         solves.push(("GMRES+AMG, full, AMG of spherical part", s));
+    }
+    if let Some(s) = &r.solve_full_factored {
+        solves.push(("GMRES+AMG, full, factored", s));
     }
     if let Some(t) = &r.hypre_two_point {
         solves.push(("hypre GMRES+BoomerAMG, two-point", t));
@@ -716,6 +786,9 @@ fn print_row(r: &BenchRow) {
         r.spmv_seconds,
         r.spmv_gb_per_s
     );
+    if let Some(t) = r.factored_product_seconds {
+        println!("  {:<40} {t:>9.4} s", "product (full, factored)");
+    }
     if let Some(l) = &r.locality {
         println!(
             "  random numbering: neighbour search {:.3} s, two-point SpMV {:.4} s ({:.1} GB/s)",

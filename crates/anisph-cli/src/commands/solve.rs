@@ -5,6 +5,7 @@ use anisph::analysis::monotone::{analyse, MonotoneParams};
 use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
 use anisph::io::case::OutputOptions;
 use anisph::io::{csv, mtx, output, vtk, Case};
+use anisph::linalg::DeviatoricForm;
 use anisph::scheme::SchemeKind;
 use anyhow::Result;
 use indicatif::ProgressBar;
@@ -37,6 +38,11 @@ pub struct SolveArgs {
     /// feature also hypre-gmres, hypre-bicgstab, hypre-amg and gmres+boomeramg.
     #[arg(long)]
     solver: Option<anisph::linalg::SolverKind>,
+    /// How GMRES/BiCGStab + AMG of the spherical part apply a full scheme's deviatoric part:
+    /// `factored` (Div M_D Grad as a product, not multiplied out) or `assembled` (default: the
+    /// case's `[solver] deviatoric`, else factored). Writing the matrix out takes `assembled`.
+    #[arg(long, value_name = "FORM", value_parser = parse_deviatoric)]
+    deviatoric: Option<anisph::linalg::DeviatoricForm>,
     /// Skip the monotonicity analysis (two extra solves, and a dense inverse up to 3000 unknowns).
     #[arg(long)]
     no_monotone: bool,
@@ -82,6 +88,10 @@ impl Phases {
 
 struct Written(Vec<PathBuf>);
 
+fn parse_deviatoric(s: &str) -> anisph::Result<anisph::linalg::DeviatoricForm> {
+    anisph::linalg::DeviatoricForm::from_name(s)
+}
+
 fn stem(case: &Path) -> String {
     case.file_stem()
         .map_or_else(|| "case".to_string(), |s| s.to_string_lossy().into_owned())
@@ -105,7 +115,13 @@ fn solve<const D: usize>(
     let t0 = Instant::now();
     Ok(with_discretisation(setup, n, |d| {
         phases.phase("assembly and solve");
-        let (r, sol) = solve_discretisation(d, setup.solver, n, t0)?;
+        // the matrix written out must be the whole one
+        let solver = if out.is_some() && (opts.matrix || args.export_matrix) {
+            setup.solver.with_deviatoric(DeviatoricForm::Assembled)
+        } else {
+            setup.solver
+        };
+        let (r, sol) = solve_discretisation(d, solver, n, t0)?;
         let report = if args.no_monotone || sol.system.neumann.is_some() {
             None
         } else {
@@ -175,6 +191,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     }
     if let Some(s) = args.solver {
         case.solver = s;
+    }
+    if let Some(f) = args.deviatoric {
+        case.solver = case.solver.with_deviatoric(f);
     }
     let n = super::cells_per_side(args.n, &case)?;
     let out = if args.no_output {
@@ -249,8 +268,16 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         );
     }
     println!(
-        "  {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros",
-        r.particles, r.unknowns, r.neighbours, r.nnz
+        "  {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros{}",
+        r.particles,
+        r.unknowns,
+        r.neighbours,
+        r.nnz,
+        if r.factored {
+            " in the spherical part (deviatoric part factored, not multiplied out)"
+        } else {
+            ""
+        }
     );
     println!(
         "  scheme {}, solver {}: {} iteration(s), relative residual {:.2e}",

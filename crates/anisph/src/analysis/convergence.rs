@@ -2,12 +2,12 @@
 //! and the least-squares rate fit $\log e = \log C + \alpha \log h$.
 
 use crate::analysis::norms::{relative_l2, relative_max};
-use crate::assembly::{assemble, LinearSystem};
+use crate::assembly::{assemble, assemble_factored, LinearSystem};
 use crate::cloud::{lattice, Distribution, ParticleCloud};
 use crate::error::Result;
 use crate::geometry::{Aabb, Vector};
 use crate::kernel::{Kernel, KernelKind};
-use crate::linalg::{SolveInfo, SolverKind};
+use crate::linalg::{SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};
 use crate::neighbours::cell_grid;
 use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
@@ -162,8 +162,12 @@ pub struct LevelResult {
     pub particles: usize,
     /// Number of unknowns.
     pub unknowns: usize,
-    /// Non-zeros of $A$.
+    /// Non-zeros of $A$; where the deviatoric part was applied factored (`factored`), of its
+    /// assembled spherical part $A_S$.
     pub nnz: usize,
+    /// The full scheme's deviatoric part was kept factored ([`crate::assembly::FactoredSystem`],
+    /// `[solver] deviatoric = "factored"`), not multiplied out into $A$.
+    pub factored: bool,
     /// Mean neighbours per particle.
     pub neighbours: f64,
     /// Relative discrete $L^2$ error of $p$ over interior particles (NaN without exact solution).
@@ -203,7 +207,9 @@ pub struct Solution<const D: usize> {
     pub pressure: Vec<f64>,
     /// $u_h = -M\langle\nabla p_h\rangle^*$ at every particle.
     pub velocity: Vec<Vector<D>>,
-    /// The assembled system.
+    /// The assembled system; where the deviatoric part was applied factored
+    /// ([`LevelResult::factored`]), its matrix is the spherical part $A_S$ only (the unknowns
+    /// and the right-hand side are those of the whole system).
     pub system: LinearSystem,
 }
 
@@ -244,6 +250,74 @@ pub fn run_level<const D: usize>(setup: &Setup<D>, n: usize) -> Result<(LevelRes
     with_discretisation(setup, n, |d| solve_discretisation(d, setup.solver, n, t0))
 }
 
+/// A system, its solution and the solver's report.
+type Solved = (LinearSystem, Vec<f64>, SolveInfo);
+
+/// The assembled system and its solution (for a full scheme with `amg_matrix = "spherical"`:
+/// GMRES on the full matrix preconditioned by the AMG of the spherical part, assembled too).
+fn solve_assembled<const D: usize>(
+    d: &Discretisation<'_, D>,
+    solver: SolverKind,
+) -> Result<Solved> {
+    let (cloud, sampled) = (d.cloud, d.problem);
+    let system = assemble(&d.scheme, d.ctx, cloud, sampled, d.compatibility_tolerance)?;
+    // strategy (b): AMG of the spherical part preconditions the full operator
+    let t_s = Instant::now();
+    let spherical = if d.scheme.has_deviatoric()
+        && d.ctx.is_anisotropic()
+        && system.neumann.is_none()
+        && solver.wants_spherical_part(&system.matrix)
+    {
+        let part = SphericalPart(d.scheme);
+        Some(assemble(&part, d.ctx, cloud, sampled, d.compatibility_tolerance)?.matrix)
+    } else {
+        None
+    };
+    let spherical_seconds = t_s.elapsed().as_secs_f64();
+    let (x, mut solve) = solver.solve_with(&system.matrix, &system.rhs, spherical)?;
+    // the spherical part's assembly is preconditioner set-up
+    solve.setup_seconds += spherical_seconds;
+    Ok((system, x, solve))
+}
+
+/// The full scheme with its deviatoric part factored ([`assemble_factored`]) and solved by
+/// [`SolverKind::solve_operator`], where the solver has a factored method and the system is
+/// not pure Neumann (nor, under `auto`, at most [`AUTO_DIRECT_LIMIT`] non-zeros in its
+/// spherical part: the full matrix is then small, and `auto` takes the direct solver as
+/// before). The returned system holds the spherical part $A_S$ as its matrix (the flag is
+/// true). Under `auto`, a failed GMRES falls back on the LU of the assembled system, as it
+/// does there, and returns that system (the flag is false).
+fn solve_factored<const D: usize>(
+    d: &Discretisation<'_, D>,
+    solver: SolverKind,
+) -> Result<Option<(Solved, bool)>> {
+    if !(d.scheme.has_deviatoric() && d.ctx.is_anisotropic()) || solver.factored_method().is_none()
+    {
+        return Ok(None);
+    }
+    let auto = matches!(solver, SolverKind::Auto { .. });
+    let f = assemble_factored(
+        d.scheme,
+        d.ctx,
+        d.cloud,
+        d.problem,
+        d.compatibility_tolerance,
+    )?;
+    if f.system.neumann.is_some() || (auto && f.system.matrix.nnz() <= AUTO_DIRECT_LIMIT) {
+        return Ok(None);
+    }
+    match solver.solve_operator(&f, f.system.matrix.clone(), &f.system.rhs) {
+        Ok((x, info)) => Ok(Some(((f.system, x, info), true))),
+        Err(e) if auto => {
+            drop(f);
+            let (system, x, mut info) = solve_assembled(d, SolverKind::Direct)?;
+            info.solver = format!("auto: direct (gmres+amg failed: {e})");
+            Ok(Some(((system, x, info), false)))
+        }
+        Err(e) => Err(e),
+    }
+}
+
 /// Assembles and solves a discretisation, computes the velocity and the errors; `t0` is when
 /// the level started (for its wall time).
 ///
@@ -257,23 +331,10 @@ pub fn solve_discretisation<const D: usize>(
 ) -> Result<(LevelResult, Solution<D>)> {
     {
         let (cloud, sampled, ops) = (d.cloud, d.problem, d.ctx.ops);
-        let system = assemble(&d.scheme, d.ctx, cloud, sampled, d.compatibility_tolerance)?;
-        // strategy (b): AMG of the spherical part preconditions the full operator
-        let t_s = Instant::now();
-        let spherical = if d.scheme.has_deviatoric()
-            && d.ctx.is_anisotropic()
-            && system.neumann.is_none()
-            && solver.wants_spherical_part(&system.matrix)
-        {
-            let part = SphericalPart(d.scheme);
-            Some(assemble(&part, d.ctx, cloud, sampled, d.compatibility_tolerance)?.matrix)
-        } else {
-            None
+        let ((system, x, solve), factored) = match solve_factored(d, solver)? {
+            Some(solved) => solved,
+            None => (solve_assembled(d, solver)?, false),
         };
-        let spherical_seconds = t_s.elapsed().as_secs_f64();
-        let (x, mut solve) = solver.solve_with(&system.matrix, &system.rhs, spherical)?;
-        // the spherical part's assembly is preconditioner set-up
-        solve.setup_seconds += spherical_seconds;
         let pressure = system.scatter(&x, &sampled.dirichlet);
         let compatibility = system.neumann.map(|c| NeumannReport {
             multiplier: system.multiplier(&x).unwrap_or(0.0),
@@ -325,6 +386,7 @@ pub fn solve_discretisation<const D: usize>(
             particles: cloud.len(),
             unknowns: system.unknowns.len(),
             nnz: system.matrix.nnz(),
+            factored,
             neighbours: ops.neighbours.mean_count(),
             err_p,
             err_u,

@@ -201,6 +201,7 @@ struct SolverSpec {
     max_iterations: Option<usize>,
     restart: Option<usize>,
     amg_matrix: Option<String>,
+    deviatoric: Option<String>,
 }
 
 impl Default for SolverSpec {
@@ -212,6 +213,7 @@ impl Default for SolverSpec {
             max_iterations: None,
             restart: None,
             amg_matrix: None,
+            deviatoric: None,
         }
     }
 }
@@ -634,6 +636,10 @@ impl Case {
         )
         .and_then(|s| match raw.solver.amg_matrix.as_deref() {
             Some(m) => Ok(s.with_amg_matrix(crate::linalg::AmgMatrix::from_name(m)?)),
+            None => Ok(s),
+        })
+        .and_then(|s| match raw.solver.deviatoric.as_deref() {
+            Some(f) => Ok(s.with_deviatoric(crate::linalg::DeviatoricForm::from_name(f)?)),
             None => Ok(s),
         })
         .map_err(|e| Error::config(at("solver"), e.to_string()))?;

@@ -5,7 +5,7 @@
 //! ([`solve`]).
 
 use super::precond::Preconditioner;
-use super::{CsrMatrix, SolveInfo};
+use super::{LinearOperator, SolveInfo};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -22,6 +22,48 @@ pub struct KrylovParams {
     /// What anisph's AMG is built from when the caller offers the spherical part of a full
     /// scheme ([`super::SolverKind::solve_with`]).
     pub amg_matrix: AmgMatrix,
+    /// How a full scheme's deviatoric part is applied where the AMG is built from the
+    /// spherical part.
+    pub deviatoric: DeviatoricForm,
+}
+
+/// How Krylov applies a full scheme's deviatoric part $\mathrm{Div}\cdot M_D\cdot\mathrm{Grad}$
+/// when anisph's AMG is built from the spherical part (the only matrix it then needs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub enum DeviatoricForm {
+    /// As the product it is ([`crate::assembly::FactoredSystem`]): the spherical part is
+    /// assembled, the deviatoric part applied from the gradient weights. Measured faster
+    /// from assembly to solution at 10⁶ particles (`anisph bench`: a quarter of the assembly
+    /// time, each product 1.6× an SpMV of the multiplied-out matrix).
+    #[default]
+    Factored,
+    /// Multiplied out into the matrix (SPEC §4.2), as every other solver needs it.
+    Assembled,
+}
+
+impl DeviatoricForm {
+    /// The name used in case files (`[solver] deviatoric`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DeviatoricForm::Factored => "factored",
+            DeviatoricForm::Assembled => "assembled",
+        }
+    }
+
+    /// By name.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an unknown name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "factored" => Ok(DeviatoricForm::Factored),
+            "assembled" => Ok(DeviatoricForm::Assembled),
+            _ => Err(Error::parameter(
+                "solver.deviatoric",
+                format!("unknown value `{name}` (expected factored or assembled)"),
+            )),
+        }
+    }
 }
 
 /// The matrix anisph's AMG preconditioner is built from, for schemes with a deviatoric part.
@@ -68,6 +110,7 @@ impl Default for KrylovParams {
             max_iterations: 10_000,
             restart: 50,
             amg_matrix: AmgMatrix::Spherical,
+            deviatoric: DeviatoricForm::Factored,
         }
     }
 }
@@ -172,7 +215,7 @@ const DRIFT_RESTARTS: usize = 3;
 /// [`Error::Solver`] for a breakdown.
 pub fn solve(
     method: KrylovMethod,
-    a: &CsrMatrix,
+    a: &dyn LinearOperator,
     b: &[f64],
     params: &KrylovParams,
     m: &dyn Preconditioner,
@@ -223,7 +266,7 @@ struct Run {
 /// $\|b\|$.
 #[derive(Clone, Copy)]
 struct System<'a> {
-    a: &'a CsrMatrix,
+    a: &'a dyn LinearOperator,
     p: &'a KrylovParams,
     m: &'a dyn Preconditioner,
     nb: f64,
@@ -247,7 +290,7 @@ type CycleEnd = (usize, bool);
 /// recurrence met the tolerance) [`DRIFT_RESTARTS`] restarts have not got it there or the true
 /// residual stopped falling.
 fn restarted(
-    a: &CsrMatrix,
+    a: &dyn LinearOperator,
     b: &[f64],
     p: &KrylovParams,
     m: &dyn Preconditioner,
@@ -264,7 +307,7 @@ fn restarted(
         let r: Vec<f64> = if iterations == 0 {
             b.to_vec()
         } else {
-            let ax = a.mul_vec(&x);
+            let ax = a.apply(&x);
             b.par_iter().zip(&ax).map(|(b, a)| b - a).collect()
         };
         let beta = norm(&r);
@@ -327,7 +370,7 @@ fn gmres_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
     let (mut k_done, mut met) = (0, false);
     for k in 0..restart.min(budget) {
         m.apply(&v[k], &mut z);
-        let mut w = a.mul_vec(&z);
+        let mut w = a.apply(&z);
         // modified Gram-Schmidt
         for (j, vj) in v.iter().enumerate() {
             h[j][k] = dot(&w, vj);
@@ -405,11 +448,11 @@ fn bicgstab_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
             .zip(r.par_iter().zip(&v))
             .for_each(|(p, (r, v))| *p = r + beta * (*p - omega * v));
         m.apply(&pv, &mut ph);
-        v = a.mul_vec(&ph);
+        v = a.apply(&ph);
         alpha = rho / dot(&r0, &v);
         let s: Vec<f64> = r.par_iter().zip(&v).map(|(r, v)| r - alpha * v).collect();
         m.apply(&s, &mut sh);
-        let t = a.mul_vec(&sh);
+        let t = a.apply(&sh);
         let tt = dot(&t, &t);
         omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
         axpy(x, alpha, &ph);
@@ -438,7 +481,7 @@ fn cg_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
     let mut d = z.clone();
     let mut rz = dot(&r, &z);
     for it in 1..=budget {
-        let q = a.mul_vec(&d);
+        let q = a.apply(&d);
         let dq = dot(&d, &q);
         if dq <= 0.0 {
             return Err(Error::Solver {

@@ -2,9 +2,9 @@
 
 use super::direct::LuFactors;
 use super::hypre::{self, HypreMethod};
-use super::krylov::{self, AmgMatrix, KrylovMethod, KrylovParams};
+use super::krylov::{self, AmgMatrix, DeviatoricForm, KrylovMethod, KrylovParams};
 use super::precond::PrecondKind;
-use super::CsrMatrix;
+use super::{CsrMatrix, LinearOperator};
 use crate::error::{Error, Result};
 
 /// What a solve reports.
@@ -136,6 +136,7 @@ impl SolverKind {
             max_iterations: max_iterations.unwrap_or(10_000),
             restart: restart.unwrap_or(50),
             amg_matrix: AmgMatrix::default(),
+            deviatoric: Default::default(),
         };
         if let Some(method) = HypreMethod::from_name(name) {
             if preconditioner.is_some() {
@@ -214,6 +215,87 @@ impl SolverKind {
             params.amg_matrix = m;
         }
         self
+    }
+
+    /// The same solver with `[solver] deviatoric` set (no effect on solvers without anisph's
+    /// AMG of the spherical part).
+    pub fn with_deviatoric(mut self, f: DeviatoricForm) -> Self {
+        if let Some(params) = self.params_mut() {
+            params.deviatoric = f;
+        }
+        self
+    }
+
+    /// The Krylov method this solver runs on a full scheme kept factored
+    /// ([`crate::assembly::FactoredSystem`], [`SolverKind::solve_operator`]): where it would
+    /// build anisph's AMG from the spherical part (`amg_matrix = "spherical"`) and
+    /// `deviatoric = "factored"`, for an AMG-preconditioned Krylov method or `auto` (GMRES);
+    /// `None` for every other solver, which needs the matrix multiplied out. `auto` keeps its
+    /// direct solver for small systems: the caller checks [`AUTO_DIRECT_LIMIT`].
+    pub fn factored_method(&self) -> Option<KrylovMethod> {
+        self.factored().map(|(method, _)| method)
+    }
+
+    /// [`SolverKind::factored_method`] and its parameters.
+    fn factored(&self) -> Option<(KrylovMethod, KrylovParams)> {
+        let (method, params) = match *self {
+            SolverKind::Auto { params } => (KrylovMethod::Gmres, params),
+            SolverKind::Krylov {
+                method,
+                preconditioner: PrecondKind::Amg,
+                params,
+            } => (method, params),
+            _ => return None,
+        };
+        (params.amg_matrix == AmgMatrix::Spherical && params.deviatoric == DeviatoricForm::Factored)
+            .then_some((method, params))
+    }
+
+    /// Solves $Ax = b$ for an operator `a` given by its products (a factored full scheme)
+    /// with [`SolverKind::factored_method`] preconditioned by the AMG of `spherical` (its
+    /// spherical part, same unknowns). The report's solver name says so.
+    ///
+    /// # Errors
+    /// [`Error::Solver`] if this solver has no factored method or the sizes differ; as
+    /// [`LinearSolver::solve`] otherwise.
+    pub fn solve_operator(
+        &self,
+        a: &dyn LinearOperator,
+        spherical: CsrMatrix,
+        b: &[f64],
+    ) -> Result<(Vec<f64>, SolveInfo)> {
+        let Some((method, params)) = self.factored() else {
+            return Err(Error::Solver {
+                solver: self.label(),
+                message: "needs the assembled matrix, not a factored operator".into(),
+            });
+        };
+        if spherical.nrows() != a.nrows() || b.len() != a.nrows() {
+            return Err(Error::Solver {
+                solver: self.label(),
+                message: format!(
+                    "operator has {} rows, its spherical part {} and the right-hand side {}",
+                    a.nrows(),
+                    spherical.nrows(),
+                    b.len()
+                ),
+            });
+        }
+        let t0 = std::time::Instant::now();
+        let amg = super::amg::Amg::from_matrix(spherical, &Default::default())?;
+        let setup = t0.elapsed().as_secs_f64();
+        let (x, mut info) = krylov::solve(method, a, b, &params, &amg, setup)?;
+        let auto = if matches!(self, SolverKind::Auto { .. }) {
+            "auto: "
+        } else {
+            ""
+        };
+        info.solver = format!(
+            "{auto}{}+{} (AMG of the spherical part, deviatoric part factored)",
+            method.name(),
+            PrecondKind::Amg.name()
+        );
+        Ok((x, info))
     }
 
     /// The iterative parameters (tolerance, iteration limit, restart, AMG matrix), `None` for
