@@ -1,20 +1,18 @@
 //! Neumann, Robin and pure-Neumann boundary conditions: manufactured-solution convergence in
 //! 2D and 3D, the compatibility defect of pure-Neumann data, and the error for incompatible data.
 
+mod common;
+
 use anisph::analysis::study::{run_levels, StudyRow};
 use anisph::analysis::{run_level, Setup};
-use anisph::cloud::Distribution;
 use anisph::operators::GradientKind;
 use anisph::problem::expr::Expr;
 use anisph::problem::{BoundaryConditions, FaceCondition, Problem, ScalarField};
 use anisph::scheme::SchemeKind;
+use common::faces;
 
 const P2: &str = "sin(pi*x)*cosh(y) + x*y^2";
 const N2: [[&str; 2]; 2] = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]];
-const JITTER: Distribution = Distribution::Jitter {
-    amplitude: 0.3,
-    seed: 7,
-};
 
 fn study<const D: usize>(setup: &Setup<D>, levels: &[usize]) -> StudyRow {
     StudyRow::new(
@@ -24,32 +22,8 @@ fn study<const D: usize>(setup: &Setup<D>, levels: &[usize]) -> StudyRow {
     )
 }
 
-/// One letter per face in tag order: D Dirichlet, N Neumann, R Robin (alpha 1, beta 1/2).
-fn faces(spec: &str) -> BoundaryConditions {
-    BoundaryConditions::new(
-        spec.chars()
-            .map(|c| match c {
-                'D' => FaceCondition::Dirichlet(None),
-                'N' => FaceCondition::Neumann(None),
-                _ => FaceCondition::Robin {
-                    alpha: 1.0,
-                    beta: 0.5,
-                    gamma: None,
-                },
-            })
-            .collect(),
-    )
-}
-
 fn setup2(bc: &str, scheme: SchemeKind, gradient: GradientKind) -> Setup<2> {
-    let mut problem = Problem::<2>::manufactured(P2, &N2).unwrap();
-    problem.boundary = faces(bc);
-    Setup {
-        scheme,
-        distribution: JITTER,
-        gradient,
-        ..Setup::new(problem)
-    }
+    common::setup(P2, &N2, bc, scheme, gradient)
 }
 
 #[test]

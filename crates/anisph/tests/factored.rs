@@ -2,57 +2,19 @@
 //! right-hand sides (Dirichlet, Neumann, Robin and pure-Neumann boundaries, both gradients of
 //! the deviatoric part's first step, 2D and 3D), and the same solution from GMRES + AMG.
 
+mod common;
+
 use anisph::analysis::{with_discretisation, Discretisation, Setup};
 use anisph::assembly::{assemble, assemble_factored};
-use anisph::cloud::Distribution;
 use anisph::linalg::{amg::Amg, KrylovMethod, KrylovParams, LinearOperator, LinearSolver};
 use anisph::operators::GradientKind;
-use anisph::problem::{BoundaryConditions, FaceCondition, Problem};
 use anisph::scheme::{SchemeKind, SphericalPart};
-
-const JITTER: Distribution = Distribution::Jitter {
-    amplitude: 0.3,
-    seed: 7,
-};
+use common::{faces, setup};
 
 fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
     let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
     let den: f64 = b.iter().map(|y| y * y).sum();
     (num / den).sqrt()
-}
-
-/// One letter per face in tag order: D Dirichlet, N Neumann, R Robin.
-fn faces(spec: &str) -> BoundaryConditions {
-    BoundaryConditions::new(
-        spec.chars()
-            .map(|c| match c {
-                'D' => FaceCondition::Dirichlet(None),
-                'N' => FaceCondition::Neumann(None),
-                _ => FaceCondition::Robin {
-                    alpha: 1.0,
-                    beta: 0.5,
-                    gamma: None,
-                },
-            })
-            .collect(),
-    )
-}
-
-fn setup<const D: usize>(
-    exact: &str,
-    tensor: &[[&str; D]; D],
-    bc: &str,
-    scheme: SchemeKind,
-    gradient: GradientKind,
-) -> Setup<D> {
-    let mut problem = Problem::<D>::manufactured(exact, tensor).unwrap();
-    problem.boundary = faces(bc);
-    Setup {
-        scheme,
-        distribution: JITTER,
-        gradient,
-        ..Setup::new(problem)
-    }
 }
 
 /// Checks products and right-hand side of the factored system against the assembled one.
@@ -84,6 +46,17 @@ fn check<const D: usize>(d: &Discretisation<'_, D>, label: &str) -> anisph::Resu
 
 const P2: &str = "sin(pi*x)*cosh(y) + x*y^2";
 const N2: [[&str; 2]; 2] = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]];
+
+/// The full scheme with the deck's N tensor and Dirichlet faces on the jittered cloud.
+fn deck_dirichlet() -> Setup<2> {
+    setup(
+        P2,
+        &N2,
+        "DDDD",
+        SchemeKind::LukyanovVuik,
+        GradientKind::Corrected,
+    )
+}
 
 #[test]
 fn the_factored_operator_equals_the_assembled_matrix_in_2d() {
@@ -139,14 +112,7 @@ fn without_a_deviatoric_part_the_factored_system_is_the_assembled_one() {
 
 #[test]
 fn gmres_with_amg_of_the_spherical_part_solves_the_factored_system() {
-    let s = setup(
-        P2,
-        &N2,
-        "DDDD",
-        SchemeKind::LukyanovVuik,
-        GradientKind::Corrected,
-    );
-    with_discretisation(&s, 60, |d| {
+    with_discretisation(&deck_dirichlet(), 60, |d| {
         let full = assemble(&d.scheme, d.ctx, d.cloud, d.problem, 1e-2)?;
         let (direct, _) = anisph::linalg::SolverKind::Direct.solve(&full.matrix, &full.rhs)?;
         let f = assemble_factored(d.scheme, d.ctx, d.cloud, d.problem, 1e-2)?;
@@ -190,13 +156,7 @@ fn gmres_with_amg_of_the_spherical_part_solves_the_factored_system() {
 fn the_pipeline_keeps_the_deviatoric_part_factored_where_amg_of_the_spherical_part_solves() {
     use anisph::analysis::run_level;
     use anisph::linalg::{DeviatoricForm, PrecondKind, SolverKind};
-    let base = setup(
-        P2,
-        &N2,
-        "DDDD",
-        SchemeKind::LukyanovVuik,
-        GradientKind::Corrected,
-    );
+    let base = deck_dirichlet();
     let with = |solver: SolverKind| Setup {
         solver,
         ..base.clone()
@@ -259,13 +219,7 @@ fn the_pipeline_keeps_the_deviatoric_part_factored_where_amg_of_the_spherical_pa
 fn auto_falls_back_on_the_lu_of_the_assembled_system_when_factored_gmres_fails() {
     use anisph::analysis::run_level;
     use anisph::linalg::SolverKind;
-    let base = setup(
-        P2,
-        &N2,
-        "DDDD",
-        SchemeKind::LukyanovVuik,
-        GradientKind::Corrected,
-    );
+    let base = deck_dirichlet();
     let mut auto = SolverKind::default();
     auto.params_mut().unwrap().max_iterations = 1;
     let (r, sol) = run_level(

@@ -47,6 +47,8 @@ pub struct BenchArgs {
     /// Which full-scheme phases to run: `both` preconditioning strategies (AMG of the full
     /// matrix, and AMG of its spherical part), only `spherical` (the solver's default; skips
     /// the AMG of the full matrix, the memory hog in 3D), or `none` (two-point scheme only).
+    /// The factored full scheme (assembly, GMRES + AMG of the spherical part, one product)
+    /// runs with `both` and `spherical`.
     #[arg(long, value_enum, default_value_t = FullMode::Both)]
     full: FullMode,
     /// Skip the locality rows (the two-point system of a randomly numbered cloud, before and
@@ -273,20 +275,6 @@ fn product_time(a: &dyn LinearOperator, repeat: usize) -> Result<f64> {
     Ok(t / reps as f64)
 }
 
-/// Median seconds of one SpMV with `a` (10 products per timed run).
-fn spmv_time(a: &CsrMatrix, repeat: usize) -> Result<f64> {
-    let x: Vec<f64> = (0..a.ncols()).map(|i| 1.0 + (i % 3) as f64).collect();
-    let mut y = vec![0.0; a.nrows()];
-    let reps = 10;
-    let (_, total) = timed(repeat, || {
-        for _ in 0..reps {
-            a.mul_vec_into(&x, &mut y);
-        }
-        Ok(())
-    })?;
-    Ok(total / reps as f64)
-}
-
 /// Neighbour search and two-point SpMV on `cloud`, numbered as it is.
 fn locality<const D: usize>(
     cloud: &ParticleCloud<D>,
@@ -304,7 +292,7 @@ fn locality<const D: usize>(
     let ctx = SchemeContext::new(&ops, &problem.mobility)?;
     let sys = assemble(&SchemeKind::ClearyMonaghan, &ctx, cloud, &problem, 1e-2)?;
     progress.phase("SpMV");
-    let t = spmv_time(&sys.matrix, repeat)?;
+    let t = product_time(&sys.matrix, repeat)?;
     Ok(Locality {
         neighbours_seconds: nb_s,
         spmv_seconds: t,
@@ -506,7 +494,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         None => (&sys_two.matrix, "two-point"),
     };
     progress.phase("SpMV");
-    let spmv_s = spmv_time(spmv_a, args.repeat)?;
+    let spmv_s = product_time(spmv_a, args.repeat)?;
     let spmv_gb = spmv_bytes(spmv_a) / spmv_s / 1e9;
     if let Some(dir) = &args.export_matrix {
         progress.phase(&format!("exporting to {}", dir.display()));

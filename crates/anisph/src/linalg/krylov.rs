@@ -34,7 +34,7 @@ pub enum DeviatoricForm {
     /// As the product it is ([`crate::assembly::FactoredSystem`]): the spherical part is
     /// assembled, the deviatoric part applied from the gradient weights. Measured faster
     /// from assembly to solution at 10⁶ particles (`anisph bench`: a quarter of the assembly
-    /// time, each product 1.6× an SpMV of the multiplied-out matrix).
+    /// time, each product about 1.65× an SpMV of the multiplied-out matrix).
     #[default]
     Factored,
     /// Multiplied out into the matrix (SPEC §4.2), as every other solver needs it.
