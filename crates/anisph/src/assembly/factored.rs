@@ -41,7 +41,8 @@ struct Deviatoric<'a, const D: usize> {
     /// Per unknown (in order): its particle, or `u32::MAX` where the row has no deviatoric
     /// part (flux rows).
     rows: Vec<u32>,
-    /// The particle field and the fluxes $q_K = M_D G_K$ of the last product, reused.
+    /// The particle field and the fluxes $q_K = M_D G_K$ of the last product, reused (one
+    /// product at a time).
     scratch: Mutex<(Vec<f64>, Vec<Vector<D>>)>,
 }
 
@@ -87,14 +88,14 @@ pub fn assemble_factored<'a, const D: usize>(
         scratch: Mutex::new((vec![0.0; n], vec![[0.0; D]; n])),
     };
     // b += L_D p_D: the deviatoric rows applied to the Dirichlet values alone
-    let pd: Vec<f64> = (0..n)
-        .into_par_iter()
-        .map(|i| match dev.index[i] {
+    dev.add_rows(
+        |i, k| match k {
             u32::MAX => problem.dirichlet[i],
             _ => 0.0,
-        })
-        .collect();
-    dev.add_rows(&pd, 1.0, &mut system.rhs[..unknowns.len()]);
+        },
+        1.0,
+        &mut system.rhs[..unknowns.len()],
+    );
     Ok(FactoredSystem {
         system,
         deviatoric: Some(dev),
@@ -109,11 +110,18 @@ impl<const D: usize> FactoredSystem<'_, D> {
 }
 
 impl<const D: usize> Deviatoric<'_, D> {
-    /// `y[k] += sign · (L_D p)_{particle of k}` at the unknowns with a deviatoric row, for a
-    /// field `p` over all particles.
-    fn add_rows(&self, p: &[f64], sign: f64, y: &mut [f64]) {
+    /// `y[k] += sign · (L_D p)_{particle of k}` at the unknowns with a deviatoric row, for the
+    /// field `p_i = field(i, unknown of i)` over all particles (the unknown is `u32::MAX` at a
+    /// Dirichlet particle).
+    fn add_rows(&self, field: impl Fn(usize, u32) -> f64 + Sync, sign: f64, y: &mut [f64]) {
         let mut guard = self.scratch.lock().unwrap_or_else(|e| e.into_inner());
-        let q = &mut guard.1;
+        let (p, q) = &mut *guard;
+        p.par_chunks_mut(CHUNK).enumerate().for_each(|(c, pc)| {
+            for (o, v) in pc.iter_mut().enumerate() {
+                let i = c * CHUNK + o;
+                *v = field(i, self.index[i]);
+            }
+        });
         self.fluxes(p, q);
         self.divergence(q, sign, y);
     }
@@ -181,18 +189,14 @@ impl<const D: usize> LinearOperator for FactoredSystem<'_, D> {
         let Some(dev) = &self.deviatoric else {
             return;
         };
-        let mut guard = dev.scratch.lock().unwrap_or_else(|e| e.into_inner());
-        let (xt, q) = &mut *guard;
-        xt.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
-            for (o, v) in xc.iter_mut().enumerate() {
-                *v = match dev.index[c * CHUNK + o] {
-                    u32::MAX => 0.0,
-                    k => x[k as usize],
-                };
-            }
-        });
-        dev.fluxes(xt, q);
         let m = dev.rows.len();
-        dev.divergence(q, -1.0, &mut y[..m]);
+        dev.add_rows(
+            |_, k| match k {
+                u32::MAX => 0.0,
+                k => x[k as usize],
+            },
+            -1.0,
+            &mut y[..m],
+        );
     }
 }
