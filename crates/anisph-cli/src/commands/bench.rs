@@ -261,6 +261,20 @@ struct BenchRow {
     peak_memory_bytes: Option<u64>,
 }
 
+/// GMRES on `a` preconditioned by the AMG of `spherical` (strategy (b)); the AMG's set-up,
+/// a copy of `spherical` included, is the report's set-up time.
+fn spherical_amg_gmres(
+    a: &dyn LinearOperator,
+    spherical: &CsrMatrix,
+    b: &[f64],
+    params: &KrylovParams,
+) -> Result<anisph::linalg::SolveInfo> {
+    let t = Instant::now();
+    let amg = Amg::new(spherical, &Default::default())?;
+    let setup = t.elapsed().as_secs_f64();
+    Ok(anisph::linalg::krylov::solve(KrylovMethod::Gmres, a, b, params, &amg, setup)?.1)
+}
+
 /// Median seconds of one product with `a` (10 products per timed run).
 fn product_time(a: &dyn LinearOperator, repeat: usize) -> Result<f64> {
     let x: Vec<f64> = (0..a.nrows()).map(|i| 1.0 + (i % 3) as f64).collect();
@@ -432,18 +446,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
                 1e-2,
             )?;
             Some(median_solve(args.repeat, || {
-                let t = Instant::now();
-                let amg_s = Amg::new(&sys_s.matrix, &Default::default())?;
-                let setup = t.elapsed().as_secs_f64();
-                Ok(anisph::linalg::krylov::solve(
-                    KrylovMethod::Gmres,
-                    &sys_full.matrix,
-                    &sys_full.rhs,
-                    &params,
-                    &amg_s,
-                    setup,
-                )?
-                .1)
+                spherical_amg_gmres(&sys_full.matrix, &sys_s.matrix, &sys_full.rhs, &params)
             })?)
         }
     };
@@ -454,18 +457,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
             Some((f, t)) => {
                 progress.phase("GMRES+AMG, full, factored");
                 let s = median_solve(args.repeat, || {
-                    let t = Instant::now();
-                    let amg_s = Amg::new(&f.system.matrix, &Default::default())?;
-                    let setup = t.elapsed().as_secs_f64();
-                    Ok(anisph::linalg::krylov::solve(
-                        KrylovMethod::Gmres,
-                        &f,
-                        &f.system.rhs,
-                        &params,
-                        &amg_s,
-                        setup,
-                    )?
-                    .1)
+                    spherical_amg_gmres(&f, &f.system.matrix, &f.system.rhs, &params)
                 })?;
                 progress.phase("product, factored");
                 let p = product_time(&f, args.repeat)?;

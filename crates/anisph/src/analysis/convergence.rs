@@ -311,7 +311,7 @@ fn solve_factored<const D: usize>(
         Err(e) if auto => {
             drop(f);
             let (system, x, mut info) = solve_assembled(d, SolverKind::Direct)?;
-            info.solver = format!("auto: direct (gmres+amg failed: {e})");
+            info.solver = crate::linalg::auto_fallback_label(&e);
             Ok(Some(((system, x, info), false)))
         }
         Err(e) => Err(e),

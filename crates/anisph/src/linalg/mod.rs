@@ -21,4 +21,5 @@ pub use hypre::HypreMethod;
 pub use krylov::{AmgMatrix, DeviatoricForm, KrylovMethod, KrylovParams};
 pub use operator::LinearOperator;
 pub use precond::{PrecondKind, Preconditioner};
+pub(crate) use solver::auto_fallback_label;
 pub use solver::{LinearSolver, PreparedSolver, SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};

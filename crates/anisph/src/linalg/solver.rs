@@ -238,6 +238,14 @@ impl SolverKind {
 
     /// [`SolverKind::factored_method`] and its parameters.
     fn factored(&self) -> Option<(KrylovMethod, KrylovParams)> {
+        self.spherical_amg()
+            .filter(|(_, params)| params.deviatoric == DeviatoricForm::Factored)
+    }
+
+    /// The Krylov method and parameters where this solver would build anisph's AMG from a
+    /// spherical part (`amg_matrix = "spherical"`): an AMG-preconditioned Krylov method, or
+    /// `auto`'s GMRES (above its LU limit, which the callers check).
+    fn spherical_amg(&self) -> Option<(KrylovMethod, KrylovParams)> {
         let (method, params) = match *self {
             SolverKind::Auto { params } => (KrylovMethod::Gmres, params),
             SolverKind::Krylov {
@@ -247,8 +255,7 @@ impl SolverKind {
             } => (method, params),
             _ => return None,
         };
-        (params.amg_matrix == AmgMatrix::Spherical && params.deviatoric == DeviatoricForm::Factored)
-            .then_some((method, params))
+        (params.amg_matrix == AmgMatrix::Spherical).then_some((method, params))
     }
 
     /// Solves $Ax = b$ for an operator `a` given by its products (a factored full scheme)
@@ -313,19 +320,9 @@ impl SolverKind {
     /// offered one ([`SolverKind::solve_with`]): `amg_matrix = "spherical"` and AMG in use
     /// (an AMG-preconditioned Krylov method, or `auto` above [`AUTO_DIRECT_LIMIT`]).
     pub fn wants_spherical_part(&self, a: &CsrMatrix) -> bool {
-        match *self {
-            SolverKind::Auto { params } => {
-                params.amg_matrix == AmgMatrix::Spherical
-                    && a.nnz() > AUTO_DIRECT_LIMIT
-                    && !has_zero_diagonal(a)
-            }
-            SolverKind::Krylov {
-                preconditioner: PrecondKind::Amg,
-                params,
-                ..
-            } => params.amg_matrix == AmgMatrix::Spherical,
-            _ => false,
-        }
+        self.spherical_amg().is_some()
+            && (!matches!(self, SolverKind::Auto { .. })
+                || (a.nnz() > AUTO_DIRECT_LIMIT && !has_zero_diagonal(a)))
     }
 
     /// Solves $Ax = b$; where anisph's AMG is the preconditioner and `spherical` is given (the
@@ -387,7 +384,7 @@ impl SolverKind {
                         }
                         Err(e) => Stage::Direct {
                             lu: LuFactors::new(a)?,
-                            label: format!("auto: direct (gmres+amg failed: {e})"),
+                            label: auto_fallback_label(&e),
                         },
                     }
                 }
@@ -530,13 +527,18 @@ impl PreparedSolver<'_> {
                             }
                         };
                         let (x, mut info) = lu.solve(a, b, fresh)?;
-                        info.solver = format!("auto: direct (gmres+amg failed: {e})");
+                        info.solver = auto_fallback_label(&e);
                         Ok((x, info))
                     }
                 }
             }
         }
     }
+}
+
+/// The report's solver name where `auto` fell back on the LU because GMRES + AMG failed with `e`.
+pub(crate) fn auto_fallback_label(e: &Error) -> String {
+    format!("auto: direct (gmres+amg failed: {e})")
 }
 
 fn has_zero_diagonal(a: &CsrMatrix) -> bool {
