@@ -826,25 +826,48 @@ fn new_studies_run_and_write_json() {
     assert_eq!(v["rows"].as_array().unwrap().len(), 6);
     assert_eq!(v["parameters"]["dimension"], 3);
 
-    let j = d.join("dist.json");
-    let out = anisph(&[
-        "study",
-        "distortion",
-        "--levels",
-        "8,12",
-        "--kappa",
-        "1.3",
-        "--scheme",
-        "lv-tensor",
-        "-q",
-        "--json",
-        j.to_str().unwrap(),
-    ]);
-    assert_ok(&out);
-    let v = read_json(&j);
-    // one scheme x 2 tensors x 8 distributions x 1 kappa
-    assert_eq!(v["rows"].as_array().unwrap().len(), 16);
+    // the distortion study on two small levels for lv-tensor, with `extra` flags, into `name`
+    let distortion = |name: &str, extra: &[&str]| {
+        let j = d.join(name);
+        let mut args = vec![
+            "study",
+            "distortion",
+            "--levels",
+            "8,12",
+            "--kappa",
+            "1.3",
+            "--scheme",
+            "lv-tensor",
+            "-q",
+            "--json",
+        ];
+        let path = j.to_str().unwrap().to_string();
+        args.push(&path);
+        args.extend_from_slice(extra);
+        assert_ok(&anisph(&args));
+        read_json(&j)
+    };
+    let v = distortion("dist.json", &[]);
+    // one scheme x 4 tensors (D, N, mI, mN) x 8 distributions x 1 kappa
+    assert_eq!(v["rows"].as_array().unwrap().len(), 32);
     assert!(v["rows"][0]["alpha_p"].is_number());
+
+    // several seeds: one row per combination, the jittered ones with a draw per seed
+    let v = distortion("dist_seeds.json", &["--tensors", "mN", "--seeds", "1,2,3"]);
+    let rows = v["rows"].as_array().unwrap().clone();
+    assert_eq!(rows.len(), 8);
+    for r in &rows {
+        let draws = r["draws"].as_array().unwrap().len();
+        let jittered = r["family"] == "jitter" && r["amplitude"].as_f64().unwrap() > 0.0;
+        assert_eq!(draws, if jittered { 3 } else { 1 }, "{r}");
+        assert_eq!(r["tensor"], "mN");
+    }
+    // an unknown tensor, and --tensors outside the distortion study, are refused
+    let out = anisph(&["study", "distortion", "--tensors", "Q", "-q"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown tensor `Q`"));
+    let out = anisph(&["study", "deck", "--seeds", "1,2", "-q"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
 
     let j = d.join("layered.json");
     let out = anisph(&[

@@ -72,6 +72,77 @@ impl LinearSystem {
     pub fn multiplier(&self, solution: &[f64]) -> Option<f64> {
         self.neumann.map(|_| solution[self.unknowns.len()])
     }
+
+    /// A pure-Neumann system taken apart (`None` for any other): the singular matrix $A$
+    /// ($A\mathbf 1 = 0$), the multiplier's column $e$ and the mean's row $w$ of the bordered
+    /// system $\begin{pmatrix}A & e\\ w^T & 0\end{pmatrix}$.
+    pub fn neumann_parts(&self) -> Option<NeumannParts> {
+        self.neumann?;
+        let n = self.unknowns.len();
+        let mut column = vec![0.0; n];
+        let rows = (0..n)
+            .map(|r| {
+                let (c, v) = self.matrix.row(r);
+                match c.last() {
+                    Some(&last) if last as usize == n => {
+                        column[r] = v[v.len() - 1];
+                        (c[..c.len() - 1].to_vec(), v[..v.len() - 1].to_vec())
+                    }
+                    _ => (c.to_vec(), v.to_vec()),
+                }
+            })
+            .collect();
+        let matrix = CsrMatrix::from_rows(rows, n);
+        let mut mean = vec![0.0; n];
+        let (c, v) = self.matrix.row(n);
+        for (&k, &w) in c.iter().zip(v) {
+            mean[k as usize] = w;
+        }
+        Some(NeumannParts {
+            matrix,
+            column,
+            mean,
+        })
+    }
+}
+
+/// The parts of a bordered pure-Neumann system ([`LinearSystem::neumann_parts`]).
+///
+/// Its solution comes from one nonsingular system: if $(A + e w^T) q = b$, then
+/// $p = q - \frac{w\cdot q}{w\cdot\mathbf 1}\mathbf 1$ and $\lambda = w\cdot q$ solve
+/// $Ap + \lambda e = b$, $w\cdot p = 0$ (because $A\mathbf 1 = 0$). A Krylov method with an
+/// ordinary preconditioner solves $(A + e w^T) q = b$ as it solves a Dirichlet system.
+#[derive(Clone, Debug)]
+pub struct NeumannParts {
+    /// $A$ over the unknowns.
+    pub matrix: CsrMatrix,
+    /// $e$: the multiplier's coefficient in each row (1 at interior rows, 0 at flux rows).
+    pub column: Vec<f64>,
+    /// $w$: the zero-mean row.
+    pub mean: Vec<f64>,
+}
+
+impl NeumannParts {
+    /// The bordered system's solution $(p, \lambda)$ from $q$ (see the type).
+    pub fn bordered_solution(&self, q: &[f64]) -> Vec<f64> {
+        let wq: f64 = self.mean.iter().zip(q).map(|(w, q)| w * q).sum();
+        let w1: f64 = self.mean.iter().sum();
+        let shift = wq / w1;
+        let mut x: Vec<f64> = q.iter().map(|q| q - shift).collect();
+        x.push(wq);
+        x
+    }
+}
+
+/// `a` with its first diagonal entry doubled: a singular Neumann matrix grounded at one
+/// unknown, so that a preconditioner (an AMG's coarsest solve) can be built from it.
+pub fn grounded(a: &CsrMatrix) -> CsrMatrix {
+    let (row_ptr, cols, vals) = a.clone().into_parts();
+    let mut vals = vals;
+    if let Some(k) = (row_ptr[0]..row_ptr[1]).find(|&k| cols[k] == 0) {
+        vals[k] *= 2.0;
+    }
+    CsrMatrix::from_parts(a.nrows(), a.ncols(), row_ptr, cols, vals)
 }
 
 /// Rows `rows` of the operator $\mathcal{L}$ over all particles, in parallel.
@@ -144,21 +215,21 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
             );
             let fr = &flux[flux_of[i] as usize];
             let mb = mobility[i].apply(&fr.normal);
-            let range = ops.neighbours.range(i);
-            // the cloud's quadratic weights if built (they hold the same fallback),
-            // else this particle's fit alone
+            // the cloud's quadratic gradient if built (it holds the same fallback), else this
+            // particle's fit alone, else the corrected gradient
             use crate::operators::GradientKind;
             let own;
-            let weights: &[crate::geometry::Vector<D>] = if ops.quadratic_gradient_weight.is_some()
-            {
-                &ops.gradient_weights(GradientKind::Quadratic)[range]
+            let (columns, weights) = if ops.quadratic_gradient.is_some() {
+                ops.gradient_row(GradientKind::Quadratic, i)
             } else {
                 own = ops.quadratic_gradient_row(i);
-                own.as_deref()
-                    .unwrap_or(&ops.gradient_weights(GradientKind::Corrected)[range])
+                match &own {
+                    Some(r) => (&r.columns[..], &r.weights[..]),
+                    None => ops.gradient_row(GradientKind::Corrected, i),
+                }
             };
             acc.add(i, -fr.alpha / h);
-            for (&j, w) in ops.neighbours.row(i).iter().zip(weights) {
+            for (&j, w) in columns.iter().zip(weights) {
                 let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
                 acc.add(j as usize, -c);
                 acc.add(i, c);

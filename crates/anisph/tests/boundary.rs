@@ -102,6 +102,46 @@ fn pure_neumann_converges_and_reports_its_compatibility_defect() {
     assert!(ap >= 1.8, "pure Neumann alpha_p = {ap}");
 }
 
+/// A pure-Neumann system above `auto`'s LU limit is solved by GMRES (or BiCGStab) + AMG on
+/// $A + e w^T$ (docs/method.md §8); its solution, multiplier and errors equal the bordered LU's.
+#[test]
+fn pure_neumann_krylov_solve_equals_the_bordered_lu() {
+    let mut setup = setup2("NNNN", SchemeKind::LvTensor, GradientKind::Quadratic);
+    setup.solver = anisph::linalg::SolverKind::Direct;
+    let (lu, lu_sol) = run_level(&setup, 60).unwrap();
+    assert_eq!(lu.solve.solver, "direct");
+    for name in ["auto", "gmres+amg", "bicgstab+amg", "gmres+ilu0"] {
+        setup.solver = name.parse().unwrap();
+        let (k, sol) = run_level(&setup, 60).unwrap();
+        assert!(
+            k.solve.solver.contains("pure Neumann"),
+            "{name}: {}",
+            k.solve.solver
+        );
+        assert!(
+            k.solve.residual <= 1e-9,
+            "{name}: residual {}",
+            k.solve.residual
+        );
+        let scale = lu_sol.pressure.iter().fold(0.0_f64, |m, p| m.max(p.abs()));
+        let diff = sol
+            .pressure
+            .iter()
+            .zip(&lu_sol.pressure)
+            .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(diff <= 1e-7 * scale, "{name}: max |p - p_LU| = {diff:e}");
+        let (m, m_lu) = (
+            k.neumann.unwrap().multiplier,
+            lu.neumann.unwrap().multiplier,
+        );
+        assert!(
+            (m - m_lu).abs() <= 1e-6 * m_lu.abs().max(1e-12),
+            "{name}: {m} vs {m_lu}"
+        );
+        assert!((k.err_p - lu.err_p).abs() <= 1e-6 * lu.err_p, "{name}");
+    }
+}
+
 #[test]
 fn pure_neumann_with_incompatible_data_is_an_input_error() {
     // g = 1 with zero outflow: the integral of g is 1, the boundary flux 0

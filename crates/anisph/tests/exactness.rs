@@ -239,7 +239,14 @@ fn lv_tensor_with_quadratic_gradient_is_exact_for_quadratics_with_anisotropic_m(
             ..Setup::new(problem.clone())
         };
         let worst = with_discretisation(&setup, 14, |d| {
-            assert_eq!(d.ctx.ops.quadratic_gradient_fallbacks, 0);
+            assert_eq!(
+                d.ctx
+                    .ops
+                    .quadratic_gradient
+                    .as_ref()
+                    .map_or(0, |q| q.fallbacks),
+                0
+            );
             let lp = operator(&d.scheme, d.ctx).mul_vec(&d.problem.dirichlet);
             Ok(d.cloud
                 .interior()

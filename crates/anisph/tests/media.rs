@@ -1,4 +1,8 @@
-//! Discontinuous and random media: the two-layer test, regions in case files, lognormal fields.
+//! Discontinuous, random and smooth heterogeneous media: the two-layer test, regions in case
+//! files, lognormal fields, and second order where M(r) varies smoothly (flux faces, pure
+//! Neumann, jittered clouds in 1D/2D/3D, the smooth map).
+
+mod common;
 
 use anisph::analysis::distortion::Variant;
 use anisph::analysis::layered::{self, TwoLayer};
@@ -201,4 +205,161 @@ top = { neumann = "0" }
         .unwrap_err()
         .to_string();
     assert!(err.contains("problem.random.correlation_length"), "{err}");
+}
+
+// Smooth heterogeneous media: M(r) = m(r) T. Before the mobility-gradient correction of
+// `lv-tensor` (docs/method.md §5.2) these set-ups lost their order: alpha_p 0.51 next to one
+// Neumann face on the lattice, 0.93 pure Neumann, 1.05 with mixed faces at jitter 0.3, 0.71 and
+// 0.56 on jittered clouds in 2D and 1D; and on the smooth map the quadratic gradient's one-sided
+// fits failed (alpha_p 1.32) until they were widened (docs/method.md §6).
+
+use anisph::analysis::study::{run_levels, StudyRow};
+use anisph::analysis::truncation::{truncation, RowClass};
+use anisph::analysis::Setup;
+use anisph::problem::Problem;
+
+/// The heterogeneity of these tests.
+const M: &str = "(1 + 0.5*sin(2*x + y))";
+
+/// $m(r)$ times the entries `t`.
+fn scaled<const D: usize>(t: [[&str; D]; D], m: &str) -> [[String; D]; D] {
+    std::array::from_fn(|r| {
+        std::array::from_fn(|c| match t[r][c] {
+            "0" => "0".to_string(),
+            e => format!("{m}*({e})"),
+        })
+    })
+}
+
+fn het_setup<const D: usize>(
+    exact: &str,
+    tensor: &[[String; D]; D],
+    bc: &str,
+    distribution: Distribution,
+) -> Setup<D> {
+    let t: [[&str; D]; D] = std::array::from_fn(|r| std::array::from_fn(|c| tensor[r][c].as_str()));
+    let mut problem = Problem::<D>::manufactured(exact, &t).unwrap();
+    problem.boundary = common::faces(bc);
+    Setup {
+        distribution,
+        scheme: SchemeKind::LvTensor,
+        gradient: GradientKind::Quadratic,
+        ..Setup::new(problem)
+    }
+}
+
+fn orders<const D: usize>(setup: &Setup<D>, levels: &[usize]) -> (f64, f64, StudyRow) {
+    let r = StudyRow::new(
+        String::new(),
+        String::new(),
+        run_levels(setup, levels, |_| {}).unwrap(),
+    );
+    (r.alpha_p.unwrap(), r.alpha_u.unwrap(), r)
+}
+
+const N2: [[&str; 2]; 2] = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]];
+const I2: [[&str; 2]; 2] = [["1", "0"], ["0", "1"]];
+const P2: &str = "sin(pi*x)*cosh(y) + x*y^2";
+const LEVELS: [usize; 4] = [20, 40, 80, 160];
+
+/// Measured: alpha_p 2.02, alpha_u 1.98 (was 0.51 / 0.76).
+#[test]
+fn lv_tensor_is_second_order_next_to_a_neumann_face_in_a_heterogeneous_medium() {
+    let setup = het_setup(P2, &scaled(I2, "(1 + x)"), "DNDD", Distribution::Uniform);
+    let (ap, au, _) = orders(&setup, &LEVELS);
+    assert!(ap >= 1.9 && au >= 1.8, "alpha_p {ap}, alpha_u {au}");
+}
+
+/// The cause, measured: the truncation error of the rows next to the Neumann face is O(1)
+/// without the correction (1.23, 1.22, 1.19, 1.18) and falls with it (0.12, 0.086, 0.049, 0.026).
+#[test]
+fn the_mobility_correction_makes_the_rows_next_to_a_flux_face_consistent() {
+    let setup = het_setup(P2, &scaled(I2, "(1 + x)"), "DNDD", Distribution::Uniform);
+    let near: Vec<f64> = LEVELS
+        .iter()
+        .map(|&n| {
+            let t = truncation(&setup, n).unwrap();
+            let c = t
+                .classes
+                .iter()
+                .find(|c| c.class == RowClass::NearFlux)
+                .unwrap();
+            c.spherical.unwrap().max
+        })
+        .collect();
+    assert!(near[3] < near[0] / 3.0, "near-flux truncation {near:?}");
+    assert!(near.windows(2).all(|w| w[1] < w[0]), "{near:?}");
+}
+
+/// Measured: alpha_p 1.99, alpha_u 1.99 (was 0.93 to n = 80, and n = 160 did not finish in
+/// 115 s: the LU of the bordered system); n = 160 is now GMRES + AMG on A + e w^T.
+#[test]
+fn pure_neumann_in_a_heterogeneous_anisotropic_medium_is_second_order_and_iterative() {
+    let setup = het_setup(P2, &scaled(N2, M), "NNNN", Distribution::Uniform);
+    let (ap, au, r) = orders(&setup, &LEVELS);
+    assert!(ap >= 1.9 && au >= 1.8, "alpha_p {ap}, alpha_u {au}");
+    let finest = &r.levels[3].solve;
+    assert!(finest.solver.contains("A + e w^T"), "{}", finest.solver);
+    assert!(finest.residual <= 1e-9, "{}", finest.residual);
+}
+
+/// Measured: alpha_p 2.00, alpha_u 2.01, e_p(160) 2.9e-4 against seibold's 3.7e-4 (was 1.05 /
+/// 1.00 and 4.0e-3).
+#[test]
+fn mixed_faces_on_a_jittered_cloud_in_a_heterogeneous_medium() {
+    let jitter = Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 7,
+    };
+    let setup = het_setup(P2, &scaled(N2, M), "DNNR", jitter);
+    let (ap, au, _) = orders(&setup, &LEVELS);
+    assert!(ap >= 1.9 && au >= 1.8, "alpha_p {ap}, alpha_u {au}");
+}
+
+/// Jitter 0.3 (0.2 in 1D), all faces Dirichlet but the 3D case's flux faces. Measured: 1D
+/// 2.06 / 2.04 (was 0.56 / 1.55); 2D with m(r) [[1, 0.3], [0.3, 0.5]] 1.92 / 1.98 (was 1.05 /
+/// 1.03; seeds 1-5: 1.92-1.94); 3D with Neumann and Robin faces to n = 32: 1.95 / 2.00 (was
+/// 1.00 at n = 24-32).
+#[test]
+fn jittered_heterogeneous_media_are_second_order_in_1d_2d_and_3d() {
+    let jitter = |amplitude, seed| Distribution::Jitter { amplitude, seed };
+    let s1 = het_setup(
+        "sin(3*x)*exp(x)",
+        &[["1 + 0.5*x".to_string()]],
+        "DD",
+        jitter(0.2, 7),
+    );
+    let (ap, au, _) = orders(&s1, &LEVELS);
+    assert!(ap >= 1.9 && au >= 1.8, "1D: alpha_p {ap}, alpha_u {au}");
+    let t2 = scaled([["1", "0.3"], ["0.3", "0.5"]], M);
+    let s2 = het_setup("cos(2*x)*exp(y) + x*y", &t2, "DDDD", jitter(0.3, 11));
+    let (ap, au, _) = orders(&s2, &LEVELS);
+    assert!(ap >= 1.85 && au >= 1.8, "2D: alpha_p {ap}, alpha_u {au}");
+    let t3 = scaled(
+        [
+            ["1", "0.2", "0.1"],
+            ["0.2", "0.5", "0.05"],
+            ["0.1", "0.05", "0.25"],
+        ],
+        "(1 + 0.5*sin(2*x + y - z))",
+    );
+    let s3 = het_setup(
+        "cos(2*x)*exp(y) + x*y + z^2*y",
+        &t3,
+        "DNDRDD",
+        jitter(0.3, 7),
+    );
+    let (ap, au, _) = orders(&s3, &[8, 12, 16, 24, 32]);
+    assert!(ap >= 1.9 && au >= 1.8, "3D: alpha_p {ap}, alpha_u {au}");
+}
+
+/// The smooth map delta = 0.1 stretches the cloud by up to 1.63 next to the boundary, where
+/// the quadratic gradient's one-sided fit then widens its neighbourhood. Measured: alpha_p
+/// 1.92, alpha_u 1.98 (was 1.32 / 0.82, a boundary gradient error of O(1)).
+#[test]
+fn lv_tensor_with_the_quadratic_gradient_is_second_order_on_the_smooth_map() {
+    let smooth = Distribution::Smooth { amplitude: 0.1 };
+    let setup = het_setup("cos(2*x)*exp(y) + x*y", &scaled(N2, M), "DDDD", smooth);
+    let (ap, au, _) = orders(&setup, &LEVELS);
+    assert!(ap >= 1.9 && au >= 1.8, "alpha_p {ap}, alpha_u {au}");
 }

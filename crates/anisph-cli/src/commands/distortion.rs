@@ -19,8 +19,12 @@ pub struct Options {
     pub scheme: Option<SchemeKind>,
     /// Its gradient.
     pub gradient: Option<GradientKind>,
-    /// Jitter seed.
+    /// Jitter seed (when `seeds` is not given).
     pub seed: u64,
+    /// Several jitter seeds: medians and spreads.
+    pub seeds: Option<Vec<u64>>,
+    /// Tensors instead of all four.
+    pub tensors: Option<Vec<String>>,
     /// JSON output.
     pub json: Option<PathBuf>,
     /// Plot folder.
@@ -36,6 +40,15 @@ fn cell(v: Option<f64>) -> String {
 /// Runs the sweep and prints one table per (tensor, kappa).
 pub fn run(o: &Options) -> Result<()> {
     let mut p = DistortionParams::with_seed(o.seed);
+    if let Some(s) = &o.seeds {
+        p.seeds = s.clone();
+    }
+    if let Some(t) = &o.tensors {
+        for name in t {
+            distortion::tensor_formulas(name)?;
+        }
+        p.tensors = t.clone();
+    }
     if let Some(l) = &o.levels {
         p.levels = l.clone();
     }
@@ -56,11 +69,18 @@ pub fn run(o: &Options) -> Result<()> {
         "  domain (0,1)^2, Dirichlet on all faces, p = {}",
         anisph::analysis::deck::EXACT
     );
-    println!("  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T");
+    println!(
+        "  D = diag(1, 1/4); N = R(30deg) D R(30deg)^T; mI = m(r) I, mN = m(r) N with m = {}",
+        distortion::HETEROGENEITY
+    );
+    let seeds: Vec<String> = p.seeds.iter().map(|s| s.to_string()).collect();
     println!(
         "  jitter: interior particles moved by eps*dx*U[-1,1]^2 (seed {}); smooth: x = xi + delta sin(2 pi xi) sin(2 pi eta) (both coordinates)",
-        o.seed
+        seeds.join(", ")
     );
+    if p.seeds.len() > 1 {
+        println!("  jitter cells: the median over the seeds; the spread (lowest-highest alpha_p) follows each table");
+    }
     println!(
         "  levels n = {}, kappa {}, {} studies; cells: alpha_p / alpha_u (least-squares fit over the levels)",
         lv.join(","),
@@ -70,13 +90,10 @@ pub fn run(o: &Options) -> Result<()> {
     println!();
     let pb = crate::commands::study::progress(p.len(), o.quiet);
     let done = AtomicUsize::new(0);
-    let rows = distortion::run(&p, |r| {
+    let rows = distortion::run(&p, |v, t, d, kappa| {
         done.fetch_add(1, Ordering::Relaxed);
         pb.inc(1);
-        pb.set_message(format!(
-            "{} {} {} kappa {}",
-            r.scheme, r.tensor, r.distribution, r.kappa
-        ));
+        pb.set_message(format!("{v} {t} {d} kappa {kappa}"));
     })?;
     pb.finish_and_clear();
     let labels: Vec<String> = p
@@ -124,6 +141,21 @@ pub fn run(o: &Options) -> Result<()> {
                     print!(" {:>11.2e}", find(&rows, v, t, d, kappa).err_p_finest);
                 }
                 println!();
+            }
+            if p.seeds.len() > 1 {
+                println!("  spread of alpha_p over the seeds (lowest-highest):");
+                for v in &p.variants {
+                    print!("  {:<width$}", v.to_string());
+                    for d in &p.distributions {
+                        let r = find(&rows, v, t, d, kappa);
+                        let c = match (r.family, r.amplitude, r.alpha_p_range) {
+                            ("jitter", a, Some((lo, hi))) if a > 0.0 => format!("{lo:.2}-{hi:.2}"),
+                            _ => "".into(),
+                        };
+                        print!(" {c:>11}");
+                    }
+                    println!();
+                }
             }
             println!();
         }
@@ -189,8 +221,18 @@ fn find<'a>(
     kappa: f64,
 ) -> &'a DistortionRow {
     let label = v.to_string();
-    let dl = d.to_string();
+    let (family, amplitude) = match *d {
+        anisph::cloud::Distribution::Uniform => ("jitter", 0.0),
+        anisph::cloud::Distribution::Jitter { amplitude, .. } => ("jitter", amplitude),
+        anisph::cloud::Distribution::Smooth { amplitude } => ("smooth", amplitude),
+    };
     rows.iter()
-        .find(|r| r.scheme == label && r.tensor == t && r.distribution == dl && r.kappa == kappa)
+        .find(|r| {
+            r.scheme == label
+                && r.tensor == t
+                && r.family == family
+                && r.amplitude == amplitude
+                && r.kappa == kappa
+        })
         .expect("every combination has a row")
 }

@@ -55,6 +55,12 @@ pub struct StudyArgs {
     /// Seed of the jitter (deck study; default 7).
     #[arg(long)]
     seed: Option<u64>,
+    /// distortion: several jitter seeds, comma separated (medians and spreads).
+    #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
+    seeds: Option<Vec<u64>>,
+    /// distortion: tensors, comma separated, among D, N, mI, mN (default all four).
+    #[arg(long, value_delimiter = ',')]
+    tensors: Option<Vec<String>>,
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -105,6 +111,12 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     if let Some(dir) = &args.report {
         super::check_output_dir(dir)?;
     }
+    if args.target != "distortion" && (args.seeds.is_some() || args.tensors.is_some()) {
+        bail!(anisph::Error::InvalidParameter {
+            name: "seeds/tensors".into(),
+            message: "--seeds and --tensors belong to `study distortion`".into()
+        });
+    }
     if args.target == "distortion" {
         return crate::commands::distortion::run(&crate::commands::distortion::Options {
             levels: args.levels.clone(),
@@ -112,6 +124,8 @@ pub fn run(args: &StudyArgs) -> Result<()> {
             scheme: args.scheme,
             gradient: args.gradient,
             seed: args.seed.unwrap_or(7),
+            seeds: args.seeds.clone(),
+            tensors: args.tensors.clone(),
             json: args.json.clone(),
             plot: args.report.clone(),
             quiet: args.quiet,

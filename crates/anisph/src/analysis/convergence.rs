@@ -2,12 +2,15 @@
 //! and the least-squares rate fit $\log e = \log C + \alpha \log h$.
 
 use crate::analysis::norms::{relative_l2, relative_max};
-use crate::assembly::{assemble, assemble_factored, LinearSystem};
+use crate::assembly::{assemble, assemble_factored, grounded, LinearSystem};
 use crate::cloud::{lattice, Distribution, ParticleCloud};
 use crate::error::Result;
 use crate::geometry::{Aabb, Vector};
 use crate::kernel::{Kernel, KernelKind};
-use crate::linalg::{SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};
+use crate::linalg::{
+    krylov, relative_residual, AmgMatrix, KrylovMethod, LinearSolver, PrecondKind, RankOneUpdate,
+    SolveInfo, SolverKind, AUTO_DIRECT_LIMIT,
+};
 use crate::neighbours::cell_grid;
 use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
@@ -261,6 +264,9 @@ fn solve_assembled<const D: usize>(
 ) -> Result<Solved> {
     let (cloud, sampled) = (d.cloud, d.problem);
     let system = assemble(&d.scheme, d.ctx, cloud, sampled, d.compatibility_tolerance)?;
+    if let Some((x, solve)) = solve_pure_neumann(d, solver, &system)? {
+        return Ok((system, x, solve));
+    }
     // strategy (b): AMG of the spherical part preconditions the full operator
     let t_s = Instant::now();
     let spherical = if d.scheme.has_deviatoric()
@@ -278,6 +284,103 @@ fn solve_assembled<const D: usize>(
     // the spherical part's assembly is preconditioner set-up
     solve.setup_seconds += spherical_seconds;
     Ok((system, x, solve))
+}
+
+/// A pure-Neumann system solved by a Krylov method: on $A + e w^T$ (see
+/// [`crate::assembly::NeumannParts`]), preconditioned from $A$ grounded at one unknown (or
+/// from its spherical part, for a full scheme with `amg_matrix = "spherical"`). Taken by the
+/// Krylov solvers and by `auto` above [`AUTO_DIRECT_LIMIT`] non-zeros; `None` for every other
+/// case (the bordered system then goes to the LU, as does `auto` where GMRES fails).
+fn solve_pure_neumann<const D: usize>(
+    d: &Discretisation<'_, D>,
+    solver: SolverKind,
+    system: &LinearSystem,
+) -> Result<Option<(Vec<f64>, SolveInfo)>> {
+    let Some(parts) = system.neumann_parts() else {
+        return Ok(None);
+    };
+    let (method, preconditioner, params) = match solver {
+        SolverKind::Auto { params } if parts.matrix.nnz() > AUTO_DIRECT_LIMIT => {
+            (KrylovMethod::Gmres, PrecondKind::Amg, params)
+        }
+        SolverKind::Krylov {
+            method,
+            preconditioner,
+            params,
+        } => (method, preconditioner, params),
+        _ => return Ok(None),
+    };
+    let t0 = Instant::now();
+    let spherical = preconditioner == PrecondKind::Amg
+        && params.amg_matrix == AmgMatrix::Spherical
+        && d.scheme.has_deviatoric()
+        && d.ctx.is_anisotropic();
+    let pc_matrix = if spherical {
+        let part = SphericalPart(d.scheme);
+        let s = assemble(&part, d.ctx, d.cloud, d.problem, d.compatibility_tolerance)?;
+        grounded(&s.neumann_parts().expect("pure Neumann").matrix)
+    } else {
+        grounded(&parts.matrix)
+    };
+    let pc = preconditioner.build(&pc_matrix);
+    let setup = t0.elapsed().as_secs_f64();
+    let outcome = pc.and_then(|pc| {
+        let op = RankOneUpdate {
+            a: &parts.matrix,
+            u: parts.column.clone(),
+            v: parts.mean.clone(),
+        };
+        let solve = |r: &[f64]| krylov::solve(method, &op, r, &params, pc.as_ref(), setup);
+        bordered_neumann_solve(&parts, system, solve, params.tolerance)
+    });
+    let auto = matches!(solver, SolverKind::Auto { .. });
+    match outcome {
+        Ok((x, mut info)) => {
+            let of = if spherical {
+                " (AMG of the spherical part)"
+            } else {
+                ""
+            };
+            info.solver = format!(
+                "{}{}+{}{of}, pure Neumann: A + e w^T",
+                if auto { "auto: " } else { "" },
+                method.name(),
+                preconditioner.name()
+            );
+            Ok(Some((x, info)))
+        }
+        Err(e) if auto => {
+            let (x, mut info) = SolverKind::Direct.solve(&system.matrix, &system.rhs)?;
+            info.solver = crate::linalg::auto_fallback_label(&e);
+            Ok(Some((x, info)))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// The bordered solution from a solve of $(A + e w^T) q = b$ by `solve`, with the bordered
+/// system's true residual in the report. The shift that gives $p$ zero mean adds the
+/// rounding of $A\mathbf 1$ to it (measured 2.6·10⁻¹⁰ after a solve to 10⁻¹⁰ at 10⁵ unknowns,
+/// the floor of $\epsilon\,\|A\|\,\|p\|/\|b\|$ for these right-hand sides), so the solve is
+/// accepted up to 10 times the tolerance, as the Krylov solvers accept their own restarts; above
+/// that it is [`crate::Error::NoConvergence`].
+fn bordered_neumann_solve(
+    parts: &crate::assembly::NeumannParts,
+    system: &LinearSystem,
+    solve: impl FnOnce(&[f64]) -> Result<(Vec<f64>, SolveInfo)>,
+    tolerance: f64,
+) -> Result<(Vec<f64>, SolveInfo)> {
+    let n = parts.matrix.nrows();
+    let (q, mut info) = solve(&system.rhs[..n])?;
+    let x = parts.bordered_solution(&q);
+    info.residual = relative_residual(&system.matrix, &x, &system.rhs);
+    if info.residual.is_nan() || info.residual > 10.0 * tolerance {
+        return Err(crate::Error::NoConvergence {
+            iterations: info.iterations,
+            residual: info.residual,
+        });
+    }
+    Ok((x, info))
 }
 
 /// The full scheme with its deviatoric part factored ([`assemble_factored`]) and solved by

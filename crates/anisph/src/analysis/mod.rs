@@ -8,6 +8,7 @@ pub mod monotone;
 pub mod norms;
 pub mod study;
 pub mod sweep;
+pub mod truncation;
 
 pub use convergence::{
     fit_rate, run_level, solve_discretisation, with_discretisation, Discretisation, LevelResult,

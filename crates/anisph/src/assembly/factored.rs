@@ -129,15 +129,14 @@ impl<const D: usize> Deviatoric<'_, D> {
     /// $q_K = M_D(r_K)\, G_K p$ at every particle (step 1 and 2 of SPEC §3.5).
     fn fluxes(&self, p: &[f64], q: &mut [Vector<D>]) {
         let ops = self.ctx.ops;
-        let nl = ops.neighbours;
-        let g = ops.gradient_weights(self.ctx.gradient);
         let md = &self.ctx.deviatoric;
         q.par_chunks_mut(CHUNK).enumerate().for_each(|(c, qc)| {
             for (o, qk) in qc.iter_mut().enumerate() {
                 let k = c * CHUNK + o;
                 let pk = p[k];
                 let mut grad = [0.0; D];
-                for (&l, w) in nl.row(k).iter().zip(&g[nl.range(k)]) {
+                let (columns, weights) = ops.gradient_row(self.ctx.gradient, k);
+                for (&l, w) in columns.iter().zip(weights) {
                     let d = p[l as usize] - pk;
                     for a in 0..D {
                         grad[a] += w[a] * d;

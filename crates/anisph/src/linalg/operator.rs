@@ -31,3 +31,28 @@ impl LinearOperator for CsrMatrix {
         self.mul_vec_into(x, y);
     }
 }
+
+/// $A + u v^T$: an operator and a rank-one update, applied without forming the update (a
+/// bordered singular system's regularisation, for instance).
+pub struct RankOneUpdate<'a> {
+    /// $A$.
+    pub a: &'a dyn LinearOperator,
+    /// $u$.
+    pub u: Vec<f64>,
+    /// $v$.
+    pub v: Vec<f64>,
+}
+
+impl LinearOperator for RankOneUpdate<'_> {
+    fn nrows(&self) -> usize {
+        self.a.nrows()
+    }
+
+    fn apply_into(&self, x: &[f64], y: &mut [f64]) {
+        self.a.apply_into(x, y);
+        let s: f64 = self.v.iter().zip(x).map(|(v, x)| v * x).sum();
+        for (yk, uk) in y.iter_mut().zip(&self.u) {
+            *yk += s * uk;
+        }
+    }
+}

@@ -28,9 +28,8 @@ impl TwoStepDeviatoric {
         c: &[f64; D],
         row: &mut StencilRow,
     ) {
-        let nl = ctx.ops.neighbours;
-        let grad = ctx.ops.gradient_weights(ctx.gradient);
-        let diag = row.add_dots(nl.row(k), &grad[nl.range(k)], c);
+        let (columns, weights) = ctx.ops.gradient_row(ctx.gradient, k);
+        let diag = row.add_dots(columns, weights, c);
         row.add(k, -diag);
     }
 }

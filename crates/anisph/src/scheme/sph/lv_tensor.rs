@@ -1,4 +1,5 @@
-//! The spherical part with a quadratic-exact tensor normalisation (SPEC §3.6, not in the deck).
+//! The spherical part with a quadratic-exact tensor normalisation and a mobility-gradient
+//! correction (docs/method.md §5; not in the deck).
 //!
 //! Schwaiger's scalar $\tau_I$ is inconsistent where the discrete second moments are
 //! anisotropic (every distorted cloud). Here a per-particle symmetric tensor $C_I$ replaces it:
@@ -7,10 +8,25 @@
 //!
 //! $$\sum_J \big[c_{IJ}(C_I) - b_I(C_I)\cdot V_J\nabla^*W_{IJ}\big]\,\tfrac12 x_{IJ}\otimes x_{IJ} = I,$$
 //!
-//! and $a_{IJ} = 4 V_J M^{\rm eff}_S F_{IJ}\,(e_{IJ}\cdot C_I e_{IJ}) - m_S(I)\, b_I(C_I)\cdot V_J\nabla^*W_{IJ}$.
-//! Exact for constants, linears and quadratics on any cloud (constant $m_S$); reduces to the
+//! which make the row exact for every quadratic $p$ when $m_S$ is constant. Where $m_S$ varies,
+//! a linear $p = a\cdot x$ must give $\nabla m_S\cdot a$; the pair mobilities
+//! $\mu_{IJ} = 2M^{\rm eff}_S(I,J)$ give $d_I\cdot a$ with
+//! $d_I = \sum_J c_{IJ}(\mu_{IJ} - m_I)\,x_{IJ} = S_I\nabla m_S + O(h)$ and
+//! $S_I = \tfrac12\sum_J c_{IJ}\,x_{IJ}\otimes x_{IJ}$. The condition above fixes
+//! $S_I - \tfrac12\sum_J (b_I\cdot V_J\nabla^*W_{IJ})\,x_{IJ}\otimes x_{IJ} = I$, so $S_I \ne I$
+//! wherever $b_I \ne 0$: next to every boundary and everywhere on an irregular cloud. Without a
+//! correction that is an $O(1)$ error in the $\nabla m_S\cdot\nabla p$ term (measured: first
+//! order or worse next to flux faces and on jittered clouds). The row therefore subtracts
+//! $\delta_I\cdot\langle\nabla p\rangle^*_I$ with $\delta_I = d_I - S_I^{-1}d_I$:
+//!
+//! $$a_{IJ} = 4 V_J M^{\rm eff}_S F_{IJ}\,(e_{IJ}\cdot C_I e_{IJ}) - m_S(I)\, b_I\cdot V_J\nabla^*W_{IJ}
+//!   - \delta_I\cdot V_J\nabla^*W_{IJ}.$$
+//!
+//! $\delta_I = 0$ where $m_S$ is constant over the support (bit for bit) and where $S_I = I$ (a
+//! regular interior); pairs across a jump of a layered medium (whose flux mobility is the
+//! line-harmonic mean) are left out of $d_I$, so layered results are unchanged. Reduces to the
 //! harmonic Brookshaw form on a regular interior ($C_I \approx I$). Not a guaranteed M-matrix.
-//! Where the system is singular, or its solution is implausibly large
+//! Where the system for $C_I$ is singular, or its solution is implausibly large
 //! ($\max|C_{kl}| \cdot \max|\text{system entry}| \ge 10^{10}$, a crude conditioning test), the row
 //! falls back to the `lv-spherical` row and is counted.
 //!
@@ -18,16 +34,28 @@
 //! Fatehi & Manzari, Comput. Math. Appl. 61 (2011) (fully consistent SPH Laplacians), in spirit.
 
 use super::LvSpherical;
-use crate::geometry::{dot, Matrix, Vector};
+use crate::geometry::{dot, inverse, mat_vec, Matrix, Vector};
 use crate::linalg::dense::solve_small;
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 use rayon::prelude::*;
 
-/// Per-particle $C_I$ and $b_I(C_I)$, or `None` where the row falls back.
+/// The normalisation of one row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RowNormalisation<const D: usize> {
+    /// $C_I$.
+    pub tensor: Matrix<D>,
+    /// $b_I(C_I)$, the first moment of the normalised weights.
+    pub first_moment: Vector<D>,
+    /// $\delta_I = d_I - S_I^{-1} d_I$, the mobility-gradient correction (zero where $m_S$ is
+    /// constant over the row's support).
+    pub mobility_correction: Vector<D>,
+}
+
+/// Per-particle normalisation, or `None` where the row falls back.
 #[derive(Clone, Debug)]
 pub struct TensorNormalisation<const D: usize> {
-    /// $(C_I, b_I)$ per particle.
-    pub per_particle: Vec<Option<(Matrix<D>, Vector<D>)>>,
+    /// One entry per particle.
+    pub per_particle: Vec<Option<RowNormalisation<D>>>,
 }
 
 impl<const D: usize> TensorNormalisation<D> {
@@ -70,7 +98,11 @@ impl<const D: usize> TensorNormalisation<D> {
                     return None;
                 }
                 let (_, b) = moments(ops, i, nb, f, g, v, &cmat);
-                Some((cmat, b))
+                Some(RowNormalisation {
+                    tensor: cmat,
+                    first_moment: b,
+                    mobility_correction: mobility_correction(ctx, i, &cmat),
+                })
             })
             .collect();
         Self { per_particle }
@@ -79,6 +111,58 @@ impl<const D: usize> TensorNormalisation<D> {
     /// Rows that fell back to the scalar normalisation.
     pub fn fallback_rows(&self) -> usize {
         self.per_particle.iter().filter(|p| p.is_none()).count()
+    }
+}
+
+/// $\delta_I = d_I - S_I^{-1} d_I$ with $S_I = \tfrac12\sum_J c_{IJ} x_{IJ}\otimes x_{IJ}$ and
+/// $d_I = \sum_J c_{IJ}(\mu_{IJ} - m_I) x_{IJ}$ (see the module); zero if $d_I = 0$ or $S_I$ is
+/// singular.
+fn mobility_correction<const D: usize>(
+    ctx: &SchemeContext<'_, D>,
+    i: usize,
+    c: &Matrix<D>,
+) -> Vector<D> {
+    let ops = ctx.ops;
+    let (nb, range) = (ops.neighbours.row(i), ops.neighbours.range(i));
+    let (v, m) = (&ops.cloud.volumes, &ctx.spherical);
+    let mut s = [[0.0; D]; D];
+    let mut d = [0.0; D];
+    let pairs = nb
+        .iter()
+        .zip(&ops.weight[range])
+        .zip(ctx.row_pair_mobilities(i));
+    for ((&j, &fij), (me, mb)) in pairs {
+        let j = j as usize;
+        let x = ops.offset(i, j);
+        let r2 = dot(&x, &x);
+        if r2 == 0.0 {
+            continue;
+        }
+        let cij = 2.0 * v[j] * fij * dot(&x, &mat_vec(c, &x)) / r2;
+        // mu_IJ - m_I: exactly zero for equal end values, and left out for a pair across a
+        // jump (its flux mobility `mb` is the line-harmonic mean, not m_I): the correction is
+        // for smooth variation, where grad m_S exists
+        let excess = if m[j] == m[i] || mb != m[i] {
+            0.0
+        } else {
+            2.0 * me - m[i]
+        };
+        for p in 0..D {
+            d[p] += cij * excess * x[p];
+            for q in 0..D {
+                s[p][q] += 0.5 * cij * x[p] * x[q];
+            }
+        }
+    }
+    if d.iter().all(|&dk| dk == 0.0) {
+        return [0.0; D];
+    }
+    match inverse(&s) {
+        Some(si) => {
+            let sd = mat_vec(&si, &d);
+            std::array::from_fn(|k| d[k] - sd[k])
+        }
+        None => [0.0; D],
     }
 }
 
@@ -100,7 +184,7 @@ fn moments<const D: usize>(
             let x = ops.offset(i, j as usize);
             let r2 = dot(&x, &x);
             let ece = if r2 > 0.0 {
-                dot(&x, &crate::geometry::mat_vec(c, &x)) / r2
+                dot(&x, &mat_vec(c, &x)) / r2
             } else {
                 0.0
             };
@@ -133,7 +217,12 @@ impl<const D: usize> Scheme<D> for LvTensor {
         let norm = ctx.tensor_normalisation.as_ref().expect(
             "lv-tensor normalisation missing: prepare the context with SchemeContext::prepare",
         );
-        let Some((c, b)) = &norm.per_particle[i] else {
+        let Some(RowNormalisation {
+            tensor: c,
+            first_moment: b,
+            mobility_correction: delta,
+        }) = &norm.per_particle[i]
+        else {
             return LvSpherical.add_row(ctx, i, row);
         };
         let ops = ctx.ops;
@@ -150,11 +239,11 @@ impl<const D: usize> Scheme<D> for LvTensor {
                 let x = ops.offset(i, j);
                 let r2 = dot(&x, &x);
                 let ece = if r2 > 0.0 {
-                    dot(&x, &crate::geometry::mat_vec(c, &x)) / r2
+                    dot(&x, &mat_vec(c, &x)) / r2
                 } else {
                     0.0
                 };
-                4.0 * v[j] * me * fij * ece - mb * dot(b, gij)
+                4.0 * v[j] * me * fij * ece - mb * dot(b, gij) - dot(delta, gij)
             });
         super::add_two_point(i, nb, a, row);
     }

@@ -11,7 +11,7 @@ pub use brookshaw::Brookshaw;
 pub use cleary_monaghan::ClearyMonaghan;
 pub use deviatoric::TwoStepDeviatoric;
 pub use lv_spherical::LvSpherical;
-pub use lv_tensor::{LvTensor, TensorNormalisation};
+pub use lv_tensor::{LvTensor, RowNormalisation, TensorNormalisation};
 pub use schwaiger::Schwaiger;
 
 use super::StencilRow;

@@ -13,9 +13,12 @@
 use crate::cloud::ParticleCloud;
 use crate::error::{Error, Result};
 use crate::geometry::{dot, inverse, mat_vec, norm, sub, Matrix, Vector};
-use crate::kernel::Kernel;
+use crate::kernel::{Kernel, KernelKind};
 use crate::neighbours::NeighbourList;
 use rayon::prelude::*;
+
+mod quadratic;
+pub use quadratic::{GradientRow, QuadraticGradient, LEBESGUE_LIMIT};
 
 /// Per-pair kernel weights and corrected gradient weights of a cloud.
 #[derive(Clone, Debug)]
@@ -24,6 +27,8 @@ pub struct SphOperators<'a, const D: usize> {
     pub cloud: &'a ParticleCloud<D>,
     /// Its neighbour list (radius = kernel support $\cdot h$).
     pub neighbours: &'a NeighbourList,
+    /// The kernel.
+    pub kernel: KernelKind,
     /// $F_{IJ} = -W'(r_{IJ})/r_{IJ}$, aligned with the neighbour pairs.
     pub weight: Vec<f64>,
     /// $A_I = B_I^{-1}$ per particle.
@@ -32,11 +37,9 @@ pub struct SphOperators<'a, const D: usize> {
     pub gradient_weight: Vec<Vector<D>>,
     /// $\sum_J V_J \nabla^* W_{IJ}$ per particle.
     pub gradient_weight_sum: Vec<Vector<D>>,
-    /// Weights of the quadratic-exact gradient (see [`SphOperators::with_quadratic_gradient`]),
-    /// aligned with the pairs; `None` unless requested.
-    pub quadratic_gradient_weight: Option<Vec<Vector<D>>>,
-    /// Particles where the quadratic fit was singular and the corrected gradient is used.
-    pub quadratic_gradient_fallbacks: usize,
+    /// The quadratic-exact gradient (see [`SphOperators::with_quadratic_gradient`]); `None`
+    /// unless requested.
+    pub quadratic_gradient: Option<QuadraticGradient<D>>,
 }
 
 /// Which discrete gradient the velocity and the deviatoric part use.
@@ -82,10 +85,10 @@ impl<'a, const D: usize> SphOperators<'a, D> {
     /// [`Error::TooFewNeighbours`] for the first particle with fewer than $D$ neighbours;
     /// [`Error::SingularRenormalisation`] for the first whose neighbours do not span
     /// $\mathbb{R}^D$ (all on a line or a plane).
-    pub fn new<K: Kernel>(
+    pub fn new(
         cloud: &'a ParticleCloud<D>,
         neighbours: &'a NeighbourList,
-        kernel: &K,
+        kernel: &KernelKind,
     ) -> Result<Self> {
         let h = cloud.smoothing_length;
         let x = &cloud.positions;
@@ -159,115 +162,38 @@ impl<'a, const D: usize> SphOperators<'a, D> {
         Ok(Self {
             cloud,
             neighbours,
+            kernel: *kernel,
             weight,
             renormalisation,
             gradient_weight,
             gradient_weight_sum,
-            quadratic_gradient_weight: None,
-            quadratic_gradient_fallbacks: 0,
+            quadratic_gradient: None,
         })
     }
 
-    /// Adds the quadratic-exact gradient: at each particle, the weighted least-squares fit
-    /// $f_J - f_I \approx g\cdot x_{IJ} + \tfrac12 x_{IJ}\cdot H x_{IJ}$ with weights
-    /// $V_J F_{IJ}$; $g$ is exact for quadratic $f$ wherever the fit is well posed. Elsewhere
-    /// (fewer than $D(D+3)/2$ independent neighbours) the corrected gradient is kept and counted.
-    pub fn with_quadratic_gradient(mut self) -> Self {
-        let rows: Vec<Option<Vec<Vector<D>>>> = (0..self.len())
-            .into_par_iter()
-            .map(|i| self.quadratic_gradient_row(i))
-            .collect();
-        let mut weights = Vec::with_capacity(self.gradient_weight.len());
-        let mut fallbacks = 0;
-        for (i, r) in rows.into_iter().enumerate() {
-            match r {
-                Some(w) => weights.extend(w),
-                None => {
-                    fallbacks += 1;
-                    weights.extend_from_slice(&self.gradient_weight[self.neighbours.range(i)]);
-                }
-            }
-        }
-        self.quadratic_gradient_weight = Some(weights);
-        self.quadratic_gradient_fallbacks = fallbacks;
-        self
-    }
-
-    /// The weights of the quadratic-exact gradient at particle `i` (one per neighbour, in
-    /// neighbour order), or `None` where the least-squares fit is not well posed. See
-    /// [`SphOperators::with_quadratic_gradient`].
-    pub fn quadratic_gradient_row(&self, i: usize) -> Option<Vec<Vector<D>>> {
-        let basis: Vec<(usize, usize)> = (0..D).flat_map(|k| (k..D).map(move |l| (k, l))).collect();
-        let m = D + basis.len();
-        let nb = self.neighbours.row(i);
-        let f = &self.weight[self.neighbours.range(i)];
-        let h = self.cloud.smoothing_length;
-        let p: Vec<Vec<f64>> = nb
-            .iter()
-            .map(|&j| {
-                let x = self.offset(i, j as usize);
-                let mut r: Vec<f64> = x.iter().map(|v| v / h).collect();
-                r.extend(basis.iter().map(|&(k, l)| {
-                    let q = if k == l {
-                        0.5 * x[k] * x[k]
-                    } else {
-                        x[k] * x[l]
-                    };
-                    q / (h * h)
-                }));
-                r
-            })
-            .collect();
-        let w: Vec<f64> = nb
-            .iter()
-            .zip(f)
-            .map(|(&j, &fij)| self.cloud.volumes[j as usize] * fij)
-            .collect();
-        let normal: Vec<Vec<f64>> = (0..m)
-            .map(|a| {
-                (0..m)
-                    .map(|b| p.iter().zip(&w).map(|(r, wj)| wj * r[a] * r[b]).sum())
-                    .collect()
-            })
-            .collect();
-        // gradient weights: row k of (P^T W P)^-1 P^T W, scaled back by 1/h
-        let mut out = vec![[0.0; D]; nb.len()];
-        for k in 0..D {
-            let mut e = vec![0.0; m];
-            e[k] = 1.0;
-            let z = crate::linalg::dense::solve_small(normal.clone(), e)?; // (P^T W P)^-1 is symmetric
-            for (jj, (r, wj)) in p.iter().zip(&w).enumerate() {
-                out[jj][k] = wj * dot_dyn(&z, r) / h;
-            }
-        }
-        out.iter()
-            .all(|g| g.iter().all(|v| v.is_finite()))
-            .then_some(out)
-    }
-
-    /// The weights of the gradient of `kind` (the corrected ones if the quadratic ones were not
-    /// built).
-    pub fn gradient_weights(&self, kind: GradientKind) -> &[Vector<D>] {
-        match (kind, &self.quadratic_gradient_weight) {
-            (GradientKind::Quadratic, Some(w)) => w,
-            _ => &self.gradient_weight,
+    /// Row `k` of the gradient of `kind` (the corrected one if the quadratic one was not
+    /// built): its columns and their weights, $G_K f = \sum_L w_L (f_L - f_K)$. The corrected
+    /// gradient's row is the neighbour row; a widened quadratic row reaches further.
+    #[inline]
+    pub fn gradient_row(&self, kind: GradientKind, k: usize) -> (&[u32], &[Vector<D>]) {
+        match (kind, &self.quadratic_gradient) {
+            (GradientKind::Quadratic, Some(q)) => q.row(self.neighbours, k),
+            _ => (
+                self.neighbours.row(k),
+                &self.gradient_weight[self.neighbours.range(k)],
+            ),
         }
     }
 
     /// The gradient of `kind` at every particle.
     pub fn gradient_of_kind(&self, f: &[f64], kind: GradientKind) -> Vec<Vector<D>> {
         assert_eq!(f.len(), self.len(), "gradient: field length");
-        let w = self.gradient_weights(kind);
         (0..self.len())
             .into_par_iter()
             .map(|i| {
                 let mut g = [0.0; D];
-                for (&j, wj) in self
-                    .neighbours
-                    .row(i)
-                    .iter()
-                    .zip(&w[self.neighbours.range(i)])
-                {
+                let (columns, weights) = self.gradient_row(kind, i);
+                for (&j, wj) in columns.iter().zip(weights) {
                     let df = f[j as usize] - f[i];
                     for k in 0..D {
                         g[k] += wj[k] * df;
@@ -381,10 +307,6 @@ impl<'a, const D: usize> SphOperators<'a, D> {
     }
 }
 
-fn dot_dyn(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -471,7 +393,7 @@ mod tests {
                 worst1 = worst1.max((g1[i][k] - exact[k]).abs());
             }
         }
-        assert_eq!(ops.quadratic_gradient_fallbacks, 0);
+        assert_eq!(ops.quadratic_gradient.as_ref().unwrap().fallbacks, 0);
         assert!(worst < 1e-9, "quadratic gradient error {worst:e}");
         assert!(
             worst1 > 1e-3,
