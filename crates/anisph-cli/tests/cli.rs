@@ -387,6 +387,23 @@ fn solve_keeps_the_deviatoric_part_factored_unless_told_or_writing_the_matrix() 
     );
     let out = anisph(&["solve", case, "--deviatoric", "lazy"]);
     assert_eq!(out.status.code(), Some(2));
+    // a key or flag that would have no effect with the solver is refused
+    let p = d.join("case_direct.toml");
+    std::fs::write(
+        &p,
+        format!("{text}\n[solver]\nname = \"direct\"\namg_matrix = \"full\"\n"),
+    )
+    .unwrap();
+    let out = anisph(&["solve", p.to_str().unwrap(), "--no-monotone", "--no-output"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("solver.amg_matrix") && err.contains("no effect"),
+        "{err}"
+    );
+    let out = anisph(&["solve", case, "--solver", "gmres+ilu0", "--deviatoric", "assembled"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--deviatoric"));
     // writing the matrix out assembles it whole
     let dir = d.join("res");
     let exported = run(&["--out", dir.to_str().unwrap(), "--export-matrix"]);

@@ -32,7 +32,8 @@ fn main() -> anisph::Result<()> {
         ..Setup::new(problem)
     };
     with_discretisation(&setup, 60, |d| {
-        let (level, solution) = solve_discretisation(d, setup.solver, 60, Instant::now())?;
+        let (level, solution) =
+            solve_discretisation(d, setup.solver, setup.solve_options, 60, Instant::now())?;
         let pmin = solution
             .pressure
             .iter()

@@ -26,7 +26,22 @@ use crate::cloud::ParticleKind;
 use crate::error::{Error, Result};
 use crate::linalg::CsrMatrix;
 use crate::problem::{FluxRow, SampledProblem};
-use crate::scheme::{Scheme, SchemeContext, StencilRow};
+use crate::scheme::{Scheme, SchemeContext, SchemeKind, StencilRow};
+
+/// A discretised problem at one level: what assembly, the solve stage and the analyses read.
+#[derive(Debug)]
+pub struct Discretisation<'a, const D: usize> {
+    /// The cloud.
+    pub cloud: &'a ParticleCloud<D>,
+    /// The problem sampled at the particles.
+    pub problem: &'a SampledProblem<D>,
+    /// Operators, moments and (for `seibold`) stencils.
+    pub ctx: &'a SchemeContext<'a, D>,
+    /// The scheme.
+    pub scheme: SchemeKind,
+    /// See [`Problem::compatibility_tolerance`].
+    pub compatibility_tolerance: f64,
+}
 
 /// The assembled system over the unknowns.
 #[derive(Clone, Debug)]

@@ -41,9 +41,11 @@ pub mod geometry;
 pub mod io;
 pub mod kernel;
 pub mod linalg;
+mod memory;
 pub mod neighbours;
 pub mod operators;
 pub mod problem;
 pub mod scheme;
+pub mod solve;
 
 pub use error::{Error, Result};

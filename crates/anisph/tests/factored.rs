@@ -155,12 +155,15 @@ fn gmres_with_amg_of_the_spherical_part_solves_the_factored_system() {
 #[test]
 fn the_pipeline_keeps_the_deviatoric_part_factored_where_amg_of_the_spherical_part_solves() {
     use anisph::analysis::run_level;
-    use anisph::linalg::{DeviatoricForm, PrecondKind, SolverKind};
+    use anisph::linalg::{PrecondKind, SolverKind};
+    use anisph::solve::{AmgMatrix, DeviatoricForm, SolveOptions};
     let base = deck_dirichlet();
-    let with = |solver: SolverKind| Setup {
+    let with_options = |solver: SolverKind, solve_options: SolveOptions| Setup {
         solver,
+        solve_options,
         ..base.clone()
     };
+    let with = |solver: SolverKind| with_options(solver, SolveOptions::default());
     let gmres_amg = SolverKind::Krylov {
         method: KrylovMethod::Gmres,
         preconditioner: PrecondKind::Amg,
@@ -172,7 +175,13 @@ fn the_pipeline_keeps_the_deviatoric_part_factored_where_amg_of_the_spherical_pa
     assert!(factored.solve.solver.contains("factored"));
     assert_eq!(sol.system.matrix.nnz(), factored.nnz);
     let (assembled, sol_a) = run_level(
-        &with(SolverKind::default().with_deviatoric(DeviatoricForm::Assembled)),
+        &with_options(
+            SolverKind::default(),
+            SolveOptions {
+                deviatoric: DeviatoricForm::Assembled,
+                ..SolveOptions::default()
+            },
+        ),
         60,
     )
     .unwrap();
@@ -190,16 +199,20 @@ fn the_pipeline_keeps_the_deviatoric_part_factored_where_amg_of_the_spherical_pa
     assert_eq!(factored.solve.iterations, assembled.solve.iterations);
     // an explicit GMRES + AMG too; the direct solver and ILU(0) need the matrix
     assert!(run_level(&with(gmres_amg), 30).unwrap().0.factored);
-    for solver in [
-        SolverKind::Direct,
-        SolverKind::Krylov {
+    let full_amg = SolveOptions {
+        amg_matrix: AmgMatrix::Full,
+        ..SolveOptions::default()
+    };
+    for setup in [
+        with(SolverKind::Direct),
+        with(SolverKind::Krylov {
             method: KrylovMethod::Gmres,
             preconditioner: PrecondKind::Ilu0,
             params: KrylovParams::default(),
-        },
-        gmres_amg.with_amg_matrix(anisph::linalg::AmgMatrix::Full),
+        }),
+        with_options(gmres_amg, full_amg),
     ] {
-        let (r, _) = run_level(&with(solver), 30).unwrap();
+        let (r, _) = run_level(&setup, 30).unwrap();
         assert!(!r.factored, "{}", r.solve.solver);
     }
     // auto keeps LU for small systems and for pure Neumann (assembled, bordered)

@@ -176,6 +176,7 @@ top = { neumann = "0" }
             let (_, sol) = anisph::analysis::solve_discretisation(
                 d,
                 setup.solver,
+                setup.solve_options,
                 30,
                 std::time::Instant::now(),
             )?;

@@ -113,8 +113,8 @@ fn the_factored_full_scheme_is_bitwise_independent_of_thread_count() {
         let f = assemble_factored(SchemeKind::LukyanovVuik, &ctx, &c, &s, 0.0).unwrap();
         let x: Vec<f64> = (0..f.nrows()).map(|k| (0.7 * k as f64).sin()).collect();
         let solver = SolverKind::default();
-        let (p, _) = solver
-            .solve_operator(&f, f.system.matrix.clone(), &f.system.rhs)
+        let (p, _) = anisph::solve::Prepared::on_operator(solver, &f, f.system.matrix.clone(), "")
+            .and_then(|s| s.solve(&f.system.rhs))
             .unwrap();
         (f.system.rhs.clone(), f.apply(&x), p)
     };

@@ -414,7 +414,6 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         tolerance: args.tolerance,
         max_iterations: 500,
         restart: 50,
-        ..KrylovParams::default()
     };
     let solver = SolverKind::Krylov {
         method: KrylovMethod::Gmres,

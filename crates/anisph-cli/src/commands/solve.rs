@@ -5,8 +5,8 @@ use anisph::analysis::monotone::{analyse, MonotoneParams};
 use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
 use anisph::io::case::OutputOptions;
 use anisph::io::{csv, mtx, output, vtk, Case};
-use anisph::linalg::DeviatoricForm;
 use anisph::scheme::SchemeKind;
+use anisph::solve::DeviatoricForm;
 use anyhow::Result;
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
@@ -42,7 +42,7 @@ pub struct SolveArgs {
     /// `factored` (Div M_D Grad as a product, not multiplied out) or `assembled` (default: the
     /// case's `[solver] deviatoric`, else factored). Writing the matrix out takes `assembled`.
     #[arg(long, value_name = "FORM", value_parser = parse_deviatoric)]
-    deviatoric: Option<anisph::linalg::DeviatoricForm>,
+    deviatoric: Option<anisph::solve::DeviatoricForm>,
     /// Skip the monotonicity analysis (two extra solves, and a dense inverse up to 3000 unknowns).
     #[arg(long)]
     no_monotone: bool,
@@ -88,8 +88,8 @@ impl Phases {
 
 struct Written(Vec<PathBuf>);
 
-fn parse_deviatoric(s: &str) -> anisph::Result<anisph::linalg::DeviatoricForm> {
-    anisph::linalg::DeviatoricForm::from_name(s)
+fn parse_deviatoric(s: &str) -> anisph::Result<anisph::solve::DeviatoricForm> {
+    anisph::solve::DeviatoricForm::from_name(s)
 }
 
 fn stem(case: &Path) -> String {
@@ -116,12 +116,11 @@ fn solve<const D: usize>(
     Ok(with_discretisation(setup, n, |d| {
         phases.phase("assembly and solve");
         // the matrix written out must be the whole one
-        let solver = if out.is_some() && (opts.matrix || args.export_matrix) {
-            setup.solver.with_deviatoric(DeviatoricForm::Assembled)
-        } else {
-            setup.solver
-        };
-        let (r, sol) = solve_discretisation(d, solver, n, t0)?;
+        let mut options = setup.solve_options;
+        if out.is_some() && (opts.matrix || args.export_matrix) {
+            options.deviatoric = DeviatoricForm::Assembled;
+        }
+        let (r, sol) = solve_discretisation(d, setup.solver, options, n, t0)?;
         let report = if args.no_monotone || sol.system.neumann.is_some() {
             None
         } else {
@@ -193,7 +192,8 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         case.solver = s;
     }
     if let Some(f) = args.deviatoric {
-        case.solver = case.solver.with_deviatoric(f);
+        case.solve_options.deviatoric = f;
+        case.solve_options.check(case.solver, &["--deviatoric"])?;
     }
     let n = super::cells_per_side(args.n, &case)?;
     let out = if args.no_output {

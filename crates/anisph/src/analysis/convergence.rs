@@ -2,20 +2,18 @@
 //! and the least-squares rate fit $\log e = \log C + \alpha \log h$.
 
 use crate::analysis::norms::{relative_l2, relative_max};
-use crate::assembly::{assemble, assemble_factored, grounded, LinearSystem};
+use crate::assembly::LinearSystem;
 use crate::cloud::{lattice, Distribution, ParticleCloud};
 use crate::error::Result;
 use crate::geometry::{Aabb, Vector};
 use crate::kernel::{Kernel, KernelKind};
-use crate::linalg::{
-    krylov, relative_residual, AmgMatrix, KrylovMethod, LinearSolver, PrecondKind, RankOneUpdate,
-    SolveInfo, SolverKind, AUTO_DIRECT_LIMIT,
-};
+use crate::linalg::{SolveInfo, SolverKind};
 use crate::neighbours::cell_grid;
 use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
 use crate::scheme::mfd::SeiboldParams;
-use crate::scheme::{SchemeContext, SchemeKind, SphericalPart};
+use crate::scheme::{SchemeContext, SchemeKind};
+use crate::solve::{SolveOptions, Solved};
 use std::time::Instant;
 
 /// Everything that defines a run except the resolution.
@@ -33,6 +31,8 @@ pub struct Setup<const D: usize> {
     pub scheme: SchemeKind,
     /// Linear solver.
     pub solver: SolverKind,
+    /// What the solve stage may choose for a full scheme (`[solver] amg_matrix`, `deviatoric`).
+    pub solve_options: SolveOptions,
     /// Parameters of the `seibold` scheme (ignored by the others).
     pub seibold: SeiboldParams,
     /// The gradient used for the velocity and inside the deviatoric part.
@@ -59,6 +59,7 @@ impl<const D: usize> Setup<D> {
             kernel: KernelKind::default(),
             scheme: SchemeKind::default(),
             solver: SolverKind::default(),
+            solve_options: SolveOptions::default(),
             seibold: SeiboldParams::default(),
             gradient: GradientKind::default(),
             cloud: None,
@@ -68,20 +69,7 @@ impl<const D: usize> Setup<D> {
     }
 }
 
-/// A discretised problem at one level: what assembly and the analyses read.
-#[derive(Debug)]
-pub struct Discretisation<'a, const D: usize> {
-    /// The cloud.
-    pub cloud: &'a ParticleCloud<D>,
-    /// The problem sampled at the particles.
-    pub problem: &'a SampledProblem<D>,
-    /// Operators, moments and (for `seibold`) stencils.
-    pub ctx: &'a SchemeContext<'a, D>,
-    /// The scheme.
-    pub scheme: SchemeKind,
-    /// See [`Problem::compatibility_tolerance`].
-    pub compatibility_tolerance: f64,
-}
+pub use crate::assembly::Discretisation;
 
 /// Builds the cloud with `n` cells per side and everything the scheme needs, then calls `f`.
 ///
@@ -250,175 +238,9 @@ fn mobility_divergence<const D: usize>(
 /// Any input error (tensor not SPD at a particle, …) or numerical failure on the way.
 pub fn run_level<const D: usize>(setup: &Setup<D>, n: usize) -> Result<(LevelResult, Solution<D>)> {
     let t0 = Instant::now();
-    with_discretisation(setup, n, |d| solve_discretisation(d, setup.solver, n, t0))
-}
-
-/// A system, its solution and the solver's report.
-type Solved = (LinearSystem, Vec<f64>, SolveInfo);
-
-/// The assembled system and its solution (for a full scheme with `amg_matrix = "spherical"`:
-/// GMRES on the full matrix preconditioned by the AMG of the spherical part, assembled too).
-fn solve_assembled<const D: usize>(
-    d: &Discretisation<'_, D>,
-    solver: SolverKind,
-) -> Result<Solved> {
-    let (cloud, sampled) = (d.cloud, d.problem);
-    let system = assemble(&d.scheme, d.ctx, cloud, sampled, d.compatibility_tolerance)?;
-    if let Some((x, solve)) = solve_pure_neumann(d, solver, &system)? {
-        return Ok((system, x, solve));
-    }
-    // strategy (b): AMG of the spherical part preconditions the full operator
-    let t_s = Instant::now();
-    let spherical = if d.scheme.has_deviatoric()
-        && d.ctx.is_anisotropic()
-        && system.neumann.is_none()
-        && solver.wants_spherical_part(&system.matrix)
-    {
-        let part = SphericalPart(d.scheme);
-        Some(assemble(&part, d.ctx, cloud, sampled, d.compatibility_tolerance)?.matrix)
-    } else {
-        None
-    };
-    let spherical_seconds = t_s.elapsed().as_secs_f64();
-    let (x, mut solve) = solver.solve_with(&system.matrix, &system.rhs, spherical)?;
-    // the spherical part's assembly is preconditioner set-up
-    solve.setup_seconds += spherical_seconds;
-    Ok((system, x, solve))
-}
-
-/// A pure-Neumann system solved by a Krylov method: on $A + e w^T$ (see
-/// [`crate::assembly::NeumannParts`]), preconditioned from $A$ grounded at one unknown (or
-/// from its spherical part, for a full scheme with `amg_matrix = "spherical"`). Taken by the
-/// Krylov solvers and by `auto` above [`AUTO_DIRECT_LIMIT`] non-zeros; `None` for every other
-/// case (the bordered system then goes to the LU, as does `auto` where GMRES fails).
-fn solve_pure_neumann<const D: usize>(
-    d: &Discretisation<'_, D>,
-    solver: SolverKind,
-    system: &LinearSystem,
-) -> Result<Option<(Vec<f64>, SolveInfo)>> {
-    let Some(parts) = system.neumann_parts() else {
-        return Ok(None);
-    };
-    let (method, preconditioner, params) = match solver {
-        SolverKind::Auto { params } if parts.matrix.nnz() > AUTO_DIRECT_LIMIT => {
-            (KrylovMethod::Gmres, PrecondKind::Amg, params)
-        }
-        SolverKind::Krylov {
-            method,
-            preconditioner,
-            params,
-        } => (method, preconditioner, params),
-        _ => return Ok(None),
-    };
-    let t0 = Instant::now();
-    let spherical = preconditioner == PrecondKind::Amg
-        && params.amg_matrix == AmgMatrix::Spherical
-        && d.scheme.has_deviatoric()
-        && d.ctx.is_anisotropic();
-    let pc_matrix = if spherical {
-        let part = SphericalPart(d.scheme);
-        let s = assemble(&part, d.ctx, d.cloud, d.problem, d.compatibility_tolerance)?;
-        grounded(&s.neumann_parts().expect("pure Neumann").matrix)
-    } else {
-        grounded(&parts.matrix)
-    };
-    let pc = preconditioner.build(&pc_matrix);
-    let setup = t0.elapsed().as_secs_f64();
-    let outcome = pc.and_then(|pc| {
-        let op = RankOneUpdate {
-            a: &parts.matrix,
-            u: parts.column.clone(),
-            v: parts.mean.clone(),
-        };
-        let solve = |r: &[f64]| krylov::solve(method, &op, r, &params, pc.as_ref(), setup);
-        bordered_neumann_solve(&parts, system, solve, params.tolerance)
-    });
-    let auto = matches!(solver, SolverKind::Auto { .. });
-    match outcome {
-        Ok((x, mut info)) => {
-            let of = if spherical {
-                " (AMG of the spherical part)"
-            } else {
-                ""
-            };
-            info.solver = format!(
-                "{}{}+{}{of}, pure Neumann: A + e w^T",
-                if auto { "auto: " } else { "" },
-                method.name(),
-                preconditioner.name()
-            );
-            Ok(Some((x, info)))
-        }
-        Err(e) if auto => {
-            let (x, mut info) = SolverKind::Direct.solve(&system.matrix, &system.rhs)?;
-            info.solver = crate::linalg::auto_fallback_label(&e);
-            Ok(Some((x, info)))
-        }
-        Err(e) => Err(e),
-    }
-}
-
-/// The bordered solution from a solve of $(A + e w^T) q = b$ by `solve`, with the bordered
-/// system's true residual in the report. The shift that gives $p$ zero mean adds the
-/// rounding of $A\mathbf 1$ to it (measured 2.6·10⁻¹⁰ after a solve to 10⁻¹⁰ at 10⁵ unknowns,
-/// the floor of $\epsilon\,\|A\|\,\|p\|/\|b\|$ for these right-hand sides), so the solve is
-/// accepted up to 10 times the tolerance, as the Krylov solvers accept their own restarts; above
-/// that it is [`crate::Error::NoConvergence`].
-fn bordered_neumann_solve(
-    parts: &crate::assembly::NeumannParts,
-    system: &LinearSystem,
-    solve: impl FnOnce(&[f64]) -> Result<(Vec<f64>, SolveInfo)>,
-    tolerance: f64,
-) -> Result<(Vec<f64>, SolveInfo)> {
-    let n = parts.matrix.nrows();
-    let (q, mut info) = solve(&system.rhs[..n])?;
-    let x = parts.bordered_solution(&q);
-    info.residual = relative_residual(&system.matrix, &x, &system.rhs);
-    if info.residual.is_nan() || info.residual > 10.0 * tolerance {
-        return Err(crate::Error::NoConvergence {
-            iterations: info.iterations,
-            residual: info.residual,
-        });
-    }
-    Ok((x, info))
-}
-
-/// The full scheme with its deviatoric part factored ([`assemble_factored`]) and solved by
-/// [`SolverKind::solve_operator`], where the solver has a factored method and the system is
-/// not pure Neumann (nor, under `auto`, at most [`AUTO_DIRECT_LIMIT`] non-zeros in its
-/// spherical part: the full matrix is then small, and `auto` takes the direct solver as
-/// before). The returned system holds the spherical part $A_S$ as its matrix (the flag is
-/// true). Under `auto`, a failed GMRES falls back on the LU of the assembled system, as it
-/// does there, and returns that system (the flag is false).
-fn solve_factored<const D: usize>(
-    d: &Discretisation<'_, D>,
-    solver: SolverKind,
-) -> Result<Option<(Solved, bool)>> {
-    if !(d.scheme.has_deviatoric() && d.ctx.is_anisotropic()) || solver.factored_method().is_none()
-    {
-        return Ok(None);
-    }
-    let auto = matches!(solver, SolverKind::Auto { .. });
-    let f = assemble_factored(
-        d.scheme,
-        d.ctx,
-        d.cloud,
-        d.problem,
-        d.compatibility_tolerance,
-    )?;
-    if f.system.neumann.is_some() || (auto && f.system.matrix.nnz() <= AUTO_DIRECT_LIMIT) {
-        return Ok(None);
-    }
-    match solver.solve_operator(&f, f.system.matrix.clone(), &f.system.rhs) {
-        Ok((x, info)) => Ok(Some(((f.system, x, info), true))),
-        Err(e) if auto => {
-            drop(f);
-            let (system, x, mut info) = solve_assembled(d, SolverKind::Direct)?;
-            info.solver = crate::linalg::auto_fallback_label(&e);
-            Ok(Some(((system, x, info), false)))
-        }
-        Err(e) => Err(e),
-    }
+    with_discretisation(setup, n, |d| {
+        solve_discretisation(d, setup.solver, setup.solve_options, n, t0)
+    })
 }
 
 /// Assembles and solves a discretisation, computes the velocity and the errors; `t0` is when
@@ -429,15 +251,18 @@ fn solve_factored<const D: usize>(
 pub fn solve_discretisation<const D: usize>(
     d: &Discretisation<'_, D>,
     solver: SolverKind,
+    options: SolveOptions,
     n: usize,
     t0: Instant,
 ) -> Result<(LevelResult, Solution<D>)> {
     {
         let (cloud, sampled, ops) = (d.cloud, d.problem, d.ctx.ops);
-        let ((system, x, solve), factored) = match solve_factored(d, solver)? {
-            Some(solved) => solved,
-            None => (solve_assembled(d, solver)?, false),
-        };
+        let Solved {
+            system,
+            solution: x,
+            info: solve,
+            factored,
+        } = crate::solve::solve(d, solver, options)?;
         let pressure = system.scatter(&x, &sampled.dirichlet);
         let compatibility = system.neumann.map(|c| NeumannReport {
             multiplier: system.multiplier(&x).unwrap_or(0.0),

@@ -161,6 +161,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
                     kernel: params.kernel,
                     scheme: params.scheme,
                     solver: params.solver,
+                    solve_options: Default::default(),
                     seibold: Default::default(),
                     gradient: params.gradient,
                     cloud: None,

@@ -8,7 +8,7 @@ use crate::assembly::{restrict, restricted_rows, system_rows};
 use crate::error::Result;
 use crate::geometry::dot;
 use crate::linalg::dense::dense_inverse;
-use crate::linalg::{CsrMatrix, KrylovParams, PreparedSolver, SolveInfo, SolverKind};
+use crate::linalg::{CsrMatrix, KrylovParams, SolveInfo, SolverKind};
 use crate::problem::FluxRow;
 use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SphericalPart};
 use rand::{Rng, SeedableRng};
@@ -253,7 +253,7 @@ pub fn analyse<const D: usize>(
     let sys = restrict(&l, cloud, &zero, &pd);
     let a = &sys.matrix;
     // the spherical part: Bouchon's A_S (item 8), and what the AMG is built from
-    let spherical = (d.scheme.has_deviatoric() && d.ctx.is_anisotropic()).then(|| {
+    let spherical = d.scheme.has_deviatoric_part(d.ctx).then(|| {
         assemble_part(
             &SphericalPart(d.scheme),
             d,
@@ -441,7 +441,7 @@ struct Solves<'a> {
     solver: SolverKind,
     a: &'a CsrMatrix,
     spherical: Option<&'a CsrMatrix>,
-    prepared: Option<PreparedSolver<'a>>,
+    prepared: Option<crate::solve::Prepared<'a>>,
     done: Vec<SolveInfo>,
 }
 
@@ -449,13 +449,7 @@ impl Solves<'_> {
     fn solve(&mut self, b: &[f64]) -> Result<Vec<f64>> {
         let prepared = match self.prepared.take() {
             Some(p) => p,
-            None => {
-                let spherical = self
-                    .spherical
-                    .filter(|_| self.solver.wants_spherical_part(self.a))
-                    .cloned();
-                self.solver.prepare(self.a, spherical)?
-            }
+            None => crate::solve::Prepared::new(self.solver, self.a, self.spherical.cloned())?,
         };
         let solved = prepared.solve(b);
         self.prepared = Some(prepared);
@@ -570,9 +564,8 @@ fn bouchon<const D: usize>(
         .sum();
     let spherical_m_matrix = (spherical_positive_offdiagonals == 0).then(|| {
         let ones = vec![1.0; a_s.nrows()];
-        params
-            .solver
-            .solve_with(a_s, &ones, None)
+        crate::solve::Prepared::new(params.solver, a_s, None)
+            .and_then(|p| p.solve(&ones))
             .is_ok_and(|(u, _)| u.iter().all(|&x| x > 0.0))
     });
     Ok(Bouchon {

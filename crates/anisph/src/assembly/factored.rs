@@ -1,6 +1,6 @@
 //! The full scheme as a factored operator: $A = A_S - \mathrm{Div}\cdot\mathrm{blockdiag}(M_D)
 //! \cdot\mathrm{Grad}$ restricted to the unknowns, with $A_S$ (the spherical part and the flux
-//! rows) assembled and the deviatoric part kept as the product SPEC §3.5 writes, applied from
+//! rows) assembled and the deviatoric part kept as the product docs/method.md §7.1 writes, applied from
 //! the gradient weights the operators already hold.
 //!
 //! The multiplied-out deviatoric rows reach neighbours of neighbours (about 3× the non-zeros
@@ -46,9 +46,8 @@ struct Deviatoric<'a, const D: usize> {
     scratch: Mutex<(Vec<f64>, Vec<Vector<D>>)>,
 }
 
-/// Assembles the factored system of `scheme`: [`assemble`] of its spherical part, plus the
-/// deviatoric part's Dirichlet columns on the right-hand side. Without a deviatoric part
-/// (`lv-spherical`, `seibold`, or $M_D = 0$ everywhere) it is the assembled system itself.
+/// Assembles the factored system of `scheme`: [`assemble`] of its spherical part, then
+/// [`FactoredSystem::new`].
 ///
 /// # Errors
 /// As [`assemble`].
@@ -59,47 +58,63 @@ pub fn assemble_factored<'a, const D: usize>(
     problem: &SampledProblem<D>,
     compatibility_tolerance: f64,
 ) -> Result<FactoredSystem<'a, D>> {
-    let mut system = assemble(
+    let spherical = assemble(
         &SphericalPart(scheme),
         ctx,
         cloud,
         problem,
         compatibility_tolerance,
     )?;
-    if !(scheme.has_deviatoric() && ctx.is_anisotropic()) {
-        return Ok(FactoredSystem {
+    Ok(FactoredSystem::new(spherical, scheme, ctx, cloud, problem))
+}
+
+impl<'a, const D: usize> FactoredSystem<'a, D> {
+    /// The factored system of `scheme` from its assembled spherical part `spherical`, plus the
+    /// deviatoric part's Dirichlet columns on the right-hand side. Without a deviatoric part
+    /// (`lv-spherical`, `seibold`, or $M_D = 0$ everywhere) it is `spherical` itself.
+    pub fn new(
+        spherical: LinearSystem,
+        scheme: SchemeKind,
+        ctx: &'a SchemeContext<'a, D>,
+        cloud: &ParticleCloud<D>,
+        problem: &SampledProblem<D>,
+    ) -> Self {
+        let mut system = spherical;
+        if !scheme.has_deviatoric_part(ctx) {
+            return FactoredSystem {
+                system,
+                deviatoric: None,
+            };
+        }
+        let (unknowns, index) = unknown_index(cloud);
+        let rows = unknowns
+            .iter()
+            .map(|&i| match cloud.kinds[i] {
+                ParticleKind::Interior => i as u32,
+                _ => u32::MAX,
+            })
+            .collect();
+        let n = cloud.len();
+        let dev = Deviatoric {
+            ctx,
+            index,
+            rows,
+            scratch: Mutex::new((vec![0.0; n], vec![[0.0; D]; n])),
+        };
+        // b += L_D p_D: the deviatoric rows applied to the Dirichlet values alone
+        dev.add_rows(
+            |i, k| match k {
+                u32::MAX => problem.dirichlet[i],
+                _ => 0.0,
+            },
+            1.0,
+            &mut system.rhs[..unknowns.len()],
+        );
+        FactoredSystem {
             system,
-            deviatoric: None,
-        });
+            deviatoric: Some(dev),
+        }
     }
-    let (unknowns, index) = unknown_index(cloud);
-    let rows = unknowns
-        .iter()
-        .map(|&i| match cloud.kinds[i] {
-            ParticleKind::Interior => i as u32,
-            _ => u32::MAX,
-        })
-        .collect();
-    let n = cloud.len();
-    let dev = Deviatoric {
-        ctx,
-        index,
-        rows,
-        scratch: Mutex::new((vec![0.0; n], vec![[0.0; D]; n])),
-    };
-    // b += L_D p_D: the deviatoric rows applied to the Dirichlet values alone
-    dev.add_rows(
-        |i, k| match k {
-            u32::MAX => problem.dirichlet[i],
-            _ => 0.0,
-        },
-        1.0,
-        &mut system.rhs[..unknowns.len()],
-    );
-    Ok(FactoredSystem {
-        system,
-        deviatoric: Some(dev),
-    })
 }
 
 impl<const D: usize> FactoredSystem<'_, D> {
@@ -126,7 +141,7 @@ impl<const D: usize> Deviatoric<'_, D> {
         self.divergence(q, sign, y);
     }
 
-    /// $q_K = M_D(r_K)\, G_K p$ at every particle (step 1 and 2 of SPEC §3.5).
+    /// $q_K = M_D(r_K)\, G_K p$ at every particle (steps 1 and 2 of docs/method.md §7.1).
     fn fluxes(&self, p: &[f64], q: &mut [Vector<D>]) {
         let ops = self.ctx.ops;
         let md = &self.ctx.deviatoric;

@@ -222,6 +222,23 @@ fn default_solver() -> String {
     "auto".into()
 }
 
+/// `[solver] amg_matrix` and `deviatoric`, refused where `solver` would not use them.
+fn solve_options(raw: &SolverSpec, solver: SolverKind) -> Result<crate::solve::SolveOptions> {
+    use crate::solve::{AmgMatrix, DeviatoricForm, SolveOptions};
+    let mut options = SolveOptions::default();
+    let mut given = Vec::new();
+    if let Some(m) = raw.amg_matrix.as_deref() {
+        options.amg_matrix = AmgMatrix::from_name(m)?;
+        given.push("solver.amg_matrix");
+    }
+    if let Some(f) = raw.deviatoric.as_deref() {
+        options.deviatoric = DeviatoricForm::from_name(f)?;
+        given.push("solver.deviatoric");
+    }
+    options.check(solver, &given)?;
+    Ok(options)
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct OutputSpec {
@@ -300,6 +317,8 @@ pub struct Case {
     pub gradient: crate::operators::GradientKind,
     /// Solver.
     pub solver: SolverKind,
+    /// `[solver] amg_matrix` and `deviatoric`.
+    pub solve_options: crate::solve::SolveOptions,
     /// $\kappa$.
     pub kappa: f64,
     /// The distribution.
@@ -634,15 +653,9 @@ impl Case {
             raw.solver.max_iterations,
             raw.solver.restart,
         )
-        .and_then(|s| match raw.solver.amg_matrix.as_deref() {
-            Some(m) => Ok(s.with_amg_matrix(crate::linalg::AmgMatrix::from_name(m)?)),
-            None => Ok(s),
-        })
-        .and_then(|s| match raw.solver.deviatoric.as_deref() {
-            Some(f) => Ok(s.with_deviatoric(crate::linalg::DeviatoricForm::from_name(f)?)),
-            None => Ok(s),
-        })
         .map_err(|e| Error::config(at("solver"), e.to_string()))?;
+        let solve_options = solve_options(&raw.solver, solver)
+            .map_err(|e| Error::config(at("solver"), e.to_string()))?;
         let case = Case {
             source: source.to_string(),
             dimension: d,
@@ -652,6 +665,7 @@ impl Case {
             kernel: raw.scheme.kernel,
             gradient: raw.scheme.gradient,
             solver,
+            solve_options,
             kappa: p.kappa,
             distribution,
             points,
@@ -753,6 +767,7 @@ impl Case {
             kernel: self.kernel,
             scheme: self.scheme,
             solver: self.solver,
+            solve_options: self.solve_options,
             seibold: Default::default(),
             gradient: self.gradient,
             cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),

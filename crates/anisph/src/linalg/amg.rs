@@ -158,7 +158,7 @@ impl Amg {
     }
 }
 
-impl super::precond::Preconditioner for Amg {
+impl super::base::Preconditioner for Amg {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
         self.cycle(0, r, z);
     }
@@ -444,7 +444,7 @@ pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
     assert_eq!(a.ncols(), b.nrows(), "spgemm: shapes");
     let m = b.ncols();
     CsrMatrix::par_build(a.nrows(), m, |i, c, v| {
-        crate::scheme::StencilRow::with_thread_buffer(m, |acc| {
+        super::StencilRow::with_thread_buffer(m, |acc| {
             let (ca, va) = a.row(i);
             for (&k, &x) in ca.iter().zip(va) {
                 let (cb, vb) = b.row(k as usize);
@@ -460,7 +460,7 @@ pub fn spgemm(a: &CsrMatrix, b: &CsrMatrix) -> CsrMatrix {
 #[cfg(test)]
 mod tests {
     use super::{gauss_seidel, MIN_BLOCK_ROWS};
-    use crate::linalg::solver::relative_residual;
+    use crate::linalg::relative_residual;
     use crate::linalg::CsrMatrix;
 
     /// The 5-point Laplacian on an m × m grid, slightly non-symmetric.

@@ -2,24 +2,6 @@
 
 use rayon::prelude::*;
 
-/// The pieces joined in order, copied in parallel into a zeroed allocation (mapped lazily, so
-/// its pages are first touched by the copying threads, not by one).
-pub(crate) fn par_concat<T: Copy + Default + Send + Sync>(pieces: &[&[T]]) -> Vec<T> {
-    let mut out = vec![T::default(); pieces.iter().map(|p| p.len()).sum()];
-    let mut targets = Vec::with_capacity(pieces.len());
-    let mut rest = out.as_mut_slice();
-    for p in pieces {
-        let (head, tail) = rest.split_at_mut(p.len());
-        targets.push(head);
-        rest = tail;
-    }
-    targets
-        .into_par_iter()
-        .zip(pieces)
-        .for_each(|(dst, src)| dst.copy_from_slice(src));
-    out
-}
-
 /// Appends the row ends for rows of `lengths` entries after the last one in `row_ptr`.
 fn extend_row_ptr(row_ptr: &mut Vec<usize>, lengths: &[usize]) {
     let mut end = row_ptr[row_ptr.len() - 1];
@@ -135,7 +117,7 @@ impl CsrMatrix {
     /// lock and copies itself there outside the lock, in parallel with the other threads. So
     /// every entry is copied once, the final arrays are the only fresh memory, and their pages
     /// are mapped by two threads, each stretch in one call just before its copy
-    /// (`MADV_POPULATE_WRITE`, `linalg/populate.rs`). (First touches of fresh pages cost as
+    /// (`MADV_POPULATE_WRITE`, `memory.rs`). (First touches of fresh pages cost as
     /// much as the arithmetic of a two-point assembly on these machines, and inside `anisph
     /// bench` a second copy of every block into fresh arrays measured 4× slower than alone.)
     /// Blocks beyond the prediction are appended at the end. The peak memory is the matrix and
@@ -279,8 +261,8 @@ impl CsrMatrix {
                 }
             }
             for (c, v, mut b) in copies {
-                super::populate(c);
-                super::populate(v);
+                crate::memory::populate(c);
+                crate::memory::populate(v);
                 c.copy_from_slice(&b.cols);
                 v.copy_from_slice(&b.vals);
                 b.lengths.clear();

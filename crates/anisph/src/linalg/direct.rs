@@ -1,6 +1,6 @@
 //! Sparse direct LU (faer, partial pivoting, fill-reducing ordering).
 
-use super::solver::relative_residual;
+use super::base::relative_residual;
 use super::{CsrMatrix, LinearSolver, SolveInfo};
 use crate::error::{Error, Result};
 use faer::prelude::Solve;

@@ -2,9 +2,8 @@
 //! Debian's `libhypre-dev` and OpenMPI, one rank). Without the feature the names still parse,
 //! and using them is an error that says how to rebuild.
 
-use super::krylov::KrylovParams;
-use super::precond::Preconditioner;
-use super::{CsrMatrix, SolveInfo};
+use super::base::{KrylovParams, Preconditioner, SolveInfo};
+use super::CsrMatrix;
 use crate::error::{Error, Result};
 
 /// Whether this build has the `hypre` feature.
@@ -100,7 +99,7 @@ pub fn solve(
             params.max_iterations,
         )
         .map_err(|e| failed(method.name(), e))?;
-        let residual = super::solver::relative_residual(a, &x, b);
+        let residual = super::base::relative_residual(a, &x, b);
         // hypre's GMRES and BiCGStab compute the true residual (with hypre's own product)
         // before they report convergence, and BoomerAMG iterates on it: `converged` means it
         // met the tolerance there. Ours is the same residual summed in another order, so a

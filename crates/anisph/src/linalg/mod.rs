@@ -2,24 +2,26 @@
 //! (faer).
 
 pub mod amg;
+mod base;
 mod csr;
 pub mod dense;
 mod direct;
 pub mod hypre;
 pub mod krylov;
-mod operator;
-mod populate;
 pub mod precond;
-pub(crate) use populate::populate;
 mod prefetch;
 mod solver;
+mod stencil_row;
 
-pub(crate) use csr::par_concat;
+pub(crate) use base::relative_residual;
+pub use base::{
+    Identity, KrylovParams, LinearOperator, LinearSolver, Preconditioner, RankOneUpdate, SolveInfo,
+};
 pub use csr::CsrMatrix;
 pub use direct::{DirectLu, LuFactors};
 pub use hypre::HypreMethod;
-pub use krylov::{AmgMatrix, DeviatoricForm, KrylovMethod, KrylovParams};
-pub use operator::{LinearOperator, RankOneUpdate};
-pub use precond::{PrecondKind, Preconditioner};
-pub(crate) use solver::{auto_fallback_label, relative_residual};
-pub use solver::{LinearSolver, PreparedSolver, SolveInfo, SolverKind, AUTO_DIRECT_LIMIT};
+pub use krylov::KrylovMethod;
+pub use precond::PrecondKind;
+pub(crate) use solver::auto_fallback_label;
+pub use solver::{Method, PreparedSolver, SolverKind, AUTO_DIRECT_LIMIT};
+pub use stencil_row::StencilRow;

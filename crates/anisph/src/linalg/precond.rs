@@ -1,15 +1,10 @@
-//! Preconditioners $z \approx A^{-1} r$: Jacobi, ILU(0) and smoothed-aggregation algebraic
-//! multigrid ([`super::amg`]).
+//! Preconditioners $z \approx A^{-1} r$: Jacobi and ILU(0), and the names of all of them
+//! ([`PrecondKind`]; the factory that builds them is [`super::SolverKind`]'s).
 
+use super::base::Preconditioner;
 use super::CsrMatrix;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
-
-/// $z = M^{-1} r$ for a fixed preconditioner $M$.
-pub trait Preconditioner: Sync {
-    /// Applies the preconditioner; `z` is overwritten.
-    fn apply(&self, r: &[f64], z: &mut [f64]);
-}
 
 /// The preconditioners, by name in case files (`[solver] preconditioner`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
@@ -57,31 +52,6 @@ impl PrecondKind {
                 ))
             }
         })
-    }
-
-    /// Builds the preconditioner of `a`.
-    ///
-    /// # Errors
-    /// [`Error::Solver`] for a zero diagonal (Jacobi, ILU(0)) or a zero pivot (ILU(0)), or
-    /// BoomerAMG without the `hypre` feature.
-    pub fn build(self, a: &CsrMatrix) -> Result<Box<dyn Preconditioner>> {
-        Ok(match self {
-            PrecondKind::None => Box::new(Identity),
-            PrecondKind::Jacobi => Box::new(Jacobi::new(a)?),
-            PrecondKind::Ilu0 => Box::new(Ilu0::new(a)?),
-            PrecondKind::Amg => Box::new(super::amg::Amg::new(a, &Default::default())?),
-            PrecondKind::BoomerAmg => super::hypre::boomeramg(a)?,
-        })
-    }
-}
-
-/// No preconditioning.
-#[derive(Clone, Copy, Debug)]
-pub struct Identity;
-
-impl Preconditioner for Identity {
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
-        z.copy_from_slice(r);
     }
 }
 

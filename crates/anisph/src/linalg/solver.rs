@@ -1,39 +1,17 @@
-//! The solver interface.
+//! The solvers by name ([`SolverKind`]) and the factory at the top of `linalg`: what a
+//! solver does with a system ([`SolverKind::method_for`], [`Method`]), the set-up
+//! ([`Method::prepare`] → [`PreparedSolver`]) and the preconditioners ([`PrecondKind::build`]).
 
+use super::amg::Amg;
+use super::base::{
+    Identity, KrylovParams, LinearOperator, LinearSolver, Preconditioner, SolveInfo,
+};
 use super::direct::LuFactors;
 use super::hypre::{self, HypreMethod};
-use super::krylov::{self, AmgMatrix, DeviatoricForm, KrylovMethod, KrylovParams};
-use super::precond::PrecondKind;
-use super::{CsrMatrix, LinearOperator};
+use super::krylov::{self, KrylovMethod};
+use super::precond::{Ilu0, Jacobi, PrecondKind};
+use super::CsrMatrix;
 use crate::error::{Error, Result};
-
-/// What a solve reports.
-#[derive(Clone, Debug, Default, serde::Serialize)]
-pub struct SolveInfo {
-    /// Solver name (`direct`, or `gmres+amg`, ...).
-    pub solver: String,
-    /// Iterations (1 for a direct solve).
-    pub iterations: usize,
-    /// True relative residual $\|b - Ax\|_2 / \|b\|_2$.
-    pub residual: f64,
-    /// Set-up (factorisation or preconditioner) time in seconds.
-    pub setup_seconds: f64,
-    /// Solve time in seconds.
-    pub solve_seconds: f64,
-    /// Relative residual after each iteration (iterative solvers; the recurrence's estimate).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub history: Vec<f64>,
-}
-
-/// A solver for $Ax = b$ with square sparse $A$.
-pub trait LinearSolver {
-    /// Solves and reports.
-    ///
-    /// # Errors
-    /// [`Error::Solver`] if the matrix is singular or the solve fails;
-    /// [`Error::NoConvergence`] for iterative solvers.
-    fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)>;
-}
 
 /// Up to this many non-zeros `auto` uses the sparse LU, above it AMG-preconditioned GMRES.
 /// Measured on this project's 2-core machine (`cargo run --release -p anisph --example
@@ -135,8 +113,6 @@ impl SolverKind {
             tolerance,
             max_iterations: max_iterations.unwrap_or(10_000),
             restart: restart.unwrap_or(50),
-            amg_matrix: AmgMatrix::default(),
-            deviatoric: Default::default(),
         };
         if let Some(method) = HypreMethod::from_name(name) {
             if preconditioner.is_some() {
@@ -207,106 +183,71 @@ impl std::str::FromStr for SolverKind {
     }
 }
 
+/// What a solver does with one system: its answer to the solve stage's one question
+/// ([`SolverKind::method_for`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// The sparse LU of the assembled matrix.
+    Direct,
+    /// A Krylov method on the operator with a preconditioner built from a matrix.
+    Krylov {
+        /// GMRES, BiCGStab or CG.
+        method: KrylovMethod,
+        /// The preconditioner.
+        preconditioner: PrecondKind,
+        /// Tolerance, iteration limit, restart.
+        params: KrylovParams,
+    },
+    /// hypre on the assembled matrix.
+    Hypre {
+        /// GMRES, BiCGStab or BoomerAMG alone.
+        method: HypreMethod,
+        /// Tolerance, iteration limit, restart.
+        params: KrylovParams,
+    },
+}
+
 impl SolverKind {
-    /// The same solver with `[solver] amg_matrix` set (no effect on solvers without anisph's
-    /// AMG).
-    pub fn with_amg_matrix(mut self, m: AmgMatrix) -> Self {
-        if let Some(params) = self.params_mut() {
-            params.amg_matrix = m;
+    /// What this solver does with the assembled matrix `a`: `auto` takes the LU up to
+    /// [`AUTO_DIRECT_LIMIT`] non-zeros or for a zero diagonal (a bordered pure-Neumann system),
+    /// GMRES + AMG above; the others are what they name.
+    pub fn method_for(&self, a: &CsrMatrix) -> Method {
+        match self {
+            SolverKind::Auto { .. } if has_zero_diagonal(a) => Method::Direct,
+            _ => self.method_for_nnz(a.nnz()),
         }
-        self
     }
 
-    /// The same solver with `[solver] deviatoric` set (no effect on solvers without anisph's
-    /// AMG of the spherical part).
-    pub fn with_deviatoric(mut self, f: DeviatoricForm) -> Self {
-        if let Some(params) = self.params_mut() {
-            params.deviatoric = f;
-        }
-        self
-    }
-
-    /// The Krylov method this solver runs on a full scheme kept factored
-    /// ([`crate::assembly::FactoredSystem`], [`SolverKind::solve_operator`]): where it would
-    /// build anisph's AMG from the spherical part (`amg_matrix = "spherical"`) and
-    /// `deviatoric = "factored"`, for an AMG-preconditioned Krylov method or `auto` (GMRES);
-    /// `None` for every other solver, which needs the matrix multiplied out. `auto` keeps its
-    /// direct solver for small systems: the caller checks [`AUTO_DIRECT_LIMIT`].
-    pub fn factored_method(&self) -> Option<KrylovMethod> {
-        self.factored().map(|(method, _)| method)
-    }
-
-    /// [`SolverKind::factored_method`] and its parameters.
-    fn factored(&self) -> Option<(KrylovMethod, KrylovParams)> {
-        self.spherical_amg()
-            .filter(|(_, params)| params.deviatoric == DeviatoricForm::Factored)
-    }
-
-    /// The Krylov method and parameters where this solver would build anisph's AMG from a
-    /// spherical part (`amg_matrix = "spherical"`): an AMG-preconditioned Krylov method, or
-    /// `auto`'s GMRES (above its LU limit, which the callers check).
-    fn spherical_amg(&self) -> Option<(KrylovMethod, KrylovParams)> {
-        let (method, params) = match *self {
-            SolverKind::Auto { params } => (KrylovMethod::Gmres, params),
-            SolverKind::Krylov {
-                method,
+    /// [`SolverKind::method_for`] a matrix of `nnz` non-zeros without a zero diagonal.
+    pub fn method_for_nnz(&self, nnz: usize) -> Method {
+        match *self {
+            SolverKind::Direct => Method::Direct,
+            SolverKind::Auto { .. } if nnz <= AUTO_DIRECT_LIMIT => Method::Direct,
+            SolverKind::Auto { params } => Method::Krylov {
+                method: KrylovMethod::Gmres,
                 preconditioner: PrecondKind::Amg,
                 params,
-            } => (method, params),
-            _ => return None,
-        };
-        (params.amg_matrix == AmgMatrix::Spherical).then_some((method, params))
-    }
-
-    /// Solves $Ax = b$ for an operator `a` given by its products (a factored full scheme)
-    /// with [`SolverKind::factored_method`] preconditioned by the AMG of `spherical` (its
-    /// spherical part, same unknowns). The report's solver name says so.
-    ///
-    /// # Errors
-    /// [`Error::Solver`] if this solver has no factored method or the sizes differ; as
-    /// [`LinearSolver::solve`] otherwise.
-    pub fn solve_operator(
-        &self,
-        a: &dyn LinearOperator,
-        spherical: CsrMatrix,
-        b: &[f64],
-    ) -> Result<(Vec<f64>, SolveInfo)> {
-        let Some((method, params)) = self.factored() else {
-            return Err(Error::Solver {
-                solver: self.label(),
-                message: "needs the assembled matrix, not a factored operator".into(),
-            });
-        };
-        if spherical.nrows() != a.nrows() || b.len() != a.nrows() {
-            return Err(Error::Solver {
-                solver: self.label(),
-                message: format!(
-                    "operator has {} rows, its spherical part {} and the right-hand side {}",
-                    a.nrows(),
-                    spherical.nrows(),
-                    b.len()
-                ),
-            });
+            },
+            SolverKind::Krylov {
+                method,
+                preconditioner,
+                params,
+            } => Method::Krylov {
+                method,
+                preconditioner,
+                params,
+            },
+            SolverKind::Hypre { method, params } => Method::Hypre { method, params },
         }
-        let t0 = std::time::Instant::now();
-        let amg = super::amg::Amg::from_matrix(spherical, &Default::default())?;
-        let setup = t0.elapsed().as_secs_f64();
-        let (x, mut info) = krylov::solve(method, a, b, &params, &amg, setup)?;
-        let auto = if matches!(self, SolverKind::Auto { .. }) {
-            "auto: "
-        } else {
-            ""
-        };
-        info.solver = format!(
-            "{auto}{}+{} (AMG of the spherical part, deviatoric part factored)",
-            method.name(),
-            PrecondKind::Amg.name()
-        );
-        Ok((x, info))
     }
 
-    /// The iterative parameters (tolerance, iteration limit, restart, AMG matrix), `None` for
-    /// the direct solver. For `auto` they apply above [`AUTO_DIRECT_LIMIT`].
+    /// True for `auto`, whose failed GMRES falls back on the LU (the solve stage does it).
+    pub fn is_auto(&self) -> bool {
+        matches!(self, SolverKind::Auto { .. })
+    }
+
+    /// The iterative parameters (tolerance, iteration limit, restart), `None` for the direct
+    /// solver. For `auto` they apply above [`AUTO_DIRECT_LIMIT`].
     pub fn params_mut(&mut self) -> Option<&mut KrylovParams> {
         match self {
             SolverKind::Krylov { params, .. }
@@ -315,147 +256,126 @@ impl SolverKind {
             SolverKind::Direct => None,
         }
     }
+}
 
-    /// Whether solving `a` would build anisph's AMG from a spherical-part matrix if the caller
-    /// offered one ([`SolverKind::solve_with`]): `amg_matrix = "spherical"` and AMG in use
-    /// (an AMG-preconditioned Krylov method, or `auto` above [`AUTO_DIRECT_LIMIT`]).
-    pub fn wants_spherical_part(&self, a: &CsrMatrix) -> bool {
-        self.spherical_amg().is_some()
-            && (!matches!(self, SolverKind::Auto { .. })
-                || (a.nnz() > AUTO_DIRECT_LIMIT && !has_zero_diagonal(a)))
-    }
-
-    /// Solves $Ax = b$; where anisph's AMG is the preconditioner and `spherical` is given (the
-    /// spherical part of a full scheme, same unknowns), the AMG is built from it (taking it
-    /// over as its finest level) and Krylov runs on `a` (strategy (b) of `anisph bench`). The
-    /// report's solver name says so. ([`SolverKind::prepare`] then
-    /// [`PreparedSolver::solve`].)
+impl PrecondKind {
+    /// Builds the preconditioner of `a`.
     ///
     /// # Errors
-    /// As [`LinearSolver::solve`].
-    pub fn solve_with(
-        &self,
-        a: &CsrMatrix,
-        b: &[f64],
-        spherical: Option<CsrMatrix>,
-    ) -> Result<(Vec<f64>, SolveInfo)> {
-        self.prepare(a, spherical)?.solve(b)
+    /// [`Error::Solver`] for a zero diagonal (Jacobi, ILU(0)) or a zero pivot (ILU(0)), or
+    /// BoomerAMG without the `hypre` feature.
+    pub fn build(self, a: &CsrMatrix) -> Result<Box<dyn Preconditioner>> {
+        Ok(match self {
+            PrecondKind::None => Box::new(Identity),
+            PrecondKind::Jacobi => Box::new(Jacobi::new(a)?),
+            PrecondKind::Ilu0 => Box::new(Ilu0::new(a)?),
+            PrecondKind::Amg => Box::new(Amg::new(a, &Default::default())?),
+            PrecondKind::BoomerAmg => hypre::boomeramg(a)?,
+        })
     }
 
-    /// Sets the solver up for `a` (and `spherical`, as in [`SolverKind::solve_with`]): the LU
-    /// factors or the preconditioner are built once, here, and serve every right-hand side
-    /// given to [`PreparedSolver::solve`], with the same results, bit for bit, as a
-    /// [`SolverKind::solve_with`] per right-hand side.
+    /// [`PrecondKind::build`] from a matrix handed over (anisph's AMG takes it as its finest
+    /// level instead of copying it).
     ///
     /// # Errors
-    /// As [`LinearSolver::solve`] (a failed factorisation or preconditioner set-up); `auto`
-    /// falls back to LU instead where GMRES + AMG cannot be set up.
+    /// As [`PrecondKind::build`].
+    pub fn build_from(self, a: CsrMatrix) -> Result<Box<dyn Preconditioner>> {
+        match self {
+            PrecondKind::Amg => Ok(Box::new(Amg::from_matrix(a, &Default::default())?)),
+            other => other.build(&a),
+        }
+    }
+}
+
+impl Method {
+    /// Sets the method up: the LU of `matrix`, or the preconditioner of a Krylov method on
+    /// `a`, built from `preconditioner_from` (or `matrix`), or hypre on `matrix`. The set-up is
+    /// done once, here, and serves every right-hand side given to [`PreparedSolver::solve`].
+    ///
+    /// # Errors
+    /// [`Error::Solver`] where the method needs a matrix and none is given, or the matrix does
+    /// not fit `a`; a failed factorisation or preconditioner set-up.
     pub fn prepare<'a>(
-        &self,
-        a: &'a CsrMatrix,
-        spherical: Option<CsrMatrix>,
+        self,
+        a: &'a dyn LinearOperator,
+        matrix: Option<&'a CsrMatrix>,
+        preconditioner_from: Option<CsrMatrix>,
     ) -> Result<PreparedSolver<'a>> {
-        let stage = match *self {
-            SolverKind::Direct => Stage::Direct {
-                lu: LuFactors::new(a)?,
-                label: "direct".into(),
-            },
-            SolverKind::Hypre { method, params } => Stage::Hypre { method, params },
-            SolverKind::Auto { params } => {
-                if a.nnz() <= AUTO_DIRECT_LIMIT || has_zero_diagonal(a) {
-                    Stage::Direct {
-                        lu: LuFactors::new(a)?,
-                        label: "auto: direct".into(),
-                    }
-                } else {
-                    let gmres = krylov_stage(
-                        KrylovMethod::Gmres,
-                        PrecondKind::Amg,
-                        params,
-                        format!("{}+{}", KrylovMethod::Gmres.name(), PrecondKind::Amg.name()),
-                        a,
-                        spherical,
-                    );
-                    match gmres {
-                        Ok(mut k) => {
-                            k.label = format!("auto: {}", k.label);
-                            k.fallback = Some(std::sync::OnceLock::new());
-                            Stage::Krylov(k)
-                        }
-                        Err(e) => Stage::Direct {
-                            lu: LuFactors::new(a)?,
-                            label: auto_fallback_label(&e),
-                        },
-                    }
-                }
-            }
-            SolverKind::Krylov {
-                method,
-                preconditioner,
-                params,
-            } => Stage::Krylov(krylov_stage(
-                method,
-                preconditioner,
-                params,
-                self.label(),
-                a,
-                spherical,
-            )?),
+        let need = |what: &str| Error::Solver {
+            solver: self.label(),
+            message: format!("needs {what}"),
         };
+        let t0 = std::time::Instant::now();
+        let stage = match self {
+            Method::Direct => Stage::Direct {
+                lu: Box::new(LuFactors::new(
+                    matrix.ok_or_else(|| need("the assembled matrix"))?,
+                )?),
+            },
+            Method::Hypre { method, params } => Stage::Hypre { method, params },
+            Method::Krylov {
+                method,
+                preconditioner,
+                params,
+            } => {
+                let m = match (preconditioner_from, matrix) {
+                    (Some(p), _) if p.nrows() != a.nrows() => {
+                        return Err(need("a preconditioner matrix with the operator's rows"))
+                    }
+                    (Some(p), _) => preconditioner.build_from(p)?,
+                    (None, Some(m)) => preconditioner.build(m)?,
+                    (None, None) => return Err(need("a matrix to build its preconditioner from")),
+                };
+                Stage::Krylov { method, params, m }
+            }
+        };
+        if matches!(self, Method::Hypre { .. }) && matrix.is_none() {
+            return Err(need("the assembled matrix"));
+        }
         Ok(PreparedSolver {
             a,
+            matrix,
             stage,
+            label: self.label(),
+            setup_seconds: t0.elapsed().as_secs_f64(),
             solved: std::sync::atomic::AtomicBool::new(false),
         })
     }
+
+    /// `direct`, `gmres+amg`, `hypre-gmres`, ...
+    pub fn label(&self) -> String {
+        match self {
+            Method::Direct => "direct".into(),
+            Method::Krylov {
+                method,
+                preconditioner,
+                ..
+            } => format!("{}+{}", method.name(), preconditioner.name()),
+            Method::Hypre { method, .. } => method.name().into(),
+        }
+    }
 }
 
-/// The Krylov stage of a [`PreparedSolver`]: the preconditioner built for `a` (or, for AMG
-/// with `amg_matrix = "spherical"`, from `spherical`); `label` is the solver's name.
-fn krylov_stage(
-    method: KrylovMethod,
-    preconditioner: PrecondKind,
-    params: KrylovParams,
-    label: String,
-    a: &CsrMatrix,
-    spherical: Option<CsrMatrix>,
-) -> Result<KrylovStage> {
-    let t0 = std::time::Instant::now();
-    let (m, label): (Box<dyn super::Preconditioner>, _) =
-        match (preconditioner, params.amg_matrix, spherical) {
-            (PrecondKind::Amg, AmgMatrix::Spherical, Some(s)) => {
-                assert_eq!(s.nrows(), a.nrows(), "spherical part: wrong size");
-                (
-                    Box::new(super::amg::Amg::from_matrix(s, &Default::default())?),
-                    format!("{label} (AMG of the spherical part)"),
-                )
-            }
-            _ => (preconditioner.build(a)?, label),
-        };
-    Ok(KrylovStage {
-        method,
-        params,
-        m,
-        setup_seconds: t0.elapsed().as_secs_f64(),
-        label,
-        fallback: None,
-    })
-}
-
-/// A solver set up for one matrix by [`SolverKind::prepare`].
+/// A method set up for one system by [`Method::prepare`].
 pub struct PreparedSolver<'a> {
-    a: &'a CsrMatrix,
+    a: &'a dyn LinearOperator,
+    matrix: Option<&'a CsrMatrix>,
     stage: Stage,
+    label: String,
+    setup_seconds: f64,
     /// A solve has reported the set-up time already.
     solved: std::sync::atomic::AtomicBool,
 }
 
 enum Stage {
     Direct {
-        lu: LuFactors,
-        label: String,
+        lu: Box<LuFactors>,
     },
-    Krylov(KrylovStage),
+    Krylov {
+        method: KrylovMethod,
+        params: KrylovParams,
+        m: Box<dyn Preconditioner>,
+    },
     /// hypre sets itself up per solve.
     Hypre {
         method: HypreMethod,
@@ -463,76 +383,57 @@ enum Stage {
     },
 }
 
-struct KrylovStage {
-    method: KrylovMethod,
-    params: KrylovParams,
-    m: Box<dyn super::Preconditioner>,
-    setup_seconds: f64,
-    label: String,
-    /// `auto`: the LU to fall back on where GMRES fails, factorised at the first failure.
-    fallback: Option<std::sync::OnceLock<LuFactors>>,
-}
-
-impl PreparedSolver<'_> {
+impl<'a> PreparedSolver<'a> {
     /// The solver's name as its reports give it.
     pub fn label(&self) -> &str {
-        match &self.stage {
-            Stage::Direct { label, .. } => label,
-            Stage::Krylov(k) => &k.label,
-            Stage::Hypre { .. } => "hypre",
-        }
+        &self.label
+    }
+
+    /// The same set-up under another name.
+    pub fn labelled(mut self, label: String) -> Self {
+        self.label = label;
+        self
+    }
+
+    /// True for a Krylov method (which can fail to converge).
+    pub fn is_iterative(&self) -> bool {
+        matches!(self.stage, Stage::Krylov { .. })
     }
 
     /// Solves $Ax = b$ and reports; the set-up time is reported by the first solve only.
     ///
     /// # Errors
-    /// As [`LinearSolver::solve`].
+    /// [`Error::Solver`] for a right-hand side of the wrong length or a failed solve;
+    /// [`Error::NoConvergence`] for a Krylov method.
     pub fn solve(&self, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
-        let a = self.a;
-        if b.len() != a.nrows() {
+        let n = self.a.nrows();
+        if b.len() != n {
             return Err(Error::Solver {
-                solver: self.label().into(),
+                solver: self.label.clone(),
                 message: format!(
-                    "matrix is {}x{} and right-hand side has {} entries",
-                    a.nrows(),
-                    a.ncols(),
+                    "the operator has {n} rows and the right-hand side {} entries",
                     b.len()
                 ),
             });
         }
         let first = !self.solved.swap(true, std::sync::atomic::Ordering::Relaxed);
-        match &self.stage {
-            Stage::Direct { lu, label } => {
+        let setup = if first { self.setup_seconds } else { 0.0 };
+        let (x, mut info) = match &self.stage {
+            Stage::Direct { lu } => {
+                let a = self.matrix.expect("the LU's matrix");
                 let (x, mut info) = lu.solve(a, b, first)?;
-                info.solver.clone_from(label);
-                Ok((x, info))
+                info.setup_seconds = if first { info.setup_seconds } else { 0.0 };
+                (x, info)
             }
-            Stage::Hypre { method, params } => hypre::solve(*method, a, b, params),
-            Stage::Krylov(k) => {
-                let setup = if first { k.setup_seconds } else { 0.0 };
-                match krylov::solve(k.method, a, b, &k.params, k.m.as_ref(), setup) {
-                    Ok((x, mut info)) => {
-                        info.solver.clone_from(&k.label);
-                        Ok((x, info))
-                    }
-                    Err(e) => {
-                        let Some(fallback) = &k.fallback else {
-                            return Err(e);
-                        };
-                        let (lu, fresh) = match fallback.get() {
-                            Some(lu) => (lu, false),
-                            None => {
-                                let lu = LuFactors::new(a)?;
-                                (fallback.get_or_init(|| lu), true)
-                            }
-                        };
-                        let (x, mut info) = lu.solve(a, b, fresh)?;
-                        info.solver = auto_fallback_label(&e);
-                        Ok((x, info))
-                    }
-                }
+            Stage::Hypre { method, params } => {
+                return hypre::solve(*method, self.matrix.expect("hypre's matrix"), b, params)
             }
-        }
+            Stage::Krylov { method, params, m } => {
+                krylov::solve(*method, self.a, b, params, m.as_ref(), setup)?
+            }
+        };
+        info.solver.clone_from(&self.label);
+        Ok((x, info))
     }
 }
 
@@ -546,25 +447,16 @@ fn has_zero_diagonal(a: &CsrMatrix) -> bool {
 }
 
 impl LinearSolver for SolverKind {
+    /// The method [`SolverKind::method_for`] `a`, set up and solved once (no fallback: that is
+    /// the solve stage's, `crate::solve`).
     fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
-        self.solve_with(a, b, None)
-    }
-}
-
-/// $\|b - Ax\|_2 / \|b\|_2$ (or $\|b - Ax\|_2$ if $b = 0$).
-pub(crate) fn relative_residual(a: &CsrMatrix, x: &[f64], b: &[f64]) -> f64 {
-    let ax = a.mul_vec(x);
-    let r: f64 = ax
-        .iter()
-        .zip(b)
-        .map(|(p, q)| (q - p) * (q - p))
-        .sum::<f64>()
-        .sqrt();
-    let nb: f64 = b.iter().map(|v| v * v).sum::<f64>().sqrt();
-    if nb > 0.0 {
-        r / nb
-    } else {
-        r
+        let method = self.method_for(a);
+        let prepared = method.prepare(a, Some(a), None)?;
+        let prepared = match self {
+            SolverKind::Auto { .. } => prepared.labelled(format!("auto: {}", method.label())),
+            _ => prepared,
+        };
+        prepared.solve(b)
     }
 }
 

@@ -6,7 +6,7 @@
 //! `scan.rs`: AVX-512 or AVX2 where the CPU has it, else scalar, with the same result. Parallel
 //! over points (rayon); the result does not depend on the number of threads. The runs' shifts
 //! of the linear cell index are computed once, and each chunk maps its region of the result
-//! ahead of its writes (`linalg/populate.rs`).
+//! ahead of its writes (`memory.rs`).
 //!
 //! Tried and dropped (measured, AVX2, 3D 10⁶): skipping the cells of the $5^D$ that the ball
 //! around the point cannot reach (84 of 125 on average in 3D, 21.6 of 25 in 2D) cut the
@@ -172,9 +172,9 @@ pub(crate) fn cell_grid_with<const D: usize>(
                     spill = Some(mine[..end].to_vec());
                 }
                 if spill.is_none() && need > mapped {
-                    // map the region ahead of the writes, 256 KiB at a time (linalg::populate)
+                    // map the region ahead of the writes, 256 KiB at a time (memory::populate)
                     let to = need.max(mapped + MAP_STEP).min(mine.len());
-                    crate::linalg::populate(&mut mine[mapped..to]);
+                    crate::memory::populate(&mut mine[mapped..to]);
                     mapped = to;
                 }
                 let out: &mut [u32] = match &mut spill {
@@ -235,7 +235,7 @@ pub(crate) fn cell_grid_with<const D: usize>(
                 None => &indices[c * region..c * region + end],
             })
             .collect();
-        crate::linalg::par_concat(&pieces)
+        crate::memory::par_concat(&pieces)
     };
     NeighbourList::from_parts(offsets, indices, radius)
 }

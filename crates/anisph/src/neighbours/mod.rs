@@ -99,8 +99,8 @@ impl NeighbourList {
         let per_block: Vec<Vec<R>> = pieces
             .into_par_iter()
             .map(|(b0, b1, slice)| {
-                // a fresh array's pages, mapped in one call per block (linalg/populate.rs)
-                crate::linalg::populate(slice);
+                // a fresh array's pages, mapped in one call per block (memory.rs)
+                crate::memory::populate(slice);
                 let base = self.offsets[b0];
                 (b0..b1)
                     .map(|i| {

@@ -18,7 +18,7 @@
 //! the same way by all.
 //!
 //! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
-//! are `linalg/prefetch.rs` and `linalg/populate.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
+//! are `linalg/prefetch.rs` and `memory.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
 #![allow(unsafe_code)]
 
 /// Which candidate loop to run.

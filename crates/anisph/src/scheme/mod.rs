@@ -13,9 +13,60 @@ mod context;
 pub mod mfd;
 pub mod sph;
 
-pub use context::{SchemeContext, StencilRow};
+pub use crate::linalg::StencilRow;
 
 use crate::error::{Error, Result};
+use crate::geometry::{Matrix, Vector};
+
+/// What the schemes read: the operators, the mobility split $M = m_S I + M_D$, and
+/// Schwaiger's corrected moments $F^*_{IJ}$, $N^*_I$, $\tau_I$ (docs/method.md §3).
+#[derive(Debug)]
+pub struct SchemeContext<'a, const D: usize> {
+    /// Kernel weights and corrected gradients.
+    pub ops: &'a crate::operators::SphOperators<'a, D>,
+    /// $m_S(r_I) = \operatorname{tr} M / D$.
+    pub spherical: Vec<f64>,
+    /// $M_D(r_I) = M - m_S I$.
+    pub deviatoric: Vec<Matrix<D>>,
+    /// $N^*_I$.
+    pub boundary_vector: Vec<Vector<D>>,
+    /// $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
+    pub normalisation: Vec<f64>,
+    /// Seibold's stencils, when the scheme is `seibold` (see [`SchemeContext::prepare`]).
+    pub seibold: Option<mfd::Seibold>,
+    /// The tensor normalisation of `lv-tensor` (see [`SchemeContext::prepare`]).
+    pub tensor_normalisation: Option<sph::TensorNormalisation<D>>,
+    /// The gradient of the deviatoric part's first step (default: corrected).
+    pub gradient: crate::operators::GradientKind,
+    /// For media that jump: per pair (aligned with the pairs), the effective spherical
+    /// mobility and the mobility of the first-moment term (see
+    /// [`SchemeContext::with_line_harmonic_mobility`]).
+    pub pair_spherical: Option<Vec<(f64, f64)>>,
+    anisotropic: bool,
+}
+
+impl<const D: usize> SchemeContext<'_, D> {
+    /// Builds what `kind` needs beyond the SPH moments (Seibold's stencils, from the mobility
+    /// and its divergence $\nabla\cdot M$ per particle).
+    ///
+    /// # Errors
+    /// As [`mfd::Seibold::new`].
+    pub fn prepare(
+        &mut self,
+        kind: SchemeKind,
+        mobility: &[crate::geometry::SymTensor<D>],
+        divergence: &[crate::geometry::Vector<D>],
+        params: mfd::SeiboldParams,
+    ) -> Result<()> {
+        if kind == SchemeKind::Seibold && self.seibold.is_none() {
+            self.seibold = Some(mfd::Seibold::new(self.ops, mobility, divergence, params)?);
+        }
+        if kind == SchemeKind::LvTensor && self.tensor_normalisation.is_none() {
+            self.tensor_normalisation = Some(sph::TensorNormalisation::new(self));
+        }
+        Ok(())
+    }
+}
 
 /// A discretisation of $\nabla\cdot(M\nabla p)$, one row at a time.
 pub trait Scheme<const D: usize>: Sync {
@@ -84,9 +135,16 @@ impl SchemeKind {
         }
     }
 
-    /// True if the scheme adds the two-step deviatoric part.
+    /// True if the scheme adds the two-step deviatoric part (where $M_D \ne 0$).
     pub fn has_deviatoric(self) -> bool {
         !matches!(self, SchemeKind::LvSpherical | SchemeKind::Seibold)
+    }
+
+    /// True if this scheme's rows on `ctx` have a deviatoric part: the scheme adds one and
+    /// $M_D \ne 0$ somewhere. The one test of it (assembly, the factored operator, the solve
+    /// stage and the monotonicity analysis all ask here).
+    pub fn has_deviatoric_part<const D: usize>(self, ctx: &SchemeContext<'_, D>) -> bool {
+        self.has_deviatoric() && ctx.is_anisotropic()
     }
 }
 
@@ -144,7 +202,7 @@ impl<const D: usize> Scheme<D> for SphericalPart {
 impl<const D: usize> Scheme<D> for SchemeKind {
     fn add_row(&self, ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
         SphericalPart(*self).add_row(ctx, i, row);
-        if self.has_deviatoric() && ctx.is_anisotropic() {
+        if self.has_deviatoric_part(ctx) {
             sph::TwoStepDeviatoric.add_row(ctx, i, row);
         }
     }

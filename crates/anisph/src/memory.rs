@@ -1,4 +1,8 @@
-//! Mapping fresh memory ahead of its first writes, one system call for many pages.
+//! Fresh memory: mapping it ahead of its first writes, one system call for many pages
+//! ([`populate`]), and joining pieces into one fresh array in parallel ([`par_concat`]). At
+//! the bottom of the crate's imports: the neighbour search and the sparse matrices use it.
+//!
+//! Mapping:
 //!
 //! A fresh allocation is mapped lazily: the first write to every 4 KiB page traps into the
 //! kernel, which zeroes the page (on a virtual machine the host may first have to back it).
@@ -10,8 +14,10 @@
 //! before.
 //!
 //! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
-//! are the neighbour scan and `prefetch.rs`): `madvise` takes a raw pointer.
+//! are the neighbour scan and `linalg/prefetch.rs`): `madvise` takes a raw pointer.
 #![allow(unsafe_code)]
+
+use rayon::prelude::*;
 
 /// Maps the whole pages inside `s` writable, as a write to each would (Linux; elsewhere, or
 /// on a kernel without `MADV_POPULATE_WRITE`, nothing happens). Call it on memory about to be
@@ -34,6 +40,24 @@ pub(crate) fn populate<T>(s: &mut [T]) {
     }
     #[cfg(not(target_os = "linux"))]
     let _ = s;
+}
+
+/// The pieces joined in order, copied in parallel into a zeroed allocation (mapped lazily, so
+/// its pages are first touched by the copying threads, not by one).
+pub(crate) fn par_concat<T: Copy + Default + Send + Sync>(pieces: &[&[T]]) -> Vec<T> {
+    let mut out = vec![T::default(); pieces.iter().map(|p| p.len()).sum()];
+    let mut targets = Vec::with_capacity(pieces.len());
+    let mut rest = out.as_mut_slice();
+    for p in pieces {
+        let (head, tail) = rest.split_at_mut(p.len());
+        targets.push(head);
+        rest = tail;
+    }
+    targets
+        .into_par_iter()
+        .zip(pieces)
+        .for_each(|(dst, src)| dst.copy_from_slice(src));
+    out
 }
 
 #[cfg(test)]
