@@ -401,7 +401,14 @@ fn solve_keeps_the_deviatoric_part_factored_unless_told_or_writing_the_matrix() 
         err.contains("solver.amg_matrix") && err.contains("no effect"),
         "{err}"
     );
-    let out = anisph(&["solve", case, "--solver", "gmres+ilu0", "--deviatoric", "assembled"]);
+    let out = anisph(&[
+        "solve",
+        case,
+        "--solver",
+        "gmres+ilu0",
+        "--deviatoric",
+        "assembled",
+    ]);
     assert_eq!(out.status.code(), Some(2), "{out:?}");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--deviatoric"));
     // writing the matrix out assembles it whole

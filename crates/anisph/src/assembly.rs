@@ -230,29 +230,79 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
             );
             let fr = &flux[flux_of[i] as usize];
             let mb = mobility[i].apply(&fr.normal);
-            // the cloud's quadratic gradient if built (it holds the same fallback), else this
-            // particle's fit alone, else the corrected gradient
-            use crate::operators::GradientKind;
-            let own;
-            let (columns, weights) = if ops.quadratic_gradient.is_some() {
-                ops.gradient_row(GradientKind::Quadratic, i)
-            } else {
-                own = ops.quadratic_gradient_row(i);
-                match &own {
-                    Some(r) => (&r.columns[..], &r.weights[..]),
-                    None => ops.gradient_row(GradientKind::Corrected, i),
-                }
-            };
             acc.add(i, -fr.alpha / h);
-            for (&j, w) in columns.iter().zip(weights) {
-                let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
-                acc.add(j as usize, -c);
-                acc.add(i, c);
-            }
+            with_flux_gradient(ops, i, |columns, weights| {
+                for (&j, w) in columns.iter().zip(weights) {
+                    let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
+                    acc.add(j as usize, -c);
+                    acc.add(i, c);
+                }
+            });
         } else {
             scheme.add_row(ctx, i, acc);
         }
     }
+}
+
+/// Calls `f` with the gradient of flux particle `i`'s row: the cloud's quadratic gradient if
+/// built (it holds the same fallback), else this particle's fit alone, else the corrected one.
+fn with_flux_gradient<const D: usize, R>(
+    ops: &crate::operators::SphOperators<'_, D>,
+    i: usize,
+    f: impl FnOnce(&[u32], &[crate::geometry::Vector<D>]) -> R,
+) -> R {
+    use crate::operators::GradientKind;
+    if ops.quadratic_gradient.is_some() {
+        let (c, w) = ops.gradient_row(GradientKind::Quadratic, i);
+        return f(c, w);
+    }
+    match ops.quadratic_gradient_row(i) {
+        Some(r) => f(&r.columns, &r.weights),
+        None => {
+            let (c, w) = ops.gradient_row(GradientKind::Corrected, i);
+            f(c, w)
+        }
+    }
+}
+
+/// The non-zeros of the spherical part's matrix over the unknowns, counted from the neighbour
+/// rows without assembling it: a two-point row holds its unknown neighbours and its diagonal,
+/// a flux row its gradient's unknown columns and its diagonal. `auto` decides on it before it
+/// assembles anything (the solve stage). For the SPH schemes, whose spherical rows are
+/// two-point rows over the neighbours (not `seibold`'s stencils).
+pub fn two_point_nnz<const D: usize>(d: &Discretisation<'_, D>) -> usize {
+    use rayon::prelude::*;
+    let (kinds, ops) = (&d.cloud.kinds, d.ctx.ops);
+    let unknown = |j: u32| kinds[j as usize] != ParticleKind::Dirichlet;
+    (0..d.cloud.len())
+        .into_par_iter()
+        .filter(|&i| unknown(i as u32))
+        .map(|i| match kinds[i] {
+            ParticleKind::Flux => with_flux_gradient(ops, i, |c, _| {
+                1 + c.iter().filter(|&&j| j as usize != i && unknown(j)).count()
+            }),
+            _ => {
+                1 + ops
+                    .neighbours
+                    .row(i)
+                    .iter()
+                    .filter(|&&j| unknown(j))
+                    .count()
+            }
+        })
+        .sum()
+}
+
+/// True for a pure-Neumann problem: no Dirichlet particle and every flux row a Neumann row
+/// ($\alpha = 0$), so that the constants are in the null space and [`assemble`] borders the
+/// system.
+pub fn is_pure_neumann<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    problem: &SampledProblem<D>,
+) -> bool {
+    !problem.boundary.rows.is_empty()
+        && cloud.kinds.iter().all(|&k| k != ParticleKind::Dirichlet)
+        && problem.boundary.rows.iter().all(|r| r.alpha == 0.0)
 }
 
 /// The right-hand side before Dirichlet columns move over: $g$ at interior particles,
@@ -279,17 +329,12 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
     compatibility_tolerance: f64,
 ) -> Result<LinearSystem> {
     let mut system = restricted_system(scheme, ctx, cloud, problem);
-    if system.unknowns.len() < cloud.len() {
-        return Ok(system);
-    }
-    let fixes = problem.boundary.rows.iter().any(|r| r.alpha != 0.0);
-    if fixes {
-        return Ok(system);
-    }
-    if problem.boundary.rows.is_empty() {
+    if system.unknowns.len() == cloud.len() && problem.boundary.rows.is_empty() {
         return Err(Error::NoDirichlet);
     }
-    // pure Neumann
+    if !is_pure_neumann(cloud, problem) {
+        return Ok(system);
+    }
     let source_integral: f64 = cloud
         .volumes
         .iter()

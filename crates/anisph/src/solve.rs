@@ -18,7 +18,10 @@
 //! for every plan. The words "spherical" and "deviatoric" belong here and to the schemes;
 //! `linalg` knows operators, preconditioners and matrices.
 
-use crate::assembly::{assemble, grounded, Discretisation, FactoredSystem, LinearSystem};
+use crate::assembly::{
+    assemble, assemble_factored, grounded, is_pure_neumann, two_point_nnz, Discretisation,
+    LinearSystem, NeumannParts,
+};
 use crate::error::{Error, Result};
 use crate::linalg::{
     auto_fallback_label, relative_residual, CsrMatrix, LinearOperator, LuFactors, Method,
@@ -165,28 +168,28 @@ pub fn solve<const D: usize>(
     options: SolveOptions,
 ) -> Result<Solved> {
     let deviatoric = d.scheme.has_deviatoric_part(d.ctx);
-    // the spherical part, where anisph's AMG would be built from it: assembled once, used as
-    // the preconditioner's matrix, as the factored operator's, or both
-    let t_s = Instant::now();
-    let spherical = match solver.method_for_nnz(usize::MAX) {
-        Method::Krylov {
-            preconditioner: PrecondKind::Amg,
-            ..
-        } if deviatoric && options.amg_matrix == AmgMatrix::Spherical => Some(assemble(
-            &SphericalPart(d.scheme),
-            d.ctx,
-            d.cloud,
-            d.problem,
-            d.compatibility_tolerance,
-        )?),
-        _ => None,
+    // anisph's AMG built from the spherical part, where the method preconditions with AMG
+    let spherical_amg = |m: Method| {
+        deviatoric
+            && options.amg_matrix == AmgMatrix::Spherical
+            && matches!(
+                m,
+                Method::Krylov {
+                    preconditioner: PrecondKind::Amg,
+                    ..
+                }
+            )
     };
-    let spherical_seconds = t_s.elapsed().as_secs_f64();
-    if let Some(s) = &spherical {
-        let small = matches!(solver.method_for(&s.matrix), Method::Direct);
-        if options.deviatoric == DeviatoricForm::Factored && s.neumann.is_none() && !small {
-            let s = spherical.expect("just matched");
-            return solve_factored(d, solver, s);
+    let pure_neumann = is_pure_neumann(d.cloud, d.problem);
+    if deviatoric && !pure_neumann && options.deviatoric == DeviatoricForm::Factored {
+        // `auto` decides on the spherical part's size, counted before anything is assembled
+        let nnz = if solver.is_auto() {
+            two_point_nnz(d)
+        } else {
+            0
+        };
+        if spherical_amg(solver.method_for_nnz(nnz)) {
+            return solve_factored(d, solver);
         }
     }
     let system = assemble(
@@ -196,10 +199,28 @@ pub fn solve<const D: usize>(
         d.problem,
         d.compatibility_tolerance,
     )?;
-    if system.neumann.is_some() {
-        let (solution, info) = match solve_pure_neumann(solver, &system, spherical.as_ref())? {
-            Some(solved) => solved,
-            None => Prepared::new(solver, &system.matrix, None)?.solve(&system.rhs)?,
+    let assemble_spherical = || {
+        let t = Instant::now();
+        let s = assemble(
+            &SphericalPart(d.scheme),
+            d.ctx,
+            d.cloud,
+            d.problem,
+            d.compatibility_tolerance,
+        )?;
+        Ok::<_, Error>((s, t.elapsed().as_secs_f64()))
+    };
+    if let Some(parts) = system.neumann_parts() {
+        let method = solver.method_for_nnz(parts.matrix.nnz());
+        let spherical = match spherical_amg(method) {
+            true => assemble_spherical()?.0.neumann_parts(),
+            false => None,
+        };
+        let (solution, info) = match method {
+            Method::Krylov { .. } => {
+                solve_pure_neumann(solver, method, &system, &parts, spherical)?
+            }
+            _ => Prepared::new(solver, &system.matrix, None)?.solve(&system.rhs)?,
         };
         return Ok(Solved {
             system,
@@ -208,12 +229,17 @@ pub fn solve<const D: usize>(
             factored: false,
         });
     }
+    let (spherical, seconds) = match spherical_amg(solver.method_for(&system.matrix)) {
+        true => {
+            let (s, t) = assemble_spherical()?;
+            (Some(s.matrix), t)
+        }
+        false => (None, 0.0),
+    };
     let (solution, mut info) =
-        Prepared::new(solver, &system.matrix, spherical.map(|s| s.matrix))?.solve(&system.rhs)?;
-    if info.solver.contains("(AMG of the spherical part)") {
-        // the spherical part's assembly is the preconditioner's set-up
-        info.setup_seconds += spherical_seconds;
-    }
+        Prepared::new(solver, &system.matrix, spherical)?.solve(&system.rhs)?;
+    // the spherical part's assembly is the preconditioner's set-up
+    info.setup_seconds += seconds;
     Ok(Solved {
         system,
         solution,
@@ -224,12 +250,14 @@ pub fn solve<const D: usize>(
 
 /// The factored plan: Krylov on [`FactoredSystem`] with the AMG of `spherical`; under `auto`, a
 /// failed GMRES falls back on the LU of the assembled system, which is then the one returned.
-fn solve_factored<const D: usize>(
-    d: &Discretisation<'_, D>,
-    solver: SolverKind,
-    spherical: LinearSystem,
-) -> Result<Solved> {
-    let f = FactoredSystem::new(spherical, d.scheme, d.ctx, d.cloud, d.problem);
+fn solve_factored<const D: usize>(d: &Discretisation<'_, D>, solver: SolverKind) -> Result<Solved> {
+    let f = assemble_factored(
+        d.scheme,
+        d.ctx,
+        d.cloud,
+        d.problem,
+        d.compatibility_tolerance,
+    )?;
     let pc = f.system.matrix.clone();
     let outcome = Prepared::on_operator(
         solver,
@@ -266,33 +294,30 @@ fn solve_factored<const D: usize>(
     }
 }
 
-/// A pure-Neumann system by a Krylov method on $A + e w^T$ (docs/method.md §8.3),
-/// preconditioned from $A$, or from `spherical` (its spherical part, bordered), grounded at one
-/// unknown; `None` where the solver takes the bordered system as it is (the LU, hypre, `auto`
-/// up to its LU limit).
+/// A pure-Neumann system (`parts` of `system`) by the Krylov `method` on $A + e w^T$
+/// (docs/method.md §8.3), preconditioned from $A$, or from `spherical` (its spherical part),
+/// grounded at one unknown.
 fn solve_pure_neumann(
     solver: SolverKind,
+    method: Method,
     system: &LinearSystem,
-    spherical: Option<&LinearSystem>,
-) -> Result<Option<(Vec<f64>, SolveInfo)>> {
-    let parts = system.neumann_parts().expect("a pure-Neumann system");
+    parts: &NeumannParts,
+    spherical: Option<NeumannParts>,
+) -> Result<(Vec<f64>, SolveInfo)> {
     let Method::Krylov {
         method,
         preconditioner,
         params,
-    } = solver.method_for_nnz(parts.matrix.nnz())
+    } = method
     else {
-        return Ok(None);
+        unreachable!("the caller matched a Krylov method");
     };
     let t0 = Instant::now();
-    let spherical = spherical
-        .filter(|_| preconditioner == PrecondKind::Amg)
-        .and_then(LinearSystem::neumann_parts);
     let pc_source = match &spherical {
         Some(s) => &s.matrix,
         None => &parts.matrix,
     };
-    let of = if spherical.is_some() && preconditioner == PrecondKind::Amg {
+    let of = if spherical.is_some() {
         " (AMG of the spherical part)"
     } else {
         ""
@@ -332,9 +357,8 @@ fn solve_pure_neumann(
         Ok((x, info))
     });
     match outcome {
-        Ok(solved) => Ok(Some(solved)),
-        Err(e) if solver.is_auto() => lu_fallback(&system.matrix, &system.rhs, &e, None).map(Some),
-        Err(e) => Err(e),
+        Err(e) if solver.is_auto() => lu_fallback(&system.matrix, &system.rhs, &e, None),
+        other => other,
     }
 }
 
@@ -470,14 +494,21 @@ mod tests {
     fn options_are_refused_where_the_solver_would_ignore_them() {
         let o = SolveOptions::default();
         for name in ["auto", "gmres+amg", "bicgstab+amg"] {
-            assert!(o.check(name.parse().unwrap(), &["solver.amg_matrix"]).is_ok(), "{name}");
+            assert!(
+                o.check(name.parse().unwrap(), &["solver.amg_matrix"])
+                    .is_ok(),
+                "{name}"
+            );
         }
         for name in ["direct", "gmres+ilu0", "cg+jacobi", "hypre-gmres"] {
             let e = o
                 .check(name.parse().unwrap(), &["solver.deviatoric"])
                 .unwrap_err()
                 .to_string();
-            assert!(e.contains("solver.deviatoric") && e.contains("no effect"), "{name}: {e}");
+            assert!(
+                e.contains("solver.deviatoric") && e.contains("no effect"),
+                "{name}: {e}"
+            );
         }
         // nothing given explicitly: nothing to refuse
         assert!(o.check(SolverKind::Direct, &[]).is_ok());

@@ -5,7 +5,7 @@
 mod common;
 
 use anisph::analysis::{with_discretisation, Discretisation, Setup};
-use anisph::assembly::{assemble, assemble_factored};
+use anisph::assembly::{assemble, assemble_factored, two_point_nnz};
 use anisph::linalg::{amg::Amg, KrylovMethod, KrylovParams, LinearOperator, LinearSolver};
 use anisph::operators::GradientKind;
 use anisph::scheme::{SchemeKind, SphericalPart};
@@ -24,6 +24,9 @@ fn check<const D: usize>(d: &Discretisation<'_, D>, label: &str) -> anisph::Resu
     assert!(f.is_factored(), "{label}: the deviatoric part is factored");
     let spherical = assemble(&SphericalPart(d.scheme), d.ctx, d.cloud, d.problem, 1e-2)?;
     assert_eq!(f.system.matrix, spherical.matrix, "{label}: A_S");
+    // the count `auto` decides on equals the assembled spherical part's
+    let unbordered = spherical.neumann_parts().map_or(spherical.matrix.nnz(), |p| p.matrix.nnz());
+    assert_eq!(two_point_nnz(d), unbordered, "{label}: counted non-zeros");
     assert_eq!(f.system.unknowns, full.unknowns, "{label}: unknowns");
     assert_eq!(LinearOperator::nrows(&f), full.matrix.nrows(), "{label}");
     // the deviatoric part is not small: A_S alone is far from A
@@ -70,6 +73,12 @@ fn the_factored_operator_equals_the_assembled_matrix_in_2d() {
         let s = setup(P2, &N2, bc, scheme, gradient);
         let label = format!("{bc} {scheme} {gradient:?}");
         with_discretisation(&s, 20, |d| check(d, &label)).unwrap();
+    }
+    // the smooth map: widened quadratic rows at flux particles, with either gradient
+    for gradient in [GradientKind::Corrected, GradientKind::Quadratic] {
+        let mut s = setup(P2, &N2, "DNRN", SchemeKind::LvTensor, gradient);
+        s.distribution = anisph::cloud::Distribution::Smooth { amplitude: 0.1 };
+        with_discretisation(&s, 24, |d| check(d, "smooth map")).unwrap();
     }
 }
 
