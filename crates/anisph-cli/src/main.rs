@@ -21,7 +21,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Studies: `deck` (the Lukyanov-Vuik table; --dim 3), `distortion`, `layered`, `monotone`, or a case file.
-    Study(commands::study::StudyArgs),
+    Study(Box<commands::study::StudyArgs>),
     /// Solve a case at one level and print a summary (with the monotonicity line).
     Solve(commands::solve::SolveArgs),
     /// Monotonicity report (M-matrix, inverse sign, DMP, Bouchon) of a case's system.

@@ -1284,3 +1284,119 @@ fn no_output_writes_nothing_even_with_an_output_directory_and_conflicts_with_out
         assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
     }
 }
+
+/// Every flag of every study changes the run or is refused with exit code 2: the flags the
+/// studies used to accept and ignore (layered: --kappa, --kernel, --solver, --report, -q;
+/// distortion: --kernel, --solver; a case: --seed; monotone and deck: each other's flags).
+#[test]
+fn every_study_flag_changes_the_run_or_is_refused() {
+    let d = scratch("flags");
+    let run_json = |args: &[&str], name: &str| {
+        let j = d.join(name);
+        let mut a = args.to_vec();
+        let path = j.to_str().unwrap().to_string();
+        a.extend_from_slice(&["--json", &path]);
+        let out = anisph(&a);
+        assert_ok(&out);
+        read_json(&j)
+    };
+    // layered: kappa, kernel and solver reach the run (its JSON and its errors)
+    let base = [
+        "study",
+        "layered",
+        "--scheme",
+        "lv-tensor",
+        "--levels",
+        "12,16",
+    ];
+    let plain = run_json(&base, "l0.json");
+    let mut with = base.to_vec();
+    with.extend_from_slice(&[
+        "--kappa",
+        "1.6",
+        "--kernel",
+        "wendland-c2",
+        "--solver",
+        "direct",
+    ]);
+    let changed = run_json(&with, "l1.json");
+    assert_eq!(changed["discretisation"]["kappa"], 1.6);
+    assert_eq!(changed["discretisation"]["kernel"], "wendland-c2");
+    assert_eq!(changed["discretisation"]["solver"], "direct");
+    assert_ne!(plain["rows"][0]["err_p"], changed["rows"][0]["err_p"]);
+    for refused in [&["--report", "x"][..], &["-q"][..]] {
+        let mut a = base.to_vec();
+        a.extend_from_slice(refused);
+        let out = anisph(&a);
+        assert_eq!(out.status.code(), Some(2), "{refused:?}: {out:?}");
+    }
+    // distortion: kernel and solver reach the run
+    let base = [
+        "study",
+        "distortion",
+        "--scheme",
+        "lv-tensor",
+        "--kappa",
+        "1.3",
+        "--levels",
+        "8,12",
+        "--tensors",
+        "N",
+        "-q",
+    ];
+    let plain = run_json(&base, "d0.json");
+    let mut with = base.to_vec();
+    with.extend_from_slice(&["--kernel", "wendland-c2", "--solver", "gmres+ilu0"]);
+    let changed = run_json(&with, "d1.json");
+    assert_eq!(changed["parameters"]["kernel"], "wendland-c2");
+    assert_eq!(changed["parameters"]["solver"], "gmres+ilu0");
+    assert_ne!(plain["rows"][0]["err_p"], changed["rows"][0]["err_p"]);
+    // a case: --seed redraws its jitter, and is refused for a lattice
+    let p = d.join("case.toml");
+    std::fs::write(&p, GOOD).unwrap();
+    let case = p.to_str().unwrap();
+    let seven = run_json(&["study", case, "-q"], "c0.json");
+    let two = run_json(&["study", case, "--seed", "2", "-q"], "c1.json");
+    assert_ne!(
+        seven["rows"][0]["levels"][0]["err_p"],
+        two["rows"][0]["levels"][0]["err_p"]
+    );
+    let lattice = d.join("lattice.toml");
+    std::fs::write(
+        &lattice,
+        GOOD.replace("distribution = \"jitter\"\namplitude = 0.1\n", ""),
+    )
+    .unwrap();
+    let out = anisph(&["study", lattice.to_str().unwrap(), "--seed", "2", "-q"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not jittered"));
+    // the sweeps do not take each other's flags
+    for args in [
+        vec!["study", "monotone", "--kappa", "1.6"],
+        vec!["study", "monotone", "--solver", "direct"],
+        vec!["study", "deck", "--n-check", "8"],
+        vec!["study", "deck", "--seeds", "1,2"],
+        vec!["study", "layered", "--tensors", "N"],
+        vec!["monotone", case, "--solver", "direct"],
+    ] {
+        let out = anisph(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {out:?}");
+    }
+    // solve and monotone take the choices: --kappa changes the neighbour count they print
+    let neighbours = |args: &[&str]| {
+        let out = anisph(args);
+        assert_ok(&out);
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .find(|l| l.contains("neighbours per particle"))
+            .unwrap_or_default()
+            .to_string()
+    };
+    let solve = ["solve", case, "--no-monotone", "--no-output"];
+    let mut wider = solve.to_vec();
+    wider.extend_from_slice(&["--kappa", "1.6"]);
+    assert_ne!(neighbours(&solve), neighbours(&wider));
+    let out = anisph(&["monotone", case, "--kappa", "1.6", "--n", "10"]);
+    assert_ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("kappa 1.6"));
+}

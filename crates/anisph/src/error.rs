@@ -228,7 +228,7 @@ impl Error {
     }
 
     /// An invalid parameter.
-    pub(crate) fn parameter(name: impl Into<String>, message: impl Into<String>) -> Self {
+    pub fn parameter(name: impl Into<String>, message: impl Into<String>) -> Self {
         Error::InvalidParameter {
             name: name.into(),
             message: message.into(),

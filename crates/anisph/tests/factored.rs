@@ -25,7 +25,9 @@ fn check<const D: usize>(d: &Discretisation<'_, D>, label: &str) -> anisph::Resu
     let spherical = assemble(&SphericalPart(d.scheme), d.ctx, d.cloud, d.problem, 1e-2)?;
     assert_eq!(f.system.matrix, spherical.matrix, "{label}: A_S");
     // the count `auto` decides on equals the assembled spherical part's
-    let unbordered = spherical.neumann_parts().map_or(spherical.matrix.nnz(), |p| p.matrix.nnz());
+    let unbordered = spherical
+        .neumann_parts()
+        .map_or(spherical.matrix.nnz(), |p| p.matrix.nnz());
     assert_eq!(two_point_nnz(d), unbordered, "{label}: counted non-zeros");
     assert_eq!(f.system.unknowns, full.unknowns, "{label}: unknowns");
     assert_eq!(LinearOperator::nrows(&f), full.matrix.nrows(), "{label}");

@@ -39,8 +39,14 @@ fn harmonic_schemes_converge_across_a_jump_at_first_order_or_better() {
             ..TwoLayer::default()
         };
         let variants: Vec<_> = schemes.into_iter().map(variant).collect();
-        let rows =
-            layered::run(&test, &variants, &[Distribution::Uniform], &[20, 60, 100]).unwrap();
+        let rows = layered::run(
+            &test,
+            &variants,
+            &[Distribution::Uniform],
+            &[20, 60, 100],
+            &Default::default(),
+        )
+        .unwrap();
         for r in rows {
             let ap = r.alpha_p.unwrap();
             assert!(ap >= 0.9, "ratio {ratio}, {}: alpha_p = {ap}", r.scheme);
@@ -69,7 +75,9 @@ fn harmonic_schemes_converge_across_a_jump_on_jittered_clouds() {
                 amplitude: 0.3,
                 seed,
             }];
-            for r in layered::run(&test, &variants, &d, &[20, 60, 100]).unwrap() {
+            for r in
+                layered::run(&test, &variants, &d, &[20, 60, 100], &Default::default()).unwrap()
+            {
                 let ap = r.alpha_p.unwrap();
                 assert!(
                     ap >= 0.6,
@@ -93,6 +101,7 @@ fn seibold_refuses_a_discontinuous_medium() {
         &[variant(SchemeKind::Seibold)],
         &[Distribution::Uniform],
         &[20],
+        &Default::default(),
     )
     .unwrap();
     let why = rows[0].not_applicable.as_deref().unwrap();

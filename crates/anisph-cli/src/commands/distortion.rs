@@ -9,28 +9,79 @@ use anyhow::{Context, Result};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// What the command line chose.
-pub struct Options {
-    /// Levels (default 20, 40, 80).
-    pub levels: Option<Vec<usize>>,
+/// Arguments of `anisph study distortion`.
+#[derive(clap::Args)]
+pub struct DistortionArgs {
+    /// One scheme (with `--gradient`) instead of all of them (each with the corrected gradient,
+    /// and `lv-tensor` with the quadratic one too).
+    #[arg(long)]
+    scheme: Option<SchemeKind>,
+    /// The gradient: of the one scheme, or keeps the schemes with this gradient.
+    #[arg(long)]
+    gradient: Option<GradientKind>,
     /// One kappa instead of 1.3 and 1.6.
-    pub kappa: Option<f64>,
-    /// One scheme instead of all.
-    pub scheme: Option<SchemeKind>,
-    /// Its gradient.
-    pub gradient: Option<GradientKind>,
-    /// Jitter seed (when `seeds` is not given).
-    pub seed: u64,
-    /// Several jitter seeds: medians and spreads.
-    pub seeds: Option<Vec<u64>>,
-    /// Tensors instead of all four.
-    pub tensors: Option<Vec<String>>,
-    /// JSON output.
-    pub json: Option<PathBuf>,
-    /// Plot folder.
-    pub plot: Option<PathBuf>,
+    #[arg(long, allow_negative_numbers = true)]
+    kappa: Option<f64>,
+    /// Kernel: cubic-spline (default) or wendland-c2.
+    #[arg(long)]
+    kernel: Option<anisph::kernel::KernelKind>,
+    #[arg(long, help = super::SOLVER_HELP)]
+    solver: Option<anisph::linalg::SolverKind>,
+    /// Levels n, comma separated (default 20,40,80).
+    #[arg(long, value_delimiter = ',')]
+    levels: Option<Vec<usize>>,
+    /// Seed of the jitter (default 7).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Several jitter seeds, comma separated: medians and spreads.
+    #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
+    seeds: Option<Vec<u64>>,
+    /// Tensors, comma separated, among D, N, mI, mN (default all four).
+    #[arg(long, value_delimiter = ',')]
+    tensors: Option<Vec<String>>,
+    /// Write the results as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Write the plots (alpha_p against the amplitude, one PNG per tensor, kappa and family) to
+    /// DIR.
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
     /// No progress bar.
-    pub quiet: bool,
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+impl DistortionArgs {
+    /// The sweep these arguments choose.
+    fn params(&self) -> Result<DistortionParams> {
+        let mut p = DistortionParams::with_seed(self.seed.unwrap_or(7));
+        if let Some(s) = &self.seeds {
+            p.seeds = s.clone();
+        }
+        if let Some(t) = &self.tensors {
+            for name in t {
+                distortion::tensor_formulas(name)?;
+            }
+            p.tensors = t.clone();
+        }
+        if let Some(l) = &self.levels {
+            p.levels = l.clone();
+        }
+        if let Some(k) = self.kappa {
+            p.kappas = vec![k];
+        }
+        p.kernel = self.kernel.unwrap_or(p.kernel);
+        p.solver = self.solver.unwrap_or(p.solver);
+        if let Some(s) = self.scheme {
+            p.variants = vec![Variant {
+                scheme: s,
+                gradient: self.gradient.unwrap_or_default(),
+            }];
+        } else if let Some(g) = self.gradient {
+            p.variants.retain(|v| v.gradient == g);
+        }
+        Ok(p)
+    }
 }
 
 fn cell(v: Option<f64>) -> String {
@@ -38,31 +89,20 @@ fn cell(v: Option<f64>) -> String {
 }
 
 /// Runs the sweep and prints one table per (tensor, kappa).
-pub fn run(o: &Options) -> Result<()> {
-    let mut p = DistortionParams::with_seed(o.seed);
-    if let Some(s) = &o.seeds {
-        p.seeds = s.clone();
+pub fn run(o: &DistortionArgs) -> Result<()> {
+    super::Choices {
+        kappa: o.kappa,
+        ..Default::default()
     }
-    if let Some(t) = &o.tensors {
-        for name in t {
-            distortion::tensor_formulas(name)?;
-        }
-        p.tensors = t.clone();
+    .check()?;
+    super::check_levels(&o.levels)?;
+    if let Some(path) = &o.json {
+        super::check_output_file(path)?;
     }
-    if let Some(l) = &o.levels {
-        p.levels = l.clone();
+    if let Some(dir) = &o.report {
+        super::check_output_dir(dir)?;
     }
-    if let Some(k) = o.kappa {
-        p.kappas = vec![k];
-    }
-    if let Some(s) = o.scheme {
-        p.variants = vec![Variant {
-            scheme: s,
-            gradient: o.gradient.unwrap_or_default(),
-        }];
-    } else if let Some(g) = o.gradient {
-        p.variants.retain(|v| v.gradient == g);
-    }
+    let p = o.params()?;
     let lv: Vec<String> = p.levels.iter().map(|n| n.to_string()).collect();
     println!("anisph study distortion: how particle irregularity affects each scheme");
     println!(
@@ -82,9 +122,11 @@ pub fn run(o: &Options) -> Result<()> {
         println!("  jitter cells: the median over the seeds; the spread (lowest-highest alpha_p) follows each table");
     }
     println!(
-        "  levels n = {}, kappa {}, {} studies; cells: alpha_p / alpha_u (least-squares fit over the levels)",
+        "  levels n = {}, kappa {}, kernel {}, solver {}, {} studies; cells: alpha_p / alpha_u (least-squares fit over the levels)",
         lv.join(","),
         p.kappas.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(" and "),
+        p.kernel,
+        p.solver.label(),
         p.len()
     );
     println!();
@@ -160,7 +202,7 @@ pub fn run(o: &Options) -> Result<()> {
             println!();
         }
     }
-    if let Some(dir) = &o.plot {
+    if let Some(dir) = &o.report {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         for &kappa in &p.kappas {
             for t in &p.tensors {

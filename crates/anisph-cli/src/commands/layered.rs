@@ -2,32 +2,65 @@
 
 use anisph::analysis::distortion::{DistortionParams, Variant};
 use anisph::analysis::layered::{self, TwoLayer};
+use anisph::analysis::study::Discretising;
 use anisph::cloud::Distribution;
 use anisph::io::write_atomic;
 use anyhow::{Context, Result};
 
-/// Runs the test and prints the table.
-pub fn run(
-    interface: Option<f64>,
-    ratio: Option<f64>,
+/// Arguments of `anisph study layered`.
+#[derive(clap::Args)]
+pub struct LayeredArgs {
+    #[command(flatten)]
+    choices: super::Choices,
+    #[arg(long, help = super::SOLVER_HELP)]
+    solver: Option<anisph::linalg::SolverKind>,
+    /// Levels n, comma separated (default 20,60,100).
+    #[arg(long, value_delimiter = ',')]
     levels: Option<Vec<usize>>,
-    scheme: Option<anisph::scheme::SchemeKind>,
-    gradient: Option<anisph::operators::GradientKind>,
-    seed: u64,
-    json: Option<&std::path::Path>,
-) -> Result<()> {
+    /// Position x = a of the interface (default 0.525).
+    #[arg(long)]
+    interface: Option<f64>,
+    /// M_yy/M_xx in both layers (default 0.25; 1 = isotropic layers).
+    #[arg(long)]
+    ratio: Option<f64>,
+    /// Write the results as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<std::path::PathBuf>,
+}
+
+/// Runs the test and prints the table.
+pub fn run(args: &LayeredArgs) -> Result<()> {
+    let c = &args.choices;
+    c.check()?;
+    super::check_levels(&args.levels)?;
+    if let Some(path) = &args.json {
+        super::check_output_file(path)?;
+    }
     let test = TwoLayer {
-        ratio: ratio.unwrap_or(0.25),
-        interface: interface.unwrap_or(TwoLayer::default().interface),
+        ratio: args.ratio.unwrap_or(0.25),
+        interface: args.interface.unwrap_or(TwoLayer::default().interface),
         ..TwoLayer::default()
     };
-    let levels = levels.unwrap_or_else(|| vec![20, 60, 100]);
-    let variants = match scheme {
+    let seed = c.seed.unwrap_or(7);
+    let levels = args.levels.clone().unwrap_or_else(|| vec![20, 60, 100]);
+    let variants = match c.scheme {
         Some(s) => vec![Variant {
             scheme: s,
-            gradient: gradient.unwrap_or_default(),
+            gradient: c.gradient.unwrap_or_default(),
         }],
-        None => DistortionParams::with_seed(seed).variants,
+        None => {
+            let mut all = DistortionParams::with_seed(seed).variants;
+            if let Some(g) = c.gradient {
+                all.retain(|v| v.gradient == g);
+            }
+            all
+        }
+    };
+    let defaults = Discretising::default();
+    let choices = Discretising {
+        kappa: c.kappa.unwrap_or(defaults.kappa),
+        kernel: c.kernel.unwrap_or(defaults.kernel),
+        solver: args.solver.unwrap_or(defaults.solver),
     };
     let distributions = [
         Distribution::Uniform,
@@ -47,9 +80,16 @@ pub fn run(
         c = test.contrast
     );
     println!("  p = {} (continuous p and normal flux)", test.exact());
-    println!("  levels n = {}, kappa 1.3; interface error: max |p_h - p| within 2h of x = {}, relative to max |p| (finest level)", lv.join(","), test.interface);
+    println!(
+        "  levels n = {}, kappa {}, kernel {}, solver {}; interface error: max |p_h - p| within 2h of x = {}, relative to max |p| (finest level)",
+        lv.join(","),
+        choices.kappa,
+        choices.kernel,
+        choices.solver.label(),
+        test.interface
+    );
     println!();
-    let rows = layered::run(&test, &variants, &distributions, &levels)?;
+    let rows = layered::run(&test, &variants, &distributions, &levels, &choices)?;
     let w = rows
         .iter()
         .map(|r| r.scheme.len())
@@ -86,9 +126,10 @@ pub fn run(
         );
     }
     println!("\n  lv-spherical has no deviatoric part: it is inconsistent for anisotropic layers (a diagnostic scheme).");
-    if let Some(path) = json {
+    if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&serde_json::json!({
-            "study": "layered", "test": test, "exact": test.exact(), "levels": levels, "rows": rows,
+            "study": "layered", "test": test, "exact": test.exact(), "levels": levels,
+            "discretisation": choices.json(), "rows": rows,
         }))
         .context("serialising the study")?;
         write_atomic(path, text.as_bytes())?;

@@ -1,4 +1,4 @@
-//! The subcommands.
+//! The subcommands, and the choices they share ([`Choices`], applied to a case in one place).
 
 pub mod bench;
 pub mod distortion;
@@ -8,6 +8,100 @@ pub mod plot;
 pub mod schemes;
 pub mod solve;
 pub mod study;
+
+/// The discretisation choices a command can override: each applies to what the command runs
+/// (a case: [`Choices::apply`]), and a flag that would change nothing is an input error.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct Choices {
+    /// Scheme (see `anisph schemes`); default: the case's, else lukyanov-vuik.
+    #[arg(long)]
+    pub scheme: Option<anisph::scheme::SchemeKind>,
+    /// Kernel: cubic-spline (default) or wendland-c2.
+    #[arg(long)]
+    pub kernel: Option<anisph::kernel::KernelKind>,
+    /// Gradient of the velocity and the deviatoric part: corrected (default) or quadratic.
+    #[arg(long)]
+    pub gradient: Option<anisph::operators::GradientKind>,
+    /// kappa = h/dx; default 1.3, or the case's.
+    #[arg(long, allow_negative_numbers = true)]
+    pub kappa: Option<f64>,
+    /// Seed of the jitter (default 7, or the case's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl Choices {
+    /// The checks no run needs to start for: kappa positive.
+    ///
+    /// # Errors
+    /// An input error naming the flag.
+    pub fn check(&self) -> anyhow::Result<()> {
+        if let Some(k) = self.kappa {
+            if !(k.is_finite() && k > 0.0) {
+                anyhow::bail!(anisph::Error::parameter(
+                    "kappa",
+                    format!("must be positive, got {k}")
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Applies the choices to `case`, and `solver` if given (through [`anisph::io::Case::set_solver`], which
+    /// refuses a `[solver]` key it would leave without effect).
+    ///
+    /// # Errors
+    /// [`Choices::check`]'s, `--seed` for a case whose particles are not jittered, and
+    /// [`anisph::io::Case::set_solver`]'s.
+    pub fn apply(
+        &self,
+        case: &mut anisph::io::Case,
+        solver: Option<anisph::linalg::SolverKind>,
+    ) -> anyhow::Result<()> {
+        self.check()?;
+        case.scheme = self.scheme.unwrap_or(case.scheme);
+        case.kernel = self.kernel.unwrap_or(case.kernel);
+        case.gradient = self.gradient.unwrap_or(case.gradient);
+        case.kappa = self.kappa.unwrap_or(case.kappa);
+        if let Some(seed) = self.seed {
+            match &mut case.distribution {
+                anisph::cloud::Distribution::Jitter { seed: s, .. } if case.points.is_none() => {
+                    *s = seed;
+                }
+                _ => anyhow::bail!(anisph::Error::parameter(
+                    "seed",
+                    format!(
+                        "--seed has no effect: the particles of {} are not jittered",
+                        case.source
+                    )
+                )),
+            }
+        }
+        if let Some(s) = solver {
+            case.set_solver(s)?;
+        }
+        Ok(())
+    }
+}
+
+/// `--solver`'s help: every command that solves has it.
+pub const SOLVER_HELP: &str = "Linear solver: auto (default: LU for small systems, GMRES+AMG above), direct, gmres, bicgstab, cg, or METHOD+PRECONDITIONER (gmres+ilu0, bicgstab+jacobi, ...); with the `hypre` feature also hypre-gmres, hypre-bicgstab, hypre-amg and gmres+boomeramg";
+
+/// `--levels N,N,...`, checked: at least one level, each at least 2.
+///
+/// # Errors
+/// An input error naming `levels`.
+pub fn check_levels(levels: &Option<Vec<usize>>) -> anyhow::Result<()> {
+    match levels {
+        Some(l) if l.is_empty() || l.iter().any(|&n| n < 2) => {
+            anyhow::bail!(anisph::Error::parameter(
+                "levels",
+                "need at least one level, each n >= 2"
+            ))
+        }
+        _ => Ok(()),
+    }
+}
 
 /// A spinner line on stderr with the elapsed time and `template`'s fields after it (indicatif
 /// draws it only when stderr is a terminal), or a hidden one when `quiet`.

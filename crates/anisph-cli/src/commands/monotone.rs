@@ -16,9 +16,8 @@ use std::path::PathBuf;
 pub struct MonotoneArgs {
     /// The case file (TOML); its `n`, else its first level, is analysed.
     case: PathBuf,
-    /// Scheme (default: the case's).
-    #[arg(long)]
-    scheme: Option<SchemeKind>,
+    #[command(flatten)]
+    choices: super::Choices,
     /// Cells per side (default: the case's `n` or first level).
     #[arg(long)]
     n: Option<usize>,
@@ -123,9 +122,8 @@ fn solver_label(s: &anisph::linalg::SolverKind) -> String {
 /// `anisph monotone CASE.toml`.
 pub fn run(args: &MonotoneArgs) -> Result<()> {
     let mut case = Case::from_path(&args.case)?;
-    if let Some(s) = args.scheme {
-        case.scheme = s;
-    }
+    // the analysis solves with its own solver (auto to 1e-13), so there is no --solver here
+    args.choices.apply(&mut case, None)?;
     let n = super::cells_per_side(args.n, &case)?;
     if let Some(path) = &args.json {
         super::check_output_file(path)?;
@@ -161,20 +159,27 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
     Ok(())
 }
 
-/// Options of `anisph study monotone`.
-pub struct StudyOptions {
-    /// Convergence levels of the sweep.
-    pub levels: Vec<usize>,
-    /// Cells per side of the monotonicity checks of the sweep.
-    pub n_check: usize,
+/// Arguments of `anisph study monotone`.
+#[derive(clap::Args)]
+pub struct StudyArgs {
+    /// One scheme instead of all.
+    #[arg(long)]
+    scheme: Option<SchemeKind>,
+    /// Convergence levels of the sweep, comma separated (default 20,40,80).
+    #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
+    levels: Vec<usize>,
+    /// Cells per side of the sweep's monotonicity checks.
+    #[arg(long, default_value_t = 16)]
+    n_check: usize,
     /// Cells per side of the rotated test.
-    pub n_rotated: usize,
-    /// Schemes.
-    pub schemes: Vec<SchemeKind>,
-    /// JSON output.
-    pub json: Option<PathBuf>,
+    #[arg(long, default_value_t = 40)]
+    n_rotated: usize,
+    /// Write the results as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
     /// No progress bar.
-    pub quiet: bool,
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 fn yes(b: bool) -> &'static str {
@@ -186,7 +191,14 @@ fn yes(b: bool) -> &'static str {
 }
 
 /// `anisph study monotone`.
-pub fn study(o: &StudyOptions) -> Result<()> {
+pub fn study(o: &StudyArgs) -> Result<()> {
+    super::check_levels(&Some(o.levels.clone()))?;
+    if let Some(path) = &o.json {
+        super::check_output_file(path)?;
+    }
+    let schemes = o
+        .scheme
+        .map_or_else(|| SchemeKind::ALL.to_vec(), |s| vec![s]);
     let ratios = [1.0, 2.0, 4.0, 10.0, 100.0, 1000.0];
     let angles = [0.0, 30.0, 45.0];
     let jitter = Distribution::Jitter {
@@ -201,7 +213,7 @@ pub fn study(o: &StudyOptions) -> Result<()> {
         "         convergence on SPEC 5.3's problem, uniform, levels {}; kappa 1.3, cubic spline",
         lv.join(",")
     );
-    let total = o.schemes.len() * (2 + ratios.len() * angles.len());
+    let total = schemes.len() * (2 + ratios.len() * angles.len());
     let pb = if o.quiet {
         ProgressBar::hidden()
     } else {
@@ -212,7 +224,7 @@ pub fn study(o: &StudyOptions) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut rotated: Vec<RotatedRow> = Vec::new();
-    for &s in &o.schemes {
+    for &s in &schemes {
         for dist in [Distribution::Uniform, jitter] {
             pb.set_message(format!("rotated test, {s}, {dist}"));
             rotated.push(rotated_test(s, dist, o.n_rotated, 1000.0)?);
@@ -220,7 +232,7 @@ pub fn study(o: &StudyOptions) -> Result<()> {
         }
     }
     let mut sweep: Vec<SweepRow> = Vec::new();
-    for &s in &o.schemes {
+    for &s in &schemes {
         for &ratio in &ratios {
             for &angle in &angles {
                 pb.set_message(format!("sweep, {s}, ratio {ratio} at {angle} deg"));

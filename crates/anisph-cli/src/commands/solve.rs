@@ -5,7 +5,6 @@ use anisph::analysis::monotone::{analyse, MonotoneParams};
 use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
 use anisph::io::case::OutputOptions;
 use anisph::io::{csv, mtx, output, vtk, Case};
-use anisph::scheme::SchemeKind;
 use anisph::solve::DeviatoricForm;
 use anyhow::Result;
 use indicatif::ProgressBar;
@@ -30,13 +29,9 @@ pub struct SolveArgs {
     /// Cells per side (default: the case's `n`, else its first level).
     #[arg(long)]
     n: Option<usize>,
-    /// Scheme (default: the case's).
-    #[arg(long)]
-    scheme: Option<SchemeKind>,
-    /// Linear solver (default: the case's, else auto): auto, direct, gmres, bicgstab, cg, or
-    /// METHOD+PRECONDITIONER (gmres+amg, gmres+ilu0, bicgstab+jacobi, ...); with the `hypre`
-    /// feature also hypre-gmres, hypre-bicgstab, hypre-amg and gmres+boomeramg.
-    #[arg(long)]
+    #[command(flatten)]
+    choices: super::Choices,
+    #[arg(long, help = super::SOLVER_HELP)]
     solver: Option<anisph::linalg::SolverKind>,
     /// How GMRES/BiCGStab + AMG of the spherical part apply a full scheme's deviatoric part:
     /// `factored` (Div M_D Grad as a product, not multiplied out) or `assembled` (default: the
@@ -185,15 +180,9 @@ fn solve<const D: usize>(
 /// Runs the solve and prints the summary.
 pub fn run(args: &SolveArgs) -> Result<()> {
     let mut case = Case::from_path(&args.case)?;
-    if let Some(s) = args.scheme {
-        case.scheme = s;
-    }
-    if let Some(s) = args.solver {
-        case.solver = s;
-    }
+    args.choices.apply(&mut case, args.solver)?;
     if let Some(f) = args.deviatoric {
-        case.solve_options.deviatoric = f;
-        case.solve_options.check(case.solver, &["--deviatoric"])?;
+        case.set_deviatoric(f)?;
     }
     let n = super::cells_per_side(args.n, &case)?;
     let out = if args.no_output {

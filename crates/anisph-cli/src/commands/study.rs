@@ -1,75 +1,95 @@
-//! `anisph study deck|CASE.toml`: convergence studies with the deck's table beside ours.
+//! `anisph study`: convergence studies. `study CASE.toml` runs a case over its levels;
+//! `study deck | distortion | layered | monotone` are subcommands, each with the flags it uses.
 
+use super::{check_levels, Choices, SOLVER_HELP};
 use anisph::analysis::deck::{self, DeckParams};
 use anisph::analysis::study::{run_levels, StudyReport, StudyRow};
 use anisph::analysis::{LevelResult, Setup};
 use anisph::io::{write_atomic, Case};
-use anisph::kernel::KernelKind;
-use anisph::scheme::SchemeKind;
+use anisph::linalg::SolverKind;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
 /// Arguments of `anisph study`.
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct StudyArgs {
-    /// `deck` for the deck's table (SPEC §5.3 set-up; `--dim 3` for the cube), `distortion`
-    /// for the irregularity sweep, `layered` for the two-layer jump test, `monotone` for the
-    /// monotonicity studies, or a case file (TOML).
-    target: String,
-    /// Scheme (see `anisph schemes`); default lukyanov-vuik, or the case's.
-    #[arg(long)]
-    scheme: Option<SchemeKind>,
-    /// Kernel: cubic-spline (default) or wendland-c2.
-    #[arg(long)]
-    kernel: Option<KernelKind>,
-    /// Gradient of the velocity and the deviatoric part: corrected (default) or quadratic.
-    #[arg(long)]
-    gradient: Option<anisph::operators::GradientKind>,
-    /// kappa = h/dx; default 1.3, or the case's.
-    #[arg(long, allow_negative_numbers = true)]
-    kappa: Option<f64>,
-    /// Levels n (cells per side), comma separated; default 20,40,80,160 for deck.
+    #[command(subcommand)]
+    study: Option<Study>,
+    /// A case file (TOML): its convergence study over its `levels`.
+    #[arg(required = true)]
+    case: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
+    #[command(flatten)]
+    out: Outputs,
+}
+
+/// The studies with their own set-up.
+#[derive(clap::Subcommand)]
+enum Study {
+    /// The deck's convergence table (docs/method.md §10 set-up); --dim 3 for the unit cube.
+    Deck(DeckArgs),
+    /// How particle irregularity affects each scheme (jitter, smooth map, four tensors).
+    Distortion(super::distortion::DistortionArgs),
+    /// The two-layer test: a tensor jump across x = a, for every scheme.
+    Layered(super::layered::LayeredArgs),
+    /// The monotonicity studies: the rotated test and the anisotropy sweep.
+    Monotone(super::monotone::StudyArgs),
+}
+
+/// What a convergence study runs: the choices, the solver, the levels.
+#[derive(clap::Args)]
+struct RunArgs {
+    #[command(flatten)]
+    choices: Choices,
+    #[arg(long, help = SOLVER_HELP)]
+    solver: Option<SolverKind>,
+    /// Levels n (cells per side), comma separated; default: the case's, or 20,40,80,160 for
+    /// the deck (12,16,24,32,48 in 3D).
     #[arg(long, value_delimiter = ',')]
     levels: Option<Vec<usize>>,
-    /// monotone: cells per side of the sweep's monotonicity checks (default 16).
-    #[arg(long, default_value_t = 16)]
-    n_check: usize,
-    /// monotone: cells per side of the rotated test (default 40).
-    #[arg(long, default_value_t = 40)]
-    n_rotated: usize,
-    /// Linear solver: auto (default: LU for small systems, GMRES+AMG above), direct, gmres,
-    /// bicgstab, cg, or METHOD+PRECONDITIONER (gmres+ilu0, bicgstab+jacobi, ...); with the
-    /// `hypre` feature also hypre-gmres, hypre-bicgstab, hypre-amg and gmres+boomeramg.
-    #[arg(long)]
-    solver: Option<anisph::linalg::SolverKind>,
-    /// deck: dimension 2 (the deck's table) or 3 (the unit cube, D = diag(1, 1/2, 1/4)).
-    #[arg(long, default_value_t = 2)]
-    dim: usize,
-    /// layered: position x = a of the interface (default 0.53).
-    #[arg(long)]
-    interface: Option<f64>,
-    /// layered: M_yy/M_xx in both layers (default 0.25; 1 = isotropic layers).
-    #[arg(long)]
-    ratio: Option<f64>,
-    /// Seed of the jitter (deck study; default 7).
-    #[arg(long)]
-    seed: Option<u64>,
-    /// distortion: several jitter seeds, comma separated (medians and spreads).
-    #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
-    seeds: Option<Vec<u64>>,
-    /// distortion: tensors, comma separated, among D, N, mI, mN (default all four).
-    #[arg(long, value_delimiter = ',')]
-    tensors: Option<Vec<String>>,
+}
+
+/// Where a convergence study writes.
+#[derive(clap::Args)]
+struct Outputs {
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
-    /// Write an HTML report with convergence plots (PNG and SVG) to DIR.
+    /// Write an HTML report with convergence plots (PNG and SVG) and the monotonicity of each
+    /// row to DIR.
     #[arg(long, value_name = "DIR")]
     report: Option<PathBuf>,
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+}
+
+impl Outputs {
+    /// Before hours of solves: the outputs must be writable.
+    fn check(&self) -> Result<()> {
+        if let Some(path) = &self.json {
+            super::check_output_file(path)?;
+        }
+        if let Some(dir) = &self.report {
+            super::check_output_dir(dir)?;
+        }
+        Ok(())
+    }
+}
+
+/// Arguments of `anisph study deck`.
+#[derive(clap::Args)]
+struct DeckArgs {
+    /// Dimension: 2 (the deck's table) or 3 (the unit cube, D = diag(1, 1/2, 1/4)).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+    dim: u8,
+    #[command(flatten)]
+    run: RunArgs,
+    #[command(flatten)]
+    out: Outputs,
 }
 
 pub(crate) fn progress(total: usize, quiet: bool) -> ProgressBar {
@@ -88,83 +108,39 @@ pub(crate) fn progress(total: usize, quiet: bool) -> ProgressBar {
 
 /// Runs the study.
 pub fn run(args: &StudyArgs) -> Result<()> {
-    if let Some(k) = args.kappa {
-        if !(k.is_finite() && k > 0.0) {
-            bail!(anisph::Error::InvalidParameter {
-                name: "kappa".into(),
-                message: format!("must be positive, got {k}")
-            });
+    match &args.study {
+        Some(Study::Deck(deck)) => convergence(&deck.run, &deck.out, |run, quiet, monotone| {
+            run_deck(run, deck.dim, quiet, monotone)
+        }),
+        Some(Study::Distortion(d)) => super::distortion::run(d),
+        Some(Study::Layered(l)) => super::layered::run(l),
+        Some(Study::Monotone(m)) => super::monotone::study(m),
+        None => {
+            let case = args.case.as_ref().expect("clap requires the case");
+            convergence(&args.run, &args.out, |run, quiet, monotone| {
+                run_case(case, run, quiet, monotone)
+            })
         }
     }
-    if let Some(l) = &args.levels {
-        if l.is_empty() || l.iter().any(|&n| n < 2) {
-            bail!(anisph::Error::InvalidParameter {
-                name: "levels".into(),
-                message: "need at least one level, each n >= 2".into()
-            });
-        }
-    }
-    // before hours of solves: the outputs must be writable
-    if let Some(path) = &args.json {
-        super::check_output_file(path)?;
-    }
-    if let Some(dir) = &args.report {
-        super::check_output_dir(dir)?;
-    }
-    if args.target != "distortion" && (args.seeds.is_some() || args.tensors.is_some()) {
-        bail!(anisph::Error::InvalidParameter {
-            name: "seeds/tensors".into(),
-            message: "--seeds and --tensors belong to `study distortion`".into()
-        });
-    }
-    if args.target == "distortion" {
-        return crate::commands::distortion::run(&crate::commands::distortion::Options {
-            levels: args.levels.clone(),
-            kappa: args.kappa,
-            scheme: args.scheme,
-            gradient: args.gradient,
-            seed: args.seed.unwrap_or(7),
-            seeds: args.seeds.clone(),
-            tensors: args.tensors.clone(),
-            json: args.json.clone(),
-            plot: args.report.clone(),
-            quiet: args.quiet,
-        });
-    }
-    if args.target == "layered" {
-        return crate::commands::layered::run(
-            args.interface,
-            args.ratio,
-            args.levels.clone(),
-            args.scheme,
-            args.gradient,
-            args.seed.unwrap_or(7),
-            args.json.as_deref(),
-        );
-    }
-    if args.target == "monotone" {
-        return crate::commands::monotone::study(&crate::commands::monotone::StudyOptions {
-            levels: args.levels.clone().unwrap_or_else(|| vec![20, 40, 80]),
-            n_check: args.n_check,
-            n_rotated: args.n_rotated,
-            schemes: args
-                .scheme
-                .map_or_else(|| SchemeKind::ALL.to_vec(), |s| vec![s]),
-            json: args.json.clone(),
-            quiet: args.quiet,
-        });
-    }
-    let (report, header, monotone) = if args.target == "deck" {
-        run_deck(args)?
-    } else {
-        run_case(args)?
-    };
+}
+
+/// A convergence study: checks, runs `study` (with the progress bar unless quiet, and the
+/// monotonicity of each row where a report is written), prints the table, writes the outputs.
+fn convergence(
+    run: &RunArgs,
+    out: &Outputs,
+    study: impl FnOnce(&RunArgs, bool, bool) -> Result<(StudyReport, Vec<String>, Summaries)>,
+) -> Result<()> {
+    run.choices.check()?;
+    check_levels(&run.levels)?;
+    out.check()?;
+    let (report, header, monotone) = study(run, out.quiet, out.report.is_some())?;
     print_table(&report);
-    if let Some(dir) = &args.report {
+    if let Some(dir) = &out.report {
         crate::report::write(dir, &report, &header, &monotone)?;
         println!("\nwrote the report {}", dir.join("index.html").display());
     }
-    if let Some(path) = &args.json {
+    if let Some(path) = &out.json {
         let text = serde_json::to_string_pretty(&report).context("serialising the report")?;
         write_atomic(path, text.as_bytes())?;
         println!("\nwrote {}", path.display());
@@ -219,30 +195,33 @@ fn run_rows<const D: usize>(
     Ok((out, summaries))
 }
 
-fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
+fn run_deck(
+    run: &RunArgs,
+    dim: u8,
+    quiet: bool,
+    monotone: bool,
+) -> Result<(StudyReport, Vec<String>, Summaries)> {
     let defaults = DeckParams::default();
+    let c = &run.choices;
     let params = DeckParams {
-        kappa: args.kappa.unwrap_or(defaults.kappa),
-        seed: args.seed.unwrap_or(defaults.seed),
-        scheme: args.scheme.unwrap_or(defaults.scheme),
-        kernel: args.kernel.unwrap_or(defaults.kernel),
-        gradient: args.gradient.unwrap_or(defaults.gradient),
-        solver: args.solver.unwrap_or(defaults.solver),
+        kappa: c.kappa.unwrap_or(defaults.kappa),
+        seed: c.seed.unwrap_or(defaults.seed),
+        scheme: c.scheme.unwrap_or(defaults.scheme),
+        kernel: c.kernel.unwrap_or(defaults.kernel),
+        gradient: c.gradient.unwrap_or(defaults.gradient),
+        solver: run.solver.unwrap_or(defaults.solver),
         ..defaults
     };
-    if args.dim == 3 {
-        return run_deck_3d(args, params);
+    if dim == 3 {
+        return run_deck_3d(run, params, quiet, monotone);
     }
-    if args.dim != 2 {
-        bail!(anisph::Error::InvalidParameter {
-            name: "dim".into(),
-            message: format!("the deck study runs in 2 or 3 dimensions, got {}", args.dim)
-        });
-    }
-    let levels = args.levels.clone().unwrap_or_else(|| vec![20, 40, 80, 160]);
+    let levels = run.levels.clone().unwrap_or_else(|| vec![20, 40, 80, 160]);
     let lv: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
     let mut header = Vec::new();
-    header.push("anisph study deck: the Lukyanov-Vuik table on SPEC 5.3's set-up".to_string());
+    header.push(
+        "anisph study deck: the Lukyanov-Vuik table on the set-up of docs/method.md §10"
+            .to_string(),
+    );
     header.push(format!(
         "  domain (0,1)^2, Dirichlet on all faces, p = {}",
         deck::EXACT
@@ -273,7 +252,7 @@ fn run_deck(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
         }),
         rows: Vec::new(),
     };
-    let (rows, summaries) = run_rows::<2>(rows, &levels, args.quiet, args.report.is_some())?;
+    let (rows, summaries) = run_rows::<2>(rows, &levels, quiet, monotone)?;
     Ok((StudyReport { rows, ..report }, header, summaries))
 }
 
@@ -295,10 +274,12 @@ fn deck_parameter_lines(params: &DeckParams, levels: &[String]) -> [String; 3] {
 }
 
 fn run_deck_3d(
-    args: &StudyArgs,
+    run: &RunArgs,
     params: DeckParams,
+    quiet: bool,
+    monotone: bool,
 ) -> Result<(StudyReport, Vec<String>, Summaries)> {
-    let levels = args
+    let levels = run
         .levels
         .clone()
         .unwrap_or_else(|| vec![12, 16, 24, 32, 48]);
@@ -331,7 +312,7 @@ fn run_deck_3d(
         .into_iter()
         .map(|(t, d, setup)| (t.to_string(), d.to_string(), None, setup))
         .collect();
-    let (rows, summaries) = run_rows::<3>(rows, &levels, args.quiet, args.report.is_some())?;
+    let (rows, summaries) = run_rows::<3>(rows, &levels, quiet, monotone)?;
     Ok((
         StudyReport {
             scheme: params.scheme.to_string(),
@@ -351,24 +332,15 @@ fn run_deck_3d(
     ))
 }
 
-fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
-    let mut case = Case::from_path(&PathBuf::from(&args.target))?;
-    if let Some(s) = args.scheme {
-        case.scheme = s;
-    }
-    if let Some(k) = args.kernel {
-        case.kernel = k;
-    }
-    if let Some(g) = args.gradient {
-        case.gradient = g;
-    }
-    if let Some(k) = args.kappa {
-        case.kappa = k;
-    }
-    if let Some(s) = args.solver {
-        case.solver = s;
-    }
-    if let Some(l) = &args.levels {
+fn run_case(
+    path: &std::path::Path,
+    run: &RunArgs,
+    quiet: bool,
+    monotone: bool,
+) -> Result<(StudyReport, Vec<String>, Summaries)> {
+    let mut case = Case::from_path(path)?;
+    run.choices.apply(&mut case, run.solver)?;
+    if let Some(l) = &run.levels {
         case.levels = l.clone();
     }
     if case.levels.is_empty() {
@@ -399,25 +371,24 @@ fn run_case(args: &StudyArgs) -> Result<(StudyReport, Vec<String>, Summaries)> {
     header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
     print_header(&header);
     let label = (case.tensor_label(), case.distribution.to_string());
-    let mono = args.report.is_some();
     let (rows, summaries) = match case.dimension {
         1 => run_rows::<1>(
             vec![(label.0, label.1, None, case.setup::<1>()?)],
             &case.levels,
-            args.quiet,
-            mono,
+            quiet,
+            monotone,
         )?,
         2 => run_rows::<2>(
             vec![(label.0, label.1, None, case.setup::<2>()?)],
             &case.levels,
-            args.quiet,
-            mono,
+            quiet,
+            monotone,
         )?,
         _ => run_rows::<3>(
             vec![(label.0, label.1, None, case.setup::<3>()?)],
             &case.levels,
-            args.quiet,
-            mono,
+            quiet,
+            monotone,
         )?,
     };
     let report = StudyReport {

@@ -55,6 +55,18 @@ pub struct DistortionParams {
     pub kappas: Vec<f64>,
     /// Refinement levels of every study (default 20, 40, 80).
     pub levels: Vec<usize>,
+    /// The kernel (default the cubic spline).
+    pub kernel: crate::kernel::KernelKind,
+    /// The linear solver (default `auto`).
+    #[serde(serialize_with = "solver_label")]
+    pub solver: crate::linalg::SolverKind,
+}
+
+fn solver_label<S: serde::Serializer>(
+    s: &crate::linalg::SolverKind,
+    out: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    out.serialize_str(&s.label())
 }
 
 /// The tensors of the sweep: the deck's D and N, and $m(r)$ times the identity and N.
@@ -124,6 +136,8 @@ impl DistortionParams {
             distributions,
             kappas: vec![1.3, 1.6],
             levels: vec![20, 40, 80],
+            kernel: Default::default(),
+            solver: Default::default(),
         }
     }
 
@@ -302,6 +316,8 @@ pub fn run(
             let setup = Setup {
                 distribution: *draw,
                 kappa: *kappa,
+                kernel: params.kernel,
+                solver: params.solver,
                 scheme: v.scheme,
                 gradient: v.gradient,
                 ..Setup::new(problem)

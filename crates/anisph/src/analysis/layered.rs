@@ -98,6 +98,7 @@ pub fn run(
     variants: &[super::distortion::Variant],
     distributions: &[Distribution],
     levels: &[usize],
+    choices: &super::study::Discretising,
 ) -> Result<Vec<LayeredRow>> {
     let problem = test.problem()?;
     let combos: Vec<_> = variants
@@ -107,12 +108,12 @@ pub fn run(
     combos
         .into_par_iter()
         .map(|(v, d)| {
-            let setup = Setup {
+            let setup = choices.apply(Setup {
                 distribution: d,
                 scheme: v.scheme,
                 gradient: v.gradient,
                 ..Setup::new(problem.clone())
-            };
+            });
             let mut results = Vec::new();
             let mut band = (0.0, 0.0);
             for (k, &n) in levels.iter().enumerate() {

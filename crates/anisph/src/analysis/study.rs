@@ -48,6 +48,47 @@ impl StudyRow {
     }
 }
 
+/// The discretisation choices a sweep applies to every set-up it runs (where it does not sweep
+/// them itself).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Discretising {
+    /// $\kappa = h/\Delta x$ (default 1.3).
+    pub kappa: f64,
+    /// The kernel (default the cubic spline).
+    pub kernel: crate::kernel::KernelKind,
+    /// The linear solver (default `auto`).
+    pub solver: crate::linalg::SolverKind,
+}
+
+impl Default for Discretising {
+    fn default() -> Self {
+        Self {
+            kappa: 1.3,
+            kernel: Default::default(),
+            solver: Default::default(),
+        }
+    }
+}
+
+impl Discretising {
+    /// `setup` with these choices.
+    pub fn apply<const D: usize>(&self, setup: Setup<D>) -> Setup<D> {
+        Setup {
+            kappa: self.kappa,
+            kernel: self.kernel,
+            solver: self.solver,
+            ..setup
+        }
+    }
+
+    /// The choices for a JSON record.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "kappa": self.kappa, "kernel": self.kernel.to_string(), "solver": self.solver.label(),
+        })
+    }
+}
+
 /// A whole study, as written by `--json`.
 #[derive(Clone, Debug, Serialize)]
 pub struct StudyReport {

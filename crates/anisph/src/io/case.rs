@@ -222,8 +222,12 @@ fn default_solver() -> String {
     "auto".into()
 }
 
-/// `[solver] amg_matrix` and `deviatoric`, refused where `solver` would not use them.
-fn solve_options(raw: &SolverSpec, solver: SolverKind) -> Result<crate::solve::SolveOptions> {
+/// `[solver] amg_matrix` and `deviatoric` and the keys given, refused where `solver` would not
+/// use them.
+fn solve_options(
+    raw: &SolverSpec,
+    solver: SolverKind,
+) -> Result<(crate::solve::SolveOptions, Vec<&'static str>)> {
     use crate::solve::{AmgMatrix, DeviatoricForm, SolveOptions};
     let mut options = SolveOptions::default();
     let mut given = Vec::new();
@@ -236,7 +240,7 @@ fn solve_options(raw: &SolverSpec, solver: SolverKind) -> Result<crate::solve::S
         given.push("solver.deviatoric");
     }
     options.check(solver, &given)?;
-    Ok(options)
+    Ok((options, given))
 }
 
 #[derive(Debug, Deserialize)]
@@ -319,6 +323,8 @@ pub struct Case {
     pub solver: SolverKind,
     /// `[solver] amg_matrix` and `deviatoric`.
     pub solve_options: crate::solve::SolveOptions,
+    /// The `[solver]` keys among those that were given (checked against a new solver).
+    solve_keys: Vec<&'static str>,
     /// $\kappa$.
     pub kappa: f64,
     /// The distribution.
@@ -376,6 +382,26 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 }
 
 impl Case {
+    /// Replaces the solver (a command-line override).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] if a `[solver]` key of the case would have no effect with it.
+    pub fn set_solver(&mut self, solver: SolverKind) -> Result<()> {
+        self.solve_options.check(solver, &self.solve_keys)?;
+        self.solver = solver;
+        Ok(())
+    }
+
+    /// Sets how the deviatoric part is applied (`--deviatoric`).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `--deviatoric` where the solver would ignore it.
+    pub fn set_deviatoric(&mut self, form: crate::solve::DeviatoricForm) -> Result<()> {
+        self.solve_options.check(self.solver, &["--deviatoric"])?;
+        self.solve_options.deviatoric = form;
+        Ok(())
+    }
+
     /// Reads and validates a case file.
     ///
     /// # Errors
@@ -654,7 +680,7 @@ impl Case {
             raw.solver.restart,
         )
         .map_err(|e| Error::config(at("solver"), e.to_string()))?;
-        let solve_options = solve_options(&raw.solver, solver)
+        let (solve_options, solve_keys) = solve_options(&raw.solver, solver)
             .map_err(|e| Error::config(at("solver"), e.to_string()))?;
         let case = Case {
             source: source.to_string(),
@@ -666,6 +692,7 @@ impl Case {
             gradient: raw.scheme.gradient,
             solver,
             solve_options,
+            solve_keys,
             kappa: p.kappa,
             distribution,
             points,
