@@ -1,9 +1,9 @@
-//! Assembly of $A p = b$ (SPEC §4.1–4.4): rows of $-\mathcal{L}$ at the interior particles,
+//! Assembly of $A p = b$ (docs/method.md §8): rows of $-\mathcal{L}$ at the interior particles,
 //! boundary-condition rows at the flux (Neumann/Robin) particles, Dirichlet columns moved to
 //! the right-hand side.
 //!
 //! A flux particle $B$ gets the row $\frac1h\,(\alpha p_B + b_B\cdot M_B\,G_B p) =
-//! \frac1h\gamma_B$ (SPEC §4.4 option 1), where $G_B$ is the quadratic-exact least-squares
+//! \frac1h\gamma_B$ (docs/method.md §8.2), where $G_B$ is the quadratic-exact least-squares
 //! gradient on $B$'s one-sided neighbourhood (the corrected gradient where that fit is not well
 //! posed) and $1/h$ puts the row on the scale of the Laplacian rows. Its weights are
 //! sign-indefinite: these rows are not M-matrix rows.

@@ -13,7 +13,7 @@
 //! where the call is not available it fails and the pages are mapped by the first writes as
 //! before.
 //!
-//! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
+//! One of the three places in the library with `unsafe` (a measured hot path; the others
 //! are the neighbour scan and `linalg/prefetch.rs`): `madvise` takes a raw pointer.
 #![allow(unsafe_code)]
 

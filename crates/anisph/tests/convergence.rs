@@ -1,5 +1,5 @@
 //! Manufactured-solution convergence: observed orders of the deck study, Brookshaw's boundary
-//! inconsistency, 3D, and agreement with SPEC's independent prototype (Table P1).
+//! inconsistency, 3D, and agreement with the independent prototype of docs/method.md §14 (its Table P1).
 
 use anisph::analysis::deck::{self, DeckParams};
 use anisph::analysis::study::{run_levels, StudyRow};
@@ -32,7 +32,7 @@ fn deck_uniform_rows_converge_at_second_order() {
 
 #[test]
 fn deck_uniform_errors_match_the_spec_prototype() {
-    let text = include_str!("reference/spec_table_p1.json");
+    let text = include_str!("reference/prototype_table_p1.json");
     let reference: serde_json::Value = serde_json::from_str(text).unwrap();
     let params = DeckParams::default();
     for (row, index) in reference["rows"].as_array().unwrap().iter().zip([0, 3]) {

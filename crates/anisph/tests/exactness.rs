@@ -1,4 +1,4 @@
-//! Polynomial exactness and zero row sums of every scheme (SPEC §7.4 items 1–2).
+//! Polynomial exactness and zero row sums of every scheme (docs/method.md §12, item 1, and §3–§5).
 
 mod common;
 
@@ -129,7 +129,7 @@ fn full_scheme_is_exact_for_quadratics_with_complete_support() {
     check_quadratic::<3>(14);
 }
 
-/// Brookshaw and Cleary–Monaghan give Z-matrices (M-matrix structure, SPEC §7.2).
+/// Brookshaw and Cleary–Monaghan give Z-matrices (M-matrix structure, docs/method.md §12).
 #[test]
 fn two_point_uncorrected_schemes_have_nonnegative_couplings() {
     let (c, nl) = cloud::<2>(
@@ -157,7 +157,7 @@ fn two_point_uncorrected_schemes_have_nonnegative_couplings() {
     }
 }
 
-/// `lv-tensor` (SPEC §3.6) reproduces $m\,\mathrm{tr}H$ for quadratic $p$ and constant isotropic
+/// `lv-tensor` (docs/method.md §5) reproduces $m\,\mathrm{tr}H$ for quadratic $p$ and constant isotropic
 /// $M$ at every interior particle of distorted clouds, where `lv-spherical` does not.
 #[test]
 fn lv_tensor_is_exact_for_quadratics_on_distorted_clouds() {

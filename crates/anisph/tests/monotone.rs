@@ -80,7 +80,7 @@ fn full_scheme_is_flagged_non_monotone_at_1000_to_1_with_the_undershoot_measured
     assert!(r.report.source_undershoot > 1e-3);
     let b = r.report.bouchon.unwrap();
     assert!(b.ratio > 0.3, "||A~||/m = {}", b.ratio);
-    // the same analysis at ratio 2 finds no negative entry of the inverse (SPEC §7.5)
+    // the same analysis at ratio 2 finds no negative entry of the inverse (the prototype's, docs/method.md §14)
     let s = setup(
         problem(rotated(2.0, 30.0)),
         SchemeKind::LukyanovVuik,

@@ -210,7 +210,7 @@ pub fn study(o: &StudyArgs) -> Result<()> {
     println!("  rotated test: unit square, M = R(30deg) diag(1, 1e-3) R^T, p = 0 on the boundary, g = 1 on |x-1/2|,|y-1/2| < 0.1; n = {}; uniform and jitter eps 0.3", o.n_rotated);
     println!("  sweep: M = R(angle) diag(1, 1/ratio) R^T, ratios 1 2 4 10 100 1000, angles 0 30 45; monotonicity on n = {} (uniform);", o.n_check);
     println!(
-        "         convergence on SPEC 5.3's problem, uniform, levels {}; kappa 1.3, cubic spline",
+        "         convergence on the problem of docs/method.md §10, uniform, levels {}; kappa 1.3, cubic spline",
         lv.join(",")
     );
     let total = schemes.len() * (2 + ratios.len() * angles.len());

@@ -1,10 +1,10 @@
-//! The deck's convergence study (SPEC §5.3, §6.1): unit square, all-Dirichlet,
+//! The deck's convergence study (docs/method.md §10): unit square, all-Dirichlet,
 //! $p = \sin(\pi x)\cosh(y) + xy^2$, tensors D = diag(1, 1/4) and
 //! N = R(30°) D R(30°)ᵀ, uniform / weakly (jitter ε = 0.1) / highly (jitter ε = 0.3)
 //! distorted particles.
 //!
 //! The deck does not state its distortion model, amplitudes, κ or norm: the values here are
-//! SPEC's reproduction set-up (tag INF), and the study prints them.
+//! reproduction set-up chosen here (docs/method.md §10), and the study prints them.
 
 use super::Setup;
 use crate::cloud::Distribution;
@@ -176,7 +176,7 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
 /// The exact solution of the 3D deck study.
 pub const EXACT_3D: &str = "sin(pi*x)*cosh(y) + x*y^2 + z^2";
 
-/// The rotation of the 3D N tensor: $R = R_z(30°)\,R_x(30°)$ (two axes) (SPEC tag INF).
+/// The rotation of the 3D N tensor: $R = R_z(30°)\,R_x(30°)$ (two axes) (anisph's choice).
 fn rotation_3d() -> [[f64; 3]; 3] {
     let (s, c) = 30f64.to_radians().sin_cos();
     let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];

@@ -5,7 +5,7 @@
 //! (contrast $c$, anisotropy $r$, default $\tfrac14$), and
 //! $p = \cosh(y)\,(x - a)\,\big(H(a - x) + H(x - a)/c\big) + y^2$, so that $M_{xx}\,\partial_x p =
 //! \cosh y$ on both sides (the source $-\nabla\cdot(M\nabla p) = -c_\pm r\,\partial_y^2 p$
-//! jumps too). The interface sits at $a = 0.525$ (SPEC tag INF), half-way between two lattice columns
+//! jumps too). The interface sits at $a = 0.525$ (anisph's choice), half-way between two lattice columns
 //! for the default levels $n = 20, 60, 100$ ($a n = k + \tfrac12$), so every level sees the
 //! interface at the same place relative to the particles (other positions make the error
 //! constant change from level to level; a particle exactly on the interface gets the mean

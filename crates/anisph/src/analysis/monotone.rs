@@ -1,4 +1,4 @@
-//! Monotonicity analysis of an assembled system (SPEC §7.4 items 1–8): sign pattern, diagonal
+//! Monotonicity analysis of an assembled system (docs/method.md §12): sign pattern, diagonal
 //! dominance, connection to the Dirichlet boundary, the M-matrix certificate, the sign of
 //! $A^{-1}$ on small systems, a discrete-maximum-principle test, and Bouchon's quantities for
 //! schemes with a deviatoric part.
@@ -14,7 +14,7 @@ use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SphericalPart};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
-/// Parameters of the analysis (SPEC tag INF: choices no source fixes).
+/// Parameters of the analysis (choices no source fixes).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct MonotoneParams {
     /// Largest system whose dense inverse is computed (default 3000 unknowns).

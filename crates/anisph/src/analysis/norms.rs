@@ -1,4 +1,4 @@
-//! Relative discrete error norms over a set of particles (SPEC §5.3).
+//! Relative discrete error norms over a set of particles (docs/method.md §10).
 
 /// Relative volume-weighted discrete $L^2$ error
 /// $\big(\sum_I V_I |a_I - b_I|^2 / \sum_I V_I |b_I|^2\big)^{1/2}$ over `particles`, for

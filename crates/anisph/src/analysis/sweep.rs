@@ -115,9 +115,9 @@ pub struct SweepRow {
     pub angle: f64,
     /// Cells per side of the monotonicity check.
     pub n_check: usize,
-    /// The monotonicity report (SPEC §5.3 problem with that tensor).
+    /// The monotonicity report (the problem of docs/method.md §10 with that tensor).
     pub report: MonotoneReport,
-    /// Convergence on the SPEC §5.3 problem with that tensor.
+    /// Convergence on the problem of docs/method.md §10 with that tensor.
     pub convergence: StudyRow,
 }
 

@@ -21,7 +21,7 @@ pub enum Distribution {
         seed: u64,
     },
     /// The smooth FVCA-style map $x_k = \xi_k + \delta \prod_l \sin(2\pi \xi_l)$ in unit
-    /// coordinates of the box, volumes $\det J \cdot \Delta V$ (SPEC §5.3).
+    /// coordinates of the box, volumes $\det J \cdot \Delta V$ (docs/method.md §10).
     Smooth {
         /// $\delta$; the map must stay invertible ($\det J > 0$).
         amplitude: f64,
@@ -55,7 +55,7 @@ impl std::fmt::Display for Distribution {
 /// particles on every face (all Dirichlet), $h = \kappa \Delta x$.
 ///
 /// Interior volumes are $\prod_k \Delta x_k$; particles on a face get half, on an edge a
-/// quarter, at a corner an eighth (SPEC §2.2). Particles are numbered with axis 0 fastest.
+/// quarter, at a corner an eighth (docs/method.md §2). Particles are numbered with axis 0 fastest.
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for `n < 2`, $\kappa \le 0$, $\varepsilon \notin [0, 0.5)$,

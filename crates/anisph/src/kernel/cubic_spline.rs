@@ -5,7 +5,7 @@
 //! 1D, 2D, 3D. The deck prints $\Xi_1 = 3/2$; $\int W = 1$ requires $2/3$ (tested).
 //!
 //! # References
-//! Monaghan & Lattanzio (1985); Lukyanov & Vuik, slide deck eq. (4); SPEC §2.1.
+//! Monaghan & Lattanzio (1985); Lukyanov & Vuik, slide deck eq. (4); docs/method.md §2.
 
 use super::Kernel;
 use std::f64::consts::PI;

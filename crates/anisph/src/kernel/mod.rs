@@ -2,7 +2,7 @@
 //!
 //! Every kernel is radial with compact support `support() * h`. Besides the value $W$ and
 //! the radial derivative $W'$, the schemes use the non-negative weight
-//! $F(r) = -W'(r)/r$, which is finite at $r = 0$ (SPEC §2.1).
+//! $F(r) = -W'(r)/r$, which is finite at $r = 0$ (docs/method.md §2).
 
 mod cubic_spline;
 mod wendland;

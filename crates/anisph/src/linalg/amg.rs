@@ -23,7 +23,7 @@ use rayon::prelude::*;
 /// Parameters of the AMG set-up.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct AmgParams {
-    /// Strength threshold $\theta$, relative to the row's largest coupling (default 0.25 (SPEC tag INF)).
+    /// Strength threshold $\theta$, relative to the row's largest coupling (default 0.25 (anisph's choice)).
     pub strength: f64,
     /// Stop coarsening at this many unknowns (default 400).
     pub max_coarse: usize,
@@ -31,7 +31,7 @@ pub struct AmgParams {
     pub max_levels: usize,
     /// Gauss–Seidel sweeps before and after the coarse correction (default 1).
     pub sweeps: usize,
-    /// Blocks of the hybrid Gauss–Seidel sweep on large levels (default 16 (SPEC tag INF); 1:
+    /// Blocks of the hybrid Gauss–Seidel sweep on large levels (default 16 (anisph's choice); 1:
     /// plain sequential Gauss–Seidel everywhere).
     pub smoother_blocks: usize,
 }

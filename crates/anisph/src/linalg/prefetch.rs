@@ -6,7 +6,7 @@
 //! first asks for the entries [`AHEAD`] places further on (CHANGELOG). Prefetching changes
 //! no result: the arithmetic is untouched.
 //!
-//! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
+//! One of the three places in the library with `unsafe` (a measured hot path; the others
 //! are the neighbour scan and `populate.rs`): `_mm_prefetch` takes a raw pointer. On targets
 //! other than x86-64 the hint is a no-op.
 #![allow(unsafe_code)]

@@ -17,7 +17,7 @@
 //! multiplies and adds (no fused multiply-add), so a pair on the edge of the ball is decided
 //! the same way by all.
 //!
-//! One of the three places in the library with `unsafe` (STYLE: a measured hot path; the others
+//! One of the three places in the library with `unsafe` (a measured hot path; the others
 //! are `linalg/prefetch.rs` and `memory.rs`): the vector loads and stores take raw pointers. Every block says why it is sound.
 #![allow(unsafe_code)]
 

@@ -1,6 +1,6 @@
 //! Corrected SPH operators on a cloud: the renormalisation matrix, the corrected kernel
-//! gradient $\nabla^* W_{IJ} = A_I \nabla_I W_{IJ}$ (SPEC §2.3), and the first-order
-//! consistent gradient and divergence (SPEC §2.4)
+//! gradient $\nabla^* W_{IJ} = A_I \nabla_I W_{IJ}$ (docs/method.md §3), and the first-order
+//! consistent gradient and divergence (docs/method.md §3)
 //!
 //! $$\langle\nabla f\rangle^*_I = \sum_J V_J (f_J - f_I)\, \nabla^* W_{IJ}, \qquad
 //! \langle\nabla\cdot q\rangle^*_I = \sum_J V_J (q_J - q_I)\cdot \nabla^* W_{IJ},$$
@@ -268,7 +268,7 @@ impl<'a, const D: usize> SphOperators<'a, D> {
             })
     }
 
-    /// Schwaiger's corrected moments at particle `i` (SPEC §2.5): the corrected weights
+    /// Schwaiger's corrected moments at particle `i` (docs/method.md §3): the corrected weights
     /// $F^*_{IJ} = F_{IJ}\, e_{IJ}\cdot A_I e_{IJ}$ (written to `fstar`, aligned with row `i`),
     /// $N^*_I = 2\sum_J V_J F^*_{IJ} x_{IJ}$ and $\tau_I = \operatorname{tr}(\Gamma^{*-1}_I)/D$.
     ///

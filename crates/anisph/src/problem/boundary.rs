@@ -1,4 +1,4 @@
-//! Boundary conditions per face of the domain box: Dirichlet, Neumann and Robin (SPEC §4.3–4.4).
+//! Boundary conditions per face of the domain box: Dirichlet, Neumann and Robin (docs/method.md §8).
 //!
 //! Signs: $n$ is the outward unit normal of the face and $u = -M\nabla p$ the flux, so
 //! - Dirichlet: $p = p_D$;

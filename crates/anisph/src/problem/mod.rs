@@ -30,7 +30,7 @@ pub struct Problem<const D: usize> {
     /// The condition on each face of the domain box (default: Dirichlet everywhere).
     pub boundary: BoundaryConditions,
     /// Largest relative compatibility defect $|\int g - \oint q| / (\int |g| + \oint |q|)$
-    /// accepted for a pure-Neumann problem (default $10^{-2}$ (SPEC tag INF): well above the
+    /// accepted for a pure-Neumann problem (default $10^{-2}$ (anisph's choice): well above the
     /// quadrature error of compatible data on the coarsest useful lattices).
     pub compatibility_tolerance: f64,
 }

@@ -22,7 +22,7 @@ pub struct LognormalParams<const D: usize> {
     pub variance: f64,
     /// $\ell_k$ per axis.
     pub correlation_length: [f64; D],
-    /// Number of Fourier modes $K$ (default 1000 (SPEC tag INF)).
+    /// Number of Fourier modes $K$ (default 1000 (anisph's choice)).
     pub modes: usize,
     /// Seed.
     pub seed: u64,

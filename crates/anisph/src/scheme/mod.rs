@@ -79,20 +79,20 @@ pub trait Scheme<const D: usize>: Sync {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SchemeKind {
-    /// Brookshaw (1985): uncorrected, arithmetic mean (SPEC §3.1) + two-step deviatoric part.
+    /// Brookshaw (1985): uncorrected, arithmetic mean (docs/method.md §4.1) + two-step deviatoric part.
     Brookshaw,
-    /// Cleary & Monaghan (1999): uncorrected, harmonic mean (SPEC §3.2) + deviatoric part.
+    /// Cleary & Monaghan (1999): uncorrected, harmonic mean (docs/method.md §4.2) + deviatoric part.
     ClearyMonaghan,
-    /// Schwaiger (2008): corrected, arithmetic mean, boundary term (SPEC §3.3) + deviatoric.
+    /// Schwaiger (2008): corrected, arithmetic mean, boundary term (docs/method.md §4.3) + deviatoric.
     Schwaiger,
-    /// Lukyanov–Vuik spherical part alone (SPEC §3.4): exact operator only for isotropic $M$.
+    /// Lukyanov–Vuik spherical part alone (docs/method.md §4.4): exact operator only for isotropic $M$.
     LvSpherical,
-    /// The deck's full scheme: `lv-spherical` + two-step deviatoric part (SPEC §3.5).
+    /// The deck's full scheme: `lv-spherical` + two-step deviatoric part (docs/method.md §7.1).
     #[default]
     LukyanovVuik,
-    /// Seibold's monotone meshless finite differences: positive stencils by LP (SPEC §3.8).
+    /// Seibold's monotone meshless finite differences: positive stencils by LP (docs/method.md §11).
     Seibold,
-    /// Tensor-normalised spherical part, exact for quadratics on any cloud (SPEC §3.6), +
+    /// Tensor-normalised spherical part, exact for quadratics on any cloud (docs/method.md §5), +
     /// two-step deviatoric part.
     LvTensor,
 }
@@ -125,13 +125,13 @@ impl SchemeKind {
     /// One line describing the scheme.
     pub fn summary(self) -> &'static str {
         match self {
-            SchemeKind::Brookshaw => "Brookshaw 1985: uncorrected kernel, arithmetic mean of m_S, + two-step deviatoric; M-matrix spherical part, inconsistent at boundaries (SPEC 3.1)",
-            SchemeKind::ClearyMonaghan => "Cleary-Monaghan 1999: uncorrected kernel, harmonic mean of m_S, + two-step deviatoric; M-matrix spherical part (SPEC 3.2)",
-            SchemeKind::Schwaiger => "Schwaiger 2008: corrected gradient, arithmetic mean, boundary term N*, tr(G^-1)/D normalisation, + two-step deviatoric (SPEC 3.3)",
-            SchemeKind::LvSpherical => "Lukyanov-Vuik spherical part only: corrected, harmonic M_S^eff, boundary term; ignores M_D, so exact only for isotropic M (SPEC 3.4)",
-            SchemeKind::LukyanovVuik => "Lukyanov-Vuik full scheme (default): lv-spherical + two-step deviatoric Div(M_D Grad p) with corrected gradients (SPEC 3.5)",
-            SchemeKind::Seibold => "Seibold 2008 monotone meshless FD: positive stencils by LP on the moments of 2M, widened or least-squares (flagged) where infeasible (SPEC 3.8)",
-            SchemeKind::LvTensor => "spherical part normalised by a per-particle tensor C_I, exact for quadratics on any cloud (SPEC 3.6, not in the deck), + two-step deviatoric",
+            SchemeKind::Brookshaw => "Brookshaw 1985: uncorrected kernel, arithmetic mean of m_S, + two-step deviatoric; M-matrix spherical part, inconsistent at boundaries (docs/method.md 4.1)",
+            SchemeKind::ClearyMonaghan => "Cleary-Monaghan 1999: uncorrected kernel, harmonic mean of m_S, + two-step deviatoric; M-matrix spherical part (docs/method.md 4.2)",
+            SchemeKind::Schwaiger => "Schwaiger 2008: corrected gradient, arithmetic mean, boundary term N*, tr(G^-1)/D normalisation, + two-step deviatoric (docs/method.md 4.3)",
+            SchemeKind::LvSpherical => "Lukyanov-Vuik spherical part only: corrected, harmonic M_S^eff, boundary term; ignores M_D, so exact only for isotropic M (docs/method.md 4.4)",
+            SchemeKind::LukyanovVuik => "Lukyanov-Vuik full scheme (default): lv-spherical + two-step deviatoric Div(M_D Grad p) with corrected gradients (docs/method.md 7.1)",
+            SchemeKind::Seibold => "Seibold 2008 monotone meshless FD: positive stencils by LP on the moments of 2M, widened or least-squares (flagged) where infeasible (docs/method.md 11)",
+            SchemeKind::LvTensor => "spherical part normalised by a per-particle tensor C_I, exact for quadratics on any cloud (docs/method.md 5, not in the deck), + two-step deviatoric",
         }
     }
 

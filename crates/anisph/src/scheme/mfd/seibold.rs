@@ -1,5 +1,5 @@
 //! Seibold's monotone meshless finite differences: positive stencils by linear programming
-//! (SPEC §3.8).
+//! (docs/method.md §11).
 //!
 //! For each interior particle $I$ with candidate neighbours $S$, find $T_S \ge 0$ minimising
 //! $\sum_S T_S (|x_S|/\Delta x)^q$ subject to the moment constraints
@@ -11,7 +11,7 @@
 //! form), exact for quadratics with constant $M$, and the matrix is a Z-matrix with zero row
 //! sums: an M-matrix once every particle connects to the Dirichlet boundary.
 //!
-//! **Third moments** (an anisph addition, SPEC tag INF): the LP optimum is a vertex, and on a lattice
+//! **Third moments** (an anisph addition): the LP optimum is a vertex, and on a lattice
 //! with a rotated tensor the vertex is a one-sided 5-point stencil whose third moments
 //! $\sum_S T_S x_S^{\otimes 3}$ do not vanish, an $O(h)$ truncation error of one sign everywhere
 //! (measured: α_p = 0.55 on the deck's N tensor, uniform particles). By default the objective
@@ -39,7 +39,7 @@ use crate::scheme::{Scheme, SchemeContext, StencilRow};
 use microlp::{ComparisonOp, OptimizationDirection, Problem, SolveOutcome};
 use rayon::prelude::*;
 
-/// Parameters of the positive-stencil search (SPEC tag INF: choices no source fixes; SPEC defaults).
+/// Parameters of the positive-stencil search (choices no source fixes; the defaults are anisph's).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SeiboldParams {
     /// Exponent $q$ of the objective weight $(|x_S|/\Delta x)^q$ (default 3; must exceed 2).

@@ -1,7 +1,7 @@
 //! Brookshaw's SPH Laplacian with an arithmetic-mean coefficient.
 //!
 //! $$\langle\nabla\cdot(m\nabla p)\rangle_I = \sum_J V_J (m_I + m_J) F_{IJ} (p_J - p_I),$$
-//! applied to the spherical mobility $m = m_S$ (SPEC §3.1). Second-order consistent in the
+//! applied to the spherical mobility $m = m_S$ (docs/method.md §4.1). Second-order consistent in the
 //! interior of regular clouds; **inconsistent near boundaries** (the $N\cdot\nabla p$ term is
 //! $O(1/h)$) and on irregular clouds. Always a Z-matrix with zero row sums, so an M-matrix.
 //!

@@ -2,7 +2,7 @@
 //!
 //! $$a_{IJ} = 4 V_J M^{\rm eff}_S(I,J) F_{IJ}, \qquad M^{\rm eff}_S = \frac{m_I m_J}{m_I + m_J},$$
 //! which reduces to Brookshaw for constant $m_S$ and tends to $2\min(m_I, m_J)$ across jumps
-//! (SPEC §3.2). Same consistency as Brookshaw; always an M-matrix.
+//! (docs/method.md §4.2). Same consistency as Brookshaw; always an M-matrix.
 //!
 //! # References
 //! P. W. Cleary, J. J. Monaghan, J. Comput. Phys. 148 (1999) 227–264.

@@ -1,4 +1,4 @@
-//! The deck's two-step deviatoric part $\nabla\cdot(M_D\nabla p)$ (SPEC §3.5, §4.2).
+//! The deck's two-step deviatoric part $\nabla\cdot(M_D\nabla p)$ (docs/method.md §7.1).
 //!
 //! Step 1, at every particle $K$ (boundary ones included):
 //! $G_K = \langle\nabla p\rangle^*_K$; step 2: $q_K = M_D(r_K) G_K$; step 3:

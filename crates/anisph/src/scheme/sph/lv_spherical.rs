@@ -1,11 +1,11 @@
-//! The Lukyanov–Vuik spherical part (reconstruction, SPEC §3.4).
+//! The Lukyanov–Vuik spherical part (reconstruction, docs/method.md §4.4).
 //!
 //! $$(\mathcal{L}_S p)_I = \tau_I\Big[\sum_J 4 V_J M^{\rm eff}_S(I,J) F^*_{IJ}(p_J - p_I) -
 //! m_S(I)\, N^*_I\cdot\langle\nabla p\rangle^*_I\Big].$$
 //!
 //! Schwaiger's corrected Laplacian with the deck's harmonic effective mobility. Exact for
 //! linear $p$ (constant $m_S$) on any cloud; second order on regular clouds; stalls on
-//! distorted clouds where $\Gamma^*_I$ is anisotropic (SPEC §3.3). Near-M-matrix: positive
+//! distorted clouds where $\Gamma^*_I$ is anisotropic (docs/method.md §4.3). Near-M-matrix: positive
 //! off-diagonals only from the boundary term.
 //!
 //! # References

@@ -1,9 +1,9 @@
-//! Schwaiger's corrected SPH Laplacian (self-consistent form of SPEC §3.3).
+//! Schwaiger's corrected SPH Laplacian (self-consistent form of docs/method.md §4.3).
 //!
 //! $$\langle\nabla\cdot(m\nabla p)\rangle_I = \tau_I\Big[\sum_J V_J (m_I + m_J) F^*_{IJ}(p_J - p_I) -
 //! m_I N^*_I\cdot\langle\nabla p\rangle^*_I\Big],$$
 //!
-//! with the corrected moments of SPEC §2.5. Exact for linear $p$ on any cloud, for quadratics
+//! with the corrected moments of docs/method.md §3. Exact for linear $p$ on any cloud, for quadratics
 //! where $\Gamma^*_I \propto I$. The boundary term has either sign: not a guaranteed M-matrix.
 //!
 //! # References
