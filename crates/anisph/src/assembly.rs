@@ -39,7 +39,7 @@ pub struct Discretisation<'a, const D: usize> {
     pub ctx: &'a SchemeContext<'a, D>,
     /// The scheme.
     pub scheme: SchemeKind,
-    /// See [`Problem::compatibility_tolerance`].
+    /// See [`Problem::compatibility_tolerance`](crate::problem::Problem::compatibility_tolerance).
     pub compatibility_tolerance: f64,
 }
 

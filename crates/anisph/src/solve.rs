@@ -9,7 +9,7 @@
 //!   from the assembled matrix, or, for a scheme with a deviatoric part and
 //!   `amg_matrix = "spherical"` (the default), from its spherical part;
 //! * **factored**: a Krylov method with the AMG of the spherical part on the full scheme kept as
-//!   a product ([`FactoredSystem`], `deviatoric = "factored"`, the default): only the spherical
+//!   a product ([`FactoredSystem`](crate::assembly::FactoredSystem), `deviatoric = "factored"`, the default): only the spherical
 //!   part is assembled (docs/method.md §7.2);
 //! * **pure Neumann by a Krylov method**: on $A + e w^T$, preconditioned from $A$ (or its
 //!   spherical part) grounded at one unknown (docs/method.md §8.3).
@@ -71,7 +71,7 @@ impl AmgMatrix {
 /// part $\mathrm{Div}\cdot M_D\cdot\mathrm{Grad}$.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub enum DeviatoricForm {
-    /// As the product it is ([`FactoredSystem`]): the spherical part is assembled, the
+    /// As the product it is ([`FactoredSystem`](crate::assembly::FactoredSystem)): the spherical part is assembled, the
     /// deviatoric part applied from the gradient weights. Measured faster from assembly to
     /// solution at 10⁶ particles (`anisph bench`: a quarter of the assembly time, each product
     /// about 1.65× an SpMV of the multiplied-out matrix).
@@ -248,7 +248,7 @@ pub fn solve<const D: usize>(
     })
 }
 
-/// The factored plan: Krylov on [`FactoredSystem`] with the AMG of `spherical`; under `auto`, a
+/// The factored plan: Krylov on [`FactoredSystem`](crate::assembly::FactoredSystem) with the AMG of `spherical`; under `auto`, a
 /// failed GMRES falls back on the LU of the assembled system, which is then the one returned.
 fn solve_factored<const D: usize>(d: &Discretisation<'_, D>, solver: SolverKind) -> Result<Solved> {
     let f = assemble_factored(

@@ -120,8 +120,8 @@ pub trait LinearSolver {
     /// Solves and reports.
     ///
     /// # Errors
-    /// [`Error::Solver`] if the matrix is singular or the solve fails;
-    /// [`Error::NoConvergence`] for iterative solvers.
+    /// [`Error::Solver`](crate::Error::Solver) if the matrix is singular or the solve fails;
+    /// [`Error::NoConvergence`](crate::Error::NoConvergence) for iterative solvers.
     fn solve(&self, a: &CsrMatrix, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)>;
 }
 
