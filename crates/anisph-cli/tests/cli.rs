@@ -1053,7 +1053,11 @@ fn bench_writes_json_and_the_exported_systems() {
             assert!(m.join(&f).exists(), "{f}");
         }
     }
-    // the binary export: raw arrays whose sizes match the JSON
+}
+
+#[test]
+fn bench_exports_binary_arrays_whose_sizes_match_the_meta_json() {
+    let d = scratch("bench_binary");
     let bin = d.join("bin");
     let out = anisph(&[
         "bench",
@@ -1094,7 +1098,11 @@ fn bench_writes_json_and_the_exported_systems() {
             n * 8
         );
     }
-    // --full none: the two-point scheme only, and SpMV of its matrix
+}
+
+#[test]
+fn bench_with_full_none_runs_the_two_point_scheme_only() {
+    let d = scratch("bench_none");
     let j = d.join("none.json");
     let out = anisph(&[
         "bench",

@@ -456,132 +456,15 @@ pub fn solve(
     let mut x = vec![0.0; a.n];
     let xv = Vector::new(&x)?;
     let copy_seconds = t0.elapsed().as_secs_f64();
-    let (iterations, relative_residual, rc, setup_seconds, solve_seconds);
-    match method {
-        Method::Amg => {
-            let amg = Amg::new(params, max_iter, tol)?;
-            let t = Instant::now();
-            // SAFETY: live handles of matching sizes.
-            check(
-                unsafe { sys::HYPRE_BoomerAMGSetup(amg.0, m.par, bv.par, xv.par) },
-                "HYPRE_BoomerAMGSetup",
-            )?;
-            setup_seconds = t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            // SAFETY: as above, after set-up.
-            rc = unsafe { sys::HYPRE_BoomerAMGSolve(amg.0, m.par, bv.par, xv.par) };
-            solve_seconds = t.elapsed().as_secs_f64();
-            let (mut it, mut res) = (0, 0.0);
-            // SAFETY: live handle, valid out-pointers.
-            unsafe {
-                sys::HYPRE_BoomerAMGGetNumIterations(amg.0, &mut it);
-                sys::HYPRE_BoomerAMGGetFinalRelativeResidualNorm(amg.0, &mut res);
-            }
-            iterations = it as usize;
-            relative_residual = res;
-        }
+    let run = match method {
+        Method::Amg => amg_solve(&m, &bv, &xv, params, tol, max_iter)?,
         Method::Gmres { .. } | Method::Bicgstab => {
             let amg = Amg::new(params, 1, 0.0)?;
-            let mut k: sys::HYPRE_Solver = ptr::null_mut();
-            let gmres = matches!(method, Method::Gmres { .. });
-            // SAFETY: valid communicator and out-pointer; destroyed below on every path.
-            check(
-                unsafe {
-                    if gmres {
-                        sys::HYPRE_ParCSRGMRESCreate(comm(), &mut k)
-                    } else {
-                        sys::HYPRE_ParCSRBiCGSTABCreate(comm(), &mut k)
-                    }
-                },
-                "Krylov create",
-            )?;
-            struct Krylov(sys::HYPRE_Solver, bool);
-            impl Drop for Krylov {
-                fn drop(&mut self) {
-                    // SAFETY: created above, destroyed once, under the lock.
-                    unsafe {
-                        if self.1 {
-                            sys::HYPRE_ParCSRGMRESDestroy(self.0);
-                        } else {
-                            sys::HYPRE_ParCSRBiCGSTABDestroy(self.0);
-                        }
-                    }
-                }
-            }
-            let krylov = Krylov(k, gmres);
-            let mi = to_int(max_iter, "max_iterations")?;
-            // SAFETY: live handles; the preconditioner functions have hypre's ParCSR solver
-            // signature, and `amg` outlives the Krylov solver (dropped after it).
-            unsafe {
-                if let Method::Gmres { restart } = method {
-                    check(
-                        sys::HYPRE_ParCSRGMRESSetKDim(k, to_int(restart, "restart")?),
-                        "SetKDim",
-                    )?;
-                    check(sys::HYPRE_ParCSRGMRESSetTol(k, tol), "SetTol")?;
-                    check(sys::HYPRE_ParCSRGMRESSetMaxIter(k, mi), "SetMaxIter")?;
-                    check(
-                        sys::HYPRE_ParCSRGMRESSetPrecond(
-                            k,
-                            Some(sys::HYPRE_BoomerAMGSolve),
-                            Some(sys::HYPRE_BoomerAMGSetup),
-                            amg.0,
-                        ),
-                        "SetPrecond",
-                    )?;
-                } else {
-                    check(sys::HYPRE_ParCSRBiCGSTABSetTol(k, tol), "SetTol")?;
-                    check(sys::HYPRE_ParCSRBiCGSTABSetMaxIter(k, mi), "SetMaxIter")?;
-                    check(
-                        sys::HYPRE_ParCSRBiCGSTABSetPrecond(
-                            k,
-                            Some(sys::HYPRE_BoomerAMGSolve),
-                            Some(sys::HYPRE_BoomerAMGSetup),
-                            amg.0,
-                        ),
-                        "SetPrecond",
-                    )?;
-                }
-            }
-            let t = Instant::now();
-            // SAFETY: live handles of matching sizes.
-            check(
-                unsafe {
-                    if gmres {
-                        sys::HYPRE_ParCSRGMRESSetup(k, m.par, bv.par, xv.par)
-                    } else {
-                        sys::HYPRE_ParCSRBiCGSTABSetup(k, m.par, bv.par, xv.par)
-                    }
-                },
-                "Krylov setup",
-            )?;
-            setup_seconds = t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            // SAFETY: as above, after set-up.
-            rc = unsafe {
-                if gmres {
-                    sys::HYPRE_ParCSRGMRESSolve(k, m.par, bv.par, xv.par)
-                } else {
-                    sys::HYPRE_ParCSRBiCGSTABSolve(k, m.par, bv.par, xv.par)
-                }
-            };
-            solve_seconds = t.elapsed().as_secs_f64();
-            let (mut it, mut res) = (0, 0.0);
-            // SAFETY: live handle, valid out-pointers.
-            unsafe {
-                if gmres {
-                    sys::HYPRE_ParCSRGMRESGetNumIterations(k, &mut it);
-                    sys::HYPRE_ParCSRGMRESGetFinalRelativeResidualNorm(k, &mut res);
-                } else {
-                    sys::HYPRE_ParCSRBiCGSTABGetNumIterations(k, &mut it);
-                    sys::HYPRE_ParCSRBiCGSTABGetFinalRelativeResidualNorm(k, &mut res);
-                }
-            }
-            drop(krylov);
-            iterations = it as usize;
-            relative_residual = res;
+            let krylov = Krylov::new(method, tol, max_iter, &amg)?;
+            krylov.run(&m, &bv, &xv)?
         }
-    }
+    };
+    let rc = run.rc;
     let converged = rc == 0;
     if rc != 0 && rc & ERROR_CONV == 0 {
         check(rc, "hypre solve")?;
@@ -592,14 +475,180 @@ pub fn solve(
     Ok((
         x,
         Report {
-            iterations,
-            relative_residual,
+            iterations: run.iterations,
+            relative_residual: run.relative_residual,
             converged,
-            setup_seconds,
-            solve_seconds,
+            setup_seconds: run.setup_seconds,
+            solve_seconds: run.solve_seconds,
             copy_seconds,
         },
     ))
+}
+
+/// What a hypre solver returned, before the solution is copied back.
+struct Run {
+    /// The solve's return code (`ERROR_CONV` at the iteration limit).
+    rc: sys::HYPRE_Int,
+    iterations: usize,
+    relative_residual: f64,
+    setup_seconds: f64,
+    solve_seconds: f64,
+}
+
+/// BoomerAMG as the solver, `max_iter` cycles to `tol`.
+fn amg_solve(
+    m: &Matrix,
+    bv: &Vector,
+    xv: &Vector,
+    params: &BoomerAmgParams,
+    tol: f64,
+    max_iter: usize,
+) -> Result<Run> {
+    let amg = Amg::new(params, max_iter, tol)?;
+    let t = Instant::now();
+    // SAFETY: live handles of matching sizes.
+    check(
+        unsafe { sys::HYPRE_BoomerAMGSetup(amg.0, m.par, bv.par, xv.par) },
+        "HYPRE_BoomerAMGSetup",
+    )?;
+    let setup_seconds = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    // SAFETY: as above, after set-up.
+    let rc = unsafe { sys::HYPRE_BoomerAMGSolve(amg.0, m.par, bv.par, xv.par) };
+    let solve_seconds = t.elapsed().as_secs_f64();
+    let (mut it, mut res) = (0, 0.0);
+    // SAFETY: live handle, valid out-pointers.
+    unsafe {
+        sys::HYPRE_BoomerAMGGetNumIterations(amg.0, &mut it);
+        sys::HYPRE_BoomerAMGGetFinalRelativeResidualNorm(amg.0, &mut res);
+    }
+    Ok(Run {
+        rc,
+        iterations: it as usize,
+        relative_residual: res,
+        setup_seconds,
+        solve_seconds,
+    })
+}
+
+/// hypre's ParCSR GMRES or BiCGSTAB, preconditioned by a BoomerAMG V-cycle; destroyed on drop.
+struct Krylov<'a> {
+    solver: sys::HYPRE_Solver,
+    gmres: bool,
+    /// The preconditioner outlives the Krylov solver that refers to it.
+    _amg: &'a Amg,
+}
+
+impl Drop for Krylov<'_> {
+    fn drop(&mut self) {
+        // SAFETY: created by `Krylov::new`, destroyed once, under the lock.
+        unsafe {
+            if self.gmres {
+                sys::HYPRE_ParCSRGMRESDestroy(self.solver);
+            } else {
+                sys::HYPRE_ParCSRBiCGSTABDestroy(self.solver);
+            }
+        }
+    }
+}
+
+impl<'a> Krylov<'a> {
+    /// Creates and configures the solver (`method` is GMRES or BiCGSTAB).
+    fn new(method: Method, tol: f64, max_iter: usize, amg: &'a Amg) -> Result<Self> {
+        let mut k: sys::HYPRE_Solver = ptr::null_mut();
+        let gmres = matches!(method, Method::Gmres { .. });
+        // SAFETY: valid communicator and out-pointer; destroyed by Drop on every path.
+        check(
+            unsafe {
+                if gmres {
+                    sys::HYPRE_ParCSRGMRESCreate(comm(), &mut k)
+                } else {
+                    sys::HYPRE_ParCSRBiCGSTABCreate(comm(), &mut k)
+                }
+            },
+            "Krylov create",
+        )?;
+        let krylov = Krylov {
+            solver: k,
+            gmres,
+            _amg: amg,
+        };
+        let mi = to_int(max_iter, "max_iterations")?;
+        let (precond, setup) = (
+            Some(sys::HYPRE_BoomerAMGSolve as _),
+            Some(sys::HYPRE_BoomerAMGSetup as _),
+        );
+        // SAFETY: live handles; the preconditioner functions have hypre's ParCSR solver
+        // signature, and `amg` outlives the Krylov solver (borrowed by it).
+        unsafe {
+            if let Method::Gmres { restart } = method {
+                check(
+                    sys::HYPRE_ParCSRGMRESSetKDim(k, to_int(restart, "restart")?),
+                    "SetKDim",
+                )?;
+                check(sys::HYPRE_ParCSRGMRESSetTol(k, tol), "SetTol")?;
+                check(sys::HYPRE_ParCSRGMRESSetMaxIter(k, mi), "SetMaxIter")?;
+                check(
+                    sys::HYPRE_ParCSRGMRESSetPrecond(k, precond, setup, amg.0),
+                    "SetPrecond",
+                )?;
+            } else {
+                check(sys::HYPRE_ParCSRBiCGSTABSetTol(k, tol), "SetTol")?;
+                check(sys::HYPRE_ParCSRBiCGSTABSetMaxIter(k, mi), "SetMaxIter")?;
+                check(
+                    sys::HYPRE_ParCSRBiCGSTABSetPrecond(k, precond, setup, amg.0),
+                    "SetPrecond",
+                )?;
+            }
+        }
+        Ok(krylov)
+    }
+
+    /// Set-up and solve from `xv` (zero).
+    fn run(&self, m: &Matrix, bv: &Vector, xv: &Vector) -> Result<Run> {
+        let (k, gmres) = (self.solver, self.gmres);
+        let t = Instant::now();
+        // SAFETY: live handles of matching sizes.
+        check(
+            unsafe {
+                if gmres {
+                    sys::HYPRE_ParCSRGMRESSetup(k, m.par, bv.par, xv.par)
+                } else {
+                    sys::HYPRE_ParCSRBiCGSTABSetup(k, m.par, bv.par, xv.par)
+                }
+            },
+            "Krylov setup",
+        )?;
+        let setup_seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        // SAFETY: as above, after set-up.
+        let rc = unsafe {
+            if gmres {
+                sys::HYPRE_ParCSRGMRESSolve(k, m.par, bv.par, xv.par)
+            } else {
+                sys::HYPRE_ParCSRBiCGSTABSolve(k, m.par, bv.par, xv.par)
+            }
+        };
+        let solve_seconds = t.elapsed().as_secs_f64();
+        let (mut it, mut res) = (0, 0.0);
+        // SAFETY: live handle, valid out-pointers.
+        unsafe {
+            if gmres {
+                sys::HYPRE_ParCSRGMRESGetNumIterations(k, &mut it);
+                sys::HYPRE_ParCSRGMRESGetFinalRelativeResidualNorm(k, &mut res);
+            } else {
+                sys::HYPRE_ParCSRBiCGSTABGetNumIterations(k, &mut it);
+                sys::HYPRE_ParCSRBiCGSTABGetFinalRelativeResidualNorm(k, &mut res);
+            }
+        }
+        Ok(Run {
+            rc,
+            iterations: it as usize,
+            relative_residual: res,
+            setup_seconds,
+            solve_seconds,
+        })
+    }
 }
 
 /// BoomerAMG as a preconditioner: one V-cycle from zero per [`BoomerAmg::apply`].

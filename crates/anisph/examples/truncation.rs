@@ -25,18 +25,19 @@ fn main() -> anisph::Result<()> {
             .transpose()?
             .unwrap_or(case.scheme);
     }
-    let levels = match case.dimension {
-        1 => run::<1>(&case)?,
-        2 => run::<2>(&case)?,
-        _ => run::<3>(&case)?,
-    };
+    let levels = case.in_dimension(Levels(&case.levels))??;
     print(&case, &levels);
     Ok(())
 }
 
-fn run<const D: usize>(case: &Case) -> anisph::Result<Vec<TruncationLevel>> {
-    let setup = case.setup::<D>()?;
-    case.levels.iter().map(|&n| truncation(&setup, n)).collect()
+/// The truncation error at each level, in the case's dimension.
+struct Levels<'a>(&'a [usize]);
+
+impl anisph::io::InDimension for Levels<'_> {
+    type Output = anisph::Result<Vec<TruncationLevel>>;
+    fn run<const D: usize>(self, setup: anisph::analysis::Setup<D>) -> Self::Output {
+        self.0.iter().map(|&n| truncation(&setup, n)).collect()
+    }
 }
 
 fn print(case: &Case, levels: &[TruncationLevel]) {

@@ -1,6 +1,7 @@
 //! `anisph bench`: times every phase of the pipeline at given sizes, medians of repeated runs.
 
 use anisph::analysis::deck;
+use anisph::assembly::LinearSystem;
 use anisph::assembly::{assemble, assemble_factored};
 use anisph::cloud::{lattice, Distribution, ParticleCloud};
 use anisph::geometry::Aabb;
@@ -12,7 +13,7 @@ use anisph::linalg::{
 };
 use anisph::neighbours::cell_grid;
 use anisph::operators::SphOperators;
-use anisph::problem::Problem;
+use anisph::problem::{Problem, SampledProblem};
 use anisph::scheme::{SchemeContext, SchemeKind};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -314,23 +315,11 @@ fn locality<const D: usize>(
     })
 }
 
-fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> Result<BenchRow> {
-    progress.size(D, size);
-    progress.phase("cloud generation");
-    let n = (size.powf(1.0 / D as f64).round() as usize).max(2) - 1;
-    let domain = Aabb::<D>::unit();
-    let dist = Distribution::Jitter {
-        amplitude: 0.1,
-        seed: 7,
-    };
-    let kernel = KernelKind::CubicSpline;
-    let (cloud, cloud_s): (ParticleCloud<D>, f64) =
-        timed(args.repeat, || Ok(lattice(&domain, n, 1.3, dist)?))?;
-    let radius = kernel.support() * cloud.smoothing_length;
-    progress.phase("neighbour search");
-    let (nl, nb_s) = timed(args.repeat, || Ok(cell_grid(&cloud.positions, radius)))?;
-    progress.phase("operators");
-    let (ops, ops_s) = timed(args.repeat, || Ok(SphOperators::new(&cloud, &nl, &kernel)?))?;
+/// The two manufactured problems of the bench: a heterogeneous isotropic one for the two-point
+/// scheme, the deck's tensor N for the full scheme.
+fn bench_problems<const D: usize>(
+    cloud: &ParticleCloud<D>,
+) -> Result<(SampledProblem<D>, SampledProblem<D>)> {
     let tensor_text: Vec<Vec<String>> = match D {
         2 => deck::tensor("N")
             .iter()
@@ -349,64 +338,113 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
     let iso: [[&str; D]; D] =
         std::array::from_fn(|i| std::array::from_fn(|j| if i == j { het } else { "0" }));
     let exact = if D == 2 { deck::EXACT } else { deck::EXACT_3D };
-    let two = Problem::<D>::manufactured(exact, &iso)?.sample(&cloud)?;
-    let full = Problem::<D>::manufactured(exact, &full_m)?.sample(&cloud)?;
-    let ctx_two = SchemeContext::new(&ops, &two.mobility)?;
-    let ctx_full = SchemeContext::new(&ops, &full.mobility)?;
+    let two = Problem::<D>::manufactured(exact, &iso)?.sample(cloud)?;
+    let full = Problem::<D>::manufactured(exact, &full_m)?.sample(cloud)?;
+    Ok((two, full))
+}
+
+/// The assembled systems and their times: the two-point scheme always, the full scheme (as a
+/// matrix and factored) unless `--full none`.
+struct Assembled<'a, const D: usize> {
+    two_point: LinearSystem,
+    two_point_seconds: f64,
+    two_point_memory_ratio: Option<f64>,
+    full: Option<(LinearSystem, f64)>,
+    /// Taken (and dropped) by the solve phases, once solved and timed.
+    factored: Option<anisph::assembly::FactoredSystem<'a, D>>,
+    factored_seconds: Option<f64>,
+}
+
+fn assembly_phases<'a, const D: usize>(
+    args: &BenchArgs,
+    ctx_two: &SchemeContext<'_, D>,
+    ctx_full: &'a SchemeContext<'a, D>,
+    cloud: &ParticleCloud<D>,
+    (two, full): (&SampledProblem<D>, &'a SampledProblem<D>),
+    progress: &Progress,
+) -> Result<Assembled<'a, D>> {
     let assemble_two = || {
         Ok(assemble(
             &SchemeKind::ClearyMonaghan,
-            &ctx_two,
-            &cloud,
-            &two,
+            ctx_two,
+            cloud,
+            two,
             1e-2,
         )?)
     };
     // the resident-memory growth of one two-point assembly (the matrix included), measured alone
     progress.phase("assembly, two-point scheme");
-    let (probe, assembly_growth) = memory_growth(assemble_two)?;
-    let assembly_memory_ratio = assembly_growth.map(|g| g as f64 / matrix_bytes(&probe.matrix));
+    let (probe, growth) = memory_growth(assemble_two)?;
+    let two_point_memory_ratio = growth.map(|g| g as f64 / matrix_bytes(&probe.matrix));
     drop(probe);
-    let (sys_two, a2_s) = timed(args.repeat, assemble_two)?;
-    let (sys_full, af_s) = if args.full == FullMode::None {
+    let (two_point, two_point_seconds) = timed(args.repeat, assemble_two)?;
+    let (full, factored) = if args.full == FullMode::None {
         (None, None)
     } else {
         progress.phase("assembly, full scheme");
-        let (s, t) = timed(args.repeat, || {
+        let full_sys = timed(args.repeat, || {
             Ok(assemble(
                 &SchemeKind::LukyanovVuik,
-                &ctx_full,
-                &cloud,
-                &full,
+                ctx_full,
+                cloud,
+                full,
                 1e-2,
             )?)
         })?;
-        (Some(s), Some(t))
+        // the deviatoric part factored: A_S assembled, Div M_D Grad applied
+        progress.phase("assembly, full scheme, factored");
+        let factored = timed(args.repeat, || {
+            Ok(assemble_factored(
+                SchemeKind::LukyanovVuik,
+                ctx_full,
+                cloud,
+                full,
+                1e-2,
+            )?)
+        })?;
+        (Some(full_sys), Some(factored))
     };
-    // the full scheme with its deviatoric part factored: A_S assembled, Div M_D Grad applied
-    let factored = match &sys_full {
-        None => None,
-        Some(_) => {
-            progress.phase("assembly, full scheme, factored");
-            Some(timed(args.repeat, || {
-                Ok(assemble_factored(
-                    SchemeKind::LukyanovVuik,
-                    &ctx_full,
-                    &cloud,
-                    &full,
-                    1e-2,
-                )?)
-            })?)
-        }
-    };
+    let factored_seconds = factored.as_ref().map(|(_, t)| *t);
+    Ok(Assembled {
+        two_point,
+        two_point_seconds,
+        two_point_memory_ratio,
+        full,
+        factored: factored.map(|(f, _)| f),
+        factored_seconds,
+    })
+}
+
+/// The solver rows: AMG set-up, GMRES + AMG on each system, the factored operator, hypre.
+struct Solves {
+    amg_setup_seconds: f64,
+    amg_matrix: &'static str,
+    amg_levels: Vec<usize>,
+    amg_operator_complexity: f64,
+    two_point: SolveRow,
+    full: Option<SolveRow>,
+    full_spherical_amg: Option<SolveRow>,
+    full_factored: Option<SolveRow>,
+    factored_product_seconds: Option<f64>,
+    hypre_two_point: Option<SolveRow>,
+    hypre_full: Option<SolveRow>,
+}
+
+fn solve_phases<const D: usize>(
+    args: &BenchArgs,
+    systems: &mut Assembled<'_, D>,
+    spherical_part: impl FnOnce() -> Result<LinearSystem>,
+    progress: &Progress,
+) -> Result<Solves> {
+    let sys_full = systems.full.as_ref().map(|(s, _)| s);
     let full_amg = args.full == FullMode::Both;
-    let (amg_target, amg_matrix) = match (&sys_full, full_amg) {
+    let (amg_target, amg_matrix) = match (sys_full, full_amg) {
         (Some(f), true) => (&f.matrix, "full"),
-        _ => (&sys_two.matrix, "two-point"),
+        _ => (&systems.two_point.matrix, "two-point"),
     };
     progress.phase(&format!("AMG set-up ({amg_matrix})"));
     // the hierarchy is dropped at once: only its shape is kept
-    let ((amg_levels, amg_complexity), amg_s) = timed(args.repeat, || {
+    let ((amg_levels, amg_operator_complexity), amg_setup_seconds) = timed(args.repeat, || {
         let amg = Amg::new(amg_target, &Default::default())?;
         Ok((amg.sizes(), amg.operator_complexity()))
     })?;
@@ -420,12 +458,12 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         preconditioner: PrecondKind::Amg,
         params,
     };
-    let solve = |sys: &anisph::assembly::LinearSystem| {
+    let solve = |sys: &LinearSystem| {
         median_solve(args.repeat, || Ok(solver.solve(&sys.matrix, &sys.rhs)?.1))
     };
     progress.phase("GMRES+AMG, two-point");
-    let solve_two = solve(&sys_two)?;
-    let solve_full = match (&sys_full, full_amg) {
+    let two_point = solve(&systems.two_point)?;
+    let full = match (sys_full, full_amg) {
         (Some(f), true) => {
             progress.phase("GMRES+AMG, full");
             Some(solve(f)?)
@@ -433,194 +471,260 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         _ => None,
     };
     // strategy (b): AMG on the spherical M-matrix-like part, Krylov on the full operator
-    let solve_full_spherical_amg = match &sys_full {
+    let full_spherical_amg = match sys_full {
         None => None,
         Some(sys_full) => {
             progress.phase("GMRES+AMG, full, AMG of spherical part");
-            let sys_s = assemble(
-                &anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik),
-                &ctx_full,
-                &cloud,
-                &full,
-                1e-2,
-            )?;
+            let sys_s = spherical_part()?;
             Some(median_solve(args.repeat, || {
                 spherical_amg_gmres(&sys_full.matrix, &sys_s.matrix, &sys_full.rhs, &params)
             })?)
         }
     };
     // the same GMRES + AMG of the spherical part on the factored operator, and its product
-    let (assembly_full_factored_seconds, solve_full_factored, factored_product_seconds) =
-        match factored {
-            None => (None, None, None),
-            Some((f, t)) => {
-                progress.phase("GMRES+AMG, full, factored");
-                let s = median_solve(args.repeat, || {
-                    spherical_amg_gmres(&f, &f.system.matrix, &f.system.rhs, &params)
-                })?;
-                progress.phase("product, factored");
-                let p = product_time(&f, args.repeat)?;
-                (Some(t), Some(s), Some(p))
-            }
-        };
+    let (full_factored, factored_product_seconds) = match systems.factored.take() {
+        None => (None, None),
+        Some(f) => {
+            progress.phase("GMRES+AMG, full, factored");
+            let s = median_solve(args.repeat, || {
+                spherical_amg_gmres(&f, &f.system.matrix, &f.system.rhs, &params)
+            })?;
+            progress.phase("product, factored");
+            (Some(s), Some(product_time(&f, args.repeat)?))
+        }
+    };
     let (hypre_two_point, hypre_full) = if anisph::linalg::hypre::AVAILABLE {
         let hypre = SolverKind::Hypre {
             method: anisph::linalg::HypreMethod::Gmres,
             params,
         };
         progress.phase("hypre GMRES+BoomerAMG");
-        let run = |sys: &anisph::assembly::LinearSystem| {
+        let run = |sys: &LinearSystem| {
             median_solve(args.repeat, || Ok(hypre.solve(&sys.matrix, &sys.rhs)?.1))
         };
-        let full = match (&sys_full, full_amg) {
+        let full = match (sys_full, full_amg) {
             (Some(f), true) => Some(run(f)?),
             _ => None,
         };
-        (Some(run(&sys_two)?), full)
+        (Some(run(&systems.two_point)?), full)
     } else {
         (None, None)
     };
-    let (spmv_a, spmv_matrix) = match &sys_full {
-        Some(f) => (&f.matrix, "full"),
-        None => (&sys_two.matrix, "two-point"),
-    };
-    progress.phase("SpMV");
-    let spmv_s = product_time(spmv_a, args.repeat)?;
-    let spmv_gb = spmv_bytes(spmv_a) / spmv_s / 1e9;
-    if let Some(dir) = &args.export_matrix {
-        progress.phase(&format!("exporting to {}", dir.display()));
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let tag = format!("{D}d_{}", cloud.len());
-        let binary = args.export_format == ExportFormat::Binary;
-        let points = if binary {
-            // n x 5 f64, row-major: x, y, z, volume, kind
-            let f = format!("points_{tag}.f64");
-            anisph::io::write_atomic_with(&dir.join(&f), |w| {
-                for (i, p) in cloud.positions.iter().enumerate() {
-                    for k in 0..3 {
-                        w.write_all(&p.get(k).copied().unwrap_or(0.0).to_le_bytes())?;
-                    }
-                    w.write_all(&cloud.volumes[i].to_le_bytes())?;
-                    w.write_all(&(cloud.kinds[i].code() as f64).to_le_bytes())?;
-                }
-                Ok(())
-            })?;
-            f
-        } else {
-            let mut csv = String::from("x,y,z,volume,kind\n");
-            for (i, p) in cloud.positions.iter().enumerate() {
-                let c: Vec<String> = (0..3)
-                    .map(|k| p.get(k).map_or("0".into(), |v| format!("{v:.17e}")))
-                    .collect();
-                csv.push_str(&format!(
-                    "{},{:.17e},{}\n",
-                    c.join(","),
-                    cloud.volumes[i],
-                    cloud.kinds[i].code()
-                ));
-            }
-            let f = format!("points_{tag}.csv");
-            write_atomic(&dir.join(&f), csv.as_bytes())?;
-            f
-        };
-        let a_name = |name: &str| match binary {
-            true => format!("A_{name}_{tag}"),
-            false => format!("A_{name}_{tag}.mtx"),
-        };
-        let b_name = |name: &str| match binary {
-            true => format!("b_{name}_{tag}.f64"),
-            false => format!("b_{name}_{tag}.mtx"),
-        };
-        let meta = serde_json::json!({
-            "dimension": D, "particles": cloud.len(), "cells_per_side": n,
-            "spacing": cloud.spacing, "smoothing_length": cloud.smoothing_length,
-            "support_radius": radius, "unknowns": sys_two.matrix.nrows(),
-            "format": if binary { "binary" } else { "mtx" },
-            "points": points,
-            "two_point": a_name("two_point"),
-            "full": sys_full.as_ref().map(|_| a_name("full")),
-            "rhs_two_point": b_name("two_point"),
-            "rhs_full": sys_full.as_ref().map(|_| b_name("full")),
-            "binary_layout": "points: n x 5 f64 (x, y, z, volume, kind); A: <A>.indptr u64, <A>.indices u32, <A>.data f64; b: f64; all little-endian",
-            "anisph_neighbours_seconds": nb_s, "anisph_assembly_two_point_seconds": a2_s,
-        });
-        write_atomic(
-            &dir.join(format!("meta_{tag}.json")),
-            meta.to_string().as_bytes(),
-        )?;
-        let systems =
-            std::iter::once(("two_point", &sys_two)).chain(sys_full.as_ref().map(|f| ("full", f)));
-        for (name, sys) in systems {
-            let (a, b) = (dir.join(a_name(name)), dir.join(b_name(name)));
-            if binary {
-                anisph::io::mtx::write_system_binary(&a, &b, &sys.matrix, &sys.rhs)?;
-            } else {
-                let comment = format!("anisph bench {D}D {} particles, {name} system", cloud.len());
-                anisph::io::mtx::write_system(&a, &b, &sys.matrix, &sys.rhs, &comment)?;
-            }
-        }
-    }
-    let (particles, unknowns) = (cloud.len(), sys_two.matrix.nrows());
-    let (nnz_two_point, nnz_full) = (
-        sys_two.matrix.nnz(),
-        sys_full.as_ref().map(|f| f.matrix.nnz()),
-    );
-    drop((sys_two, sys_full, ctx_two, ctx_full, two, full));
-    drop(ops);
-    drop(nl);
-    let locality = if args.no_locality {
-        None
-    } else {
-        // the same particles numbered at random (as a code that numbers them as they arrive),
-        // then sorted along the Morton curve
-        let shuffled = cloud.permuted(&anisph::cloud::order::random_order(cloud.len(), 1));
-        drop(cloud);
-        progress.phase("random numbering");
-        let before = locality(&shuffled, &kernel, args.repeat, progress)?;
-        progress.phase("Morton reordering");
-        let (order, order_s) = timed(args.repeat, || {
-            Ok(anisph::cloud::morton_order(&shuffled.positions))
-        })?;
-        let morton = shuffled.permuted(&order);
-        drop(shuffled);
-        Some(LocalityRows {
-            shuffled: before,
-            morton: {
-                progress.phase("after Morton reordering");
-                locality(&morton, &kernel, args.repeat, progress)?
-            },
-            morton_order_seconds: order_s,
-        })
-    };
-    Ok(BenchRow {
-        dimension: D,
-        particles,
-        unknowns,
-        nnz_two_point,
-        nnz_full,
-        cloud_seconds: cloud_s,
-        neighbours_seconds: nb_s,
-        operators_seconds: ops_s,
-        assembly_two_point_seconds: a2_s,
-        assembly_two_point_memory_ratio: assembly_memory_ratio,
-        assembly_full_seconds: af_s,
-        amg_setup_seconds: amg_s,
+    Ok(Solves {
+        amg_setup_seconds,
         amg_matrix,
         amg_levels,
-        amg_operator_complexity: amg_complexity,
-        solve_two_point: solve_two,
-        solve_full,
-        solve_full_spherical_amg,
-        assembly_full_factored_seconds,
-        solve_full_factored,
+        amg_operator_complexity,
+        two_point,
+        full,
+        full_spherical_amg,
+        full_factored,
         factored_product_seconds,
         hypre_two_point,
         hypre_full,
+    })
+}
+
+/// `--export-matrix DIR`: the particles, both systems and a meta JSON naming the files.
+fn export_systems<const D: usize>(
+    args: &BenchArgs,
+    dir: &std::path::Path,
+    cloud: &ParticleCloud<D>,
+    systems: &Assembled<'_, D>,
+    (cells_per_side, neighbours_seconds): (usize, f64),
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let tag = format!("{D}d_{}", cloud.len());
+    let binary = args.export_format == ExportFormat::Binary;
+    let points = export_points(dir, &tag, cloud, binary)?;
+    let a_name = |name: &str| match binary {
+        true => format!("A_{name}_{tag}"),
+        false => format!("A_{name}_{tag}.mtx"),
+    };
+    let b_name = |name: &str| match binary {
+        true => format!("b_{name}_{tag}.f64"),
+        false => format!("b_{name}_{tag}.mtx"),
+    };
+    let sys_full = systems.full.as_ref().map(|(s, _)| s);
+    let meta = serde_json::json!({
+        "dimension": D, "particles": cloud.len(),
+        "cells_per_side": cells_per_side,
+        "spacing": cloud.spacing, "smoothing_length": cloud.smoothing_length,
+        "support_radius": KernelKind::CubicSpline.support() * cloud.smoothing_length,
+        "unknowns": systems.two_point.matrix.nrows(),
+        "format": if binary { "binary" } else { "mtx" },
+        "points": points,
+        "two_point": a_name("two_point"),
+        "full": sys_full.map(|_| a_name("full")),
+        "rhs_two_point": b_name("two_point"),
+        "rhs_full": sys_full.map(|_| b_name("full")),
+        "binary_layout": "points: n x 5 f64 (x, y, z, volume, kind); A: <A>.indptr u64, <A>.indices u32, <A>.data f64; b: f64; all little-endian",
+        "anisph_neighbours_seconds": neighbours_seconds,
+        "anisph_assembly_two_point_seconds": systems.two_point_seconds,
+    });
+    write_atomic(
+        &dir.join(format!("meta_{tag}.json")),
+        meta.to_string().as_bytes(),
+    )?;
+    let all =
+        std::iter::once(("two_point", &systems.two_point)).chain(sys_full.map(|f| ("full", f)));
+    for (name, sys) in all {
+        let (a, b) = (dir.join(a_name(name)), dir.join(b_name(name)));
+        if binary {
+            anisph::io::mtx::write_system_binary(&a, &b, &sys.matrix, &sys.rhs)?;
+        } else {
+            let comment = format!("anisph bench {D}D {} particles, {name} system", cloud.len());
+            anisph::io::mtx::write_system(&a, &b, &sys.matrix, &sys.rhs, &comment)?;
+        }
+    }
+    Ok(())
+}
+
+/// The particles as `points_<tag>.csv` or `.f64` (n x 5: x, y, z, volume, kind); the file name.
+fn export_points<const D: usize>(
+    dir: &std::path::Path,
+    tag: &str,
+    cloud: &ParticleCloud<D>,
+    binary: bool,
+) -> Result<String> {
+    if binary {
+        let f = format!("points_{tag}.f64");
+        anisph::io::write_atomic_with(&dir.join(&f), |w| {
+            for (i, p) in cloud.positions.iter().enumerate() {
+                for k in 0..3 {
+                    w.write_all(&p.get(k).copied().unwrap_or(0.0).to_le_bytes())?;
+                }
+                w.write_all(&cloud.volumes[i].to_le_bytes())?;
+                w.write_all(&(cloud.kinds[i].code() as f64).to_le_bytes())?;
+            }
+            Ok(())
+        })?;
+        return Ok(f);
+    }
+    let mut csv = String::from("x,y,z,volume,kind\n");
+    for (i, p) in cloud.positions.iter().enumerate() {
+        let c: Vec<String> = (0..3)
+            .map(|k| p.get(k).map_or("0".into(), |v| format!("{v:.17e}")))
+            .collect();
+        csv.push_str(&format!(
+            "{},{:.17e},{}\n",
+            c.join(","),
+            cloud.volumes[i],
+            cloud.kinds[i].code()
+        ));
+    }
+    let f = format!("points_{tag}.csv");
+    write_atomic(&dir.join(&f), csv.as_bytes())?;
+    Ok(f)
+}
+
+/// The locality rows: the same particles numbered at random (as a code that numbers them as
+/// they arrive), then sorted along the Morton curve.
+fn locality_rows<const D: usize>(
+    cloud: ParticleCloud<D>,
+    kernel: &KernelKind,
+    repeat: usize,
+    progress: &Progress,
+) -> Result<LocalityRows> {
+    let shuffled = cloud.permuted(&anisph::cloud::order::random_order(cloud.len(), 1));
+    drop(cloud);
+    progress.phase("random numbering");
+    let before = locality(&shuffled, kernel, repeat, progress)?;
+    progress.phase("Morton reordering");
+    let (order, order_s) = timed(repeat, || {
+        Ok(anisph::cloud::morton_order(&shuffled.positions))
+    })?;
+    let morton = shuffled.permuted(&order);
+    drop(shuffled);
+    progress.phase("after Morton reordering");
+    Ok(LocalityRows {
+        shuffled: before,
+        morton: locality(&morton, kernel, repeat, progress)?,
+        morton_order_seconds: order_s,
+    })
+}
+
+/// Every phase at one size in dimension `D`.
+fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> Result<BenchRow> {
+    progress.size(D, size);
+    progress.phase("cloud generation");
+    let n = (size.powf(1.0 / D as f64).round() as usize).max(2) - 1;
+    let dist = Distribution::Jitter {
+        amplitude: 0.1,
+        seed: 7,
+    };
+    let kernel = KernelKind::CubicSpline;
+    let (cloud, cloud_s): (ParticleCloud<D>, f64) = timed(args.repeat, || {
+        Ok(lattice(&Aabb::<D>::unit(), n, 1.3, dist)?)
+    })?;
+    let radius = kernel.support() * cloud.smoothing_length;
+    progress.phase("neighbour search");
+    let (nl, nb_s) = timed(args.repeat, || Ok(cell_grid(&cloud.positions, radius)))?;
+    progress.phase("operators");
+    let (ops, ops_s) = timed(args.repeat, || Ok(SphOperators::new(&cloud, &nl, &kernel)?))?;
+    let (two, full) = bench_problems(&cloud)?;
+    let ctx_two = SchemeContext::new(&ops, &two.mobility)?;
+    let ctx_full = SchemeContext::new(&ops, &full.mobility)?;
+    let mut systems = assembly_phases(args, &ctx_two, &ctx_full, &cloud, (&two, &full), progress)?;
+    let spherical_part = || {
+        let part = anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik);
+        Ok(assemble(&part, &ctx_full, &cloud, &full, 1e-2)?)
+    };
+    let solves = solve_phases(args, &mut systems, spherical_part, progress)?;
+    let sys_full = systems.full.as_ref().map(|(s, _)| s);
+    let (spmv_a, spmv_matrix) = match sys_full {
+        Some(f) => (&f.matrix, "full"),
+        None => (&systems.two_point.matrix, "two-point"),
+    };
+    progress.phase("SpMV");
+    let spmv_seconds = product_time(spmv_a, args.repeat)?;
+    let spmv_gb_per_s = spmv_bytes(spmv_a) / spmv_seconds / 1e9;
+    if let Some(dir) = &args.export_matrix {
+        progress.phase(&format!("exporting to {}", dir.display()));
+        export_systems(args, dir, &cloud, &systems, (n, nb_s))?;
+    }
+    let row = BenchRow {
+        dimension: D,
+        particles: cloud.len(),
+        unknowns: systems.two_point.matrix.nrows(),
+        nnz_two_point: systems.two_point.matrix.nnz(),
+        nnz_full: sys_full.map(|f| f.matrix.nnz()),
+        cloud_seconds: cloud_s,
+        neighbours_seconds: nb_s,
+        operators_seconds: ops_s,
+        assembly_two_point_seconds: systems.two_point_seconds,
+        assembly_two_point_memory_ratio: systems.two_point_memory_ratio,
+        assembly_full_seconds: systems.full.as_ref().map(|(_, t)| *t),
+        amg_setup_seconds: solves.amg_setup_seconds,
+        amg_matrix: solves.amg_matrix,
+        amg_levels: solves.amg_levels,
+        amg_operator_complexity: solves.amg_operator_complexity,
+        solve_two_point: solves.two_point,
+        solve_full: solves.full,
+        solve_full_spherical_amg: solves.full_spherical_amg,
+        assembly_full_factored_seconds: systems.factored_seconds,
+        solve_full_factored: solves.full_factored,
+        factored_product_seconds: solves.factored_product_seconds,
+        hypre_two_point: solves.hypre_two_point,
+        hypre_full: solves.hypre_full,
         spmv_matrix,
-        spmv_seconds: spmv_s,
-        spmv_gb_per_s: spmv_gb,
+        spmv_seconds,
+        spmv_gb_per_s,
+        locality: None,
+        peak_memory_bytes: None,
+    };
+    drop(systems);
+    drop((ctx_two, ctx_full, two, full));
+    drop(ops);
+    drop(nl);
+    let locality = match args.no_locality {
+        true => None,
+        false => Some(locality_rows(cloud, &kernel, args.repeat, progress)?),
+    };
+    Ok(BenchRow {
         locality,
         peak_memory_bytes: peak_memory(),
+        ..row
     })
 }
 

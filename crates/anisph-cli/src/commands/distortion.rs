@@ -103,6 +103,35 @@ pub fn run(o: &DistortionArgs) -> Result<()> {
         super::check_output_dir(dir)?;
     }
     let p = o.params()?;
+    print_header(&p);
+    let pb = crate::commands::study::progress(p.len(), o.quiet);
+    let done = AtomicUsize::new(0);
+    let rows = distortion::run(&p, |v, t, d, kappa| {
+        done.fetch_add(1, Ordering::Relaxed);
+        pb.inc(1);
+        pb.set_message(format!("{v} {t} {d} kappa {kappa}"));
+    })?;
+    pb.finish_and_clear();
+    print_tables(&p, &rows);
+    if let Some(dir) = &o.report {
+        write_plots(dir, &p, &rows)?;
+    }
+    if let Some(path) = &o.json {
+        let text = serde_json::to_string_pretty(&serde_json::json!({
+            "study": "distortion",
+            "exact": anisph::analysis::deck::EXACT,
+            "parameters": p,
+            "rows": rows,
+        }))
+        .context("serialising the study")?;
+        write_atomic(path, text.as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The study's set-up, before the tables.
+fn print_header(p: &DistortionParams) {
     let lv: Vec<String> = p.levels.iter().map(|n| n.to_string()).collect();
     println!("anisph study distortion: how particle irregularity affects each scheme");
     println!(
@@ -130,14 +159,10 @@ pub fn run(o: &DistortionArgs) -> Result<()> {
         p.len()
     );
     println!();
-    let pb = crate::commands::study::progress(p.len(), o.quiet);
-    let done = AtomicUsize::new(0);
-    let rows = distortion::run(&p, |v, t, d, kappa| {
-        done.fetch_add(1, Ordering::Relaxed);
-        pb.inc(1);
-        pb.set_message(format!("{v} {t} {d} kappa {kappa}"));
-    })?;
-    pb.finish_and_clear();
+}
+
+/// One table per (tensor, kappa): the orders, the finest-level errors and the spread over seeds.
+fn print_tables(p: &DistortionParams, rows: &[DistortionRow]) {
     let labels: Vec<String> = p
         .distributions
         .iter()
@@ -165,7 +190,7 @@ pub fn run(o: &DistortionArgs) -> Result<()> {
             for v in &p.variants {
                 print!("  {:<width$}", v.to_string());
                 for d in &p.distributions {
-                    let r = find(&rows, v, t, d, kappa);
+                    let r = find(rows, v, t, d, kappa);
                     print!(
                         " {:>11}",
                         format!("{}/{}", cell(r.alpha_p), cell(r.alpha_u))
@@ -180,7 +205,7 @@ pub fn run(o: &DistortionArgs) -> Result<()> {
             for v in &p.variants {
                 print!("  {:<width$}", v.to_string());
                 for d in &p.distributions {
-                    print!(" {:>11.2e}", find(&rows, v, t, d, kappa).err_p_finest);
+                    print!(" {:>11.2e}", find(rows, v, t, d, kappa).err_p_finest);
                 }
                 println!();
             }
@@ -189,7 +214,7 @@ pub fn run(o: &DistortionArgs) -> Result<()> {
                 for v in &p.variants {
                     print!("  {:<width$}", v.to_string());
                     for d in &p.distributions {
-                        let r = find(&rows, v, t, d, kappa);
+                        let r = find(rows, v, t, d, kappa);
                         let c = match (r.family, r.amplitude, r.alpha_p_range) {
                             ("jitter", a, Some((lo, hi))) if a > 0.0 => format!("{lo:.2}-{hi:.2}"),
                             _ => "".into(),
@@ -202,55 +227,46 @@ pub fn run(o: &DistortionArgs) -> Result<()> {
             println!();
         }
     }
-    if let Some(dir) = &o.report {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        for &kappa in &p.kappas {
-            for t in &p.tensors {
-                for family in ["jitter", "smooth"] {
-                    let series: Vec<(String, Vec<(f64, f64)>)> = p
-                        .variants
-                        .iter()
-                        .map(|v| {
-                            let pts = rows
-                                .iter()
-                                .filter(|r| {
-                                    r.scheme == v.to_string()
-                                        && &r.tensor == t
-                                        && r.kappa == kappa
-                                        && (r.family == family || r.amplitude == 0.0)
-                                })
-                                .filter_map(|r| r.alpha_p.map(|a| (r.amplitude, a)))
-                                .collect();
-                            (v.to_string(), pts)
-                        })
-                        .collect();
-                    let path = dir.join(format!("distortion_{family}_{t}_kappa{kappa}.png"));
-                    crate::plot::lines(
-                        &path,
-                        &series,
-                        if family == "jitter" {
-                            "jitter amplitude eps"
-                        } else {
-                            "smooth-map amplitude delta"
-                        },
-                        "alpha_p",
-                        &format!("alpha_p against {family} distortion, tensor {t}, kappa {kappa}"),
-                    )?;
-                    println!("wrote {}", path.display());
-                }
+}
+
+/// `--report DIR`: alpha_p against the distortion, one plot per family, tensor and kappa.
+fn write_plots(dir: &std::path::Path, p: &DistortionParams, rows: &[DistortionRow]) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    for &kappa in &p.kappas {
+        for t in &p.tensors {
+            for family in ["jitter", "smooth"] {
+                let series: Vec<(String, Vec<(f64, f64)>)> = p
+                    .variants
+                    .iter()
+                    .map(|v| {
+                        let pts = rows
+                            .iter()
+                            .filter(|r| {
+                                r.scheme == v.to_string()
+                                    && &r.tensor == t
+                                    && r.kappa == kappa
+                                    && (r.family == family || r.amplitude == 0.0)
+                            })
+                            .filter_map(|r| r.alpha_p.map(|a| (r.amplitude, a)))
+                            .collect();
+                        (v.to_string(), pts)
+                    })
+                    .collect();
+                let path = dir.join(format!("distortion_{family}_{t}_kappa{kappa}.png"));
+                crate::plot::lines(
+                    &path,
+                    &series,
+                    if family == "jitter" {
+                        "jitter amplitude eps"
+                    } else {
+                        "smooth-map amplitude delta"
+                    },
+                    "alpha_p",
+                    &format!("alpha_p against {family} distortion, tensor {t}, kappa {kappa}"),
+                )?;
+                println!("wrote {}", path.display());
             }
         }
-    }
-    if let Some(path) = &o.json {
-        let text = serde_json::to_string_pretty(&serde_json::json!({
-            "study": "distortion",
-            "exact": anisph::analysis::deck::EXACT,
-            "parameters": p,
-            "rows": rows,
-        }))
-        .context("serialising the study")?;
-        write_atomic(path, text.as_bytes())?;
-        println!("wrote {}", path.display());
     }
     Ok(())
 }

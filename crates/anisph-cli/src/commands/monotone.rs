@@ -141,11 +141,7 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
         params.tolerance,
         solver_label(&params.solver)
     );
-    let report = match case.dimension {
-        1 => with_discretisation(&case.setup::<1>()?, n, |d| analyse(d, &params))?,
-        2 => with_discretisation(&case.setup::<2>()?, n, |d| analyse(d, &params))?,
-        _ => with_discretisation(&case.setup::<3>()?, n, |d| analyse(d, &params))?,
-    };
+    let report = case.in_dimension(AnalyseTask { n, params: &params })??;
     print_report(&report);
     if let Some(path) = &args.json {
         write_atomic(
@@ -157,6 +153,19 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
         println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// [`analyse`] of a case in its dimension.
+struct AnalyseTask<'a> {
+    n: usize,
+    params: &'a MonotoneParams,
+}
+
+impl anisph::io::InDimension for AnalyseTask<'_> {
+    type Output = anisph::Result<anisph::analysis::monotone::MonotoneReport>;
+    fn run<const D: usize>(self, setup: anisph::analysis::Setup<D>) -> Self::Output {
+        with_discretisation(&setup, self.n, |d| analyse(d, self.params))
+    }
 }
 
 /// Arguments of `anisph study monotone`.
@@ -250,15 +259,32 @@ pub fn study(o: &StudyArgs) -> Result<()> {
     }
     pb.finish_and_clear();
 
+    print_rotated(&rotated, o.n_rotated);
+    print_sweep(&sweep, o.n_check, &lv);
+    if let Some(path) = &o.json {
+        let v = serde_json::json!({ "rotated": rotated, "sweep": sweep, "levels": o.levels, "n_check": o.n_check, "n_rotated": o.n_rotated });
+        write_atomic(
+            path,
+            serde_json::to_string_pretty(&v)
+                .context("serialising")?
+                .as_bytes(),
+        )?;
+        println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The rotated test's table.
+fn print_rotated(rotated: &[RotatedRow], n_rotated: usize) {
     println!(
         "\nRotated anisotropy test (1000:1 at 30 deg), n = {}:",
-        o.n_rotated
+        n_rotated
     );
     println!(
         "{:<16} {:<24} {:>10} {:>10} {:>12} {:>9} {:>12} {:>10}",
         "scheme", "distribution", "min p", "max p", "undershoot", "p<0", "DMP over", "monotone"
     );
-    for r in &rotated {
+    for r in rotated {
         println!(
             "{:<16} {:<24} {:>10.3e} {:>10.3e} {:>11.2}% {:>9} {:>12.2e} {:>10}",
             r.scheme,
@@ -271,9 +297,13 @@ pub fn study(o: &StudyArgs) -> Result<()> {
             yes(r.report.is_monotone())
         );
     }
+}
+
+/// The anisotropy sweep's table.
+fn print_sweep(sweep: &[SweepRow], n_check: usize, lv: &[String]) {
     println!(
         "\nAnisotropy sweep (monotonicity on n = {}, convergence over n = {}):",
-        o.n_check,
+        n_check,
         lv.join(",")
     );
     println!(
@@ -292,7 +322,7 @@ pub fn study(o: &StudyArgs) -> Result<()> {
         "alpha_p",
         "alpha_u"
     );
-    for r in &sweep {
+    for r in sweep {
         let m = &r.report;
         println!(
             "{:<16} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9.1e} {:>9.1e} {:>7} {:>9} {:>8} {:>7} {:>7}",
@@ -318,15 +348,4 @@ pub fn study(o: &StudyArgs) -> Result<()> {
                 .map_or("-".to_string(), |a| format!("{a:.2}")),
         );
     }
-    if let Some(path) = &o.json {
-        let v = serde_json::json!({ "rotated": rotated, "sweep": sweep, "levels": o.levels, "n_check": o.n_check, "n_rotated": o.n_rotated });
-        write_atomic(
-            path,
-            serde_json::to_string_pretty(&v)
-                .context("serialising")?
-                .as_bytes(),
-        )?;
-        println!("\nwrote {}", path.display());
-    }
-    Ok(())
 }

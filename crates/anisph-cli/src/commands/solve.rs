@@ -177,6 +177,28 @@ fn solve<const D: usize>(
     })?)
 }
 
+/// [`solve`] in the case's dimension.
+struct SolveTask<'a> {
+    n: usize,
+    args: &'a SolveArgs,
+    out: Option<&'a Path>,
+    opts: &'a OutputOptions,
+    name: &'a str,
+    phases: &'a mut Phases,
+}
+
+impl anisph::io::InDimension for SolveTask<'_> {
+    type Output = Result<(
+        anisph::analysis::LevelResult,
+        Option<anisph::analysis::monotone::MonotoneReport>,
+        Written,
+    )>;
+    fn run<const D: usize>(self, setup: Setup<D>) -> Self::Output {
+        let t = self;
+        solve(&setup, t.n, t.args, t.out, t.opts, t.name, t.phases)
+    }
+}
+
 /// Runs the solve and prints the summary.
 pub fn run(args: &SolveArgs) -> Result<()> {
     let mut case = Case::from_path(&args.case)?;
@@ -195,35 +217,15 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     }
     let name = stem(&args.case);
     let mut phases = Phases::new(args.quiet);
-    let (r, mono, written) = match case.dimension {
-        1 => solve::<1>(
-            &case.setup::<1>()?,
-            n,
-            args,
-            out.as_deref(),
-            &case.output,
-            &name,
-            &mut phases,
-        )?,
-        2 => solve::<2>(
-            &case.setup::<2>()?,
-            n,
-            args,
-            out.as_deref(),
-            &case.output,
-            &name,
-            &mut phases,
-        )?,
-        _ => solve::<3>(
-            &case.setup::<3>()?,
-            n,
-            args,
-            out.as_deref(),
-            &case.output,
-            &name,
-            &mut phases,
-        )?,
+    let task = SolveTask {
+        n,
+        args,
+        out: out.as_deref(),
+        opts: &case.output,
+        name: &name,
+        phases: &mut phases,
     };
+    let (r, mono, written) = case.in_dimension(task)??;
     let times = phases.finish();
     if args.quiet {
         return Ok(());

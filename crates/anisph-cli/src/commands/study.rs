@@ -150,6 +150,23 @@ fn convergence(
 
 type Summaries = Vec<(String, String)>;
 
+/// A case file's one row of a study, in its dimension.
+struct CaseRows<'a> {
+    label: String,
+    distribution: String,
+    levels: &'a [usize],
+    quiet: bool,
+    monotone: bool,
+}
+
+impl anisph::io::InDimension for CaseRows<'_> {
+    type Output = Result<(Vec<StudyRow>, Summaries)>;
+    fn run<const D: usize>(self, setup: Setup<D>) -> Self::Output {
+        let rows = vec![(self.label, self.distribution, None, setup)];
+        run_rows::<D>(rows, self.levels, self.quiet, self.monotone)
+    }
+}
+
 fn run_rows<const D: usize>(
     rows: Vec<(String, String, Option<deck::DeckRow>, Setup<D>)>,
     levels: &[usize],
@@ -370,27 +387,14 @@ fn run_case(
     header.push(format!("  boundary: {}", case.boundary_label()));
     header.push("  errors: relative discrete L2 over interior particles; fit e = C h^alpha by least squares in log-log".to_string());
     print_header(&header);
-    let label = (case.tensor_label(), case.distribution.to_string());
-    let (rows, summaries) = match case.dimension {
-        1 => run_rows::<1>(
-            vec![(label.0, label.1, None, case.setup::<1>()?)],
-            &case.levels,
-            quiet,
-            monotone,
-        )?,
-        2 => run_rows::<2>(
-            vec![(label.0, label.1, None, case.setup::<2>()?)],
-            &case.levels,
-            quiet,
-            monotone,
-        )?,
-        _ => run_rows::<3>(
-            vec![(label.0, label.1, None, case.setup::<3>()?)],
-            &case.levels,
-            quiet,
-            monotone,
-        )?,
+    let task = CaseRows {
+        label: case.tensor_label(),
+        distribution: case.distribution.to_string(),
+        levels: &case.levels,
+        quiet,
+        monotone,
     };
+    let (rows, summaries) = case.in_dimension(task)??;
     let report = StudyReport {
         scheme: case.scheme.to_string(),
         kernel: case.kernel.to_string(),

@@ -194,9 +194,7 @@ pub fn analyse<const D: usize>(
 ) -> Result<MonotoneReport> {
     let cloud = d.cloud;
     let n_all = cloud.len();
-    let unknowns = cloud.unknowns();
     let tol = params.tolerance;
-
     // items 1-2 on the system rows (all columns; flux particles have their boundary rows)
     let l = system_rows(
         &d.scheme,
@@ -205,49 +203,14 @@ pub fn analyse<const D: usize>(
         &d.problem.mobility,
         &d.problem.boundary.rows,
     );
-    let mut max_row_sum = 0.0_f64;
-    let mut max_diag = 0.0_f64;
-    let mut negative_boundary_couplings = 0;
-    for (r, &i) in unknowns.iter().enumerate() {
-        let (c, v) = l.row(r);
-        max_row_sum = max_row_sum.max(v.iter().sum::<f64>().abs());
-        for (&j, &x) in c.iter().zip(v) {
-            if j as usize == i {
-                max_diag = max_diag.max(x.abs());
-            } else if !cloud.is_unknown(j as usize)
-                && x < -tol * v.iter().map(|a| a.abs()).fold(0.0, f64::max)
-            {
-                negative_boundary_couplings += 1;
-            }
-        }
-    }
-    let constant_m = d.problem.mobility.windows(2).all(|w| w[0] == w[1]);
-    let linear_residual = constant_m.then(|| {
-        let c: [f64; D] = std::array::from_fn(|k| 0.7 + 0.3 * k as f64);
-        let p: Vec<f64> = cloud.positions.iter().map(|x| 1.0 + dot(&c, x)).collect();
-        (0..unknowns.len())
-            .map(|r| {
-                let (cols, vals) = l.row(r);
-                let s: f64 = cols
-                    .iter()
-                    .zip(vals)
-                    .map(|(&j, &a)| a * p[j as usize])
-                    .sum();
-                let size: f64 = cols
-                    .iter()
-                    .zip(vals)
-                    .map(|(&j, &a)| (a * p[j as usize]).abs())
-                    .sum();
-                s.abs() / size.max(f64::MIN_POSITIVE)
-            })
-            .fold(0.0, f64::max)
-    });
+    let sums = row_sums(d, &l, tol);
+    let linear_residual = linear_residual(d, &l);
 
     // the DMP system: g = 0, random Dirichlet data in [0, 1]
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.dmp_seed);
     let pd: Vec<f64> = (0..n_all).map(|_| rng.random_range(0.0..=1.0)).collect();
     let zero = vec![0.0; n_all];
-    if unknowns.len() == n_all {
+    if cloud.unknowns().len() == n_all {
         return Err(crate::Error::NoDirichlet);
     }
     let sys = restrict(&l, cloud, &zero, &pd);
@@ -269,15 +232,122 @@ pub fn analyse<const D: usize>(
         prepared: None,
         done: Vec::new(),
     };
-
-    // items 3-4
     let mut flags = ParticleFlags {
         positive_offdiagonal: vec![false; n_all],
         infeasible_stencil: vec![false; n_all],
         dmp_violation: vec![false; n_all],
     };
-    let (mut positive, mut positive_rows, mut not_dd, mut strict) = (0, 0, 0, 0);
-    let mut worst = (0.0_f64, None);
+    let signs = sign_structure(a, &sys.unknowns, tol, &mut flags);
+    let unknowns_not_connected = unconnected(a, &l, |j| cloud.is_unknown(j));
+    let z_matrix = signs.positive == 0;
+    let m_matrix_certificate = z_matrix.then(|| m_matrix_certificate(&mut solves));
+    let (inverse_negative_entries, inverse_min_over_max) = inverse_signs(a, params.inverse_limit);
+    let x = solves.solve(&sys.rhs)?;
+    let (over, under) = dmp_violation(cloud, &pd, &x, &sys.unknowns, &mut flags);
+    let source_undershoot = source_undershoot(cloud, &sys.unknowns, &mut solves, &mut flags)?;
+    let solves = solves.finish();
+    // item 8
+    let bouchon = spherical
+        .as_ref()
+        .map(|a_s| bouchon(d, a_s, &pd, &zero, params))
+        .transpose()?;
+    let (infeasible_rows, widened_rows) = seibold_rows(d, &mut flags);
+    Ok(MonotoneReport {
+        scheme: d.scheme.to_string(),
+        unknowns: a.nrows(),
+        max_row_sum: sums.max_row_sum,
+        linear_residual,
+        positive_offdiagonals: signs.positive,
+        positive_offdiagonal_rows: signs.positive_rows,
+        worst_positive_ratio: signs.worst_ratio,
+        worst_positive_particle: signs.worst_particle,
+        rows_not_diagonally_dominant: signs.not_dominant,
+        strictly_dominant_rows: signs.strictly_dominant,
+        unknowns_not_connected,
+        z_matrix,
+        m_matrix_certificate,
+        inverse_negative_entries,
+        inverse_min_over_max,
+        dmp_max_violation: over.max(under).max(0.0),
+        dmp_overshoot: over,
+        dmp_undershoot: under,
+        source_undershoot,
+        negative_boundary_couplings: sums.negative_boundary_couplings,
+        bouchon,
+        infeasible_rows,
+        widened_rows,
+        solves,
+        flags,
+    })
+}
+
+/// Items 1-2 on the system rows `l` (all columns).
+struct RowSums {
+    /// $\max_I |\sum_J L_{IJ}|$ over the largest diagonal.
+    max_row_sum: f64,
+    negative_boundary_couplings: usize,
+}
+
+fn row_sums<const D: usize>(d: &Discretisation<'_, D>, l: &CsrMatrix, tol: f64) -> RowSums {
+    let cloud = d.cloud;
+    let mut max_row_sum = 0.0_f64;
+    let mut max_diag = 0.0_f64;
+    let mut negative_boundary_couplings = 0;
+    for (r, &i) in cloud.unknowns().iter().enumerate() {
+        let (c, v) = l.row(r);
+        max_row_sum = max_row_sum.max(v.iter().sum::<f64>().abs());
+        for (&j, &x) in c.iter().zip(v) {
+            if j as usize == i {
+                max_diag = max_diag.max(x.abs());
+            } else if !cloud.is_unknown(j as usize)
+                && x < -tol * v.iter().map(|a| a.abs()).fold(0.0, f64::max)
+            {
+                negative_boundary_couplings += 1;
+            }
+        }
+    }
+    RowSums {
+        max_row_sum: max_row_sum / max_diag.max(f64::MIN_POSITIVE),
+        negative_boundary_couplings,
+    }
+}
+
+/// Item 2 for a constant tensor: the largest relative residual of the rows on a linear field.
+fn linear_residual<const D: usize>(d: &Discretisation<'_, D>, l: &CsrMatrix) -> Option<f64> {
+    let constant_m = d.problem.mobility.windows(2).all(|w| w[0] == w[1]);
+    constant_m.then(|| {
+        let c: [f64; D] = std::array::from_fn(|k| 0.7 + 0.3 * k as f64);
+        let p: Vec<f64> = d.cloud.positions.iter().map(|x| 1.0 + dot(&c, x)).collect();
+        (0..d.cloud.unknowns().len())
+            .map(|r| {
+                let (cols, vals) = l.row(r);
+                let terms = cols.iter().zip(vals).map(|(&j, &a)| a * p[j as usize]);
+                let size: f64 = terms.clone().map(f64::abs).sum();
+                terms.sum::<f64>().abs() / size.max(f64::MIN_POSITIVE)
+            })
+            .fold(0.0, f64::max)
+    })
+}
+
+/// Items 3-4: the signs of the off-diagonals and the diagonal dominance of $A$.
+struct Signs {
+    positive: usize,
+    positive_rows: usize,
+    worst_ratio: f64,
+    worst_particle: Option<usize>,
+    not_dominant: usize,
+    strictly_dominant: usize,
+}
+
+fn sign_structure(a: &CsrMatrix, unknowns: &[usize], tol: f64, flags: &mut ParticleFlags) -> Signs {
+    let mut s = Signs {
+        positive: 0,
+        positive_rows: 0,
+        worst_ratio: 0.0,
+        worst_particle: None,
+        not_dominant: 0,
+        strictly_dominant: 0,
+    };
     for r in 0..a.nrows() {
         let (c, v) = a.row(r);
         let diag = a.get(r, r);
@@ -289,149 +359,128 @@ pub fn analyse<const D: usize>(
             }
             off += x.abs();
             if x > tol * diag.abs() {
-                positive += 1;
+                s.positive += 1;
                 row_positive = true;
-                if x / diag > worst.0 {
-                    worst = (x / diag, Some(sys.unknowns[r]));
+                if x / diag > s.worst_ratio {
+                    (s.worst_ratio, s.worst_particle) = (x / diag, Some(unknowns[r]));
                 }
             }
         }
         if row_positive {
-            positive_rows += 1;
-            flags.positive_offdiagonal[sys.unknowns[r]] = true;
+            s.positive_rows += 1;
+            flags.positive_offdiagonal[unknowns[r]] = true;
         }
         if diag < off - tol * diag.abs() {
-            not_dd += 1;
+            s.not_dominant += 1;
         } else if diag > off + tol * diag.abs() {
-            strict += 1;
+            s.strictly_dominant += 1;
         }
     }
-    let unknowns_not_connected = unconnected(a, &l, |j| cloud.is_unknown(j));
-    let z_matrix = positive == 0;
+    s
+}
 
-    // item 5
-    let m_matrix_certificate = if z_matrix {
-        let ones = vec![1.0; a.nrows()];
-        Some(match solves.solve(&ones) {
-            Ok(u) => u.iter().all(|&x| x > 0.0),
-            Err(_) => false,
-        })
-    } else {
-        None
+/// Item 5 (for a Z-matrix): $A u = 1$ has $u > 0$; a failed solve says no.
+fn m_matrix_certificate(solves: &mut Solves) -> bool {
+    let ones = vec![1.0; solves.a.nrows()];
+    match solves.solve(&ones) {
+        Ok(u) => u.iter().all(|&x| x > 0.0),
+        Err(_) => false,
+    }
+}
+
+/// Item 6: the negative entries of $A^{-1}$ and $\min A^{-1}/\max A^{-1}$, up to `limit` rows.
+fn inverse_signs(a: &CsrMatrix, limit: usize) -> (Option<usize>, Option<f64>) {
+    if a.nrows() > limit || a.nrows() == 0 {
+        return (None, None);
+    }
+    match dense_inverse(a) {
+        Some(inv) => {
+            let max = inv.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let min = inv.iter().cloned().fold(f64::INFINITY, f64::min);
+            (
+                Some(inv.iter().filter(|&&x| x < -1e-14 * max).count()),
+                Some(min / max),
+            )
+        }
+        None => (None, None),
+    }
+}
+
+/// Item 7: the overshoot and undershoot of the solution `x` (g = 0) beyond the Dirichlet data.
+fn dmp_violation<const D: usize>(
+    cloud: &crate::cloud::ParticleCloud<D>,
+    pd: &[f64],
+    x: &[f64],
+    unknowns: &[usize],
+    flags: &mut ParticleFlags,
+) -> (f64, f64) {
+    let boundary = || {
+        (0..cloud.len())
+            .filter(|&j| !cloud.is_unknown(j))
+            .map(|j| pd[j])
     };
-
-    // item 6
-    let (inverse_negative_entries, inverse_min_over_max) =
-        if a.nrows() <= params.inverse_limit && a.nrows() > 0 {
-            match dense_inverse(a) {
-                Some(inv) => {
-                    let max = inv.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-                    let min = inv.iter().cloned().fold(f64::INFINITY, f64::min);
-                    (
-                        Some(inv.iter().filter(|&&x| x < -1e-14 * max).count()),
-                        Some(min / max),
-                    )
-                }
-                None => (None, None),
-            }
-        } else {
-            (None, None)
-        };
-
-    // item 7
-    let x = solves.solve(&sys.rhs)?;
-    let bmax = (0..n_all)
-        .filter(|&j| !cloud.is_unknown(j))
-        .map(|j| pd[j])
-        .fold(f64::NEG_INFINITY, f64::max);
-    let bmin = (0..n_all)
-        .filter(|&j| !cloud.is_unknown(j))
-        .map(|j| pd[j])
-        .fold(f64::INFINITY, f64::min);
+    let bmax = boundary().fold(f64::NEG_INFINITY, f64::max);
+    let bmin = boundary().fold(f64::INFINITY, f64::min);
     let (mut over, mut under) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
     for (r, &p) in x.iter().enumerate() {
         over = over.max(p - bmax);
         under = under.max(bmin - p);
         if p > bmax + 1e-10 || p < bmin - 1e-10 {
-            flags.dmp_violation[sys.unknowns[r]] = true;
+            flags.dmp_violation[unknowns[r]] = true;
         }
     }
-    let dmp_max_violation = over.max(under).max(0.0);
-    let source_undershoot = if a.nrows() > 0 {
-        let centre: [f64; D] =
-            std::array::from_fn(|k| 0.5 * (cloud.domain.min[k] + cloud.domain.max[k]));
-        let c = (0..a.nrows())
-            .min_by(|&r, &q| {
-                let dr = crate::geometry::norm(&crate::geometry::sub(
-                    &cloud.positions[sys.unknowns[r]],
-                    &centre,
-                ));
-                let dq = crate::geometry::norm(&crate::geometry::sub(
-                    &cloud.positions[sys.unknowns[q]],
-                    &centre,
-                ));
-                dr.total_cmp(&dq)
-            })
-            .unwrap_or(0);
-        let mut e = vec![0.0; a.nrows()];
-        e[c] = 1.0;
-        let y = solves.solve(&e)?;
-        let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
-        for (r, &v) in y.iter().enumerate() {
-            if v < -1e-10 * ymax.abs() {
-                flags.dmp_violation[sys.unknowns[r]] = true;
-            }
-        }
-        (-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE)
-    } else {
-        0.0
+    (over, under)
+}
+
+/// Item 7, second test: the column of $A^{-1}$ of the unknown nearest the centre; its
+/// negative part over its maximum.
+fn source_undershoot<const D: usize>(
+    cloud: &crate::cloud::ParticleCloud<D>,
+    unknowns: &[usize],
+    solves: &mut Solves,
+    flags: &mut ParticleFlags,
+) -> Result<f64> {
+    let n = solves.a.nrows();
+    if n == 0 {
+        return Ok(0.0);
+    }
+    let centre: [f64; D] =
+        std::array::from_fn(|k| 0.5 * (cloud.domain.min[k] + cloud.domain.max[k]));
+    let distance = |r: usize| {
+        crate::geometry::norm(&crate::geometry::sub(
+            &cloud.positions[unknowns[r]],
+            &centre,
+        ))
     };
-
-    let solves = solves.finish();
-
-    // item 8
-    let bouchon = spherical
-        .as_ref()
-        .map(|a_s| bouchon(d, a_s, &pd, &zero, params))
-        .transpose()?;
-
-    let (mut infeasible_rows, mut widened_rows) = (0, 0);
-    if let Some(s) = &d.ctx.seibold {
-        infeasible_rows = s.infeasible_rows();
-        widened_rows = s.widened_rows();
-        for (i, st) in s.status.iter().enumerate() {
-            flags.infeasible_stencil[i] = *st == crate::scheme::mfd::StencilStatus::LeastSquares;
+    let c = (0..n)
+        .min_by(|&r, &q| distance(r).total_cmp(&distance(q)))
+        .unwrap_or(0);
+    let mut e = vec![0.0; n];
+    e[c] = 1.0;
+    let y = solves.solve(&e)?;
+    let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
+    for (r, &v) in y.iter().enumerate() {
+        if v < -1e-10 * ymax.abs() {
+            flags.dmp_violation[unknowns[r]] = true;
         }
     }
+    Ok((-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE))
+}
 
-    Ok(MonotoneReport {
-        scheme: d.scheme.to_string(),
-        unknowns: a.nrows(),
-        max_row_sum: max_row_sum / max_diag.max(f64::MIN_POSITIVE),
-        linear_residual,
-        positive_offdiagonals: positive,
-        positive_offdiagonal_rows: positive_rows,
-        worst_positive_ratio: worst.0,
-        worst_positive_particle: worst.1,
-        rows_not_diagonally_dominant: not_dd,
-        strictly_dominant_rows: strict,
-        unknowns_not_connected,
-        z_matrix,
-        m_matrix_certificate,
-        inverse_negative_entries,
-        inverse_min_over_max,
-        dmp_max_violation,
-        dmp_overshoot: over,
-        dmp_undershoot: under,
-        source_undershoot,
-        negative_boundary_couplings,
-        bouchon,
-        infeasible_rows,
-        widened_rows,
-        solves,
-        flags,
-    })
+/// Seibold's rows without a positive stencil (flagged) and those that needed a wider
+/// neighbourhood.
+fn seibold_rows<const D: usize>(
+    d: &Discretisation<'_, D>,
+    flags: &mut ParticleFlags,
+) -> (usize, usize) {
+    let Some(s) = &d.ctx.seibold else {
+        return (0, 0);
+    };
+    for (i, st) in s.status.iter().enumerate() {
+        flags.infeasible_stencil[i] = *st == crate::scheme::mfd::StencilStatus::LeastSquares;
+    }
+    (s.infeasible_rows(), s.widened_rows())
 }
 
 /// The analysis's solves with one matrix: [`MonotoneParams::solver`], with the AMG built from

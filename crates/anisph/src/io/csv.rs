@@ -11,7 +11,7 @@ use super::fields::PointData;
 use super::write_atomic;
 use crate::cloud::{ParticleCloud, ParticleKind};
 use crate::error::{Error, Result};
-use crate::geometry::{Aabb, Matrix, SymTensor};
+use crate::geometry::{Aabb, Matrix, Point, SymTensor};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -100,116 +100,180 @@ pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Re
         .headers()
         .map_err(|e| Error::config(format!("{name}:1"), e.to_string()))?
         .clone();
-    let col = |c: &str| headers.iter().position(|h| h == c);
-    let axes = ["x", "y", "z"];
-    let mut coord = [0usize; D];
-    for k in 0..D {
-        coord[k] = col(axes[k]).ok_or_else(|| {
-            Error::config(
-                format!("{name}:1"),
-                format!(
-                    "missing column `{}` (header: {})",
-                    axes[k],
-                    headers.iter().collect::<Vec<_>>().join(",")
-                ),
-            )
-        })?;
-    }
-    let vol = col("volume");
-    let kind = col("kind");
-    let tcols: Option<Vec<usize>> = tensor_columns(D).iter().map(|c| col(c)).collect();
-    if tcols.is_none() && tensor_columns(D).iter().any(|c| col(c).is_some()) {
-        return Err(Error::config(
-            format!("{name}:1"),
-            format!(
-                "tensor columns need all of {}",
-                tensor_columns(D).join(", ")
-            ),
-        ));
-    }
-    let mut positions = Vec::new();
-    let mut volumes = Vec::new();
-    let mut kinds: Vec<Option<ParticleKind>> = Vec::new();
-    let mut tensors = Vec::new();
+    let columns = Columns::<D>::find(&headers, name)?;
+    let mut rows = Vec::new();
     for (row, rec) in rdr.records().enumerate() {
-        let line = row + 2;
-        let rec = rec.map_err(|e| Error::config(format!("{name}:{line}"), e.to_string()))?;
-        let num = |c: usize, what: &str| -> Result<f64> {
-            let s = rec.get(c).unwrap_or("");
-            let v: f64 = s.parse().map_err(|_| {
-                Error::config(
-                    format!("{name}:{line}"),
-                    format!("{what} = `{s}` is not a number"),
-                )
-            })?;
-            if !v.is_finite() {
-                return Err(Error::config(
-                    format!("{name}:{line}"),
-                    format!("{what} = {v} is not finite"),
-                ));
-            }
-            Ok(v)
-        };
-        let mut p = [0.0; D];
-        for k in 0..D {
-            p[k] = num(coord[k], axes[k])?;
-        }
-        positions.push(p);
-        volumes.push(match vol {
-            Some(c) => {
-                let v = num(c, "volume")?;
-                if v <= 0.0 {
-                    return Err(Error::config(
-                        format!("{name}:{line}"),
-                        format!("volume = {v} must be positive"),
-                    ));
-                }
-                Some(v)
-            }
-            None => None,
-        });
-        kinds.push(match kind {
-            Some(c) => Some(match rec.get(c).unwrap_or("") {
-                "interior" | "0" => ParticleKind::Interior,
-                "dirichlet" | "1" => ParticleKind::Dirichlet,
-                other => {
-                    return Err(Error::config(
-                        format!("{name}:{line}"),
-                        format!("kind = `{other}`: expected interior/dirichlet or 0/1"),
-                    ))
-                }
-            }),
-            None => None,
-        });
-        if let Some(tc) = &tcols {
-            let v: Vec<f64> = tc
-                .iter()
-                .zip(tensor_columns(D))
-                .map(|(&c, n)| num(c, n))
-                .collect::<Result<_>>()?;
-            let mut m: Matrix<D> = [[0.0; D]; D];
-            let mut k = 0;
-            for r in 0..D {
-                for c in r..D {
-                    m[r][c] = v[k];
-                    m[c][r] = v[k];
-                    k += 1;
-                }
-            }
-            let t = SymTensor::new(m, row, &p)
-                .map_err(|e| Error::config(format!("{name}:{line}"), e.to_string()))?;
-            tensors.push(t);
-        }
+        let at = format!("{name}:{}", row + 2);
+        let rec = rec.map_err(|e| Error::config(at.clone(), e.to_string()))?;
+        rows.push(columns.read(&rec, row, &at)?);
     }
-    let n = positions.len();
+    let n = rows.len();
     if n < 2 {
         return Err(Error::config(
             name.to_string(),
             format!("needs at least 2 particles, found {n}"),
         ));
     }
-    // duplicates: sort by coordinates, compare neighbours
-    let mut order: Vec<usize> = (0..n).collect();
+    let positions: Vec<Point<D>> = rows.iter().map(|r| r.position).collect();
+    check_duplicates(&positions, name)?;
+    let (lo, hi) = crate::geometry::bounds(&positions);
+    let domain = Aabb::new(lo, hi)
+        .map_err(|e| Error::config(name.to_string(), format!("flat bounding box: {e}")))?;
+    let box_volume: f64 = domain.lengths().iter().product();
+    let spacing = (box_volume / n as f64).powf(1.0 / D as f64);
+    let faces = box_faces(&positions, &domain);
+    let default_volume = box_volume / n as f64;
+    let default_kind = |tag: u8| match tag {
+        0 => ParticleKind::Interior,
+        _ => ParticleKind::Dirichlet,
+    };
+    Ok(PointFile {
+        cloud: ParticleCloud {
+            volumes: rows
+                .iter()
+                .map(|r| r.volume.unwrap_or(default_volume))
+                .collect(),
+            kinds: (rows.iter().zip(&faces))
+                .map(|(r, &tag)| r.kind.unwrap_or(default_kind(tag)))
+                .collect(),
+            positions,
+            faces,
+            domain,
+            spacing,
+            smoothing_length: kappa * spacing,
+        },
+        tensors: columns
+            .tensor
+            .map(|_| rows.into_iter().filter_map(|r| r.tensor).collect()),
+    })
+}
+
+/// The columns of a point file: coordinates (required), volume, kind, tensor entries.
+struct Columns<const D: usize> {
+    coord: [usize; D],
+    volume: Option<usize>,
+    kind: Option<usize>,
+    tensor: Option<Vec<usize>>,
+}
+
+/// One row of a point file, checked.
+struct PointRow<const D: usize> {
+    position: Point<D>,
+    volume: Option<f64>,
+    kind: Option<ParticleKind>,
+    tensor: Option<SymTensor<D>>,
+}
+
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+impl<const D: usize> Columns<D> {
+    fn find(headers: &csv::StringRecord, name: &str) -> Result<Self> {
+        let col = |c: &str| headers.iter().position(|h| h == c);
+        let mut coord = [0usize; D];
+        for k in 0..D {
+            coord[k] = col(AXES[k]).ok_or_else(|| {
+                Error::config(
+                    format!("{name}:1"),
+                    format!(
+                        "missing column `{}` (header: {})",
+                        AXES[k],
+                        headers.iter().collect::<Vec<_>>().join(",")
+                    ),
+                )
+            })?;
+        }
+        let tensor: Option<Vec<usize>> = tensor_columns(D).iter().map(|c| col(c)).collect();
+        if tensor.is_none() && tensor_columns(D).iter().any(|c| col(c).is_some()) {
+            return Err(Error::config(
+                format!("{name}:1"),
+                format!(
+                    "tensor columns need all of {}",
+                    tensor_columns(D).join(", ")
+                ),
+            ));
+        }
+        Ok(Self {
+            coord,
+            volume: col("volume"),
+            kind: col("kind"),
+            tensor,
+        })
+    }
+
+    /// Row `row` (0-based, `at` its `file:line`).
+    fn read(&self, rec: &csv::StringRecord, row: usize, at: &str) -> Result<PointRow<D>> {
+        let error = |message: String| Error::config(at.to_string(), message);
+        let num = |c: usize, what: &str| -> Result<f64> {
+            let s = rec.get(c).unwrap_or("");
+            let v: f64 = s
+                .parse()
+                .map_err(|_| error(format!("{what} = `{s}` is not a number")))?;
+            match v.is_finite() {
+                true => Ok(v),
+                false => Err(error(format!("{what} = {v} is not finite"))),
+            }
+        };
+        let mut position = [0.0; D];
+        for k in 0..D {
+            position[k] = num(self.coord[k], AXES[k])?;
+        }
+        let volume = match self.volume {
+            Some(c) => match num(c, "volume")? {
+                v if v <= 0.0 => return Err(error(format!("volume = {v} must be positive"))),
+                v => Some(v),
+            },
+            None => None,
+        };
+        let kind = match self.kind.map(|c| rec.get(c).unwrap_or("")) {
+            None => None,
+            Some("interior" | "0") => Some(ParticleKind::Interior),
+            Some("dirichlet" | "1") => Some(ParticleKind::Dirichlet),
+            Some(other) => {
+                return Err(error(format!(
+                    "kind = `{other}`: expected interior/dirichlet or 0/1"
+                )))
+            }
+        };
+        let tensor = match &self.tensor {
+            None => None,
+            Some(tc) => {
+                let v: Vec<f64> = tc
+                    .iter()
+                    .zip(tensor_columns(D))
+                    .map(|(&c, n)| num(c, n))
+                    .collect::<Result<_>>()?;
+                let t = SymTensor::new(upper_to_symmetric(&v), row, &position)
+                    .map_err(|e| error(e.to_string()))?;
+                Some(t)
+            }
+        };
+        Ok(PointRow {
+            position,
+            volume,
+            kind,
+            tensor,
+        })
+    }
+}
+
+/// The symmetric matrix of its upper triangle, row by row (`m_xx, m_xy, m_yy`, ...).
+fn upper_to_symmetric<const D: usize>(v: &[f64]) -> Matrix<D> {
+    let mut m: Matrix<D> = [[0.0; D]; D];
+    let mut k = 0;
+    for r in 0..D {
+        for c in r..D {
+            m[r][c] = v[k];
+            m[c][r] = v[k];
+            k += 1;
+        }
+    }
+    m
+}
+
+/// Refuses two particles at the same point, naming both lines (sort by coordinates, compare
+/// neighbours).
+fn check_duplicates<const D: usize>(positions: &[Point<D>], name: &str) -> Result<()> {
+    let mut order: Vec<usize> = (0..positions.len()).collect();
     order.sort_by(|&a, &b| {
         positions[a]
             .iter()
@@ -227,48 +291,28 @@ pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Re
             ));
         }
     }
-    let (lo, hi) = crate::geometry::bounds(&positions);
-    let domain = Aabb::new(lo, hi)
-        .map_err(|e| Error::config(name.to_string(), format!("flat bounding box: {e}")))?;
-    let lengths = domain.lengths();
-    let box_volume: f64 = lengths.iter().product();
-    let spacing = (box_volume / n as f64).powf(1.0 / D as f64);
-    let tol = 1e-9 * lengths.iter().cloned().fold(0.0, f64::max);
-    let mut faces = Vec::with_capacity(n);
-    let mut kind_out = Vec::with_capacity(n);
-    for (i, p) in positions.iter().enumerate() {
-        let mut tag = 0u8;
-        for k in 0..D {
-            if (p[k] - lo[k]).abs() <= tol {
-                tag |= 1 << (2 * k);
+    Ok(())
+}
+
+/// The faces of the bounding box each particle lies on (bit 2k: min along axis k, 2k + 1:
+/// max), to 1e-9 of the box's longest side.
+fn box_faces<const D: usize>(positions: &[Point<D>], domain: &Aabb<D>) -> Vec<u8> {
+    let tol = 1e-9 * domain.lengths().iter().cloned().fold(0.0, f64::max);
+    positions
+        .iter()
+        .map(|p| {
+            let mut tag = 0u8;
+            for k in 0..D {
+                if (p[k] - domain.min[k]).abs() <= tol {
+                    tag |= 1 << (2 * k);
+                }
+                if (domain.max[k] - p[k]).abs() <= tol {
+                    tag |= 1 << (2 * k + 1);
+                }
             }
-            if (hi[k] - p[k]).abs() <= tol {
-                tag |= 1 << (2 * k + 1);
-            }
-        }
-        faces.push(tag);
-        kind_out.push(kinds[i].unwrap_or(if tag != 0 {
-            ParticleKind::Dirichlet
-        } else {
-            ParticleKind::Interior
-        }));
-    }
-    let default_volume = box_volume / n as f64;
-    Ok(PointFile {
-        cloud: ParticleCloud {
-            positions,
-            volumes: volumes
-                .into_iter()
-                .map(|v| v.unwrap_or(default_volume))
-                .collect(),
-            kinds: kind_out,
-            faces,
-            domain,
-            spacing,
-            smoothing_length: kappa * spacing,
-        },
-        tensors: tcols.map(|_| tensors),
-    })
+            tag
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ pub mod mtx;
 pub mod output;
 pub mod vtk;
 
-pub use case::Case;
+pub use case::{Case, InDimension};
 
 use crate::error::{Error, Result};
 use std::io::Write;

@@ -2,6 +2,117 @@
 
 use rayon::prelude::*;
 
+/// One block's rows of [`CsrMatrix::par_build_with`], or a free scratch buffer.
+struct Block<T> {
+    lengths: Vec<usize>,
+    extra: Vec<T>,
+    cols: Vec<u32>,
+    vals: Vec<f64>,
+}
+
+impl<T> Default for Block<T> {
+    fn default() -> Self {
+        Self {
+            lengths: Vec::new(),
+            extra: Vec::new(),
+            cols: Vec::new(),
+            vals: Vec::new(),
+        }
+    }
+}
+
+impl<T> Block<T> {
+    /// Fills `rows`, checking each row while it is in cache rather than in a pass over the
+    /// whole matrix at the end (measured: 4 % of a full-scheme assembly).
+    fn build(
+        &mut self,
+        rows: std::ops::Range<usize>,
+        ncols: usize,
+        fill: &impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) -> T,
+    ) {
+        for i in rows {
+            let before = self.cols.len();
+            self.extra.push(fill(i, &mut self.cols, &mut self.vals));
+            assert_eq!(
+                self.cols.len(),
+                self.vals.len(),
+                "par_build: row {i}: cols/vals length"
+            );
+            let row = &self.cols[before..];
+            check_row(i, row, ncols);
+            self.lengths.push(row.len());
+        }
+    }
+
+    /// Empties the block for reuse, keeping its buffers.
+    fn clear(&mut self) {
+        self.lengths.clear();
+        self.cols.clear();
+        self.vals.clear();
+    }
+}
+
+/// What the blocks share: the unclaimed rest of the final arrays, the blocks waiting for their
+/// turn, and what is collected in row order.
+struct Out<'a, T> {
+    next: usize,
+    waiting: std::collections::BTreeMap<usize, Block<T>>,
+    free: Vec<Block<T>>,
+    row_ptr: Vec<usize>,
+    extra: Vec<T>,
+    cols: &'a mut [u32],
+    vals: &'a mut [f64],
+    claimed: usize,
+    /// Blocks that did not fit, in order.
+    beyond: Vec<Block<T>>,
+}
+
+/// A stretch of the final arrays and the block to copy there.
+type Claim<'a, T> = (&'a mut [u32], &'a mut [f64], Block<T>);
+
+impl<'a, T> Out<'a, T> {
+    /// Hands in block `k`: claims a stretch for it and for every waiting block after it, in
+    /// order, and returns the copies to make (outside the lock).
+    fn hand_in(&mut self, k: usize, b: Block<T>) -> Vec<Claim<'a, T>> {
+        let mut copies = Vec::new();
+        self.waiting.insert(k, b);
+        while let Some(mut b) = self.waiting.remove(&self.next) {
+            self.next += 1;
+            extend_row_ptr(&mut self.row_ptr, &b.lengths);
+            self.extra.append(&mut b.extra);
+            let n = b.cols.len();
+            if self.beyond.is_empty() && n <= self.cols.len() {
+                let (c, rest) = std::mem::take(&mut self.cols).split_at_mut(n);
+                self.cols = rest;
+                let (v, rest) = std::mem::take(&mut self.vals).split_at_mut(n);
+                self.vals = rest;
+                self.claimed += n;
+                copies.push((c, v, b));
+            } else {
+                self.beyond.push(b);
+            }
+        }
+        copies
+    }
+}
+
+/// The non-zeros that 64 sample rows predict, plus 10 %; computed on the pool's threads,
+/// whose row buffers exist anyway (not the caller's).
+fn predicted_nnz<T>(
+    nrows: usize,
+    fill: &(impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) -> T + Sync),
+) -> usize {
+    let sampled: usize = (0..64)
+        .into_par_iter()
+        .map(|k| {
+            let (mut c, mut v) = (Vec::new(), Vec::new());
+            fill(k * nrows / 64, &mut c, &mut v);
+            c.len()
+        })
+        .sum();
+    (sampled as f64 / 64.0 * nrows as f64 * 1.1) as usize + 64
+}
+
 /// Appends the row ends for rows of `lengths` entries after the last one in `row_ptr`.
 fn extend_row_ptr(row_ptr: &mut Vec<usize>, lengths: &[usize]) {
     let mut end = row_ptr[row_ptr.len() - 1];
@@ -141,79 +252,22 @@ impl CsrMatrix {
         nnz: Option<usize>,
         fill: impl Fn(usize, &mut Vec<u32>, &mut Vec<f64>) -> T + Sync,
     ) -> (Self, Vec<T>) {
-        /// One block's rows, or a free scratch buffer.
-        struct Block<T> {
-            lengths: Vec<usize>,
-            extra: Vec<T>,
-            cols: Vec<u32>,
-            vals: Vec<f64>,
-        }
-        impl<T> Default for Block<T> {
-            fn default() -> Self {
-                Self {
-                    lengths: Vec::new(),
-                    extra: Vec::new(),
-                    cols: Vec::new(),
-                    vals: Vec::new(),
-                }
-            }
-        }
-        /// What the blocks share: the unclaimed rest of the final arrays, the blocks waiting
-        /// for their turn, and what is collected in row order.
-        struct Out<'a, T> {
-            next: usize,
-            waiting: std::collections::BTreeMap<usize, Block<T>>,
-            free: Vec<Block<T>>,
-            row_ptr: Vec<usize>,
-            extra: Vec<T>,
-            cols: &'a mut [u32],
-            vals: &'a mut [f64],
-            claimed: usize,
-            /// Blocks that did not fit, in order.
-            beyond: Vec<Block<T>>,
-        }
         let block = (nrows / 64).max(2048);
         let nblocks = nrows.div_ceil(block);
-        let build = |k: usize, b: &mut Block<T>| {
-            for i in k * block..((k + 1) * block).min(nrows) {
-                let before = b.cols.len();
-                b.extra.push(fill(i, &mut b.cols, &mut b.vals));
-                assert_eq!(
-                    b.cols.len(),
-                    b.vals.len(),
-                    "par_build: row {i}: cols/vals length"
-                );
-                // checked here, while the row is in cache, rather than in a pass over the
-                // whole matrix at the end (measured: 4 % of a full-scheme assembly)
-                let row = &b.cols[before..];
-                check_row(i, row, ncols);
-                b.lengths.push(row.len());
-            }
-        };
+        let rows_of = |k: usize| k * block..((k + 1) * block).min(nrows);
         let mut row_ptr = Vec::with_capacity(nrows + 1);
         row_ptr.push(0);
         if nblocks <= 1 {
             // one block: its buffers are the final arrays
             let mut b = Block::default();
-            build(0, &mut b);
+            b.build(rows_of(0), ncols, &fill);
             extend_row_ptr(&mut row_ptr, &b.lengths);
             return (
                 Self::from_checked_rows(nrows, ncols, row_ptr, b.cols, b.vals),
                 b.extra,
             );
         }
-        let predicted = nnz.unwrap_or_else(|| {
-            // on the pool's threads, whose row buffers exist anyway (not the caller's)
-            let sampled: usize = (0..64)
-                .into_par_iter()
-                .map(|k| {
-                    let (mut c, mut v) = (Vec::new(), Vec::new());
-                    fill(k * nrows / 64, &mut c, &mut v);
-                    c.len()
-                })
-                .sum();
-            (sampled as f64 / 64.0 * nrows as f64 * 1.1) as usize + 64
-        });
+        let predicted = nnz.unwrap_or_else(|| predicted_nnz(nrows, &fill));
         let (mut cols, mut vals) = (vec![0u32; predicted], vec![0.0f64; predicted]);
         let out = std::sync::Mutex::new(Out {
             next: 0,
@@ -234,40 +288,14 @@ impl CsrMatrix {
                 break;
             }
             let mut b = lock().free.pop().unwrap_or_default();
-            build(k, &mut b);
-            // claim a stretch for this block and every waiting one after it, in order
-            let mut copies = Vec::new();
-            {
-                let mut o = lock();
-                o.waiting.insert(k, b);
-                while let Some(mut b) = {
-                    let next = o.next;
-                    o.waiting.remove(&next)
-                } {
-                    o.next += 1;
-                    extend_row_ptr(&mut o.row_ptr, &b.lengths);
-                    o.extra.append(&mut b.extra);
-                    let n = b.cols.len();
-                    if o.beyond.is_empty() && n <= o.cols.len() {
-                        let (c, rest) = std::mem::take(&mut o.cols).split_at_mut(n);
-                        o.cols = rest;
-                        let (v, rest) = std::mem::take(&mut o.vals).split_at_mut(n);
-                        o.vals = rest;
-                        o.claimed += n;
-                        copies.push((c, v, b));
-                    } else {
-                        o.beyond.push(b);
-                    }
-                }
-            }
+            b.build(rows_of(k), ncols, &fill);
+            let copies = lock().hand_in(k, b);
             for (c, v, mut b) in copies {
                 crate::memory::populate(c);
                 crate::memory::populate(v);
                 c.copy_from_slice(&b.cols);
                 v.copy_from_slice(&b.vals);
-                b.lengths.clear();
-                b.cols.clear();
-                b.vals.clear();
+                b.clear();
                 lock().free.push(b);
             }
         };

@@ -1,0 +1,582 @@
+//! One parser per TOML table of a case file: each checks its table and names the key it
+//! refuses (`file: table.key`).
+
+use super::spec::{
+    BoundarySpec, CaseFile, CorrelationLength, DistributionName, DomainSpec, EigenSpec, Entry,
+    FaceSpec, ParticlesSpec, ProblemSpec, RandomSpec, SolverSpec, TensorSpec,
+};
+use super::RandomMedium;
+use crate::cloud::Distribution;
+use crate::error::{Error, Result};
+use crate::linalg::SolverKind;
+use crate::problem::{expr::Expr, parse_in};
+
+/// Where a parse is: the file (for error locations) and the dimension (for formulas).
+pub(super) struct Parsing<'a> {
+    pub(super) source: &'a str,
+    pub(super) d: usize,
+}
+
+impl Parsing<'_> {
+    /// `file: key`, the location of an error.
+    pub(super) fn at(&self, key: &str) -> String {
+        format!("{}: {key}", self.source)
+    }
+
+    /// A configuration error at `key`.
+    pub(super) fn error(&self, key: &str, message: impl Into<String>) -> Error {
+        Error::config(self.at(key), message)
+    }
+
+    /// A formula in the case's coordinates, its error naming `key`.
+    pub(super) fn formula(&self, key: &str, src: &str) -> Result<Expr> {
+        match self.d {
+            1 => parse_in::<1>(src, key),
+            2 => parse_in::<2>(src, key),
+            _ => parse_in::<3>(src, key),
+        }
+        .map_err(|e| self.error(key, e.to_string()))
+    }
+
+    fn optional(&self, key: &str, src: &Option<String>) -> Result<Option<Expr>> {
+        src.as_ref().map(|s| self.formula(key, s)).transpose()
+    }
+}
+
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.len() - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+    (line, col)
+}
+
+/// The TOML text as tables, a syntax or type error naming `source:line:column`.
+pub(super) fn read_tables(text: &str, source: &str) -> Result<CaseFile> {
+    toml::from_str(text).map_err(|e| {
+        let location = match e.span() {
+            Some(span) => {
+                let (l, c) = line_col(text, span.start);
+                format!("{source}:{l}:{c}")
+            }
+            None => source.to_string(),
+        };
+        Error::config(location, e.message().trim().replace('\n', " "))
+    })
+}
+
+/// `dimension` and `[domain]`: 1–3 coordinates each, `min < max` on every axis.
+pub(super) fn domain(at: &Parsing, d: usize, domain: &DomainSpec) -> Result<()> {
+    if !(1..=3).contains(&d) {
+        return Err(at.error("dimension", format!("must be 1, 2 or 3, got {d}")));
+    }
+    for (key, v) in [("domain.min", &domain.min), ("domain.max", &domain.max)] {
+        if v.len() != d {
+            return Err(at.error(key, format!("needs {d} coordinates, got {}", v.len())));
+        }
+    }
+    for k in 0..d {
+        if domain.min[k].partial_cmp(&domain.max[k]) != Some(std::cmp::Ordering::Less) {
+            return Err(at.error(
+                "domain",
+                format!(
+                    "min[{k}] = {} must be below max[{k}] = {}",
+                    domain.min[k], domain.max[k]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[particles]`: the levels (empty for one solve) and the distribution.
+pub(super) fn particles(at: &Parsing, p: &ParticlesSpec) -> Result<(Vec<usize>, Distribution)> {
+    let levels = p.levels.clone().unwrap_or_default();
+    if p.levels.is_some() && levels.is_empty() {
+        return Err(at.error(
+            "particles.levels",
+            "is empty: list at least one level, e.g. [20, 40, 80]",
+        ));
+    }
+    if p.levels.is_none() && p.n.is_none() && p.file.is_none() {
+        return Err(at.error(
+            "particles",
+            "needs `levels` (for a study) or `n` (for one solve)",
+        ));
+    }
+    if let Some(bad) = levels.iter().chain(p.n.iter()).find(|&&n| n < 2) {
+        return Err(at.error(
+            "particles.levels",
+            format!("every level needs n >= 2, got {bad}"),
+        ));
+    }
+    if p.order.is_some() && p.file.is_none() {
+        return Err(at.error(
+            "particles.order",
+            "applies to a point file (`file = ...`); a generated lattice is numbered row by row, which is already local",
+        ));
+    }
+    if !(p.kappa.is_finite() && p.kappa > 0.0) {
+        return Err(at.error(
+            "particles.kappa",
+            format!("must be positive, got {}", p.kappa),
+        ));
+    }
+    Ok((levels, distribution(at, p)?))
+}
+
+fn distribution(at: &Parsing, p: &ParticlesSpec) -> Result<Distribution> {
+    let amplitude = |what: &str| {
+        p.amplitude
+            .ok_or_else(|| at.error("particles.amplitude", format!("missing: {what}")))
+    };
+    Ok(match p.distribution {
+        DistributionName::Uniform => Distribution::Uniform,
+        DistributionName::Jitter => {
+            let a = amplitude("jitter needs an amplitude in [0, 0.5)")?;
+            if !(0.0..0.5).contains(&a) {
+                return Err(at.error(
+                    "particles.amplitude",
+                    format!("jitter amplitude must be in [0, 0.5), got {a}"),
+                ));
+            }
+            Distribution::Jitter {
+                amplitude: a,
+                seed: p.seed,
+            }
+        }
+        DistributionName::Smooth => Distribution::Smooth {
+            amplitude: amplitude("smooth needs an amplitude delta")?,
+        },
+    })
+}
+
+/// `[problem]`'s scalar data: `exact`, or `source` with `dirichlet` (default 0).
+pub(super) struct ScalarData {
+    pub(super) exact: Option<Expr>,
+    pub(super) source: Option<Expr>,
+    pub(super) dirichlet: Option<Expr>,
+}
+
+pub(super) fn scalar_data(at: &Parsing, problem: &ProblemSpec) -> Result<ScalarData> {
+    let data = ScalarData {
+        exact: at.optional("problem.exact", &problem.exact)?,
+        source: at.optional("problem.source", &problem.source)?,
+        dirichlet: at.optional("problem.dirichlet", &problem.dirichlet)?,
+    };
+    match (&data.exact, &data.source, &data.dirichlet) {
+        (Some(_), None, None) | (None, Some(_), _) => Ok(data),
+        (Some(_), _, _) => Err(at.error("problem", "give either `exact` (source and Dirichlet data are derived from it) or `source` (and `dirichlet`, default 0), not both")),
+        (None, None, _) => Err(at.error("problem", "missing field `exact` (or `source` for a problem without exact solution)")),
+    }
+}
+
+/// The tensor's entries as formulas, as written (for labels), and whether they come from the
+/// point file's columns.
+pub(super) struct TensorEntries {
+    pub(super) formulas: Vec<Vec<Expr>>,
+    pub(super) texts: Vec<Vec<String>>,
+    pub(super) from_file: bool,
+}
+
+/// `problem.tensor`: a matrix of numbers or formulas, eigenvalues and angles, or `"file"`.
+pub(super) fn tensor(
+    at: &Parsing,
+    spec: &TensorSpec,
+    has_points: bool,
+    has_exact: bool,
+) -> Result<TensorEntries> {
+    let d = at.d;
+    let mut t = TensorEntries {
+        formulas: Vec::new(),
+        texts: Vec::new(),
+        from_file: false,
+    };
+    match spec {
+        TensorSpec::Matrix(rows) => {
+            if rows.len() != d || rows.iter().any(|r| r.len() != d) {
+                return Err(at.error(
+                    "problem.tensor",
+                    format!("must be a {d}x{d} array of numbers or formulas"),
+                ));
+            }
+            for (r, row) in rows.iter().enumerate() {
+                let texts: Vec<String> = row
+                    .iter()
+                    .map(|entry| match entry {
+                        Entry::Number(v) => format!("{v}"),
+                        Entry::Formula(s) => s.clone(),
+                    })
+                    .collect();
+                let formulas = texts
+                    .iter()
+                    .enumerate()
+                    .map(|(c, text)| at.formula(&format!("problem.tensor[{r}][{c}]"), text));
+                t.formulas.push(formulas.collect::<Result<_>>()?);
+                t.texts.push(texts);
+            }
+        }
+        TensorSpec::Eigen(e) => {
+            let m = eigen_tensor(d, e).map_err(|msg| at.error("problem.tensor", msg))?;
+            for row in &m {
+                t.formulas.push(row.iter().map(|&v| Expr::Num(v)).collect());
+                t.texts
+                    .push(row.iter().map(|v| format!("{v:.6}")).collect());
+            }
+        }
+        TensorSpec::File(word) => {
+            if word != "file" {
+                return Err(at.error("problem.tensor", format!("`{word}`: the only string value is \"file\" (tensor columns of the point file)")));
+            }
+            if !has_points {
+                return Err(at.error(
+                    "problem.tensor",
+                    "\"file\" needs [particles] file = \"...\" with tensor columns",
+                ));
+            }
+            if has_exact {
+                return Err(at.error("problem", "an exact solution needs the tensor as formulas (its source is derived symbolically); give `source` instead"));
+            }
+            t.from_file = true;
+            t.formulas = vec![vec![Expr::Num(0.0); d]; d];
+            t.texts = vec![vec!["file".into(); d]; d];
+        }
+    }
+    Ok(t)
+}
+
+/// `[[problem.region]]`: each region's tensor replaces the background where its condition
+/// holds (the first region wins where regions overlap); returns the number of regions.
+pub(super) fn regions(at: &Parsing, problem: &ProblemSpec, t: &mut TensorEntries) -> Result<usize> {
+    if problem.region.is_empty() {
+        return Ok(0);
+    }
+    if t.from_file {
+        return Err(at.error(
+            "problem.region",
+            "regions need the background tensor as formulas, not \"file\"",
+        ));
+    }
+    let d = at.d;
+    let base = spec_texts(d, &problem.tensor).map_err(|m| at.error("problem.tensor", m))?;
+    let mut combined = base.clone();
+    let mut earlier: Vec<String> = Vec::new();
+    for (k, r) in problem.region.iter().enumerate() {
+        let key = format!("problem.region[{k}]");
+        let ind = indicator(&r.condition).map_err(|m| at.error(&format!("{key}.where"), m))?;
+        at.formula(&format!("{key}.where"), &ind)?;
+        let region = spec_texts(d, &r.tensor).map_err(|m| at.error(&format!("{key}.tensor"), m))?;
+        let mut weight = format!("({ind})");
+        for e in &earlier {
+            weight.push_str(&format!("*(1 - {e})"));
+        }
+        for i in 0..d {
+            for j in 0..d {
+                combined[i][j] = format!(
+                    "{} + {weight}*(({}) - ({}))",
+                    combined[i][j], region[i][j], base[i][j]
+                );
+            }
+        }
+        earlier.push(format!("({ind})"));
+    }
+    for i in 0..d {
+        for j in 0..d {
+            t.formulas[i][j] = at.formula(&format!("problem.tensor[{i}][{j}]"), &combined[i][j])?;
+        }
+    }
+    Ok(problem.region.len())
+}
+
+/// `[problem.random]`: the lognormal factor, lengths one per axis.
+pub(super) fn random_medium(
+    at: &Parsing,
+    spec: Option<&RandomSpec>,
+    has_exact: bool,
+) -> Result<Option<RandomMedium>> {
+    let Some(r) = spec else { return Ok(None) };
+    let d = at.d;
+    let correlation_length = match &r.correlation_length {
+        CorrelationLength::One(v) => vec![*v; d],
+        CorrelationLength::PerAxis(v) if v.len() == d => v.clone(),
+        CorrelationLength::PerAxis(v) => {
+            return Err(at.error(
+                "problem.random.correlation_length",
+                format!("needs one length or {d} (one per axis), got {}", v.len()),
+            ))
+        }
+    };
+    if has_exact {
+        return Err(at.error("problem.random", "a random medium has no exact solution: give `source` (and boundary data) instead of `exact`"));
+    }
+    let medium = RandomMedium {
+        mean: r.mean,
+        variance: r.variance,
+        correlation_length,
+        seed: r.seed,
+        modes: r.modes,
+    };
+    // built once now, so that an invalid parameter is an error naming the key
+    match d {
+        1 => medium.field::<1>().map(|_| ()),
+        2 => medium.field::<2>().map(|_| ()),
+        _ => medium.field::<3>().map(|_| ()),
+    }
+    .map_err(|e| at.error("problem.random", e.to_string()))?;
+    Ok(Some(medium))
+}
+
+/// `[boundary]`: the faces' conditions and the compatibility tolerance of pure Neumann data.
+pub(super) fn boundary(
+    at: &Parsing,
+    spec: &BoundarySpec,
+    has_exact: bool,
+) -> Result<(crate::problem::BoundaryConditions, f64)> {
+    let formula = |key: String, src: &str| at.formula(&key, src);
+    let conditions = boundary_conditions(at.d, spec, has_exact, &formula)
+        .map_err(|(key, msg)| at.error(&key, msg))?;
+    let tolerance = spec.compatibility_tolerance.unwrap_or(1e-2);
+    if !(tolerance.is_finite() && tolerance > 0.0) {
+        return Err(at.error(
+            "boundary.compatibility_tolerance",
+            format!("must be positive, got {tolerance}"),
+        ));
+    }
+    Ok((conditions, tolerance))
+}
+
+/// `[solver]`: the solver, its options and which option keys were given.
+pub(super) fn solver(
+    at: &Parsing,
+    spec: &SolverSpec,
+) -> Result<(SolverKind, crate::solve::SolveOptions, Vec<&'static str>)> {
+    let solver = SolverKind::from_spec(
+        &spec.name,
+        spec.preconditioner.as_deref(),
+        spec.tolerance,
+        spec.max_iterations,
+        spec.restart,
+    )
+    .map_err(|e| at.error("solver", e.to_string()))?;
+    let (options, keys) =
+        solve_options(spec, solver).map_err(|e| at.error("solver", e.to_string()))?;
+    Ok((solver, options, keys))
+}
+
+/// `[solver] amg_matrix` and `deviatoric` and the keys given, refused where `solver` would not
+/// use them.
+fn solve_options(
+    raw: &SolverSpec,
+    solver: SolverKind,
+) -> Result<(crate::solve::SolveOptions, Vec<&'static str>)> {
+    use crate::solve::{AmgMatrix, DeviatoricForm, SolveOptions};
+    let mut options = SolveOptions::default();
+    let mut given = Vec::new();
+    if let Some(m) = raw.amg_matrix.as_deref() {
+        options.amg_matrix = AmgMatrix::from_name(m)?;
+        given.push("solver.amg_matrix");
+    }
+    if let Some(f) = raw.deviatoric.as_deref() {
+        options.deviatoric = DeviatoricForm::from_name(f)?;
+        given.push("solver.deviatoric");
+    }
+    options.check(solver, &given)?;
+    Ok((options, given))
+}
+
+/// Entry texts (full precision) of a matrix or eigen tensor specification.
+fn spec_texts(d: usize, spec: &TensorSpec) -> std::result::Result<Vec<Vec<String>>, String> {
+    match spec {
+        TensorSpec::Matrix(rows) => {
+            if rows.len() != d || rows.iter().any(|r| r.len() != d) {
+                return Err(format!("must be a {d}x{d} array of numbers or formulas"));
+            }
+            Ok(rows
+                .iter()
+                .map(|r| {
+                    r.iter()
+                        .map(|e| match e {
+                            Entry::Number(v) => format!("{v:e}"),
+                            Entry::Formula(s) => s.clone(),
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+        TensorSpec::Eigen(e) => Ok(eigen_tensor(d, e)?
+            .iter()
+            .map(|r| r.iter().map(|v| format!("{v:.17e}")).collect())
+            .collect()),
+        TensorSpec::File(_) => Err(
+            "a region tensor must be a matrix or { eigenvalues, angle(s) }, not \"file\"".into(),
+        ),
+    }
+}
+
+/// `"x > 0.5 and y <= 0.3"` as a product of Heaviside steps (1/2 on the boundary of a region).
+fn indicator(condition: &str) -> std::result::Result<String, String> {
+    let mut factors = Vec::new();
+    for part in condition.split("and").flat_map(|p| p.split("&&")) {
+        let part = part.trim();
+        let (a, op, b) = ["<=", ">=", "<", ">"]
+            .iter()
+            .find_map(|op| part.split_once(op).map(|(a, b)| (a, *op, b)))
+            .ok_or_else(|| {
+                format!("`{part}`: expected a comparison such as \"x > 0.5\" (operators < <= > >=, joined by `and`)")
+            })?;
+        if a.trim().is_empty() || b.trim().is_empty() || b.contains(['<', '>']) {
+            return Err(format!("`{part}`: one comparison `a OP b` per term"));
+        }
+        factors.push(match op {
+            ">" | ">=" => format!("step(({a}) - ({b}))"),
+            _ => format!("step(({b}) - ({a}))"),
+        });
+    }
+    Ok(factors.join("*"))
+}
+
+/// The `[boundary]` table: one condition per face of the box (Dirichlet where not given).
+fn boundary_conditions(
+    d: usize,
+    spec: &BoundarySpec,
+    has_exact: bool,
+    formula: &dyn Fn(String, &str) -> Result<Expr>,
+) -> std::result::Result<crate::problem::BoundaryConditions, (String, String)> {
+    use crate::problem::FaceCondition;
+    let given = [
+        &spec.left,
+        &spec.right,
+        &spec.bottom,
+        &spec.top,
+        &spec.back,
+        &spec.front,
+    ];
+    let mut faces = Vec::new();
+    for (bit, f) in given.iter().enumerate() {
+        let name = crate::cloud::face_name(bit);
+        let key = format!("boundary.{name}");
+        if bit >= 2 * d {
+            if f.is_some() {
+                return Err((
+                    key,
+                    format!(
+                        "a {d}D box has no face `{name}` (faces: {})",
+                        (0..2 * d)
+                            .map(crate::cloud::face_name)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+            continue;
+        }
+        let parse = |what: &str, src: &str| {
+            formula(format!("{key}.{what}"), src).map_err(|e| (key.clone(), e.to_string()))
+        };
+        let c = match f {
+            None => FaceCondition::Dirichlet(None),
+            Some(FaceSpec::Word(w)) => match w.as_str() {
+                "dirichlet" => FaceCondition::Dirichlet(None),
+                "neumann" if has_exact => FaceCondition::Neumann(None),
+                "neumann" => {
+                    return Err((
+                        key,
+                        "\"neumann\" derives the flux from `exact`; without one give { neumann = \"q\" } (q = -n.M grad p, outward)".into(),
+                    ))
+                }
+                other => {
+                    return Err((
+                        key,
+                        format!("`{other}`: expected \"dirichlet\" or \"neumann\", or a table {{ dirichlet | neumann | robin = ... }}"),
+                    ))
+                }
+            },
+            Some(FaceSpec::Table(t)) => match (&t.dirichlet, &t.neumann, &t.robin) {
+                (Some(p), None, None) => FaceCondition::Dirichlet(Some(parse("dirichlet", p)?)),
+                (None, Some(q), None) => FaceCondition::Neumann(Some(parse("neumann", q)?)),
+                (None, None, Some(r)) => FaceCondition::Robin {
+                    alpha: r.alpha,
+                    beta: r.beta,
+                    gamma: r.gamma.as_deref().map(|g| parse("robin.gamma", g)).transpose()?,
+                },
+                _ => {
+                    return Err((
+                        key,
+                        "give exactly one of `dirichlet`, `neumann`, `robin`".into(),
+                    ))
+                }
+            },
+        };
+        faces.push(c);
+    }
+    let bc = crate::problem::BoundaryConditions::new(faces);
+    bc.validate(has_exact).map_err(|e| match e {
+        Error::InvalidParameter { name, message } => (name, message),
+        other => ("boundary".into(), other.to_string()),
+    })?;
+    Ok(bc)
+}
+
+/// $R\,\mathrm{diag}(\lambda)\,R^T$: 2D $R$ = rotation by `angle` degrees; 3D
+/// $R = R_z(\alpha) R_y(\beta) R_x(\gamma)$ with `angles = [alpha, beta, gamma]` degrees.
+pub(super) fn eigen_tensor(d: usize, e: &EigenSpec) -> std::result::Result<Vec<Vec<f64>>, String> {
+    if e.eigenvalues.len() != d {
+        return Err(format!(
+            "needs {d} eigenvalues, got {}",
+            e.eigenvalues.len()
+        ));
+    }
+    if let Some(bad) = e.eigenvalues.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        return Err(format!(
+            "eigenvalue {bad} is not positive: the tensor must be positive definite"
+        ));
+    }
+    let rot: Vec<Vec<f64>> = match d {
+        1 => vec![vec![1.0]],
+        2 => {
+            if e.angles.is_some() {
+                return Err("2D takes `angle` (degrees), not `angles`".into());
+            }
+            let (s, c) = e.angle.unwrap_or(0.0).to_radians().sin_cos();
+            vec![vec![c, -s], vec![s, c]]
+        }
+        _ => {
+            if e.angle.is_some() {
+                return Err("3D takes `angles = [z, y, x]` (degrees), not `angle`".into());
+            }
+            let a = e.angles.clone().unwrap_or_else(|| vec![0.0; 3]);
+            if a.len() != 3 {
+                return Err(format!(
+                    "`angles` needs 3 values (z, y, x rotations in degrees), got {}",
+                    a.len()
+                ));
+            }
+            let (sa, ca) = a[0].to_radians().sin_cos();
+            let (sb, cb) = a[1].to_radians().sin_cos();
+            let (sg, cg) = a[2].to_radians().sin_cos();
+            let rz = [[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]];
+            let ry = [[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]];
+            let rx = [[1.0, 0.0, 0.0], [0.0, cg, -sg], [0.0, sg, cg]];
+            let mul = |p: &[[f64; 3]; 3], q: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
+                std::array::from_fn(|i| {
+                    std::array::from_fn(|j| (0..3).map(|k| p[i][k] * q[k][j]).sum())
+                })
+            };
+            mul(&mul(&rz, &ry), &rx)
+                .iter()
+                .map(|r| r.to_vec())
+                .collect()
+        }
+    };
+    Ok((0..d)
+        .map(|i| {
+            (0..d)
+                .map(|j| {
+                    (0..d)
+                        .map(|k| rot[i][k] * e.eigenvalues[k] * rot[j][k])
+                        .sum()
+                })
+                .collect()
+        })
+        .collect())
+}

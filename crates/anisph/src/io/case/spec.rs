@@ -1,0 +1,240 @@
+//! The case file as serde reads it: one struct per TOML table, checked by `super::sections`.
+
+use crate::kernel::KernelKind;
+use crate::scheme::SchemeKind;
+use serde::Deserialize;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct CaseFile {
+    pub(super) dimension: usize,
+    pub(super) domain: DomainSpec,
+    pub(super) particles: ParticlesSpec,
+    pub(super) problem: ProblemSpec,
+    #[serde(default)]
+    pub(super) scheme: SchemeSpec,
+    #[serde(default)]
+    pub(super) solver: SolverSpec,
+    #[serde(default)]
+    pub(super) output: OutputSpec,
+    #[serde(default)]
+    pub(super) boundary: BoundarySpec,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct BoundarySpec {
+    pub(super) left: Option<FaceSpec>,
+    pub(super) right: Option<FaceSpec>,
+    pub(super) bottom: Option<FaceSpec>,
+    pub(super) top: Option<FaceSpec>,
+    pub(super) back: Option<FaceSpec>,
+    pub(super) front: Option<FaceSpec>,
+    pub(super) compatibility_tolerance: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "\"dirichlet\", \"neumann\" (data from the exact solution), { dirichlet = \"p\" }, { neumann = \"q\" } or { robin = { alpha = a, beta = b, gamma = \"...\" } }"
+)]
+pub(super) enum FaceSpec {
+    Word(String),
+    Table(FaceTable),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct FaceTable {
+    pub(super) dirichlet: Option<String>,
+    pub(super) neumann: Option<String>,
+    pub(super) robin: Option<RobinSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RobinSpec {
+    pub(super) alpha: f64,
+    pub(super) beta: f64,
+    pub(super) gamma: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct DomainSpec {
+    pub(super) min: Vec<f64>,
+    pub(super) max: Vec<f64>,
+}
+
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub(super) enum DistributionName {
+    Uniform,
+    Jitter,
+    Smooth,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ParticlesSpec {
+    #[serde(default = "default_distribution")]
+    pub(super) distribution: DistributionName,
+    pub(super) amplitude: Option<f64>,
+    #[serde(default = "default_seed")]
+    pub(super) seed: u64,
+    #[serde(default = "default_kappa")]
+    pub(super) kappa: f64,
+    pub(super) levels: Option<Vec<usize>>,
+    pub(super) n: Option<usize>,
+    pub(super) file: Option<String>,
+    pub(super) order: Option<crate::cloud::ParticleOrder>,
+}
+
+pub(super) fn default_distribution() -> DistributionName {
+    DistributionName::Uniform
+}
+pub(super) fn default_seed() -> u64 {
+    7
+}
+pub(super) fn default_kappa() -> f64 {
+    1.3
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub(super) enum Entry {
+    Number(f64),
+    Formula(String),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ProblemSpec {
+    pub(super) exact: Option<String>,
+    pub(super) source: Option<String>,
+    pub(super) dirichlet: Option<String>,
+    pub(super) tensor: TensorSpec,
+    #[serde(default)]
+    pub(super) region: Vec<RegionSpec>,
+    pub(super) random: Option<RandomSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RegionSpec {
+    #[serde(rename = "where")]
+    pub(super) condition: String,
+    pub(super) tensor: TensorSpec,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RandomSpec {
+    #[serde(default)]
+    pub(super) mean: f64,
+    pub(super) variance: f64,
+    pub(super) correlation_length: CorrelationLength,
+    #[serde(default = "default_seed")]
+    pub(super) seed: u64,
+    #[serde(default = "default_modes")]
+    pub(super) modes: usize,
+}
+
+pub(super) fn default_modes() -> usize {
+    1000
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub(super) enum CorrelationLength {
+    One(f64),
+    PerAxis(Vec<f64>),
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SchemeSpec {
+    #[serde(default)]
+    pub(super) name: SchemeKind,
+    #[serde(default)]
+    pub(super) kernel: KernelKind,
+    #[serde(default)]
+    pub(super) gradient: crate::operators::GradientKind,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SolverSpec {
+    #[serde(default = "default_solver")]
+    pub(super) name: String,
+    pub(super) preconditioner: Option<String>,
+    pub(super) tolerance: Option<f64>,
+    pub(super) max_iterations: Option<usize>,
+    pub(super) restart: Option<usize>,
+    pub(super) amg_matrix: Option<String>,
+    pub(super) deviatoric: Option<String>,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        Self {
+            name: default_solver(),
+            preconditioner: None,
+            tolerance: None,
+            max_iterations: None,
+            restart: None,
+            amg_matrix: None,
+            deviatoric: None,
+        }
+    }
+}
+
+pub(super) fn default_solver() -> String {
+    "auto".into()
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct OutputSpec {
+    pub(super) directory: Option<String>,
+    #[serde(default = "yes")]
+    pub(super) vtu: bool,
+    #[serde(default = "yes")]
+    pub(super) csv: bool,
+    #[serde(default)]
+    pub(super) matrix: bool,
+}
+
+pub(super) fn yes() -> bool {
+    true
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self {
+            directory: None,
+            vtu: true,
+            csv: true,
+            matrix: false,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "a DxD array of numbers or formulas, a table { eigenvalues = [...], angle = degrees } (2D) / { eigenvalues = [...], angles = [z, y, x] } (3D), or \"file\" (columns of the point file)"
+)]
+pub(super) enum TensorSpec {
+    Matrix(Vec<Vec<Entry>>),
+    Eigen(EigenSpec),
+    File(String),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct EigenSpec {
+    pub(super) eigenvalues: Vec<f64>,
+    pub(super) angle: Option<f64>,
+    pub(super) angles: Option<Vec<f64>>,
+}
