@@ -10,7 +10,7 @@ use anisph::assembly::{assemble, LinearSystem};
 use anisph::cloud::{lattice, Distribution};
 use anisph::geometry::Aabb;
 use anisph::kernel::{Kernel, KernelKind};
-use anisph::linalg::amg::Amg;
+use anisph::linalg::Amg;
 use anisph::linalg::{LinearSolver, SolverKind};
 use anisph::neighbours::cell_grid;
 use anisph::problem::Problem;

@@ -22,7 +22,7 @@ fn run<const D: usize>(problem: Problem<D>, n: usize, scheme: SchemeKind) -> ani
             sys.matrix.nnz()
         );
         let t = std::time::Instant::now();
-        let amg = anisph::linalg::amg::Amg::new(&sys.matrix, &Default::default())?;
+        let amg = anisph::linalg::Amg::new(&sys.matrix, &Default::default())?;
         println!(
             "  AMG levels {:?}, operator complexity {:.2}, set-up {:.3} s",
             amg.sizes(),

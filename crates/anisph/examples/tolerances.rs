@@ -26,7 +26,7 @@ fn main() -> anisph::Result<()> {
         "gmres+jacobi",
         "bicgstab+jacobi",
     ];
-    if anisph::linalg::hypre::AVAILABLE {
+    if anisph::linalg::HYPRE_AVAILABLE {
         names.extend(["hypre-gmres", "hypre-bicgstab", "hypre-amg"]);
     }
     let (mut above, mut total) = (0, 0);

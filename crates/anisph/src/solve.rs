@@ -50,12 +50,18 @@ impl AmgMatrix {
             AmgMatrix::Full => "full",
         }
     }
+}
 
-    /// By name.
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] for an unknown name.
-    pub fn from_name(name: &str) -> Result<Self> {
+impl std::fmt::Display for AmgMatrix {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for AmgMatrix {
+    type Err = Error;
+    /// By name; [`Error::InvalidParameter`] naming the case key for an unknown one.
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "spherical" => Ok(AmgMatrix::Spherical),
             "full" => Ok(AmgMatrix::Full),
@@ -89,12 +95,18 @@ impl DeviatoricForm {
             DeviatoricForm::Assembled => "assembled",
         }
     }
+}
 
-    /// By name.
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] for an unknown name.
-    pub fn from_name(name: &str) -> Result<Self> {
+impl std::fmt::Display for DeviatoricForm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for DeviatoricForm {
+    type Err = Error;
+    /// By name; [`Error::InvalidParameter`] naming the case key for an unknown one.
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "factored" => Ok(DeviatoricForm::Factored),
             "assembled" => Ok(DeviatoricForm::Assembled),
@@ -331,7 +343,7 @@ fn solve_pure_neumann(
             v: parts.mean.clone(),
         };
         let n = parts.matrix.nrows();
-        let (q, mut info) = crate::linalg::krylov::solve(
+        let (q, mut info) = crate::linalg::krylov_solve(
             method,
             &op,
             &system.rhs[..n],

@@ -6,7 +6,7 @@ mod common;
 
 use anisph::analysis::{with_discretisation, Discretisation, Setup};
 use anisph::assembly::{assemble, assemble_factored, two_point_nnz};
-use anisph::linalg::{amg::Amg, KrylovMethod, KrylovParams, LinearOperator, LinearSolver};
+use anisph::linalg::{Amg, KrylovMethod, KrylovParams, LinearOperator, LinearSolver};
 use anisph::operators::GradientKind;
 use anisph::scheme::{SchemeKind, SphericalPart};
 use common::{faces, setup};
@@ -132,7 +132,7 @@ fn gmres_with_amg_of_the_spherical_part_solves_the_factored_system() {
             tolerance: 1e-10,
             ..KrylovParams::default()
         };
-        let (x, info) = anisph::linalg::krylov::solve(
+        let (x, info) = anisph::linalg::krylov_solve(
             KrylovMethod::Gmres,
             &f,
             &f.system.rhs,

@@ -3,7 +3,7 @@
 use anisph::analysis::{with_discretisation, Setup};
 use anisph::assembly::{assemble, LinearSystem};
 use anisph::linalg::{
-    amg::Amg, CsrMatrix, KrylovMethod, KrylovParams, LinearSolver, PrecondKind, SolverKind,
+    Amg, CsrMatrix, KrylovMethod, KrylovParams, LinearSolver, PrecondKind, SolverKind,
 };
 use anisph::problem::Problem;
 use anisph::scheme::SchemeKind;

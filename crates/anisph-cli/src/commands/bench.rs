@@ -7,7 +7,7 @@ use anisph::cloud::{lattice, Distribution, ParticleCloud};
 use anisph::geometry::Aabb;
 use anisph::io::write_atomic;
 use anisph::kernel::{Kernel, KernelKind};
-use anisph::linalg::amg::Amg;
+use anisph::linalg::Amg;
 use anisph::linalg::{
     CsrMatrix, KrylovMethod, KrylovParams, LinearOperator, LinearSolver, PrecondKind, SolverKind,
 };
@@ -273,7 +273,7 @@ fn spherical_amg_gmres(
     let t = Instant::now();
     let amg = Amg::new(spherical, &Default::default())?;
     let setup = t.elapsed().as_secs_f64();
-    Ok(anisph::linalg::krylov::solve(KrylovMethod::Gmres, a, b, params, &amg, setup)?.1)
+    Ok(anisph::linalg::krylov_solve(KrylovMethod::Gmres, a, b, params, &amg, setup)?.1)
 }
 
 /// Median seconds of one product with `a` (10 products per timed run).
@@ -493,7 +493,7 @@ fn solve_phases<const D: usize>(
             (Some(s), Some(product_time(&f, args.repeat)?))
         }
     };
-    let (hypre_two_point, hypre_full) = if anisph::linalg::hypre::AVAILABLE {
+    let (hypre_two_point, hypre_full) = if anisph::linalg::HYPRE_AVAILABLE {
         let hypre = SolverKind::Hypre {
             method: anisph::linalg::HypreMethod::Gmres,
             params,

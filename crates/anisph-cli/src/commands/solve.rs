@@ -84,7 +84,7 @@ impl Phases {
 struct Written(Vec<PathBuf>);
 
 fn parse_deviatoric(s: &str) -> anisph::Result<anisph::solve::DeviatoricForm> {
-    anisph::solve::DeviatoricForm::from_name(s)
+    s.parse::<anisph::solve::DeviatoricForm>()
 }
 
 fn stem(case: &Path) -> String {

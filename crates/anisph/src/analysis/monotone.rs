@@ -7,7 +7,7 @@ use super::Discretisation;
 use crate::assembly::{restrict, restricted_rows, system_rows};
 use crate::error::Result;
 use crate::geometry::dot;
-use crate::linalg::dense::dense_inverse;
+use crate::linalg::dense_inverse;
 use crate::linalg::{CsrMatrix, KrylovParams, SolveInfo, SolverKind};
 use crate::problem::FluxRow;
 use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SphericalPart};
@@ -541,7 +541,7 @@ fn unconnected(a: &CsrMatrix, l: &CsrMatrix, is_unknown: impl Fn(usize) -> bool)
     let n = a.nrows();
     // the reverse graph: row j of A^T lists the rows whose equations use unknown j (its
     // diagonal entry is a self-loop, which the search skips as already seen)
-    let reverse = crate::linalg::amg::transpose(a);
+    let reverse = crate::linalg::transpose(a);
     let mut seen = vec![false; n];
     let mut queue: Vec<usize> = (0..n)
         .filter(|&r| {

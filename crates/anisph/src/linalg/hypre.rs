@@ -20,6 +20,12 @@ pub enum HypreMethod {
     Amg,
 }
 
+impl std::fmt::Display for HypreMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl HypreMethod {
     /// The name used in case files and on the command line.
     pub fn name(self) -> &'static str {

@@ -20,6 +20,12 @@ pub enum KrylovMethod {
     Cg,
 }
 
+impl std::fmt::Display for KrylovMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl KrylovMethod {
     /// The name used in case files.
     pub fn name(self) -> &'static str {

@@ -33,12 +33,18 @@ impl PrecondKind {
             PrecondKind::BoomerAmg => "boomeramg",
         }
     }
+}
 
-    /// By name.
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] for an unknown name.
-    pub fn from_name(name: &str) -> Result<Self> {
+impl std::fmt::Display for PrecondKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PrecondKind {
+    type Err = Error;
+    /// By name; [`Error::InvalidParameter`] naming the case key for an unknown one.
+    fn from_str(name: &str) -> Result<Self> {
         Ok(match name {
             "none" => PrecondKind::None,
             "jacobi" => PrecondKind::Jacobi,

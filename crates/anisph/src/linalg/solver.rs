@@ -150,7 +150,7 @@ impl SolverKind {
             }
         };
         let preconditioner = match preconditioner {
-            Some(p) => PrecondKind::from_name(p)?,
+            Some(p) => p.parse::<PrecondKind>()?,
             None => PrecondKind::Amg,
         };
         Ok(SolverKind::Krylov {

@@ -151,14 +151,6 @@ impl NeighbourList {
     pub fn mean_count(&self) -> f64 {
         self.pairs() as f64 / self.len().max(1) as f64
     }
-
-    /// Smallest row length and the row that has it.
-    pub fn min_count(&self) -> (usize, usize) {
-        (0..self.len())
-            .map(|i| (self.row(i).len(), i))
-            .min()
-            .unwrap_or((0, 0))
-    }
 }
 
 #[cfg(test)]

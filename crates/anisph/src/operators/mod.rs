@@ -54,6 +54,12 @@ pub enum GradientKind {
     Quadratic,
 }
 
+impl std::fmt::Display for GradientKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl GradientKind {
     /// The name used in case files.
     pub fn name(self) -> &'static str {

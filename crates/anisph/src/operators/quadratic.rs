@@ -18,7 +18,7 @@
 use super::SphOperators;
 use crate::geometry::{dot, norm, Vector};
 use crate::kernel::Kernel;
-use crate::linalg::dense::solve_small;
+use crate::linalg::solve_small;
 use crate::neighbours::NeighbourList;
 use rayon::prelude::*;
 

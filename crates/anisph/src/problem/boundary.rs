@@ -102,13 +102,6 @@ impl BoundaryConditions {
         &self.faces[bit]
     }
 
-    /// True if every face is Dirichlet.
-    pub fn is_all_dirichlet(&self) -> bool {
-        self.faces
-            .iter()
-            .all(|f| matches!(f, FaceCondition::Dirichlet(_)))
-    }
-
     /// True if no face is Dirichlet and no face is Robin with $\alpha \ne 0$: the pressure is
     /// fixed only up to a constant.
     pub fn is_pure_neumann(&self) -> bool {

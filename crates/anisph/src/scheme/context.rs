@@ -53,13 +53,6 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
         self.anisotropic
     }
 
-    /// Harmonic effective spherical mobility $M^{\rm eff}_S = m_I m_J / (m_I + m_J)$ (deck), or
-    /// half the line-harmonic mean of the pair where that was computed.
-    #[inline]
-    pub fn effective_spherical(&self, i: usize, j: usize) -> f64 {
-        self.pair_mobilities(i, j).0
-    }
-
     /// The pair's effective spherical mobility and the mobility that multiplies the
     /// first-moment (boundary-vector) term of the corrected schemes: $m_S(I)$, except for a
     /// pair across a jump, where it is the pair's line-harmonic mean $2M^{\rm eff}_S$, so that

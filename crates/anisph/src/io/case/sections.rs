@@ -373,11 +373,11 @@ fn solve_options(
     let mut options = SolveOptions::default();
     let mut given = Vec::new();
     if let Some(m) = raw.amg_matrix.as_deref() {
-        options.amg_matrix = AmgMatrix::from_name(m)?;
+        options.amg_matrix = m.parse::<AmgMatrix>()?;
         given.push("solver.amg_matrix");
     }
     if let Some(f) = raw.deviatoric.as_deref() {
-        options.deviatoric = DeviatoricForm::from_name(f)?;
+        options.deviatoric = f.parse::<DeviatoricForm>()?;
         given.push("solver.deviatoric");
     }
     options.check(solver, &given)?;

@@ -32,7 +32,7 @@
 use crate::cloud::ParticleKind;
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, SymTensor, Vector};
-use crate::linalg::dense::solve_small;
+use crate::linalg::solve_small;
 use crate::neighbours::cell_grid;
 use crate::operators::SphOperators;
 use crate::scheme::{Scheme, SchemeContext, StencilRow};

@@ -35,7 +35,7 @@
 
 use super::LvSpherical;
 use crate::geometry::{dot, inverse, mat_vec, Matrix, Vector};
-use crate::linalg::dense::solve_small;
+use crate::linalg::solve_small;
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 use rayon::prelude::*;
 
