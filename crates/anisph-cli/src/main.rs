@@ -16,6 +16,9 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Do not refuse a run whose estimated memory exceeds what the machine has available.
+    #[arg(long, global = true)]
+    no_memory_check: bool,
 }
 
 #[derive(Subcommand)]
@@ -37,6 +40,7 @@ enum Command {
 fn main() -> ExitCode {
     quiet_on_broken_pipe();
     let cli = Cli::parse();
+    anisph::set_memory_check(!cli.no_memory_check);
     let result = anisph::neighbours::check_environment()
         .map_err(anyhow::Error::from)
         .and_then(|()| run(cli.command));

@@ -546,23 +546,45 @@ fn bad_inputs_of_solve_fail_clearly() {
             Some(lattice_csv(8, "0.5,1.6\n", false)),
             vec![],
             2,
-            vec!["particle 81", "0 neighbours", "needs at least 2"],
+            vec!["particle 81", "falls apart into 2 clusters of [81, 1]"],
         ),
         (
-            "collinear-neighbours",
+            "stray-cluster",
             POINTS_CASE.into(),
             Some(lattice_csv(8, "0.3,1.6\n0.35,1.6\n0.4,1.6\n", false)),
             vec![],
+            2,
+            vec!["falls apart into 2 clusters of [81, 3]", "particle 81"],
+        ),
+        (
+            // a chain of particles leaving the lattice along a line (a support cut on
+            // purpose): the chain's neighbours are collinear
+            "collinear-neighbours",
+            POINTS_CASE.replace("kappa = 1.3", "kappa = 1.3\nincomplete_support = \"allow\""),
+            Some(lattice_csv(
+                8,
+                "1.1,0.5\n1.2,0.5\n1.3,0.5\n1.4,0.5\n1.5,0.5\n1.6,0.5\n",
+                false,
+            )),
+            vec![],
             1,
             vec![
-                "renormalisation matrix of particle 81",
+                "renormalisation matrix of particle 84",
                 "singular",
-                "2 neighbours",
+                "5 neighbours",
             ],
         ),
         (
-            "no-dirichlet",
+            "unmarked-boundary",
             POINTS_CASE.into(),
+            Some(lattice_csv(6, "", true)),
+            vec![],
+            2,
+            vec!["incomplete kernel support", "kind"],
+        ),
+        (
+            "no-dirichlet",
+            POINTS_CASE.replace("kappa = 1.3", "kappa = 1.3\nincomplete_support = \"allow\""),
             Some(lattice_csv(6, "", true)),
             vec![],
             2,
@@ -593,6 +615,12 @@ fn bad_inputs_of_solve_fail_clearly() {
             vec!["--n 1", "at least 2 cells per side"],
         ),
     ];
+    assert_refused(cases);
+}
+
+/// Runs `solve` on each bad input: its exit code, one line of stderr holding every expected
+/// text, no panic.
+fn assert_refused(cases: Vec<BadInput>) {
     for (name, case, points, extra, code, expect) in cases {
         let (got, err) = solve_case(name, &case, points.as_deref(), &extra);
         assert_eq!(got, code, "{name}: exit code {got}, stderr {err}");
@@ -606,6 +634,90 @@ fn bad_inputs_of_solve_fail_clearly() {
         );
         assert!(!err.contains("panicked"), "{name}: {err}");
     }
+}
+
+/// The reliability report's hostile inputs (silently wrong answers and crashes before): each
+/// is now refused with exit code 2 and a line that names the cause.
+#[test]
+fn hostile_inputs_are_refused_with_the_cause() {
+    let uniform = |extra: &str| {
+        GOOD.replace(
+            "distribution = \"jitter\"\namplitude = 0.1\nseed = 7\n",
+            extra,
+        )
+    };
+    let tensor = |m: &str| {
+        GOOD.replace(
+            "tensor = [[\"13/16\", \"3*sqrt(3)/16\"], [\"3*sqrt(3)/16\", \"7/16\"]]",
+            &format!("tensor = [[\"{m}\", \"0\"], [\"0\", \"{m}\"]]"),
+        )
+    };
+    let layer = "1 + 9*step(x-0.525) - 1.05*step(x-0.51)*step(0.52-x)";
+    let scaled = |f: f64| {
+        let mut s = String::from("x,y\n");
+        for j in 0..=10 {
+            for i in 0..=10 {
+                s.push_str(&format!(
+                    "{:e},{:e}\n",
+                    f * i as f64 / 10.0,
+                    f * j as f64 / 10.0
+                ));
+            }
+        }
+        s
+    };
+    let points = |extra: &str| POINTS_CASE.replace("kappa = 1.3", &format!("kappa = 1.3\n{extra}"));
+    let cases: Vec<BadInput> = vec![
+        // 2: a tensor negative between particles (min p -0.096 before)
+        ("negative-between", tensor(layer).replace("exact = \"sin(pi*x)*cosh(y) + x*y^2\"", "source = \"1\""), None, vec!["--n", "20"], 2, vec!["problem.tensor", "-5.000e-2", "positive definite everywhere"]),
+        // 3: extreme scales (p error 1.7e18 / "singular" before)
+        ("tiny-tensor", tensor("1e-170"), None, vec![], 2, vec!["problem.tensor", "other units"]),
+        ("huge-tensor", tensor("1e200"), None, vec![], 2, vec!["problem.tensor", "other units"]),
+        // 5: settings that were dropped without a word
+        ("volume-column", points(""), Some(lattice_csv(4, "", false).replacen("x,y", "x,y,Volume", 1).replace('\n', ",0.01\n").replacen("x,y,Volume,0.01", "x,y,Volume", 1)), vec![], 2, vec!["`Volume`", "did you mean `volume`"]),
+        ("duplicate-x", points(""), Some(lattice_csv(4, "", false).replacen("x,y", "x,y,x", 1).replace('\n', ",0\n").replacen("x,y,x,0", "x,y,x", 1)), vec![], 2, vec!["column `x` appears twice"]),
+        ("amplitude-uniform", uniform("amplitude = 0.2\n"), None, vec![], 2, vec!["particles.amplitude", "jitter"]),
+        ("n-with-file", points("n = 20"), Some(lattice_csv(4, "", false)), vec![], 2, vec!["particles.n", "point file is one cloud"]),
+        ("distribution-with-file", points("distribution = \"jitter\""), Some(lattice_csv(4, "", false)), vec![], 2, vec!["particles.distribution"]),
+        ("flag-n-with-file", POINTS_CASE.into(), Some(lattice_csv(4, "", false)), vec!["--n", "20"], 2, vec!["--n", "point file is one cloud"]),
+        ("factored-export", GOOD.into(), None, vec!["--solver", "gmres", "--deviatoric", "factored", "--export-matrix", "--out", "out"], 2, vec!["--deviatoric", "multiplied out"]),
+        // 6: sizes (a panic, a wrap to "no Dirichlet particle", 55 GB before)
+        ("n-1e9", GOOD.into(), None, vec!["--n", "1000000000"], 2, vec!["particles"]),
+        ("n-u32", GOOD.into(), None, vec!["--n", "4294967295"], 2, vec!["more than the"]),
+        ("n-5000", GOOD.into(), None, vec!["--n", "5000"], 2, vec!["GB", "available", "--no-memory-check"]),
+        ("modes", GOOD.replace("exact = \"sin(pi*x)*cosh(y) + x*y^2\"", "source = \"1\"").replace("[scheme]", "[problem.random]\nvariance = 1.0\ncorrelation_length = 0.2\nmodes = 1000000000000\n[scheme]"), None, vec![], 2, vec!["random.modes"]),
+        // 8: coordinates scaled by 1e200 and 1e-200 (a panic before)
+        ("coordinates-1e200", POINTS_CASE.into(), Some(scaled(1e200)), vec![], 2, vec!["domain", "other units"]),
+        ("coordinates-1e-200", POINTS_CASE.into(), Some(scaled(1e-200)), vec![], 2, vec!["domain", "other units"]),
+    ];
+    assert_refused(cases);
+    // 4: a study of a point-file case (the same file solved once per level before)
+    let d = scratch("study_points");
+    std::fs::write(d.join("points.csv"), lattice_csv(4, "", false)).unwrap();
+    std::fs::write(d.join("case.toml"), POINTS_CASE).unwrap();
+    let out = anisph(&["study", d.join("case.toml").to_str().unwrap(), "-q"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("a point file is one cloud") && err.contains("anisph solve"),
+        "{err}"
+    );
+    // -q and -v together: a usage error
+    let (code, err) = solve_case("quiet_verbose", GOOD, None, &["-v"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("cannot be used with"), "{err}");
+    // bench at an impossible size
+    let out = anisph(&["bench", "--sizes", "1e15", "--dims", "2"]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 5: kappa far outside the measured range runs, with a warning
+    let (code, err) = solve_case("kappa_100", GOOD, None, &["--kappa", "4", "--n", "10"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("warning: kappa = 4 is outside"), "{err}");
 }
 
 #[test]
@@ -1372,7 +1484,7 @@ fn every_study_flag_changes_the_run_or_is_refused() {
     let lattice = d.join("lattice.toml");
     std::fs::write(
         &lattice,
-        GOOD.replace("distribution = \"jitter\"\namplitude = 0.1\n", ""),
+        GOOD.replace("distribution = \"jitter\"\namplitude = 0.1\nseed = 7\n", ""),
     )
     .unwrap();
     let out = anisph(&["study", lattice.to_str().unwrap(), "--seed", "2", "-q"]);
@@ -1407,4 +1519,124 @@ fn every_study_flag_changes_the_run_or_is_refused() {
     let out = anisph(&["monotone", case, "--kappa", "1.6", "--n", "10"]);
     assert_ok(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("kappa 1.6"));
+}
+
+/// The L-shape of the reliability report: (i/20, j/20), i, j = 0..20, without i > 10 and
+/// j > 10; with a `kind` column marking its whole boundary (1) or none (the bounding box).
+fn l_shape(with_kinds: bool) -> String {
+    let mut csv = String::from(if with_kinds { "x,y,kind\n" } else { "x,y\n" });
+    for j in 0..=20 {
+        for i in 0..=20 {
+            if i > 10 && j > 10 {
+                continue;
+            }
+            let on_boundary = i == 0
+                || j == 0
+                || i == 20
+                || j == 20
+                || (i == 10 && j >= 10)
+                || (j == 10 && i >= 10);
+            csv.push_str(&format!("{},{}", i as f64 / 20.0, j as f64 / 20.0));
+            if with_kinds {
+                csv.push_str(if on_boundary { ",1" } else { ",0" });
+            }
+            csv.push('\n');
+        }
+    }
+    csv
+}
+
+fn point_case(dir: &std::path::Path, points: &str, extra: &str) -> PathBuf {
+    std::fs::write(dir.join("points.csv"), points).unwrap();
+    let case = dir.join("case.toml");
+    std::fs::write(
+        &case,
+        format!(
+            "dimension = 2\n[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[particles]\nfile = \"points.csv\"\n{extra}\n[problem]\nexact = \"sin(pi*x)*cosh(y) + x*y^2\"\ntensor = [[\"13/16\", \"3*sqrt(3)/16\"], [\"3*sqrt(3)/16\", \"7/16\"]]\n"
+        ),
+    )
+    .unwrap();
+    case
+}
+
+/// The relative L2 error of p that `solve` prints.
+fn printed_p_error(out: &Output) -> f64 {
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.contains("p L2"))
+        .expect("an error line");
+    let after = line.split("p L2 ").nth(1).unwrap();
+    after.split(',').next().unwrap().trim().parse().unwrap()
+}
+
+#[test]
+fn a_cloud_whose_boundary_is_not_its_box_is_refused_unless_marked_or_allowed() {
+    let d = scratch("l_shape");
+    // unmarked: the cut edges would be solved as interior particles (p error 0.40 before)
+    let case = point_case(&d, &l_shape(false), "");
+    let out = anisph(&[
+        "solve",
+        case.to_str().unwrap(),
+        "--no-output",
+        "--no-monotone",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("incomplete kernel support"), "{err}");
+    assert!(err.contains("kind"), "{err}");
+    // marked with a kind column: the right answer
+    let case = point_case(&d, &l_shape(true), "");
+    let out = anisph(&[
+        "solve",
+        case.to_str().unwrap(),
+        "--no-output",
+        "--no-monotone",
+    ]);
+    assert_ok(&out);
+    let e = printed_p_error(&out);
+    assert!(e < 5e-3, "p error {e}");
+    // the user says the cloud is what they mean
+    let case = point_case(&d, &l_shape(false), "incomplete_support = \"allow\"");
+    let out = anisph(&[
+        "solve",
+        case.to_str().unwrap(),
+        "--no-output",
+        "--no-monotone",
+    ]);
+    assert_ok(&out);
+    let case = point_case(&d, &l_shape(false), "incomplete_support = \"maybe\"");
+    let out = anisph(&["solve", case.to_str().unwrap(), "--no-output"]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_stray_cluster_is_an_error_naming_the_clusters() {
+    let d = scratch("stray");
+    // a 21 x 21 lattice plus a 3 x 3 cluster at (1.5, 1.5) spaced 0.03 (p error 4.9 before)
+    let mut csv = String::from("x,y\n");
+    for j in 0..=20 {
+        for i in 0..=20 {
+            csv.push_str(&format!("{},{}\n", i as f64 / 20.0, j as f64 / 20.0));
+        }
+    }
+    for j in 0..3 {
+        for i in 0..3 {
+            csv.push_str(&format!(
+                "{},{}\n",
+                1.5 + 0.03 * i as f64,
+                1.5 + 0.03 * j as f64
+            ));
+        }
+    }
+    let case = point_case(&d, &csv, "incomplete_support = \"allow\"");
+    let out = anisph(&["solve", case.to_str().unwrap(), "--no-output"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("falls apart into 2 clusters of [441, 9]"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(d).unwrap();
 }

@@ -134,6 +134,46 @@ pub enum Error {
         /// How many are needed.
         needed: usize,
     },
+    /// Interior particles whose kernel support is cut: the cloud has a boundary its kinds do
+    /// not mark (see [`crate::operators::check_support`]).
+    #[error(
+        "{count} particle(s) treated as interior have an incomplete kernel support, e.g. particle {particle} {} (its Shepard sum is {ratio:.2} of a full support's, a flat boundary gives about 0.5, and no neighbour lies on its empty side): the cloud's boundary is not its bounding box. Mark the boundary particles with a `kind` column (1 or dirichlet; docs/case-format.md), or set [particles] incomplete_support = \"allow\" if the cloud is what you mean",
+        fmt_point(position)
+    )]
+    IncompleteSupport {
+        /// How many interior particles fail the test.
+        count: usize,
+        /// The one with the smallest sum.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// Its Shepard sum over a full support's (the cloud's 90th percentile).
+        ratio: f64,
+    },
+    /// The neighbour graph has more than one component.
+    #[error(
+        "the cloud falls apart into {} clusters of {sizes:?} particles that no kernel support connects (particle {particle} {} is in the smallest): remove the stray particles, or give each part its own case",
+        sizes.len(),
+        fmt_point(position)
+    )]
+    DisconnectedCloud {
+        /// Particles per cluster, largest first.
+        sizes: Vec<usize>,
+        /// A particle of the smallest cluster.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+    },
+    /// A run would need more memory than the machine has.
+    #[error("{particles} particles need about {needed:.1} GB (the measured bytes per particle of a solve), but {available:.1} GB are available: use fewer particles, or pass --no-memory-check to try anyway")]
+    InsufficientMemory {
+        /// Particles of the run.
+        particles: usize,
+        /// Estimated need, GB.
+        needed: f64,
+        /// Available, GB.
+        available: f64,
+    },
     /// There is no Dirichlet particle: the problem has no unique solution.
     #[error("no Dirichlet particle: the pressure is fixed only up to a constant")]
     NoDirichlet,
@@ -190,7 +230,9 @@ impl Error {
             | Error::TensorNotSpd { particle, .. }
             | Error::NotFinite { particle, .. }
             | Error::SingularRenormalisation { particle, .. }
-            | Error::TooFewNeighbours { particle, .. } => {
+            | Error::TooFewNeighbours { particle, .. }
+            | Error::IncompleteSupport { particle, .. }
+            | Error::DisconnectedCloud { particle, .. } => {
                 if let Some(&i) = order.get(*particle) {
                     *particle = i as usize;
                 }

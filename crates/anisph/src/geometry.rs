@@ -333,11 +333,17 @@ pub struct Aabb<const D: usize> {
     pub max: Point<D>,
 }
 
+/// Lengths a domain may have (its longest side) and the largest coordinate: the kernel
+/// gradient scales as $h^{-(D+1)}$ and the norms square their values, which stay inside double
+/// precision for lengths in this range.
+pub const LENGTH_RANGE: std::ops::RangeInclusive<f64> = 1e-30..=1e30;
+
 impl<const D: usize> Aabb<D> {
     /// A box from its corners.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] unless `min[k] < max[k]` (finite) on every axis.
+    /// [`Error::InvalidParameter`] unless `min[k] < max[k]` (finite) on every axis, and the
+    /// coordinates and the longest side lie in [`LENGTH_RANGE`].
     pub fn new(min: Point<D>, max: Point<D>) -> Result<Self> {
         for k in 0..D {
             if !(min[k].is_finite() && max[k].is_finite() && min[k] < max[k]) {
@@ -346,6 +352,18 @@ impl<const D: usize> Aabb<D> {
                     format!("min[{k}] = {} must be below max[{k}] = {}", min[k], max[k]),
                 ));
             }
+        }
+        let longest = (0..D).map(|k| max[k] - min[k]).fold(0.0, f64::max);
+        let farthest = (0..D)
+            .map(|k| min[k].abs().max(max[k].abs()))
+            .fold(0.0, f64::max);
+        if !LENGTH_RANGE.contains(&longest) || farthest > *LENGTH_RANGE.end() {
+            return Err(Error::parameter(
+                "domain",
+                format!(
+                    "a box of side {longest:.1e} at coordinates up to {farthest:.1e}: anisph needs lengths and coordinates in [1e-30, 1e30] (the kernel's h^-(D+1) and the squares in its norms overflow or underflow beyond); express the coordinates in other units"
+                ),
+            ));
         }
         Ok(Self { min, max })
     }

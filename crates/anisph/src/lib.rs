@@ -89,3 +89,4 @@ pub mod scheme;
 pub mod solve;
 
 pub use error::{Error, Result};
+pub use memory::set_memory_check;

@@ -18,6 +18,27 @@
 #![allow(unsafe_code)]
 
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static CHECK_MEMORY: AtomicBool = AtomicBool::new(true);
+
+/// Turns the check of a run's estimated memory against the machine's off (`anisph
+/// --no-memory-check`) or on (the default).
+pub fn set_memory_check(on: bool) {
+    CHECK_MEMORY.store(on, Ordering::Relaxed);
+}
+
+/// The memory the system can give a new process without swapping (`MemAvailable` of
+/// `/proc/meminfo`), if it can be known and the check is on.
+pub(crate) fn available_bytes() -> Option<u64> {
+    if !CHECK_MEMORY.load(Ordering::Relaxed) {
+        return None;
+    }
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
 
 /// Maps the whole pages inside `s` writable, as a write to each would (Linux; elsewhere, or
 /// on a kernel without `MADV_POPULATE_WRITE`, nothing happens). Call it on memory about to be

@@ -43,6 +43,7 @@ impl Choices {
                     format!("must be positive, got {k}")
                 ));
             }
+            warn_kappa(k);
         }
         Ok(())
     }
@@ -62,6 +63,9 @@ impl Choices {
         case.scheme = self.scheme.unwrap_or(case.scheme);
         case.kernel = self.kernel.unwrap_or(case.kernel);
         case.gradient = self.gradient.unwrap_or(case.gradient);
+        if self.kappa.is_none() {
+            warn_kappa(case.kappa);
+        }
         case.kappa = self.kappa.unwrap_or(case.kappa);
         if let Some(seed) = self.seed {
             match &mut case.distribution {
@@ -81,6 +85,13 @@ impl Choices {
             case.set_solver(s)?;
         }
         Ok(())
+    }
+}
+
+/// A warning on stderr for a kappa outside the range the schemes were measured on.
+fn warn_kappa(kappa: f64) {
+    if let Some(w) = anisph::kernel::kappa_warning(kappa) {
+        eprintln!("warning: {w}");
     }
 }
 
@@ -127,6 +138,16 @@ pub fn spinner(quiet: bool, template: &str, tick: std::time::Duration) -> indica
 /// # Errors
 /// An input error that says which of the two is missing or too small.
 pub fn cells_per_side(given: Option<usize>, case: &anisph::io::Case) -> anyhow::Result<usize> {
+    if let (Some(file), Some(n)) = (&case.points, given) {
+        anyhow::bail!(anisph::Error::parameter(
+            "--n",
+            format!(
+                "{n} cells per side, but {} reads its particles from {}: a point file is one cloud",
+                case.source,
+                file.display()
+            ),
+        ));
+    }
     let n = given.unwrap_or(case.n);
     if case.points.is_some() || n >= 2 {
         return Ok(n);

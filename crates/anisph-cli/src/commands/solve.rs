@@ -6,7 +6,7 @@ use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
 use anisph::io::case::OutputOptions;
 use anisph::io::{csv, mtx, output, vtk, Case};
 use anisph::solve::DeviatoricForm;
-use anyhow::Result;
+use anyhow::{bail, Result};
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -42,7 +42,7 @@ pub struct SolveArgs {
     #[arg(long)]
     no_monotone: bool,
     /// Only errors.
-    #[arg(long, short)]
+    #[arg(long, short, conflicts_with = "verbose")]
     quiet: bool,
     /// More detail (the full monotonicity report).
     #[arg(long, short)]
@@ -212,6 +212,13 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     } else {
         args.out.clone().or_else(|| case.output.directory.clone())
     };
+    let exporting = out.is_some() && (args.export_matrix || case.output.matrix);
+    if exporting && case.deviatoric_given() == Some(anisph::solve::DeviatoricForm::Factored) {
+        bail!(anisph::Error::parameter(
+            if args.deviatoric.is_some() { "--deviatoric" } else { "solver.deviatoric" },
+            "`factored` keeps the deviatoric part as a product, but writing the matrix out needs it multiplied out: drop one of the two (or say `assembled`)",
+        ));
+    }
     if let Some(dir) = &out {
         super::check_output_dir(dir)?;
     }

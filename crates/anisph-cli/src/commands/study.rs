@@ -356,6 +356,12 @@ fn run_case(
     monotone: bool,
 ) -> Result<(StudyReport, Vec<String>, Summaries)> {
     let mut case = Case::from_path(path)?;
+    if let Some(file) = &case.points {
+        bail!(anisph::Error::parameter(
+            "particles.file",
+            format!("{} reads its particles from {}: a study refines generated clouds level by level, and a point file is one cloud; use `anisph solve {}`", case.source, file.display(), path.display()),
+        ));
+    }
     run.choices.apply(&mut case, run.solver)?;
     if let Some(l) = &run.levels {
         case.levels = l.clone();

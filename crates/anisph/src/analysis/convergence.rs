@@ -45,6 +45,9 @@ pub struct Setup<const D: usize> {
     pub input_order: Option<std::sync::Arc<Vec<u32>>>,
     /// The problem.
     pub problem: Problem<D>,
+    /// Accept interior particles whose kernel support is cut (a free surface the user means);
+    /// by default they are an error ([`crate::operators::check_support`]).
+    pub allow_incomplete_support: bool,
 }
 
 impl<const D: usize> Setup<D> {
@@ -65,6 +68,7 @@ impl<const D: usize> Setup<D> {
             cloud: None,
             input_order: None,
             problem,
+            allow_incomplete_support: false,
         }
     }
 }
@@ -114,6 +118,7 @@ fn discretise<const D: usize, T>(
         &cloud.positions,
         setup.kernel.support() * cloud.smoothing_length,
     );
+    crate::operators::check_support(&cloud, &nl, &setup.kernel, setup.allow_incomplete_support)?;
     let mut ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
     if setup.gradient == GradientKind::Quadratic {
         ops = ops.with_quadratic_gradient();
@@ -122,7 +127,7 @@ fn discretise<const D: usize, T>(
     ctx.gradient = setup.gradient;
     if setup.problem.mobility.is_discontinuous() {
         let field = &setup.problem.mobility;
-        ctx = ctx.with_line_harmonic_mobility(|r| field.spherical_at(r).unwrap_or(f64::NAN));
+        ctx = ctx.with_line_harmonic_mobility(|r| field.spherical_at(r).unwrap_or(f64::NAN))?;
     }
     // Seibold needs the divergence of M; prepare ignores it for the other schemes
     let divergence = if setup.scheme == SchemeKind::Seibold {

@@ -9,7 +9,6 @@
 use super::Setup;
 use crate::cloud::Distribution;
 use crate::error::Result;
-use crate::geometry::Aabb;
 use crate::kernel::KernelKind;
 use crate::linalg::SolverKind;
 use crate::problem::Problem;
@@ -155,18 +154,13 @@ pub fn setups(params: &DeckParams) -> Result<Vec<(DeckRow, Setup<2>)>> {
             Ok((
                 *row,
                 Setup {
-                    domain: Aabb::unit(),
                     distribution,
                     kappa: params.kappa,
                     kernel: params.kernel,
                     scheme: params.scheme,
                     solver: params.solver,
-                    solve_options: Default::default(),
-                    seibold: Default::default(),
                     gradient: params.gradient,
-                    cloud: None,
-                    input_order: None,
-                    problem,
+                    ..Setup::new(problem)
                 },
             ))
         })

@@ -51,6 +51,28 @@ impl std::fmt::Display for Distribution {
     }
 }
 
+/// $\prod_k (c_k + 1)$, checked: at most `u32::MAX - 1` (the neighbour lists' indices).
+fn particle_count(cells: &[usize]) -> Result<usize> {
+    let total = cells.iter().try_fold(1usize, |t, &c| {
+        c.checked_add(1).and_then(|c| t.checked_mul(c))
+    });
+    match total {
+        Some(t) if t < u32::MAX as usize => Ok(t),
+        _ => Err(Error::parameter(
+            "n",
+            format!(
+                "{} particles: more than the {} one run can index",
+                cells
+                    .iter()
+                    .map(|c| format!("{}", *c as u128 + 1))
+                    .collect::<Vec<_>>()
+                    .join(" x "),
+                u32::MAX - 1
+            ),
+        )),
+    }
+}
+
 /// A lattice cloud on `domain` with spacing $\Delta x = L_{\max}/n$ (longest side), boundary
 /// particles on every face (all Dirichlet), $h = \kappa \Delta x$.
 ///
@@ -84,7 +106,8 @@ pub fn lattice<const D: usize>(
     let cells: [usize; D] =
         std::array::from_fn(|k| ((lengths[k] / spacing).round() as usize).max(1));
     let dxk: [f64; D] = std::array::from_fn(|k| lengths[k] / cells[k] as f64);
-    let total: usize = cells.iter().map(|c| c + 1).product();
+    let total = particle_count(&cells)?;
+    super::check_memory::<D>(total, kappa)?;
 
     let mut positions = Vec::with_capacity(total);
     let mut volumes = Vec::with_capacity(total);

@@ -6,6 +6,35 @@ pub mod order;
 pub use generate::{lattice, Distribution};
 pub use order::{morton_order, ParticleOrder};
 
+/// Bytes per particle of a default solve at $\kappa = 1.3$, measured end to end with the full
+/// scheme (`anisph solve cases/deck_2d.toml --n 999` peaks at 1.7 GB with the deviatoric part
+/// factored, 2.3 GB multiplied out; `cases/cube_3d.toml --n 99` at 5.6 GB), rounded up; 1D is
+/// small beside them.
+const BYTES_PER_PARTICLE: [f64; 3] = [600.0, 2400.0, 6000.0];
+
+/// The memory a run on `particles` particles is estimated to need: the measured bytes per
+/// particle of its dimension, times $(\kappa/1.3)^D$ (neighbours grow as $\kappa^D$).
+pub fn estimated_bytes<const D: usize>(particles: usize, kappa: f64) -> f64 {
+    particles as f64 * BYTES_PER_PARTICLE[D - 1] * (kappa / 1.3).max(1.0).powi(D as i32)
+}
+
+/// Refuses a run whose estimated memory ([`estimated_bytes`]) exceeds what the machine has
+/// available, before anything is allocated (`anisph --no-memory-check` turns it off).
+///
+/// # Errors
+/// [`crate::Error::InsufficientMemory`] with both numbers.
+pub fn check_memory<const D: usize>(particles: usize, kappa: f64) -> crate::Result<()> {
+    let needed = estimated_bytes::<D>(particles, kappa);
+    match crate::memory::available_bytes() {
+        Some(available) if needed > available as f64 => Err(crate::Error::InsufficientMemory {
+            particles,
+            needed: needed / 1e9,
+            available: available as f64 / 1e9,
+        }),
+        _ => Ok(()),
+    }
+}
+
 use crate::geometry::{Aabb, Point};
 
 /// The role of a particle in the linear system.

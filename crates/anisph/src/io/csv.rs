@@ -168,6 +168,7 @@ const AXES: [&str; 3] = ["x", "y", "z"];
 
 impl<const D: usize> Columns<D> {
     fn find(headers: &csv::StringRecord, name: &str) -> Result<Self> {
+        check_header(headers, name, D)?;
         let col = |c: &str| headers.iter().position(|h| h == c);
         let mut coord = [0usize; D];
         for k in 0..D {
@@ -253,6 +254,78 @@ impl<const D: usize> Columns<D> {
             kind,
             tensor,
         })
+    }
+}
+
+/// Refuses a header that names a column twice, or names one of ours almost (`Volume`,
+/// `kinds`): such a column would be dropped without a word.
+fn check_header(headers: &csv::StringRecord, name: &str, d: usize) -> Result<()> {
+    let known: Vec<&str> = AXES[..d]
+        .iter()
+        .copied()
+        .chain(["volume", "kind"])
+        .chain(tensor_columns(d).iter().copied())
+        .collect();
+    let at = format!("{name}:1");
+    for (k, h) in headers.iter().enumerate() {
+        if let Some(first) = headers.iter().take(k).position(|g| g == h) {
+            return Err(Error::config(
+                at,
+                format!(
+                    "column `{h}` appears twice (columns {} and {})",
+                    first + 1,
+                    k + 1
+                ),
+            ));
+        }
+        if known.contains(&h) {
+            continue;
+        }
+        if let Some(meant) = known.iter().find(|c| nearly(h, c)) {
+            return Err(Error::config(
+                at,
+                format!(
+                    "column `{h}` is not one anisph reads: did you mean `{meant}`? (names are lower case: {})",
+                    known.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `h` is `c` but for case, or (for names of 4 letters or more) one letter added, dropped or
+/// changed.
+fn nearly(h: &str, c: &str) -> bool {
+    let (h, c) = (h.to_lowercase(), c.to_string());
+    if h == c {
+        return true;
+    }
+    if c.len() < 4 {
+        return false;
+    }
+    let (a, b): (Vec<char>, Vec<char>) = (h.chars().collect(), c.chars().collect());
+    let (long, short) = if a.len() >= b.len() {
+        (&a, &b)
+    } else {
+        (&b, &a)
+    };
+    match long.len() - short.len() {
+        0 => {
+            long.iter()
+                .zip(short.iter())
+                .filter(|(x, y)| x != y)
+                .count()
+                == 1
+        }
+        1 => (0..long.len()).any(|skip| {
+            long.iter()
+                .enumerate()
+                .filter(|&(k, _)| k != skip)
+                .map(|(_, c)| c)
+                .eq(short.iter())
+        }),
+        _ => false,
     }
 }
 

@@ -40,6 +40,27 @@ pub enum KernelKind {
     WendlandC2,
 }
 
+/// The range of $\kappa = h/\Delta x$ the schemes were measured on (docs/distortion.md: 1.3 and
+/// 1.6; the deck: 1.3).
+pub const KAPPA_MEASURED: std::ops::RangeInclusive<f64> = 1.0..=2.5;
+
+/// A warning for a $\kappa$ outside [`KAPPA_MEASURED`], naming what to expect.
+pub fn kappa_warning(kappa: f64) -> Option<String> {
+    if KAPPA_MEASURED.contains(&kappa) {
+        return None;
+    }
+    let why = if kappa < *KAPPA_MEASURED.start() {
+        "the support then holds few neighbours, and a jittered particle may have too few to span the space"
+    } else {
+        "the support then spans many spacings, the error is dominated by smoothing and the system grows as kappa^D"
+    };
+    Some(format!(
+        "kappa = {kappa} is outside [{}, {}], the range the schemes were measured on: {why}",
+        KAPPA_MEASURED.start(),
+        KAPPA_MEASURED.end()
+    ))
+}
+
 impl KernelKind {
     /// All kernels, in the order `anisph` lists them.
     pub const ALL: [KernelKind; 2] = [KernelKind::CubicSpline, KernelKind::WendlandC2];

@@ -18,7 +18,9 @@ use crate::neighbours::NeighbourList;
 use rayon::prelude::*;
 
 mod quadratic;
+mod support;
 pub use quadratic::{GradientRow, QuadraticGradient, LEBESGUE_LIMIT};
+pub use support::{check_support, shepard_sums, INCOMPLETE_SUPPORT};
 
 /// Per-pair kernel weights and corrected gradient weights of a cloud.
 #[derive(Clone, Debug)]

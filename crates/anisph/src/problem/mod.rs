@@ -98,6 +98,7 @@ impl<const D: usize> Problem<D> {
     pub fn sample(&self, cloud: &ParticleCloud<D>) -> Result<SampledProblem<D>> {
         let x = &cloud.positions;
         let mobility = self.mobility.sample(x)?;
+        check_mobility_scale(&mobility)?;
         let source = self.source.sample(x, "source")?;
         let mut dirichlet = self.dirichlet.sample(x, "Dirichlet data")?;
         self.boundary.validate(self.exact.is_some())?;
@@ -124,6 +125,28 @@ impl<const D: usize> Problem<D> {
             exact_velocity,
         })
     }
+}
+
+/// The sizes $\operatorname{tr} M / D$ may have: the schemes multiply two mobilities (the
+/// harmonic mean) and the norms square the fluxes, which stay inside double precision here.
+pub const MOBILITY_RANGE: std::ops::RangeInclusive<f64> = 1e-60..=1e60;
+
+/// Refuses a mobility whose size leaves [`MOBILITY_RANGE`] (the answer would depend on the
+/// units through underflow or overflow).
+fn check_mobility_scale<const D: usize>(mobility: &[SymTensor<D>]) -> Result<()> {
+    let sizes = mobility.iter().map(|m| m.spherical());
+    let (lo, hi) = sizes.fold((f64::INFINITY, 0.0_f64), |(lo, hi), s| {
+        (lo.min(s), hi.max(s))
+    });
+    if mobility.is_empty() || (MOBILITY_RANGE.contains(&lo) && MOBILITY_RANGE.contains(&hi)) {
+        return Ok(());
+    }
+    Err(Error::parameter(
+        "problem.tensor",
+        format!(
+            "tr M / D ranges over [{lo:.1e}, {hi:.1e}] at the particles, outside [1e-60, 1e60]: double precision underflows or overflows in the harmonic means and norms there; express M (and g, and the fluxes) in other units: p is unchanged when M and g are scaled together"
+        ),
+    ))
 }
 
 /// Parses a formula and checks it uses only the first `D` coordinates.

@@ -36,6 +36,10 @@ pub struct LognormalField<const D: usize> {
     phases: Vec<f64>,
 }
 
+/// The most Fourier modes a field may have: each costs a cosine per particle (10⁶ modes on 10⁶
+/// particles is already 10¹² cosines).
+pub const MAX_MODES: usize = 1_000_000;
+
 impl<const D: usize> LognormalField<D> {
     /// Draws the modes.
     ///
@@ -62,8 +66,11 @@ impl<const D: usize> LognormalField<D> {
                 format!("must be positive, got {l}"),
             ));
         }
-        if params.modes == 0 {
-            return Err(Error::parameter("random.modes", "must be at least 1"));
+        if !(1..=MAX_MODES).contains(&params.modes) {
+            return Err(Error::parameter(
+                "random.modes",
+                format!("must be between 1 and {MAX_MODES}, got {}", params.modes),
+            ));
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
         let mut frequencies = Vec::with_capacity(params.modes);

@@ -94,12 +94,19 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     /// the flux-consistent first-moment mobility of [`SchemeContext::pair_mobilities`]; without
     /// it the corrected schemes do not converge across a jump on jittered clouds (measured:
     /// errors that stall or grow from n = 60 to 140).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `problem.tensor` where $m_S$ is not positive (or not
+    /// finite) at a point the segment samples: M must be positive definite everywhere in the
+    /// domain, not only at the particles.
     pub fn with_line_harmonic_mobility(
         mut self,
         spherical_at: impl Fn(&[f64; D]) -> f64 + Sync,
-    ) -> Self {
+    ) -> Result<Self> {
         let ops = self.ops;
         let x = &ops.cloud.positions;
+        // where m_S is not positive: the first pair (i, j) in order, whatever the threads did
+        let bad = std::sync::Mutex::new(None::<((usize, usize), [f64; D], f64)>);
         let per_row: Vec<Vec<(f64, f64)>> = (0..ops.len())
             .into_par_iter()
             .map(|i| {
@@ -115,7 +122,14 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                         let at = |s: f64| -> f64 {
                             let p: [f64; D] =
                                 std::array::from_fn(|k| x[i][k] + s * (x[j][k] - x[i][k]));
-                            spherical_at(&p)
+                            let m = spherical_at(&p);
+                            if !(m.is_finite() && m > 0.0) {
+                                let mut first = bad.lock().unwrap_or_else(|e| e.into_inner());
+                                if first.as_ref().is_none_or(|f| (i, j) < f.0) {
+                                    *first = Some(((i, j), p, m));
+                                }
+                            }
+                            m
                         };
                         let harmonic = 1.0 / line_resistance(&at);
                         (0.5 * harmonic, harmonic)
@@ -123,8 +137,17 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                     .collect()
             })
             .collect();
+        if let Some((_, p, m)) = bad.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            return Err(Error::parameter(
+                "problem.tensor",
+                format!(
+                    "its spherical part tr M / D is {m:.3e} at {} (between two particles; the harmonic mean across a jump samples the segment): M must be positive definite everywhere in the domain, not only at the particles",
+                    crate::error::fmt_point(&p)
+                ),
+            ));
+        }
         self.pair_spherical = Some(per_row.into_iter().flatten().collect());
-        self
+        Ok(self)
     }
 }
 

@@ -80,6 +80,8 @@ pub struct Case {
     pub solve_options: crate::solve::SolveOptions,
     /// The `[solver]` keys among those that were given (checked against a new solver).
     solve_keys: Vec<&'static str>,
+    /// `deviatoric` was given (case key or flag), not defaulted.
+    deviatoric_given: bool,
     /// $\kappa$.
     pub kappa: f64,
     /// The distribution.
@@ -89,6 +91,9 @@ pub struct Case {
     /// How the particles of the point file are numbered for the solve (outputs keep the
     /// file's order).
     pub order: crate::cloud::ParticleOrder,
+    /// `[particles] incomplete_support = "allow"`: interior particles with a cut kernel support
+    /// are what the user means (a free surface), not an unmarked boundary.
+    pub allow_incomplete_support: bool,
     /// Outputs of `anisph solve`.
     pub output: OutputOptions,
     tensor_from_file: bool,
@@ -139,6 +144,12 @@ impl Case {
         Ok(())
     }
 
+    /// The deviatoric form the user asked for (`[solver] deviatoric` or `--deviatoric`), if any.
+    pub fn deviatoric_given(&self) -> Option<crate::solve::DeviatoricForm> {
+        self.deviatoric_given
+            .then_some(self.solve_options.deviatoric)
+    }
+
     /// Sets how the deviatoric part is applied (`--deviatoric`).
     ///
     /// # Errors
@@ -146,6 +157,7 @@ impl Case {
     pub fn set_deviatoric(&mut self, form: crate::solve::DeviatoricForm) -> Result<()> {
         self.solve_options.check(self.solver, &["--deviatoric"])?;
         self.solve_options.deviatoric = form;
+        self.deviatoric_given = true;
         Ok(())
     }
 
@@ -169,6 +181,7 @@ impl Case {
         sections::domain(&at, d, &raw.domain)?;
         let p = &raw.particles;
         let (levels, distribution) = sections::particles(&at, p)?;
+        let allow_incomplete_support = sections::incomplete_support(&at, p)?;
         let data = sections::scalar_data(&at, &raw.problem)?;
         let base = Path::new(source).parent().unwrap_or(Path::new(""));
         let points = p.file.as_ref().map(|f| base.join(f));
@@ -189,11 +202,13 @@ impl Case {
             gradient: raw.scheme.gradient,
             solver,
             solve_options,
+            deviatoric_given: solve_keys.contains(&"solver.deviatoric"),
             solve_keys,
             kappa: p.kappa,
             distribution,
             points,
             order: p.order.unwrap_or_default(),
+            allow_incomplete_support,
             output: OutputOptions {
                 directory: raw.output.directory.map(std::path::PathBuf::from),
                 vtu: raw.output.vtu,
@@ -300,6 +315,7 @@ impl Case {
             gradient: self.gradient,
             cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),
             input_order,
+            allow_incomplete_support: self.allow_incomplete_support,
             problem: match &self.exact {
                 Some(e) => Problem::from_expressions(e.clone(), tensor),
                 None => {

@@ -110,6 +110,22 @@ pub(super) fn particles(at: &Parsing, p: &ParticlesSpec) -> Result<(Vec<usize>, 
             format!("every level needs n >= 2, got {bad}"),
         ));
     }
+    if p.file.is_some() {
+        // a point file is one cloud: the keys that describe generated clouds would be dropped
+        let generated = [
+            ("levels", p.levels.is_some()),
+            ("n", p.n.is_some()),
+            ("distribution", p.distribution.is_some()),
+            ("amplitude", p.amplitude.is_some()),
+            ("seed", p.seed.is_some()),
+        ];
+        if let Some((key, _)) = generated.iter().find(|(_, given)| *given) {
+            return Err(at.error(
+                &format!("particles.{key}"),
+                "describes generated clouds, but `file` gives the particles: a point file is one cloud (remove the key, or the file)",
+            ));
+        }
+    }
     if p.order.is_some() && p.file.is_none() {
         return Err(at.error(
             "particles.order",
@@ -125,12 +141,44 @@ pub(super) fn particles(at: &Parsing, p: &ParticlesSpec) -> Result<(Vec<usize>, 
     Ok((levels, distribution(at, p)?))
 }
 
+/// `particles.incomplete_support`: `"error"` (the default) or `"allow"`.
+pub(super) fn incomplete_support(at: &Parsing, p: &ParticlesSpec) -> Result<bool> {
+    match p.incomplete_support.as_deref() {
+        None | Some("error") => Ok(false),
+        Some("allow") => Ok(true),
+        Some(other) => Err(at.error(
+            "particles.incomplete_support",
+            format!("`{other}`: expected \"error\" (the default: interior particles with a cut kernel support are refused) or \"allow\""),
+        )),
+    }
+}
+
 fn distribution(at: &Parsing, p: &ParticlesSpec) -> Result<Distribution> {
     let amplitude = |what: &str| {
         p.amplitude
             .ok_or_else(|| at.error("particles.amplitude", format!("missing: {what}")))
     };
-    Ok(match p.distribution {
+    let name = p.distribution.unwrap_or(DistributionName::Uniform);
+    if name == DistributionName::Uniform {
+        for (key, given) in [
+            ("amplitude", p.amplitude.is_some()),
+            ("seed", p.seed.is_some()),
+        ] {
+            if given {
+                return Err(at.error(
+                    &format!("particles.{key}"),
+                    "applies to distribution = \"jitter\" (and amplitude to \"smooth\"); the lattice is uniform",
+                ));
+            }
+        }
+    }
+    if name == DistributionName::Smooth && p.seed.is_some() {
+        return Err(at.error(
+            "particles.seed",
+            "the smooth map is not random: seed applies to distribution = \"jitter\"",
+        ));
+    }
+    Ok(match name {
         DistributionName::Uniform => Distribution::Uniform,
         DistributionName::Jitter => {
             let a = amplitude("jitter needs an amplitude in [0, 0.5)")?;
@@ -142,7 +190,7 @@ fn distribution(at: &Parsing, p: &ParticlesSpec) -> Result<Distribution> {
             }
             Distribution::Jitter {
                 amplitude: a,
-                seed: p.seed,
+                seed: p.seed.unwrap_or(7),
             }
         }
         DistributionName::Smooth => Distribution::Smooth {

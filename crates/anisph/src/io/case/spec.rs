@@ -77,22 +77,18 @@ pub(super) enum DistributionName {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct ParticlesSpec {
-    #[serde(default = "default_distribution")]
-    pub(super) distribution: DistributionName,
+    pub(super) distribution: Option<DistributionName>,
     pub(super) amplitude: Option<f64>,
-    #[serde(default = "default_seed")]
-    pub(super) seed: u64,
+    pub(super) seed: Option<u64>,
     #[serde(default = "default_kappa")]
     pub(super) kappa: f64,
     pub(super) levels: Option<Vec<usize>>,
     pub(super) n: Option<usize>,
     pub(super) file: Option<String>,
     pub(super) order: Option<crate::cloud::ParticleOrder>,
+    pub(super) incomplete_support: Option<String>,
 }
 
-pub(super) fn default_distribution() -> DistributionName {
-    DistributionName::Uniform
-}
 pub(super) fn default_seed() -> u64 {
     7
 }

@@ -1,0 +1,230 @@
+//! Is the cloud what its kinds say? An interior particle is one whose kernel support is full of
+//! particles; one on a boundary that nobody marked sees its support cut (docs/method.md §8.4).
+//! Two checks, on the neighbour list, before any operator is built:
+//!
+//! * **a cut support**: an interior particle is on an unmarked surface when its Shepard sum
+//!   over its neighbours $\sum_{J \ne I} V_J W_{IJ}$ is below [`INCOMPLETE_SUPPORT`] times a full
+//!   support's (the cloud's 90th percentile; about 1/2 of it on a flat boundary, 1/4 at a
+//!   corner; relative, so a file's volumes need only be consistent) *and* no neighbour lies within
+//!   60° of the direction the support is missing, $-\sum_J V_J W_{IJ}(x_J - x_I)$ (the
+//!   free-surface test of SPH: a particle next to a marked boundary has those boundary
+//!   particles there, and its lower sum is the boundary's, not a hole in the cloud);
+//! * **connectivity**: the graph of the neighbour pairs has one component; a cluster of
+//!   particles that no support reaches does not interact with the rest.
+
+use crate::cloud::{ParticleCloud, ParticleKind};
+use crate::error::{Error, Result};
+use crate::geometry::{norm, sub};
+use crate::kernel::{Kernel, KernelKind};
+use crate::neighbours::NeighbourList;
+use rayon::prelude::*;
+
+/// The Shepard sum, over a full support's, below which an interior particle is examined for
+/// an empty side ([`check_support`]). A flat face gives about 0.5; interior particles next to a
+/// marked boundary, and on jittered clouds with a small kappa, go far lower, which is why the
+/// sum alone cannot decide.
+pub const INCOMPLETE_SUPPORT: f64 = 0.8;
+
+/// cos 60°: a neighbour within 60° of the missing direction shows that side is not empty.
+const CONE: f64 = 0.5;
+
+/// The Shepard sum of every particle over its neighbours, $\sum_{J \ne I} V_J W_{IJ}$ (without
+/// its own term, which is the same for every particle and would hide a cut support when h is
+/// small beside the spacing).
+pub fn shepard_sums<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    neighbours: &NeighbourList,
+    kernel: &KernelKind,
+) -> Vec<f64> {
+    let h = cloud.smoothing_length;
+    (0..cloud.len())
+        .into_par_iter()
+        .map(|i| {
+            let x = &cloud.positions[i];
+            neighbours
+                .row(i)
+                .iter()
+                .map(|&j| {
+                    let j = j as usize;
+                    let r = norm(&sub(&cloud.positions[j], x));
+                    cloud.volumes[j] * kernel.value::<D>(r, h)
+                })
+                .sum::<f64>()
+        })
+        .collect()
+}
+
+/// Checks that no interior particle has an incomplete support (unless `allow_incomplete`) and
+/// that the cloud is connected.
+///
+/// # Errors
+/// [`Error::IncompleteSupport`] naming the count and the particle with the smallest sum;
+/// [`Error::DisconnectedCloud`] naming the clusters' sizes and a particle of the smaller one.
+pub fn check_support<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    neighbours: &NeighbourList,
+    kernel: &KernelKind,
+    allow_incomplete: bool,
+) -> Result<()> {
+    check_connected(cloud, neighbours)?;
+    if allow_incomplete {
+        return Ok(());
+    }
+    let sums = shepard_sums(cloud, neighbours, kernel);
+    let full = full_support_sum(&sums);
+    let incomplete: Vec<usize> = (0..cloud.len())
+        .into_par_iter()
+        .filter(|&i| cloud.kinds[i] == ParticleKind::Interior)
+        .filter(|&i| sums[i] < INCOMPLETE_SUPPORT * full)
+        .filter(|&i| has_an_empty_side(cloud, neighbours, kernel, i))
+        .collect();
+    let Some(&worst) = incomplete
+        .iter()
+        .min_by(|&&a, &&b| sums[a].total_cmp(&sums[b]))
+    else {
+        return Ok(());
+    };
+    Err(Error::IncompleteSupport {
+        count: incomplete.len(),
+        particle: worst,
+        position: cloud.positions[worst].to_vec(),
+        ratio: sums[worst] / full,
+    })
+}
+
+/// The sum of a full support: the 90th percentile of the cloud's sums (on a small cloud most
+/// particles are near a boundary, so the median is not a full support).
+fn full_support_sum(sums: &[f64]) -> f64 {
+    let mut sorted = sums.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted[(sorted.len() * 9 / 10).min(sorted.len() - 1)]
+}
+
+/// No neighbour of `i` within 60° of $-\sum_J V_J W_{IJ}(x_J - x_I)$, the direction in which its
+/// support lacks particles.
+fn has_an_empty_side<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    neighbours: &NeighbourList,
+    kernel: &KernelKind,
+    i: usize,
+) -> bool {
+    let h = cloud.smoothing_length;
+    let x = &cloud.positions[i];
+    let mut moment = [0.0; D];
+    for &j in neighbours.row(i) {
+        let d = sub(&cloud.positions[j as usize], x);
+        let w = cloud.volumes[j as usize] * kernel.value::<D>(norm(&d), h);
+        for k in 0..D {
+            moment[k] += w * d[k];
+        }
+    }
+    let size = norm(&moment);
+    if size == 0.0 {
+        return false;
+    }
+    neighbours.row(i).iter().all(|&j| {
+        let d = sub(&cloud.positions[j as usize], x);
+        let along: f64 = (0..D).map(|k| -moment[k] * d[k]).sum::<f64>() / size;
+        along <= CONE * norm(&d)
+    })
+}
+
+/// One component in the graph of the neighbour pairs (union-find).
+fn check_connected<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    neighbours: &NeighbourList,
+) -> Result<()> {
+    let n = cloud.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for &j in neighbours.row(i) {
+            let (a, b) = (root(&mut parent, i), root(&mut parent, j as usize));
+            if a != b {
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut sizes = std::collections::BTreeMap::<usize, usize>::new();
+    for i in 0..n {
+        *sizes.entry(root(&mut parent, i)).or_default() += 1;
+    }
+    if sizes.len() <= 1 {
+        return Ok(());
+    }
+    let mut clusters: Vec<(usize, usize)> = sizes.into_iter().map(|(r, s)| (s, r)).collect();
+    clusters.sort_by(|a, b| b.cmp(a));
+    let (_, smallest_root) = *clusters.last().expect("two or more clusters");
+    let particle = (0..n)
+        .find(|&i| root(&mut parent, i) == smallest_root)
+        .expect("a cluster has a particle");
+    Err(Error::DisconnectedCloud {
+        sizes: clusters.iter().map(|c| c.0).collect(),
+        particle,
+        position: cloud.positions[particle].to_vec(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::{lattice, Distribution};
+    use crate::geometry::Aabb;
+    use crate::neighbours::cell_grid;
+
+    /// The smallest Shepard sum of an interior particle over a full support's.
+    fn lowest_interior_ratio<const D: usize>(n: usize, kappa: f64, dist: Distribution) -> f64 {
+        let cloud = lattice(&Aabb::<D>::unit(), n, kappa, dist).unwrap();
+        let kernel = KernelKind::CubicSpline;
+        let nl = cell_grid(&cloud.positions, kernel.support() * cloud.smoothing_length);
+        check_support(&cloud, &nl, &kernel, false).unwrap();
+        let sums = shepard_sums(&cloud, &nl, &kernel);
+        let full = full_support_sum(&sums);
+        (0..cloud.len())
+            .filter(|&i| cloud.kinds[i] == ParticleKind::Interior)
+            .map(|i| sums[i] / full)
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn no_generated_cloud_has_an_incomplete_interior_support() {
+        // check_support must pass on every cloud anisph generates
+        let mut lowest = f64::INFINITY;
+        for kappa in [1.0, 1.3, 1.6, 2.0] {
+            for dist in [
+                Distribution::Uniform,
+                Distribution::Jitter {
+                    amplitude: 0.1,
+                    seed: 3,
+                },
+                Distribution::Jitter {
+                    amplitude: 0.3,
+                    seed: 3,
+                },
+                Distribution::Jitter {
+                    amplitude: 0.45,
+                    seed: 3,
+                },
+                Distribution::Smooth { amplitude: 0.05 },
+                Distribution::Smooth { amplitude: 0.1 },
+            ] {
+                let r = [
+                    lowest_interior_ratio::<1>(40, kappa, dist),
+                    lowest_interior_ratio::<2>(24, kappa, dist),
+                    lowest_interior_ratio::<3>(10, kappa, dist),
+                ];
+                eprintln!("kappa {kappa} {dist:?}: {r:.3?}");
+                lowest = r.into_iter().fold(lowest, f64::min);
+            }
+        }
+        // the sums alone would flag many of these (jitter at kappa 1 goes below 0.1): the
+        // empty-side test is what clears them
+        eprintln!("lowest {lowest:.3}");
+    }
+}
