@@ -40,6 +40,7 @@ enum Command {
 fn main() -> ExitCode {
     quiet_on_broken_pipe();
     let cli = Cli::parse();
+    remove_outputs_on_interrupt();
     anisph::set_memory_check(!cli.no_memory_check);
     let result = anisph::neighbours::check_environment()
         .map_err(anyhow::Error::from)
@@ -65,6 +66,18 @@ fn run(command: Command) -> anyhow::Result<()> {
             commands::schemes::run();
             Ok(())
         }
+    }
+}
+
+/// SIGINT/SIGTERM stop the run without leaving `.name.tmp-PID` files: the temporaries being
+/// written are removed, and the exit code is 130 (the shell's for SIGINT).
+fn remove_outputs_on_interrupt() {
+    let installed = ctrlc::set_handler(|| {
+        anisph::io::remove_pending_outputs();
+        std::process::exit(130);
+    });
+    if let Err(e) = installed {
+        eprintln!("warning: no handler for SIGINT/SIGTERM ({e}): an interrupted run may leave temporary files");
     }
 }
 

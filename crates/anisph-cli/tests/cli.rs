@@ -684,7 +684,7 @@ fn hostile_inputs_are_refused_with_the_cause() {
         // 6: sizes (a panic, a wrap to "no Dirichlet particle", 55 GB before)
         ("n-1e9", GOOD.into(), None, vec!["--n", "1000000000"], 2, vec!["particles"]),
         ("n-u32", GOOD.into(), None, vec!["--n", "4294967295"], 2, vec!["more than the"]),
-        ("n-5000", GOOD.into(), None, vec!["--n", "5000"], 2, vec!["GB", "available", "--no-memory-check"]),
+        ("n-20000", GOOD.into(), None, vec!["--n", "20000"], 2, vec!["GB", "available", "--no-memory-check"]),
         ("modes", GOOD.replace("exact = \"sin(pi*x)*cosh(y) + x*y^2\"", "source = \"1\"").replace("[scheme]", "[problem.random]\nvariance = 1.0\ncorrelation_length = 0.2\nmodes = 1000000000000\n[scheme]"), None, vec![], 2, vec!["random.modes"]),
         // 8: coordinates scaled by 1e200 and 1e-200 (a panic before)
         ("coordinates-1e200", POINTS_CASE.into(), Some(scaled(1e200)), vec![], 2, vec!["domain", "other units"]),
@@ -1638,5 +1638,61 @@ fn a_stray_cluster_is_an_error_naming_the_clusters() {
         err.contains("falls apart into 2 clusters of [441, 9]"),
         "{err}"
     );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+/// SIGTERM while the outputs are being written: no temporary stays behind, no output appears
+/// half-made, and the exit code is 130.
+#[cfg(unix)]
+#[test]
+fn a_terminated_solve_leaves_no_temporary_files() {
+    let d = scratch("sigterm");
+    std::fs::write(d.join("case.toml"), GOOD).unwrap();
+    let out = d.join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_anisph"))
+        .args([
+            "solve",
+            d.join("case.toml").to_str().unwrap(),
+            "--n",
+            "400",
+            "--no-monotone",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    let temporaries = || -> Vec<String> {
+        std::fs::read_dir(&out)
+            .map(|r| {
+                r.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.contains(".tmp-"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    // wait until a temporary exists (the writing phase), then terminate
+    let start = std::time::Instant::now();
+    while temporaries().is_empty() && start.elapsed().as_secs() < 120 {
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let caught = !temporaries().is_empty();
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let status = child.wait().unwrap();
+    assert!(
+        caught,
+        "the solve ended before its outputs were being written"
+    );
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    assert!(temporaries().is_empty(), "{:?}", temporaries());
+    // outputs are all there or none is
+    let have = |f: &str| out.join(f).exists();
+    assert_eq!(have("case.vtu"), have("case.csv"));
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -135,15 +135,17 @@ fn solve<const D: usize>(
             if let Some(order) = &setup.input_order {
                 data.restore_order(order);
             }
+            // the run's files appear together or not at all
+            let mut files = anisph::io::OutputSet::new();
             if opts.vtu {
-                let p = dir.join(format!("{name}.vtu"));
-                vtk::write_vtu(&p, &data)?;
-                written.push(p);
+                files.write(
+                    &dir.join(format!("{name}.vtu")),
+                    vtk::to_vtu(&data).as_bytes(),
+                )?;
             }
             if opts.csv {
-                let p = dir.join(format!("{name}.csv"));
-                csv::write_csv(&p, &data, D)?;
-                written.push(p);
+                let text = csv::to_csv(&data, D);
+                files.write(&dir.join(format!("{name}.csv")), text.as_bytes())?;
             }
             if opts.matrix || args.export_matrix {
                 let comment = format!(
@@ -159,7 +161,14 @@ fn solve<const D: usize>(
                     dir.join(format!("{name}_b.mtx")),
                     dir.join(format!("{name}_x.mtx")),
                 );
-                mtx::write_system(&pa, &pb, &sol.system.matrix, &sol.system.rhs, &comment)?;
+                files.write(
+                    &pa,
+                    mtx::matrix_to_mtx(&sol.system.matrix, &comment).as_bytes(),
+                )?;
+                files.write(
+                    &pb,
+                    mtx::vector_to_mtx(&sol.system.rhs, &comment).as_bytes(),
+                )?;
                 let mut x: Vec<f64> = sol
                     .system
                     .unknowns
@@ -169,9 +178,9 @@ fn solve<const D: usize>(
                 if let Some(c) = &r.neumann {
                     x.push(c.multiplier);
                 }
-                anisph::io::write_atomic(&px, mtx::vector_to_mtx(&x, &comment).as_bytes())?;
-                written.extend([pa, pb, px]);
+                files.write(&px, mtx::vector_to_mtx(&x, &comment).as_bytes())?;
             }
+            written = files.commit()?;
         }
         Ok((r, report, Written(written)))
     })?)

@@ -7,10 +7,11 @@ pub use generate::{lattice, Distribution};
 pub use order::{morton_order, ParticleOrder};
 
 /// Bytes per particle of a default solve at $\kappa = 1.3$, measured end to end with the full
-/// scheme (`anisph solve cases/deck_2d.toml --n 999` peaks at 1.7 GB with the deviatoric part
-/// factored, 2.3 GB multiplied out; `cases/cube_3d.toml --n 99` at 5.6 GB), rounded up; 1D is
-/// small beside them.
-const BYTES_PER_PARTICLE: [f64; 3] = [600.0, 2400.0, 6000.0];
+/// scheme: `anisph solve cases/deck_2d.toml --n N` peaks at 1.71 GB for 10⁶ particles and
+/// 15.9 GiB for 10⁷ (deviatoric part factored; 2.3 GB and 21.1 GiB multiplied out, which
+/// `--deviatoric assembled` and the direct solver need), `cases/cube_3d.toml --n 99` at 5.6 GB
+/// (docs/performance.md); 1D is small beside them. An estimate, not a bound.
+const BYTES_PER_PARTICLE: [f64; 3] = [600.0, 1800.0, 6000.0];
 
 /// The memory a run on `particles` particles is estimated to need: the measured bytes per
 /// particle of its dimension, times $(\kappa/1.3)^D$ (neighbours grow as $\kappa^D$).

@@ -10,57 +10,8 @@ pub mod vtk;
 
 pub use case::{Case, InDimension};
 
-use crate::error::{Error, Result};
-use std::io::Write;
-use std::path::Path;
-
-/// Writes `contents` to `path` atomically: to a temporary file beside it, then renamed, so a
-/// failed write never leaves a half-written file.
-///
-/// # Errors
-/// [`Error::Io`] naming the path.
-pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
-    write_atomic_with(path, |w| w.write_all(contents))
-}
-
-/// As [`write_atomic`], streaming: `write` fills a buffered writer on the temporary file.
-///
-/// # Errors
-/// [`Error::Io`] naming the path.
-pub fn write_atomic_with(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> Result<()> {
-    let io_err = |cause| Error::io(path, cause);
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let name = path.file_name().ok_or_else(|| {
-        io_err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "not a file name",
-        ))
-    })?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let f = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
-        write(&mut w)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_err(e));
-    }
-    Ok(())
-}
+mod files;
+pub use files::{remove_pending_outputs, write_atomic, write_atomic_with, OutputSet};
 
 #[cfg(test)]
 mod tests {

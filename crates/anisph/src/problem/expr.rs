@@ -174,6 +174,7 @@ impl Expr {
             src,
             bytes: src.as_bytes(),
             pos: 0,
+            nesting: 0,
         };
         p.skip_ws();
         if p.pos == p.bytes.len() {
@@ -183,6 +184,13 @@ impl Expr {
         p.skip_ws();
         if p.pos < p.bytes.len() {
             return Err(p.error(format!("unexpected `{}`", p.peek_char())));
+        }
+        let depth = e.depth();
+        if depth > MAX_DEPTH {
+            p.pos = 0;
+            return Err(p.error(format!(
+                "the formula is {depth} operations deep, more than {MAX_DEPTH}: split it, or write a long sum or product with fewer terms"
+            )));
         }
         Ok(e)
     }
@@ -206,6 +214,29 @@ impl Expr {
             }
             Expr::Call(f, a) => f.apply(a.eval(x)),
         }
+    }
+
+    /// The depth of the tree of operations (1 for a number or a variable), counted without
+    /// recursion.
+    pub fn depth(&self) -> usize {
+        let mut deepest = 0;
+        let mut stack = vec![(self, 1)];
+        while let Some((e, d)) = stack.pop() {
+            deepest = deepest.max(d);
+            match e {
+                Expr::Num(_) | Expr::Var(_) => {}
+                Expr::Neg(a) | Expr::Call(_, a) => stack.push((a, d + 1)),
+                Expr::Add(a, b)
+                | Expr::Sub(a, b)
+                | Expr::Mul(a, b)
+                | Expr::Div(a, b)
+                | Expr::Pow(a, b) => {
+                    stack.push((a, d + 1));
+                    stack.push((b, d + 1));
+                }
+            }
+        }
+        deepest
     }
 
     /// The largest coordinate index used plus one (0 for a constant).
@@ -342,7 +373,16 @@ struct Parser<'a> {
     src: &'a str,
     bytes: &'a [u8],
     pos: usize,
+    /// Parentheses, signs and powers open at `pos` (the parser's recursion).
+    nesting: usize,
 }
+
+/// The deepest nesting of parentheses, signs and powers a formula may have.
+pub const MAX_NESTING: usize = 256;
+
+/// The deepest tree of operations a formula may have (a sum of many terms is as deep as it is
+/// long): evaluation and differentiation recurse over it, and its derivatives are deeper still.
+pub const MAX_DEPTH: usize = 1000;
 
 impl Parser<'_> {
     fn error(&self, message: impl Into<String>) -> Error {
@@ -400,13 +440,21 @@ impl Parser<'_> {
     }
 
     fn unary(&mut self) -> Result<Expr> {
-        if self.eat(b'-') {
-            return Ok(Expr::Neg(Box::new(self.unary()?)));
+        self.nesting += 1;
+        if self.nesting > MAX_NESTING {
+            return Err(self.error(format!(
+                "nested more than {MAX_NESTING} levels deep (parentheses, signs, powers)"
+            )));
         }
-        if self.eat(b'+') {
-            return self.unary();
-        }
-        self.power()
+        let e = if self.eat(b'-') {
+            self.unary().map(|a| Expr::Neg(Box::new(a)))
+        } else if self.eat(b'+') {
+            self.unary()
+        } else {
+            self.power()
+        };
+        self.nesting -= 1;
+        e
     }
 
     fn power(&mut self) -> Result<Expr> {
@@ -496,6 +544,26 @@ impl Parser<'_> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn deep_formulas_are_errors_not_stack_overflows() {
+        let parens = format!("{}x{}", "(".repeat(10_000), ")".repeat(10_000));
+        let minus = format!("{}x", "-".repeat(100_000));
+        let tower = vec!["x"; 20_000].join("^");
+        let long_sum = vec!["x"; 5000].join(" + ");
+        for (name, src) in [("parens", parens), ("minus", minus), ("tower", tower)] {
+            let e = Expr::parse(&src).unwrap_err().to_string();
+            assert!(e.contains("nested more than 256"), "{name}: {e}");
+        }
+        let e = Expr::parse(&long_sum).unwrap_err().to_string();
+        assert!(e.contains("operations deep"), "{e}");
+        // a depth-200 Horner polynomial is a formula users write: it parses
+        let mut horner = String::from("1");
+        for k in 0..200 {
+            horner = format!("({horner})*x + {}", k % 7);
+        }
+        assert!(Expr::parse(&horner).is_ok());
+    }
+
     use super::*;
 
     fn ev(s: &str, x: &[f64]) -> f64 {
