@@ -689,8 +689,30 @@ fn hostile_inputs_are_refused_with_the_cause() {
         // 8: coordinates scaled by 1e200 and 1e-200 (a panic before)
         ("coordinates-1e200", POINTS_CASE.into(), Some(scaled(1e200)), vec![], 2, vec!["domain", "other units"]),
         ("coordinates-1e-200", POINTS_CASE.into(), Some(scaled(1e-200)), vec![], 2, vec!["domain", "other units"]),
+        // 10: smaller ones
+        ("tolerance-1e-300", GOOD.replace("[scheme]", "[solver]\nname = \"gmres\"\ntolerance = 1e-300\n[scheme]"), None, vec![], 2, vec!["solver.tolerance", "double precision cannot reach"]),
+        ("n-zero", GOOD.replace("levels = [10, 20]", "n = 0"), None, vec![], 2, vec!["particles.n", "n >= 2"]),
     ];
     assert_refused(cases);
+    // 10: monotone on a pure-Neumann case names the reason; plot names a file it cannot read
+    let out = anisph(&[
+        "monotone",
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../cases/pure_neumann_2d.toml"
+        ),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pure-Neumann system is singular"));
+    let d = scratch("plot_binary");
+    let bin = d.join("result.csv");
+    std::fs::write(&bin, [0xffu8, 0xfe, 0x00, 0x81, b'\n', 0x90]).unwrap();
+    let out = anisph(&["plot", bin.to_str().unwrap(), "--field", "p"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("result.csv"),
+        "{out:?}"
+    );
     // 4: a study of a point-file case (the same file solved once per level before)
     let d = scratch("study_points");
     std::fs::write(d.join("points.csv"), lattice_csv(4, "", false)).unwrap();

@@ -108,7 +108,7 @@ pub enum Error {
     /// The renormalisation matrix $B_I$ of a particle is singular: its neighbours do not span
     /// $\mathbb{R}^D$.
     #[error(
-        "renormalisation matrix of particle {particle} {} is singular ({neighbours} neighbours): its neighbours do not span the space; increase kappa",
+        "renormalisation matrix of particle {particle} {} is singular ({neighbours} neighbours): its neighbours do not span the space (they lie on a line or a plane); check the cloud there, or increase kappa so that the support reaches particles off that line",
         fmt_point(position)
     )]
     SingularRenormalisation {

@@ -1,6 +1,6 @@
 //! `anisph plot RESULT.csv --field NAME`: a quick look at a field without ParaView.
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use std::path::PathBuf;
 
 /// Arguments of `anisph plot`.
@@ -24,7 +24,15 @@ pub fn run(args: &PlotArgs) -> Result<()> {
             location: args.result.display().to_string(),
             message: e.to_string(),
         })?;
-    let headers = rdr.headers().context("reading the header")?.clone();
+    let headers = rdr
+        .headers()
+        .map_err(|e| anisph::Error::Config {
+            location: args.result.display().to_string(),
+            message: format!(
+                "reading the header: {e} (a result CSV of `anisph solve` is expected)"
+            ),
+        })?
+        .clone();
     let col = |c: &str| headers.iter().position(|h| h == c);
     let bad = |m: String| anisph::Error::Config {
         location: args.result.display().to_string(),

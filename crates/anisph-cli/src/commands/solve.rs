@@ -288,7 +288,10 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     );
     println!(
         "  scheme {}, solver {}: {} iteration(s), relative residual {:.2e}",
-        case.scheme, r.solve.solver, r.solve.iterations, r.solve.residual
+        case.scheme,
+        r.solve.solver,
+        r.solve.iterations,
+        r.solve.residual.abs()
     );
     let t: Vec<String> = times.iter().map(|(n, s)| format!("{n} {s:.3} s")).collect();
     println!(

@@ -211,6 +211,12 @@ pub fn analyse<const D: usize>(
     let pd: Vec<f64> = (0..n_all).map(|_| rng.random_range(0.0..=1.0)).collect();
     let zero = vec![0.0; n_all];
     if cloud.unknowns().len() == n_all {
+        if !d.problem.boundary.rows.is_empty() {
+            return Err(crate::Error::parameter(
+                "boundary",
+                "the monotonicity analysis needs Dirichlet particles: a pure-Neumann system is singular without its zero-mean constraint (give a face a Dirichlet condition to analyse it)",
+            ));
+        }
         return Err(crate::Error::NoDirichlet);
     }
     let sys = restrict(&l, cloud, &zero, &pd);

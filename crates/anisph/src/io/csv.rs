@@ -83,7 +83,21 @@ pub fn read_points<const D: usize>(path: &Path, kappa: f64) -> Result<PointFile<
     let text = std::fs::read_to_string(path).map_err(|cause| Error::io(path, cause))?;
     if path.extension().is_some_and(|e| e == "vtu") {
         let csv = super::vtk::vtu_points_as_csv(&text, &name, D)?;
-        return read_points_str(&csv, &name, kappa);
+        // the rows of the converted table are the file's points, not its lines
+        return read_points_str(&csv, &name, kappa).map_err(|e| match e {
+            Error::Config { location, message } => {
+                let point = location
+                    .strip_prefix(&format!("{name}:"))
+                    .and_then(|l| l.parse::<usize>().ok());
+                let location = match point {
+                    Some(1) => format!("{name}: point data"),
+                    Some(l) => format!("{name}: point {}", l - 2),
+                    None => location,
+                };
+                Error::Config { location, message }
+            }
+            other => other,
+        });
     }
     read_points_str(&text, &name, kappa)
 }

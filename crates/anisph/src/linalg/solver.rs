@@ -19,6 +19,10 @@ use crate::error::{Error, Result};
 /// (n = 30: 0.08 s against 0.06 s; n = 50, 1.5·10⁵ non-zeros: 0.29 s against 0.02 s).
 pub const AUTO_DIRECT_LIMIT: usize = 50_000;
 
+/// The smallest relative residual an iterative solve may be asked for: rounding in the
+/// products alone leaves about 1e-15 times the condition number.
+pub const MIN_TOLERANCE: f64 = 1e-14;
+
 /// The solvers anisph offers, by name.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SolverKind {
@@ -99,6 +103,12 @@ impl SolverKind {
             return Err(Error::parameter(
                 "solver.tolerance",
                 format!("must be in (0, 1), got {tolerance}"),
+            ));
+        }
+        if tolerance < MIN_TOLERANCE {
+            return Err(Error::parameter(
+                "solver.tolerance",
+                format!("{tolerance:e} is below {MIN_TOLERANCE:e}, which double precision cannot reach on these systems: the solver would run to its iteration limit"),
             ));
         }
         for (key, value) in [

@@ -104,11 +104,14 @@ pub(super) fn particles(at: &Parsing, p: &ParticlesSpec) -> Result<(Vec<usize>, 
             "needs `levels` (for a study) or `n` (for one solve)",
         ));
     }
-    if let Some(bad) = levels.iter().chain(p.n.iter()).find(|&&n| n < 2) {
+    if let Some(bad) = levels.iter().find(|&&n| n < 2) {
         return Err(at.error(
             "particles.levels",
             format!("every level needs n >= 2, got {bad}"),
         ));
+    }
+    if let Some(bad) = p.n.filter(|&n| n < 2) {
+        return Err(at.error("particles.n", format!("needs n >= 2, got {bad}")));
     }
     if p.file.is_some() {
         // a point file is one cloud: the keys that describe generated clouds would be dropped
