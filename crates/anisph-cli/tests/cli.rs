@@ -1595,37 +1595,30 @@ fn printed_p_error(out: &Output) -> f64 {
 #[test]
 fn a_cloud_whose_boundary_is_not_its_box_is_refused_unless_marked_or_allowed() {
     let d = scratch("l_shape");
+    let solve = |case: &PathBuf| {
+        anisph(&[
+            "solve",
+            case.to_str().unwrap(),
+            "--no-output",
+            "--no-monotone",
+        ])
+    };
     // unmarked: the cut edges would be solved as interior particles (p error 0.40 before)
     let case = point_case(&d, &l_shape(false), "");
-    let out = anisph(&[
-        "solve",
-        case.to_str().unwrap(),
-        "--no-output",
-        "--no-monotone",
-    ]);
+    let out = solve(&case);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("incomplete kernel support"), "{err}");
     assert!(err.contains("kind"), "{err}");
     // marked with a kind column: the right answer
     let case = point_case(&d, &l_shape(true), "");
-    let out = anisph(&[
-        "solve",
-        case.to_str().unwrap(),
-        "--no-output",
-        "--no-monotone",
-    ]);
+    let out = solve(&case);
     assert_ok(&out);
     let e = printed_p_error(&out);
     assert!(e < 5e-3, "p error {e}");
     // the user says the cloud is what they mean
     let case = point_case(&d, &l_shape(false), "incomplete_support = \"allow\"");
-    let out = anisph(&[
-        "solve",
-        case.to_str().unwrap(),
-        "--no-output",
-        "--no-monotone",
-    ]);
+    let out = solve(&case);
     assert_ok(&out);
     let case = point_case(&d, &l_shape(false), "incomplete_support = \"maybe\"");
     let out = anisph(&["solve", case.to_str().unwrap(), "--no-output"]);
