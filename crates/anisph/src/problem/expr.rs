@@ -6,13 +6,15 @@
 //! `sin cos tan exp log sqrt sinh cosh tanh abs step` (`log` is the natural logarithm;
 //! `step` is the Heaviside function, 1/2 at 0, with derivative 0).
 //!
-//! Derivatives are symbolic (a new [`Expr`]), so the manufactured source
-//! $g = -\nabla\cdot(M \nabla p)$ is exact to rounding.
+//! Derivatives are symbolic (a new [`Expr`] whose operands are shared with the formula, not
+//! copied), so the manufactured source $g = -\nabla\cdot(M \nabla p)$ is exact to rounding;
+//! [`Expr::compile`] evaluates each shared node once per point.
 
 // The simplifying constructors use guards `z == 0.0`: clearer than float patterns.
 #![allow(clippy::redundant_guards)]
 
 use crate::error::{Error, Result};
+use std::sync::Arc;
 
 /// A unary function.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -98,13 +100,13 @@ pub enum Expr {
     Num(f64),
     /// Coordinate `0 = x`, `1 = y`, `2 = z`.
     Var(usize),
-    Neg(Box<Expr>),
-    Add(Box<Expr>, Box<Expr>),
-    Sub(Box<Expr>, Box<Expr>),
-    Mul(Box<Expr>, Box<Expr>),
-    Div(Box<Expr>, Box<Expr>),
-    Pow(Box<Expr>, Box<Expr>),
-    Call(Func, Box<Expr>),
+    Neg(Arc<Expr>),
+    Add(Arc<Expr>, Arc<Expr>),
+    Sub(Arc<Expr>, Arc<Expr>),
+    Mul(Arc<Expr>, Arc<Expr>),
+    Div(Arc<Expr>, Arc<Expr>),
+    Pow(Arc<Expr>, Arc<Expr>),
+    Call(Func, Arc<Expr>),
 }
 
 // Smart constructors with light simplification (keeps derivative trees small).
@@ -114,8 +116,8 @@ fn num(v: f64) -> Expr {
 fn neg(a: Expr) -> Expr {
     match a {
         Expr::Num(v) => num(-v),
-        Expr::Neg(inner) => *inner,
-        a => Expr::Neg(Box::new(a)),
+        Expr::Neg(inner) => Arc::unwrap_or_clone(inner),
+        a => Expr::Neg(Arc::new(a)),
     }
 }
 fn add(a: Expr, b: Expr) -> Expr {
@@ -123,8 +125,8 @@ fn add(a: Expr, b: Expr) -> Expr {
         (Expr::Num(x), Expr::Num(y)) => num(x + y),
         (Expr::Num(z), b) if z == 0.0 => b,
         (a, Expr::Num(z)) if z == 0.0 => a,
-        (a, Expr::Neg(b)) => sub(a, *b),
-        (a, b) => Expr::Add(Box::new(a), Box::new(b)),
+        (a, Expr::Neg(b)) => sub(a, Arc::unwrap_or_clone(b)),
+        (a, b) => Expr::Add(Arc::new(a), Arc::new(b)),
     }
 }
 fn sub(a: Expr, b: Expr) -> Expr {
@@ -132,7 +134,7 @@ fn sub(a: Expr, b: Expr) -> Expr {
         (Expr::Num(x), Expr::Num(y)) => num(x - y),
         (a, Expr::Num(z)) if z == 0.0 => a,
         (Expr::Num(z), b) if z == 0.0 => neg(b),
-        (a, b) => Expr::Sub(Box::new(a), Box::new(b)),
+        (a, b) => Expr::Sub(Arc::new(a), Arc::new(b)),
     }
 }
 fn mul(a: Expr, b: Expr) -> Expr {
@@ -143,25 +145,25 @@ fn mul(a: Expr, b: Expr) -> Expr {
         (a, Expr::Num(o)) if o == 1.0 => a,
         (Expr::Num(m), b) if m == -1.0 => neg(b),
         (a, Expr::Num(m)) if m == -1.0 => neg(a),
-        (a, b) => Expr::Mul(Box::new(a), Box::new(b)),
+        (a, b) => Expr::Mul(Arc::new(a), Arc::new(b)),
     }
 }
 fn div(a: Expr, b: Expr) -> Expr {
     match (a, b) {
         (Expr::Num(z), _) if z == 0.0 => num(0.0),
         (a, Expr::Num(o)) if o == 1.0 => a,
-        (a, b) => Expr::Div(Box::new(a), Box::new(b)),
+        (a, b) => Expr::Div(Arc::new(a), Arc::new(b)),
     }
 }
 fn pow(a: Expr, b: Expr) -> Expr {
     match (a, b) {
         (_, Expr::Num(z)) if z == 0.0 => num(1.0),
         (a, Expr::Num(o)) if o == 1.0 => a,
-        (a, b) => Expr::Pow(Box::new(a), Box::new(b)),
+        (a, b) => Expr::Pow(Arc::new(a), Arc::new(b)),
     }
 }
 fn call(f: Func, a: Expr) -> Expr {
-    Expr::Call(f, Box::new(a))
+    Expr::Call(f, Arc::new(a))
 }
 
 impl Expr {
@@ -272,20 +274,43 @@ impl Expr {
         self.dimension_used() == 0
     }
 
-    /// The partial derivative $\partial / \partial x_k$, symbolically.
+    /// The partial derivative $\partial / \partial x_k$, symbolically. Subtrees that appear
+    /// more than once (a derivative's operands are shared, not copied) are differentiated
+    /// once, so the derivatives of a formula of depth d have O(d) new nodes, not O(d²).
     pub fn derivative(&self, k: usize) -> Expr {
+        self.derivative_shared(k, &mut std::collections::HashMap::new())
+    }
+
+    fn derivative_shared(
+        &self,
+        k: usize,
+        done: &mut std::collections::HashMap<*const Expr, Expr>,
+    ) -> Expr {
+        if let Some(d) = done.get(&(self as *const Expr)) {
+            return d.clone();
+        }
+        let d = self.derivative_node(k, done);
+        done.insert(self as *const Expr, d.clone());
+        d
+    }
+
+    fn derivative_node(
+        &self,
+        k: usize,
+        done: &mut std::collections::HashMap<*const Expr, Expr>,
+    ) -> Expr {
         match self {
             Expr::Num(_) => num(0.0),
             Expr::Var(j) => num(if *j == k { 1.0 } else { 0.0 }),
-            Expr::Neg(a) => neg(a.derivative(k)),
-            Expr::Add(a, b) => add(a.derivative(k), b.derivative(k)),
-            Expr::Sub(a, b) => sub(a.derivative(k), b.derivative(k)),
+            Expr::Neg(a) => neg(a.derivative_shared(k, done)),
+            Expr::Add(a, b) => add(a.derivative_shared(k, done), b.derivative_shared(k, done)),
+            Expr::Sub(a, b) => sub(a.derivative_shared(k, done), b.derivative_shared(k, done)),
             Expr::Mul(a, b) => add(
-                mul(a.derivative(k), (**b).clone()),
-                mul((**a).clone(), b.derivative(k)),
+                mul(a.derivative_shared(k, done), (**b).clone()),
+                mul((**a).clone(), b.derivative_shared(k, done)),
             ),
             Expr::Div(a, b) => {
-                let (da, db) = (a.derivative(k), b.derivative(k));
+                let (da, db) = (a.derivative_shared(k, done), b.derivative_shared(k, done));
                 if db == num(0.0) {
                     div(da, (**b).clone())
                 } else {
@@ -296,14 +321,14 @@ impl Expr {
                 }
             }
             Expr::Pow(a, b) => {
-                let da = a.derivative(k);
+                let da = a.derivative_shared(k, done);
                 if b.is_constant() {
                     // d(u^c) = c u^(c-1) u'
                     let c = (**b).clone();
                     mul(mul(c.clone(), pow((**a).clone(), sub(c, num(1.0)))), da)
                 } else {
                     // d(u^v) = u^v (v' ln u + v u'/u)
-                    let db = b.derivative(k);
+                    let db = b.derivative_shared(k, done);
                     mul(
                         self.clone(),
                         add(
@@ -315,7 +340,7 @@ impl Expr {
             }
             Expr::Call(f, a) => {
                 let u = (**a).clone();
-                let du = a.derivative(k);
+                let du = a.derivative_shared(k, done);
                 if du == num(0.0) {
                     return num(0.0);
                 }
@@ -350,6 +375,101 @@ impl Expr {
     /// Negation (simplifying).
     pub fn negated(self) -> Expr {
         neg(self)
+    }
+}
+
+/// One step of a [`Compiled`] expression; operands are earlier steps.
+#[derive(Clone, Copy, Debug)]
+enum Op {
+    Num(f64),
+    Var(usize),
+    Neg(u32),
+    Add(u32, u32),
+    Sub(u32, u32),
+    Mul(u32, u32),
+    Div(u32, u32),
+    Powi(u32, i32),
+    Powf(u32, u32),
+    Call(Func, u32),
+}
+
+/// An expression compiled for evaluation at many points: each distinct node once (a subtree
+/// that derivatives share is evaluated once, not once per use), operands before their uses.
+/// Gives the same bits as [`Expr::eval`].
+#[derive(Clone, Debug)]
+pub struct Compiled {
+    ops: Vec<Op>,
+}
+
+impl Expr {
+    /// Compiles the expression ([`Compiled`]).
+    pub fn compile(&self) -> Compiled {
+        let mut ops = Vec::new();
+        let mut seen = std::collections::HashMap::new();
+        compile_node(self, &mut ops, &mut seen);
+        Compiled { ops }
+    }
+}
+
+fn compile_node(
+    e: &Expr,
+    ops: &mut Vec<Op>,
+    seen: &mut std::collections::HashMap<*const Expr, u32>,
+) -> u32 {
+    if let Some(&k) = seen.get(&(e as *const Expr)) {
+        return k;
+    }
+    let mut at = |a: &Expr, ops: &mut Vec<Op>| compile_node(a, ops, seen);
+    let op = match e {
+        Expr::Num(v) => Op::Num(*v),
+        Expr::Var(k) => Op::Var(*k),
+        Expr::Neg(a) => Op::Neg(at(a, ops)),
+        Expr::Add(a, b) => Op::Add(at(a, ops), at(b, ops)),
+        Expr::Sub(a, b) => Op::Sub(at(a, ops), at(b, ops)),
+        Expr::Mul(a, b) => Op::Mul(at(a, ops), at(b, ops)),
+        Expr::Div(a, b) => Op::Div(at(a, ops), at(b, ops)),
+        Expr::Pow(a, b) => match **b {
+            Expr::Num(n) if n == n.trunc() && n.abs() < 64.0 => Op::Powi(at(a, ops), n as i32),
+            _ => Op::Powf(at(a, ops), at(b, ops)),
+        },
+        Expr::Call(f, a) => Op::Call(*f, at(a, ops)),
+    };
+    ops.push(op);
+    let k = (ops.len() - 1) as u32;
+    seen.insert(e as *const Expr, k);
+    k
+}
+
+impl Compiled {
+    /// Evaluates at a point (missing coordinates are 0), as [`Expr::eval`] does.
+    pub fn eval(&self, x: &[f64]) -> f64 {
+        let mut v: Vec<f64> = Vec::with_capacity(self.ops.len());
+        for op in &self.ops {
+            let r = match *op {
+                Op::Num(c) => c,
+                Op::Var(k) => x.get(k).copied().unwrap_or(0.0),
+                Op::Neg(a) => -v[a as usize],
+                Op::Add(a, b) => v[a as usize] + v[b as usize],
+                Op::Sub(a, b) => v[a as usize] - v[b as usize],
+                Op::Mul(a, b) => v[a as usize] * v[b as usize],
+                Op::Div(a, b) => v[a as usize] / v[b as usize],
+                Op::Powi(a, n) => v[a as usize].powi(n),
+                Op::Powf(a, b) => v[a as usize].powf(v[b as usize]),
+                Op::Call(f, a) => f.apply(v[a as usize]),
+            };
+            v.push(r);
+        }
+        v.last().copied().unwrap_or(0.0)
+    }
+
+    /// Steps of the evaluation (distinct nodes).
+    pub fn len(&self) -> usize {
+        self.ops.len()
+    }
+
+    /// True for an empty program (never: every expression has a node).
+    pub fn is_empty(&self) -> bool {
+        self.ops.is_empty()
     }
 }
 
@@ -417,9 +537,9 @@ impl Parser<'_> {
         let mut lhs = self.term()?;
         loop {
             if self.eat(b'+') {
-                lhs = Expr::Add(Box::new(lhs), Box::new(self.term()?));
+                lhs = Expr::Add(Arc::new(lhs), Arc::new(self.term()?));
             } else if self.eat(b'-') {
-                lhs = Expr::Sub(Box::new(lhs), Box::new(self.term()?));
+                lhs = Expr::Sub(Arc::new(lhs), Arc::new(self.term()?));
             } else {
                 return Ok(lhs);
             }
@@ -430,9 +550,9 @@ impl Parser<'_> {
         let mut lhs = self.unary()?;
         loop {
             if self.eat(b'*') {
-                lhs = Expr::Mul(Box::new(lhs), Box::new(self.unary()?));
+                lhs = Expr::Mul(Arc::new(lhs), Arc::new(self.unary()?));
             } else if self.eat(b'/') {
-                lhs = Expr::Div(Box::new(lhs), Box::new(self.unary()?));
+                lhs = Expr::Div(Arc::new(lhs), Arc::new(self.unary()?));
             } else {
                 return Ok(lhs);
             }
@@ -447,7 +567,7 @@ impl Parser<'_> {
             )));
         }
         let e = if self.eat(b'-') {
-            self.unary().map(|a| Expr::Neg(Box::new(a)))
+            self.unary().map(|a| Expr::Neg(Arc::new(a)))
         } else if self.eat(b'+') {
             self.unary()
         } else {
@@ -461,7 +581,7 @@ impl Parser<'_> {
         let base = self.atom()?;
         if self.eat(b'^') {
             let exp = self.unary()?;
-            return Ok(Expr::Pow(Box::new(base), Box::new(exp)));
+            return Ok(Expr::Pow(Arc::new(base), Arc::new(exp)));
         }
         Ok(base)
     }
@@ -535,7 +655,7 @@ impl Parser<'_> {
                 if !self.eat(b')') {
                     return Err(self.error("missing `)`"));
                 }
-                Ok(Expr::Call(f, Box::new(arg)))
+                Ok(Expr::Call(f, Arc::new(arg)))
             }
             Some(_) => Err(self.error(format!("unexpected `{}`", self.peek_char()))),
         }
@@ -562,6 +682,36 @@ mod tests {
             horner = format!("({horner})*x + {}", k % 7);
         }
         assert!(Expr::parse(&horner).is_ok());
+    }
+
+    #[test]
+    fn derivatives_share_their_operands_and_compile_to_the_same_values() {
+        // the derived source of a depth-d formula needs second derivatives: copied subtrees made
+        // them O(d^3) nodes (60 s for a depth-200 Horner polynomial at n = 60); shared, the
+        // compiled program of the second derivative has O(d) distinct steps
+        for d in [50usize, 100, 200] {
+            let mut horner = String::from("1");
+            for k in 0..d {
+                horner = format!("({horner})*x + {}", k % 7);
+            }
+            let e = Expr::parse(&horner).unwrap();
+            let second = e.derivative(0).derivative(0);
+            let program = second.compile();
+            assert!(program.len() < 25 * d, "depth {d}: {} steps", program.len());
+            // the tree walk visits every use of a shared node: O(d^3), so only for small d
+            if d <= 50 {
+                for x in [0.0, 0.3, -0.7, 0.99] {
+                    assert_eq!(program.eval(&[x]).to_bits(), second.eval(&[x]).to_bits());
+                }
+            }
+        }
+        let e = Expr::parse("sin(x*y)^2 + exp(y/(1 + x^2))^x - sqrt(abs(x) + 1)").unwrap();
+        for k in 0..2 {
+            let d = e.derivative(k);
+            for p in [[0.2, 0.4], [-1.3, 0.7]] {
+                assert_eq!(d.compile().eval(&p).to_bits(), d.eval(&p).to_bits());
+            }
+        }
     }
 
     use super::*;

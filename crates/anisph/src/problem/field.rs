@@ -24,7 +24,10 @@ impl ScalarField {
     pub fn sample<const D: usize>(&self, points: &[Point<D>], what: &str) -> Result<Vec<f64>> {
         let values: Vec<f64> = match self {
             ScalarField::Constant(c) => vec![*c; points.len()],
-            ScalarField::Formula(e) => points.iter().map(|p| e.eval(p)).collect(),
+            ScalarField::Formula(e) => {
+                let e = e.compile();
+                points.iter().map(|p| e.eval(p)).collect()
+            }
             ScalarField::Values(v) => {
                 if v.len() != points.len() {
                     return Err(Error::parameter(
@@ -82,15 +85,19 @@ impl<const D: usize> TensorField<D> {
                 }
                 Ok(v.clone())
             }
-            TensorField::Formula(e) => points
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    let m: Matrix<D> =
-                        std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].eval(p)));
-                    SymTensor::new(m, i, p)
-                })
-                .collect(),
+            TensorField::Formula(e) => {
+                let e: [[crate::problem::expr::Compiled; D]; D] =
+                    std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].compile()));
+                points
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let m: Matrix<D> =
+                            std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].eval(p)));
+                        SymTensor::new(m, i, p)
+                    })
+                    .collect()
+            }
             TensorField::Lognormal { base, factor } => base
                 .sample(points)?
                 .iter()
@@ -113,8 +120,8 @@ impl<const D: usize> TensorField<D> {
             TensorField::Constant(_) => Some(vec![[0.0; D]; points.len()]),
             TensorField::Values(_) | TensorField::Lognormal { .. } => None,
             TensorField::Formula(e) => {
-                let div: Vec<Expr> = (0..D)
-                    .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))))
+                let div: Vec<crate::problem::expr::Compiled> = (0..D)
+                    .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))).compile())
                     .collect();
                 Some(
                     points

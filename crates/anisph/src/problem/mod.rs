@@ -108,9 +108,11 @@ impl<const D: usize> Problem<D> {
         let (exact_pressure, exact_velocity) = match &self.exact {
             Some(ex) => {
                 let p = ScalarField::Formula(ex.pressure.clone()).sample(x, "exact pressure")?;
+                let velocity: [expr::Compiled; D] =
+                    std::array::from_fn(|k| ex.velocity[k].compile());
                 let u = x
                     .iter()
-                    .map(|pt| std::array::from_fn(|k| ex.velocity[k].eval(pt)))
+                    .map(|pt| std::array::from_fn(|k| velocity[k].eval(pt)))
                     .collect();
                 (Some(p), Some(u))
             }
