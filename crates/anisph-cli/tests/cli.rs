@@ -1397,12 +1397,15 @@ fn no_output_writes_nothing_even_with_an_output_directory_and_conflicts_with_out
     let d = scratch("no-output");
     let case = d.join("case.toml");
     std::fs::write(&case, format!("{GOOD}[output]\ndirectory = \"res\"\n")).unwrap();
+    // run from another folder: the case's directory is relative to the case, as its file is
+    let elsewhere = d.join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
     let run = |extra: &[&str]| {
         let mut args = vec!["solve", case.to_str().unwrap(), "--no-monotone"];
         args.extend_from_slice(extra);
         Command::new(env!("CARGO_BIN_EXE_anisph"))
             .args(&args)
-            .current_dir(&d)
+            .current_dir(&elsewhere)
             .output()
             .unwrap()
     };
@@ -1417,6 +1420,7 @@ fn no_output_writes_nothing_even_with_an_output_directory_and_conflicts_with_out
     // without the flag the case's directory is written (the test above can fail)
     assert_ok(&run(&[]));
     assert!(d.join("res").join("case.vtu").exists());
+    assert!(!elsewhere.join("res").exists());
     for clash in [
         &["--no-output", "--out", "x"][..],
         &["--no-output", "--export-matrix"],
@@ -1709,5 +1713,111 @@ fn a_terminated_solve_leaves_no_temporary_files() {
     // outputs are all there or none is
     let have = |f: &str| out.join(f).exists();
     assert_eq!(have("case.vtu"), have("case.csv"));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+/// The `kind` column of a CSV file (as strings), in row order.
+fn csv_column(path: &std::path::Path, column: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header.iter().position(|h| *h == column).unwrap();
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().to_string())
+        .collect()
+}
+
+/// A new kind for the particle at (x, y), or none to keep the file's.
+type KindChange = dyn Fn(f64, f64) -> Option<&'static str>;
+
+#[test]
+fn a_solves_output_with_flux_particles_reads_back_and_kinds_must_match_the_boundary() {
+    let d = scratch("flux_kinds");
+    let case = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/neumann_2d.toml"),
+    )
+    .unwrap();
+    std::fs::write(d.join("generated.toml"), &case).unwrap();
+    let first = anisph(&[
+        "solve",
+        d.join("generated.toml").to_str().unwrap(),
+        "--n",
+        "20",
+        "--no-monotone",
+        "--out",
+        d.join("first").to_str().unwrap(),
+    ]);
+    assert_ok(&first);
+    let kinds = csv_column(&d.join("first/generated.csv"), "kind");
+    assert!(kinds.iter().any(|k| k == "2") && kinds.iter().any(|k| k == "1"));
+    // the same case on the solve's own output, .vtu and .csv: the same kinds, the same accuracy
+    let from_file = |file: &str| {
+        let text = case
+            .replace("distribution = \"jitter\"", &format!("file = \"{file}\""))
+            .replace("amplitude = 0.3\n", "")
+            .replace("levels = [20, 40, 80]\n", "");
+        std::fs::write(d.join("from_file.toml"), text).unwrap();
+        anisph(&[
+            "solve",
+            d.join("from_file.toml").to_str().unwrap(),
+            "--no-monotone",
+            "--out",
+            d.join("second").to_str().unwrap(),
+        ])
+    };
+    for file in ["first/generated.vtu", "first/generated.csv"] {
+        let second = from_file(file);
+        assert_ok(&second);
+        assert_eq!(
+            csv_column(&d.join("second/from_file.csv"), "kind"),
+            kinds,
+            "{file}"
+        );
+        let (e1, e2) = (printed_p_error(&first), printed_p_error(&second));
+        // the file's h is kappa (|box|/N)^(1/D), a little smaller than the lattice's
+        assert!(
+            (e2 / e1 - 1.0).abs() < 0.2,
+            "{file}: p error {e2} against {e1}"
+        );
+    }
+    // kinds that contradict [boundary] are refused, naming the particle and the fix
+    let points = std::fs::read_to_string(d.join("first/generated.csv")).unwrap();
+    let header: Vec<&str> = points.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (x, y, kind) = (col("x"), col("y"), col("kind"));
+    let edited = |change: &KindChange| {
+        let mut out = String::from("x,y,volume,kind\n");
+        for line in points.lines().skip(1) {
+            let v: Vec<&str> = line.split(',').collect();
+            let (px, py) = (v[x].parse::<f64>().unwrap(), v[y].parse::<f64>().unwrap());
+            let k = change(px, py).unwrap_or(v[kind]);
+            out.push_str(&format!("{},{},{},{k}\n", v[x], v[y], v[col("volume")]));
+        }
+        std::fs::write(d.join("edited.csv"), out).unwrap();
+        from_file("edited.csv")
+    };
+    fn inside(t: f64) -> bool {
+        t > 0.0 && t < 1.0
+    }
+    let refusals: [(&KindChange, &str); 3] = [
+        (
+            &|px, py| (px == 0.0 && inside(py)).then_some("2"),
+            "lies on `left`, which [boundary] makes dirichlet",
+        ),
+        (
+            &|px, py| (px == 1.0 && inside(py)).then_some("dirichlet"),
+            "lies only on `right`, whose condition in [boundary] is neumann",
+        ),
+        (
+            &|px, py| ((px - 0.5).abs() < 0.03 && (py - 0.5).abs() < 0.03).then_some("flux"),
+            "lies on no face of the bounding box",
+        ),
+    ];
+    for (change, expected) in refusals {
+        let out = edited(change);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected) && err.contains("particle "), "{err}");
+    }
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -150,6 +150,25 @@ pub enum Error {
         /// Its Shepard sum over a full support's (the cloud's 90th percentile).
         ratio: f64,
     },
+    /// A point file's `kind` disagrees with the boundary conditions
+    /// ([`crate::problem::BoundaryConditions::check_kinds`]).
+    #[error(
+        "particle {particle} {} is kind {given} in the point file, but {reason}{}",
+        fmt_point(position),
+        if *count > 1 { format!(" ({count} particles disagree)") } else { String::new() }
+    )]
+    BoundaryKind {
+        /// The first particle that disagrees.
+        particle: usize,
+        /// Its position.
+        position: Vec<f64>,
+        /// Its kind as the file gave it.
+        given: String,
+        /// Why it cannot be that kind, and what to do.
+        reason: String,
+        /// How many particles disagree.
+        count: usize,
+    },
     /// The neighbour graph has more than one component.
     #[error(
         "the cloud falls apart into {} clusters of {sizes:?} particles that no kernel support connects (particle {particle} {} is in the smallest): remove the stray particles, or give each part its own case",
@@ -232,7 +251,8 @@ impl Error {
             | Error::SingularRenormalisation { particle, .. }
             | Error::TooFewNeighbours { particle, .. }
             | Error::IncompleteSupport { particle, .. }
-            | Error::DisconnectedCloud { particle, .. } => {
+            | Error::DisconnectedCloud { particle, .. }
+            | Error::BoundaryKind { particle, .. } => {
                 if let Some(&i) = order.get(*particle) {
                     *particle = i as usize;
                 }

@@ -43,6 +43,10 @@ pub struct Setup<const D: usize> {
     /// When `cloud` was renumbered (see [`crate::cloud::order`]): its particle `k` is row
     /// `input_order[k]` of the file; outputs are written back in the file's order.
     pub input_order: Option<std::sync::Arc<Vec<u32>>>,
+    /// `cloud`'s kinds are the user's (a point file with a `kind` column): the boundary
+    /// conditions check them ([`crate::problem::BoundaryConditions::check_kinds`]) instead of
+    /// assigning them to the particles on the faces of the box.
+    pub kinds_given: bool,
     /// The problem.
     pub problem: Problem<D>,
     /// Accept interior particles whose kernel support is cut (a free surface the user means);
@@ -67,6 +71,7 @@ impl<const D: usize> Setup<D> {
             gradient: GradientKind::default(),
             cloud: None,
             input_order: None,
+            kinds_given: false,
             problem,
             allow_incomplete_support: false,
         }
@@ -106,7 +111,10 @@ fn discretise<const D: usize, T>(
         None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
     };
     let mut cloud = cloud;
-    setup.problem.boundary.apply(&mut cloud);
+    match setup.kinds_given && setup.cloud.is_some() {
+        true => setup.problem.boundary.check_kinds(&cloud)?,
+        false => setup.problem.boundary.apply(&mut cloud),
+    }
     if setup.scheme == SchemeKind::Seibold && setup.problem.mobility.is_discontinuous() {
         return Err(crate::Error::InvalidParameter {
             name: "scheme".into(),

@@ -1,7 +1,7 @@
 //! CSV: per-particle output, and point clouds read from files.
 //!
 //! A point file has a header row. Columns: `x` (and `y`, `z` by dimension), optional `volume`,
-//! optional `kind` (`interior`/`dirichlet`, or 0/1), and optional tensor columns (`m_xx`;
+//! optional `kind` (`interior`/`dirichlet`/`flux`, or 0/1/2), and optional tensor columns (`m_xx`;
 //! 2D `m_xx, m_xy, m_yy`; 3D `m_xx, m_xy, m_xz, m_yy, m_yz, m_zz`). Without `kind`, particles on
 //! the faces of the bounding box are Dirichlet. Without `volume`, every particle gets
 //! $V = |\text{box}|/N$. A `.vtu` file (ASCII, as anisph writes it) is read the same way: its
@@ -62,6 +62,9 @@ pub struct PointFile<const D: usize> {
     pub cloud: ParticleCloud<D>,
     /// Per-particle tensors, if the file has tensor columns.
     pub tensors: Option<Vec<SymTensor<D>>>,
+    /// The file has a `kind` column: its kinds are the user's, to be checked against the
+    /// boundary conditions rather than assigned by them.
+    pub kinds_given: bool,
 }
 
 fn tensor_columns(d: usize) -> &'static [&'static str] {
@@ -84,40 +87,76 @@ pub fn read_points<const D: usize>(path: &Path, kappa: f64) -> Result<PointFile<
     if path.extension().is_some_and(|e| e == "vtu") {
         let csv = super::vtk::vtu_points_as_csv(&text, &name, D)?;
         // the rows of the converted table are the file's points, not its lines
-        return read_points_str(&csv, &name, kappa).map_err(|e| match e {
-            Error::Config { location, message } => {
-                let point = location
-                    .strip_prefix(&format!("{name}:"))
-                    .and_then(|l| l.parse::<usize>().ok());
-                let location = match point {
-                    Some(1) => format!("{name}: point data"),
-                    Some(l) => format!("{name}: point {}", l - 2),
-                    None => location,
-                };
-                Error::Config { location, message }
-            }
-            other => other,
-        });
+        return read_table(&csv, &Rows { name, points: true }, kappa);
     }
-    read_points_str(&text, &name, kappa)
+    read_table(
+        &text,
+        &Rows {
+            name,
+            points: false,
+        },
+        kappa,
+    )
 }
 
-/// As [`read_points`], from text; `name` labels errors.
+/// As [`read_points`], from CSV text; `name` labels errors.
 ///
 /// # Errors
 /// As [`read_points`].
 pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Result<PointFile<D>> {
+    let rows = Rows {
+        name: name.to_string(),
+        points: false,
+    };
+    read_table(text, &rows, kappa)
+}
+
+/// How errors name the rows of a table: the lines of a CSV file, or the points of a `.vtu`
+/// file converted to a table.
+struct Rows {
+    name: String,
+    points: bool,
+}
+
+impl Rows {
+    /// The location of the header.
+    fn header(&self) -> String {
+        match self.points {
+            true => format!("{}: point data", self.name),
+            false => format!("{}:1", self.name),
+        }
+    }
+
+    /// The location of data row `row` (0-based).
+    fn at(&self, row: usize) -> String {
+        match self.points {
+            true => format!("{}: point {row}", self.name),
+            false => format!("{}:{}", self.name, row + 2),
+        }
+    }
+
+    /// Data row `row` in a message.
+    fn label(&self, row: usize) -> String {
+        match self.points {
+            true => format!("point {row}"),
+            false => format!("line {}", row + 2),
+        }
+    }
+}
+
+fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<PointFile<D>> {
+    let name = names.name.as_str();
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(text.as_bytes());
     let headers = rdr
         .headers()
-        .map_err(|e| Error::config(format!("{name}:1"), e.to_string()))?
+        .map_err(|e| Error::config(names.header(), e.to_string()))?
         .clone();
-    let columns = Columns::<D>::find(&headers, name)?;
+    let columns = Columns::<D>::find(&headers, names)?;
     let mut rows = Vec::new();
     for (row, rec) in rdr.records().enumerate() {
-        let at = format!("{name}:{}", row + 2);
+        let at = names.at(row);
         let rec = rec.map_err(|e| Error::config(at.clone(), e.to_string()))?;
         rows.push(columns.read(&rec, row, &at)?);
     }
@@ -129,7 +168,7 @@ pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Re
         ));
     }
     let positions: Vec<Point<D>> = rows.iter().map(|r| r.position).collect();
-    check_duplicates(&positions, name)?;
+    check_duplicates(&positions, names)?;
     let (lo, hi) = crate::geometry::bounds(&positions);
     let domain = Aabb::new(lo, hi)
         .map_err(|e| Error::config(name.to_string(), format!("flat bounding box: {e}")))?;
@@ -159,6 +198,7 @@ pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Re
         tensors: columns
             .tensor
             .map(|_| rows.into_iter().filter_map(|r| r.tensor).collect()),
+        kinds_given: columns.kind.is_some(),
     })
 }
 
@@ -181,14 +221,14 @@ struct PointRow<const D: usize> {
 const AXES: [&str; 3] = ["x", "y", "z"];
 
 impl<const D: usize> Columns<D> {
-    fn find(headers: &csv::StringRecord, name: &str) -> Result<Self> {
-        check_header(headers, name, D)?;
+    fn find(headers: &csv::StringRecord, names: &Rows) -> Result<Self> {
+        check_header(headers, names.header(), D)?;
         let col = |c: &str| headers.iter().position(|h| h == c);
         let mut coord = [0usize; D];
         for k in 0..D {
             coord[k] = col(AXES[k]).ok_or_else(|| {
                 Error::config(
-                    format!("{name}:1"),
+                    names.header(),
                     format!(
                         "missing column `{}` (header: {})",
                         AXES[k],
@@ -200,7 +240,7 @@ impl<const D: usize> Columns<D> {
         let tensor: Option<Vec<usize>> = tensor_columns(D).iter().map(|c| col(c)).collect();
         if tensor.is_none() && tensor_columns(D).iter().any(|c| col(c).is_some()) {
             return Err(Error::config(
-                format!("{name}:1"),
+                names.header(),
                 format!(
                     "tensor columns need all of {}",
                     tensor_columns(D).join(", ")
@@ -243,9 +283,10 @@ impl<const D: usize> Columns<D> {
             None => None,
             Some("interior" | "0") => Some(ParticleKind::Interior),
             Some("dirichlet" | "1") => Some(ParticleKind::Dirichlet),
+            Some("flux" | "2") => Some(ParticleKind::Flux),
             Some(other) => {
                 return Err(error(format!(
-                    "kind = `{other}`: expected interior/dirichlet or 0/1"
+                    "kind = `{other}`: expected interior/dirichlet/flux or 0/1/2"
                 )))
             }
         };
@@ -273,14 +314,13 @@ impl<const D: usize> Columns<D> {
 
 /// Refuses a header that names a column twice, or names one of ours almost (`Volume`,
 /// `kinds`): such a column would be dropped without a word.
-fn check_header(headers: &csv::StringRecord, name: &str, d: usize) -> Result<()> {
+fn check_header(headers: &csv::StringRecord, at: String, d: usize) -> Result<()> {
     let known: Vec<&str> = AXES[..d]
         .iter()
         .copied()
         .chain(["volume", "kind"])
         .chain(tensor_columns(d).iter().copied())
         .collect();
-    let at = format!("{name}:1");
     for (k, h) in headers.iter().enumerate() {
         if let Some(first) = headers.iter().take(k).position(|g| g == h) {
             return Err(Error::config(
@@ -359,7 +399,7 @@ fn upper_to_symmetric<const D: usize>(v: &[f64]) -> Matrix<D> {
 
 /// Refuses two particles at the same point, naming both lines (sort by coordinates, compare
 /// neighbours).
-fn check_duplicates<const D: usize>(positions: &[Point<D>], name: &str) -> Result<()> {
+fn check_duplicates<const D: usize>(positions: &[Point<D>], names: &Rows) -> Result<()> {
     let mut order: Vec<usize> = (0..positions.len()).collect();
     order.sort_by(|&a, &b| {
         positions[a]
@@ -373,8 +413,8 @@ fn check_duplicates<const D: usize>(positions: &[Point<D>], name: &str) -> Resul
         if positions[w[0]] == positions[w[1]] {
             let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
             return Err(Error::config(
-                format!("{name}:{}", b + 2),
-                format!("duplicate coordinates: same point as line {}", a + 2),
+                names.at(b),
+                format!("duplicate coordinates: same point as {}", names.label(a)),
             ));
         }
     }
@@ -405,6 +445,33 @@ fn box_faces<const D: usize>(positions: &[Point<D>], domain: &Aabb<D>) -> Vec<u8
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn errors_in_a_vtu_name_its_points_not_the_lines_of_the_converted_table() {
+        let mut d =
+            crate::io::fields::PointData::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]]);
+        d.integer("kind", [1, 1, 7, 1]);
+        let path = std::env::temp_dir().join(format!("anisph-{}-points.vtu", std::process::id()));
+        std::fs::write(&path, super::super::vtk::to_vtu(&d)).unwrap();
+        let e = read_points::<2>(&path, 1.3).unwrap_err().to_string();
+        assert!(
+            e.contains("points.vtu: point 2") && e.contains("kind = `7`"),
+            "{e}"
+        );
+        d.fields.clear();
+        std::fs::write(&path, super::super::vtk::to_vtu(&d)).unwrap();
+        let e = read_points::<2>(&path, 1.3).unwrap_err().to_string();
+        assert!(
+            e.contains("point 3") && e.contains("same point as point 1"),
+            "{e}"
+        );
+        std::fs::remove_file(path).unwrap();
+        let e = read_points_str::<2>("x,y\n0,0\n1,1\n0,0\n", "p.csv", 1.3).unwrap_err();
+        assert!(
+            e.to_string().contains("p.csv:4") && e.to_string().contains("as line 2"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn reads_points_and_tags_the_box_faces() {

@@ -36,20 +36,35 @@ pub fn shepard_sums<const D: usize>(
     neighbours: &NeighbourList,
     kernel: &KernelKind,
 ) -> Vec<f64> {
+    zeroth_and_first_moments(cloud, neighbours, kernel)
+        .into_iter()
+        .map(|(sum, _)| sum)
+        .collect()
+}
+
+/// Per particle, over its neighbours: the Shepard sum $\sum_J V_J W_{IJ}$ and the first moment
+/// $\sum_J V_J W_{IJ}(x_J - x_I)$, in one pass over the pairs.
+fn zeroth_and_first_moments<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    neighbours: &NeighbourList,
+    kernel: &KernelKind,
+) -> Vec<(f64, [f64; D])> {
     let h = cloud.smoothing_length;
     (0..cloud.len())
         .into_par_iter()
         .map(|i| {
             let x = &cloud.positions[i];
-            neighbours
-                .row(i)
-                .iter()
-                .map(|&j| {
-                    let j = j as usize;
-                    let r = norm(&sub(&cloud.positions[j], x));
-                    cloud.volumes[j] * kernel.value::<D>(r, h)
-                })
-                .sum::<f64>()
+            let mut sum = 0.0;
+            let mut moment = [0.0; D];
+            for &j in neighbours.row(i) {
+                let d = sub(&cloud.positions[j as usize], x);
+                let w = cloud.volumes[j as usize] * kernel.value::<D>(norm(&d), h);
+                sum += w;
+                for k in 0..D {
+                    moment[k] += w * d[k];
+                }
+            }
+            (sum, moment)
         })
         .collect()
 }
@@ -70,13 +85,14 @@ pub fn check_support<const D: usize>(
     if allow_incomplete {
         return Ok(());
     }
-    let sums = shepard_sums(cloud, neighbours, kernel);
+    let moments = zeroth_and_first_moments(cloud, neighbours, kernel);
+    let sums: Vec<f64> = moments.iter().map(|m| m.0).collect();
     let full = full_support_sum(&sums);
     let incomplete: Vec<usize> = (0..cloud.len())
         .into_par_iter()
         .filter(|&i| cloud.kinds[i] == ParticleKind::Interior)
         .filter(|&i| sums[i] < INCOMPLETE_SUPPORT * full)
-        .filter(|&i| has_an_empty_side(cloud, neighbours, kernel, i))
+        .filter(|&i| has_an_empty_side(cloud, neighbours, i, &moments[i].1))
         .collect();
     let Some(&worst) = incomplete
         .iter()
@@ -100,25 +116,16 @@ fn full_support_sum(sums: &[f64]) -> f64 {
     sorted[(sorted.len() * 9 / 10).min(sorted.len() - 1)]
 }
 
-/// No neighbour of `i` within 60° of $-\sum_J V_J W_{IJ}(x_J - x_I)$, the direction in which its
+/// No neighbour of `i` within 60° of $-$`moment` (its first moment), the direction in which its
 /// support lacks particles.
 fn has_an_empty_side<const D: usize>(
     cloud: &ParticleCloud<D>,
     neighbours: &NeighbourList,
-    kernel: &KernelKind,
     i: usize,
+    moment: &[f64; D],
 ) -> bool {
-    let h = cloud.smoothing_length;
     let x = &cloud.positions[i];
-    let mut moment = [0.0; D];
-    for &j in neighbours.row(i) {
-        let d = sub(&cloud.positions[j as usize], x);
-        let w = cloud.volumes[j as usize] * kernel.value::<D>(norm(&d), h);
-        for k in 0..D {
-            moment[k] += w * d[k];
-        }
-    }
-    let size = norm(&moment);
+    let size = norm(moment);
     if size == 0.0 {
         return false;
     }

@@ -9,7 +9,7 @@
 //! is; otherwise its row is the sum of its faces' rows (for data derived from an exact solution
 //! that sum holds exactly). Data left out are derived from the exact solution when there is one.
 
-use super::expr::Expr;
+use super::expr::{Compiled, Expr};
 use super::ManufacturedSolution;
 use crate::cloud::{face_name, ParticleCloud, ParticleKind};
 use crate::error::{Error, Result};
@@ -171,6 +171,72 @@ impl BoundaryConditions {
         }
     }
 
+    /// Checks the kinds a point file gave against these conditions, where `apply` would
+    /// assign them: a particle on a face of the box is Dirichlet if any of its faces is, else
+    /// flux, and a flux particle must lie on a face (its condition is that face's).
+    ///
+    /// # Errors
+    /// [`Error::BoundaryKind`] naming the first particle that disagrees and how many do.
+    ///
+    /// # Panics
+    /// If the conditions are not for dimension `D`.
+    pub fn check_kinds<const D: usize>(&self, cloud: &ParticleCloud<D>) -> Result<()> {
+        assert_eq!(self.faces.len(), 2 * D, "boundary conditions: dimension");
+        let mut first = None;
+        let mut count = 0;
+        for i in 0..cloud.len() {
+            if let Some(reason) = self.kind_disagreement(cloud.kinds[i], cloud.faces[i]) {
+                count += 1;
+                first.get_or_insert((i, reason));
+            }
+        }
+        match first {
+            None => Ok(()),
+            Some((particle, reason)) => Err(Error::BoundaryKind {
+                particle,
+                position: cloud.positions[particle].to_vec(),
+                given: kind_name(cloud.kinds[particle]),
+                reason,
+                count,
+            }),
+        }
+    }
+
+    /// Why `kind` cannot be the kind of a particle with face tag `tag`, if it cannot.
+    fn kind_disagreement(&self, kind: ParticleKind, tag: u8) -> Option<String> {
+        let on: Vec<usize> = (0..self.faces.len())
+            .filter(|b| tag & (1 << b) != 0)
+            .collect();
+        let names = |faces: &[usize]| {
+            faces
+                .iter()
+                .map(|&b| format!("`{}`", face_name(b)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let dirichlet: Vec<usize> = on
+            .iter()
+            .copied()
+            .filter(|&b| matches!(self.faces[b], FaceCondition::Dirichlet(_)))
+            .collect();
+        match kind {
+            ParticleKind::Interior => None,
+            ParticleKind::Flux if on.is_empty() => Some(
+                "it lies on no face of the bounding box, and a flux particle takes its condition from its face in [boundary] (flux conditions on other boundaries need boundary normals, which point files do not carry yet): mark it 1 (dirichlet)".into(),
+            ),
+            ParticleKind::Flux if !dirichlet.is_empty() => Some(format!(
+                "it lies on {}, which [boundary] makes dirichlet (a particle with a Dirichlet face is Dirichlet): mark it 1 (dirichlet), or give the face a neumann or robin condition",
+                names(&dirichlet)
+            )),
+            ParticleKind::Dirichlet if !on.is_empty() && dirichlet.is_empty() => Some(format!(
+                "it lies only on {}, whose condition in [boundary] is {}: mark it 2 (flux), or make the face dirichlet",
+                names(&on),
+                self.faces[on[0]].name()
+            )),
+            _ => None,
+        }
+    }
+
     /// Overwrites `dirichlet` at Dirichlet particles whose face has its own formula (the first
     /// such face in tag order), and builds the flux rows and the Neumann outflow.
     ///
@@ -182,6 +248,7 @@ impl BoundaryConditions {
         exact: Option<&ManufacturedSolution<D>>,
         dirichlet: &mut [f64],
     ) -> Result<SampledBoundary<D>> {
+        let data = CompiledData::new(self, exact);
         let mut out = SampledBoundary::default();
         // surface weights only where the outflow integral needs them (Neumann faces)
         let areas: Vec<Vec<f64>> = (0..2 * D)
@@ -198,11 +265,8 @@ impl BoundaryConditions {
                 ParticleKind::Interior => {}
                 ParticleKind::Dirichlet => {
                     let own = faces
-                        .filter_map(|b| match &self.faces[b] {
-                            FaceCondition::Dirichlet(Some(e)) => Some(e),
-                            _ => None,
-                        })
-                        .next();
+                        .filter(|&b| matches!(self.faces[b], FaceCondition::Dirichlet(_)))
+                        .find_map(|b| data.faces[b].as_ref());
                     if let Some(e) = own {
                         dirichlet[i] = finite(e.eval(x), "Dirichlet data", i, x)?;
                     }
@@ -215,44 +279,9 @@ impl BoundaryConditions {
                         gamma: 0.0,
                     };
                     for b in faces {
-                        let mut n = [0.0; D];
-                        n[b / 2] = if b % 2 == 0 { -1.0 } else { 1.0 };
-                        // n . M grad p of the exact solution, = -n . u
-                        let exact_flux = || {
-                            let u = &exact.expect("validated: exact solution").velocity;
-                            -(0..D).map(|k| n[k] * u[k].eval(x)).sum::<f64>()
-                        };
-                        match &self.faces[b] {
-                            FaceCondition::Dirichlet(_) => {
-                                unreachable!("flux particle on a Dirichlet face")
-                            }
-                            FaceCondition::Neumann(q) => {
-                                let q = match q {
-                                    Some(e) => e.eval(x),
-                                    None => -exact_flux(),
-                                };
-                                let q = finite(q, "Neumann flux", i, x)?;
-                                for k in 0..D {
-                                    row.normal[k] += n[k];
-                                }
-                                row.gamma -= q;
-                                out.outflow += areas[b][i] * q;
-                                out.outflow_abs += areas[b][i] * q.abs();
-                            }
-                            FaceCondition::Robin { alpha, beta, gamma } => {
-                                let g = match gamma {
-                                    Some(e) => e.eval(x),
-                                    None => {
-                                        let p = exact.expect("validated").pressure.eval(x);
-                                        alpha * p + beta * exact_flux()
-                                    }
-                                };
-                                row.alpha += alpha;
-                                for k in 0..D {
-                                    row.normal[k] += beta * n[k];
-                                }
-                                row.gamma += finite(g, "Robin data", i, x)?;
-                            }
+                        if let Some(q) = self.add_face_row(&data, b, i, x, &mut row)? {
+                            out.outflow += areas[b][i] * q;
+                            out.outflow_abs += areas[b][i] * q.abs();
                         }
                     }
                     out.rows.push(row);
@@ -261,6 +290,90 @@ impl BoundaryConditions {
         }
         Ok(out)
     }
+
+    /// Adds face `b`'s condition at flux particle `i` (at `x`) to its row; returns the
+    /// outward flux $q$ of a Neumann face.
+    fn add_face_row<const D: usize>(
+        &self,
+        data: &CompiledData,
+        b: usize,
+        i: usize,
+        x: &[f64; D],
+        row: &mut FluxRow<D>,
+    ) -> Result<Option<f64>> {
+        let mut n = [0.0; D];
+        n[b / 2] = if b.is_multiple_of(2) { -1.0 } else { 1.0 };
+        // n . M grad p of the exact solution, = -n . u
+        let exact_flux = || {
+            let u = data.velocity.as_ref().expect("validated: exact solution");
+            -(0..D).map(|k| n[k] * u[k].eval(x)).sum::<f64>()
+        };
+        let own = data.faces[b].as_ref().map(|e| e.eval(x));
+        match &self.faces[b] {
+            FaceCondition::Dirichlet(_) => unreachable!("flux particle on a Dirichlet face"),
+            FaceCondition::Neumann(_) => {
+                let q = finite(own.unwrap_or_else(|| -exact_flux()), "Neumann flux", i, x)?;
+                for k in 0..D {
+                    row.normal[k] += n[k];
+                }
+                row.gamma -= q;
+                Ok(Some(q))
+            }
+            FaceCondition::Robin { alpha, beta, .. } => {
+                let g = own.unwrap_or_else(|| {
+                    let p = data.pressure.as_ref().expect("validated: exact solution");
+                    alpha * p.eval(x) + beta * exact_flux()
+                });
+                row.alpha += alpha;
+                for k in 0..D {
+                    row.normal[k] += beta * n[k];
+                }
+                row.gamma += finite(g, "Robin data", i, x)?;
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// The formulas the boundary data need, compiled once per sampling ([`Expr::compile`]).
+struct CompiledData {
+    /// Per face: its own formula (`p_D`, `q` or `gamma`), if it has one.
+    faces: Vec<Option<Compiled>>,
+    /// The exact pressure and velocity, if there is an exact solution.
+    pressure: Option<Compiled>,
+    velocity: Option<Vec<Compiled>>,
+}
+
+impl CompiledData {
+    fn new<const D: usize>(
+        bc: &BoundaryConditions,
+        exact: Option<&ManufacturedSolution<D>>,
+    ) -> Self {
+        let faces = bc
+            .faces
+            .iter()
+            .map(|f| match f {
+                FaceCondition::Dirichlet(e) | FaceCondition::Neumann(e) => e.as_ref(),
+                FaceCondition::Robin { gamma, .. } => gamma.as_ref(),
+            })
+            .map(|e| e.map(Expr::compile))
+            .collect();
+        Self {
+            faces,
+            pressure: exact.map(|e| e.pressure.compile()),
+            velocity: exact.map(|e| e.velocity.iter().map(Expr::compile).collect()),
+        }
+    }
+}
+
+/// A kind as the `kind` column spells it.
+fn kind_name(kind: ParticleKind) -> String {
+    match kind {
+        ParticleKind::Interior => "0 (interior)",
+        ParticleKind::Dirichlet => "1 (dirichlet)",
+        ParticleKind::Flux => "2 (flux)",
+    }
+    .into()
 }
 
 fn finite<const D: usize>(v: f64, field: &str, particle: usize, x: &[f64; D]) -> Result<f64> {

@@ -38,7 +38,7 @@ mod spec;
 /// What `anisph solve` writes.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct OutputOptions {
-    /// Output folder (relative to the working directory), if the case names one.
+    /// Output folder (the case's `directory`, relative to the case file), if the case names one.
     pub directory: Option<std::path::PathBuf>,
     /// Write `<case>.vtu`.
     pub vtu: bool,
@@ -210,7 +210,7 @@ impl Case {
             order: p.order.unwrap_or_default(),
             allow_incomplete_support,
             output: OutputOptions {
-                directory: raw.output.directory.map(std::path::PathBuf::from),
+                directory: raw.output.directory.map(|d| base.join(d)),
                 vtu: raw.output.vtu,
                 csv: raw.output.csv,
                 matrix: raw.output.matrix,
@@ -315,6 +315,7 @@ impl Case {
             gradient: self.gradient,
             cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),
             input_order,
+            kinds_given: file.as_ref().is_some_and(|f| f.kinds_given),
             allow_incomplete_support: self.allow_incomplete_support,
             problem: match &self.exact {
                 Some(e) => Problem::from_expressions(e.clone(), tensor),
