@@ -36,6 +36,19 @@ ux = np.array([float(r["u_x"]) for r in rows])
 check("vtu u is a 3-vector equal to csv u", mesh.point_data["u"].shape == (len(rows), 3) and np.allclose(mesh.point_data["u"][:, 0], ux))
 check("M eigenvalues are 1e-3 and 1", np.allclose(mesh.point_data["M_eigenvalues"][0], [1e-3, 1.0]))
 
+# a shaped domain: normals and part names, read by meshio
+shaped = meshio.read(out / "shaped" / "annulus_2d.vtu")
+check("shaped vtu names its boundary parts in field data",
+      {k: int(v[0]) for k, v in shaped.field_data.items()} == {"boundary:outer": 0, "boundary:hole": 1})
+part = shaped.point_data["boundary"].ravel()
+normal = shaped.point_data["normal"]
+r = np.hypot(shaped.points[:, 0], shaped.points[:, 1])
+radial = shaped.points[:, :2] / np.maximum(r, 1e-300)[:, None]
+sign = np.where(part == 0, 1.0, -1.0)[:, None]
+on = part >= 0
+check("shaped vtu normals are the circles' (outward, reversed on the hole)",
+      on.sum() > 50 and np.allclose(normal[on, :2], sign[on] * radial[on], atol=1e-8))
+
 # the MatrixMarket system, read by scipy
 A = scipy.io.mmread(solve / "rotated_aniso_2d_A.mtx").tocsr()
 b = scipy.io.mmread(solve / "rotated_aniso_2d_b.mtx").ravel()

@@ -20,7 +20,7 @@ ROOT = os.path.join(os.path.dirname(__file__), "..", "crates", "anisph", "src")
 
 # bottom to top: a module may import those before it, never those after
 LAYERS = [
-    "error", "geometry", "memory", "kernel", "linalg", "neighbours", "cloud", "problem",
+    "error", "geometry", "domain", "memory", "kernel", "linalg", "neighbours", "cloud", "problem",
     "operators", "scheme", "assembly", "solve", "analysis", "io", "lib",
 ]
 

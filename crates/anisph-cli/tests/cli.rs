@@ -1821,3 +1821,109 @@ fn a_solves_output_with_flux_particles_reads_back_and_kinds_must_match_the_bound
     }
     std::fs::remove_dir_all(d).unwrap();
 }
+
+/// A 2D case on `parts` (the `[[domain.part]]` tables) with `extra` after them.
+fn shaped(parts: &str, extra: &str) -> String {
+    format!("dimension = 2\n{parts}\n[particles]\nn = 20\n[problem]\nexact = \"x*y + x\"\ntensor = {{ eigenvalues = [1.0, 0.2], angle = 30 }}\n{extra}")
+}
+
+const DISK: &str =
+    "[[domain.part]]\nshape = \"disk\"\ncentre = [0.0, 0.0]\nradius = 1.0\nname = \"rim\"";
+
+#[test]
+fn bad_geometry_is_refused_in_one_line_and_writes_nothing() {
+    let hole = |c: &str, op: &str| {
+        format!("{DISK}\n[[domain.part]]\nshape = \"disk\"\ncentre = {c}\nradius = 1.0\noperation = \"{op}\"")
+    };
+    let cases: Vec<BadInput> = vec![
+        ("unknown-part", shaped(DISK, "[boundary]\nhole = \"neumann\""), None, vec![], 2, vec!["boundary.hole", "no part `hole`", "rim"]),
+        ("apart", shaped(&hole("[3.0, 0.0]", "intersection"), ""), None, vec![], 2, vec!["empty"]),
+        ("no-interior", shaped(&hole("[1.5, 1.5]", "intersection"), ""), None, vec![], 2, vec!["no interior"]),
+        ("all-removed", shaped(&hole("[0.0, 0.0]", "difference"), ""), None, vec![], 2, vec!["no interior"]),
+        ("sdf-positive", shaped("[[domain.part]]\nshape = \"sdf\"\nsdf = \"1 + x^2 + y^2\"\nmin = [-1.0, -1.0]\nmax = [1.0, 1.0]", ""), None, vec![], 2, vec!["no interior"]),
+        ("unbounded", shaped("[[domain.part]]\nshape = \"half-space\"\npoint = [0.0, 0.0]\nnormal = [1.0, 0.0]", ""), None, vec![], 2, vec!["unbounded"]),
+        ("coarse", shaped(DISK, ""), None, vec!["--n", "2"], 2, vec!["too coarse", "increase n"]),
+        ("wrong-key", shaped(&format!("{DISK}\nmin = [0.0, 0.0]"), ""), None, vec![], 2, vec!["domain.part[0].min", "takes centre, radius"]),
+        ("box-and-parts", shaped(&format!("[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n{DISK}"), ""), None, vec![], 2, vec!["not both"]),
+        ("cylinder-2d", shaped("[[domain.part]]\nshape = \"cylinder\"\nfrom = [0.0, 0.0]\nto = [1.0, 0.0]\nradius = 1.0", ""), None, vec![], 2, vec!["cylinder is 3D"]),
+        ("smooth-map", shaped(DISK, "").replace("n = 20", "n = 20\ndistribution = \"smooth\"\namplitude = 0.05"), None, vec![], 2, vec!["smooth map", "box"]),
+    ];
+    for (name, ..) in &cases {
+        let _ = std::fs::remove_dir_all(scratch(name));
+    }
+    let names: Vec<&str> = cases.iter().map(|c| c.0).collect();
+    assert_refused(
+        cases
+            .iter()
+            .map(|c| {
+                (
+                    c.0,
+                    c.1.clone(),
+                    None,
+                    vec!["--out", "out"]
+                        .into_iter()
+                        .chain(c.3.iter().copied())
+                        .collect(),
+                    c.4,
+                    c.5.clone(),
+                )
+            })
+            .collect(),
+    );
+    for name in names {
+        assert!(!scratch(name).join("out").exists(), "{name}: wrote outputs");
+    }
+}
+
+#[test]
+fn a_shaped_solve_writes_normals_and_boundary_parts() {
+    let d = scratch("shaped-out");
+    let case = shaped(
+        &format!("{DISK}\n[[domain.part]]\nshape = \"disk\"\ncentre = [0.2, 0.0]\nradius = 0.3\nname = \"hole\"\noperation = \"difference\""),
+        "[boundary]\nhole = \"neumann\"",
+    );
+    std::fs::write(d.join("annulus.toml"), case).unwrap();
+    let out = anisph(&[
+        "solve",
+        d.join("annulus.toml").to_str().unwrap(),
+        "--no-monotone",
+        "--out",
+        d.join("out").to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("boundary: rim dirichlet, hole neumann"),
+        "{stdout}"
+    );
+    let csv = d.join("out/annulus.csv");
+    let (x, y) = (csv_column(&csv, "x"), csv_column(&csv, "y"));
+    let (nx, ny) = (csv_column(&csv, "normal_x"), csv_column(&csv, "normal_y"));
+    let (part, kind) = (csv_column(&csv, "boundary"), csv_column(&csv, "kind"));
+    let f = |v: &str| v.parse::<f64>().unwrap();
+    let mut seen = [0, 0];
+    for i in 0..x.len() {
+        let (px, py, n) = (f(&x[i]), f(&y[i]), [f(&nx[i]), f(&ny[i])]);
+        let (centre, sign, expected_kind) = match part[i].as_str() {
+            "0" => ([0.0, 0.0], 1.0, "1"),
+            "1" => ([0.2, 0.0], -1.0, "2"),
+            _ => {
+                assert_eq!(n, [0.0, 0.0]);
+                continue;
+            }
+        };
+        seen[part[i].parse::<usize>().unwrap()] += 1;
+        let r = (px - centre[0]).hypot(py - centre[1]);
+        let exact = [sign * (px - centre[0]) / r, sign * (py - centre[1]) / r];
+        assert!(
+            (n[0] - exact[0]).abs() < 1e-8 && (n[1] - exact[1]).abs() < 1e-8,
+            "particle {i}: {n:?}"
+        );
+        assert_eq!(kind[i], expected_kind, "particle {i}");
+    }
+    // round(2 pi r / dx) on each circle, dx = 2 / 20
+    assert_eq!(seen, [63, 19]);
+    let vtu = std::fs::read_to_string(d.join("out/annulus.vtu")).unwrap();
+    assert!(vtu.contains("Name=\"boundary:rim\"") && vtu.contains("Name=\"boundary:hole\""));
+    std::fs::remove_dir_all(d).unwrap();
+}

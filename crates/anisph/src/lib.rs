@@ -76,6 +76,7 @@
 pub mod analysis;
 pub mod assembly;
 pub mod cloud;
+pub mod domain;
 mod error;
 pub mod geometry;
 pub mod io;

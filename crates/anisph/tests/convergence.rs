@@ -193,3 +193,60 @@ fn lv_tensor_converges_at_second_order_on_the_smooth_map() {
         assert!(ap >= 1.9, "{t}: alpha_p = {ap}");
     }
 }
+
+/// A shipped case.
+fn shipped(name: &str) -> Case {
+    Case::from_path(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../cases/{name}.toml")),
+    )
+    .unwrap()
+}
+
+/// The shaped case's cloud at its finest level: the sum of its volumes over `area`, and the
+/// orders of lv-tensor (the case's scheme) over its levels.
+fn shaped_case<const D: usize>(name: &str, area: f64) -> (f64, f64, f64) {
+    let case = shipped(name);
+    let setup = case.setup::<D>().unwrap();
+    let finest = *case.levels.last().unwrap();
+    let geometry = setup.geometry.as_ref().expect("a shaped domain");
+    let cloud =
+        anisph::cloud::shaped_lattice(geometry, finest, setup.kappa, setup.distribution).unwrap();
+    let volume: f64 = cloud.volumes.iter().sum();
+    let r = study(&setup, &case.levels);
+    (volume / area, r.alpha_p.unwrap(), r.alpha_u.unwrap())
+}
+
+fn assert_shaped(name: &str, (volume, ap, au): (f64, f64, f64)) {
+    assert!(
+        (volume - 1.0).abs() < 0.01,
+        "{name}: sum of volumes / |domain| = {volume}"
+    );
+    assert!(
+        ap >= 1.8 && au >= 1.5,
+        "{name}: alpha_p = {ap}, alpha_u = {au}"
+    );
+}
+
+#[test]
+fn shaped_2d_cases_are_second_order_and_their_volumes_fill_the_domain() {
+    use std::f64::consts::PI;
+    assert_shaped("disk_2d", shaped_case::<2>("disk_2d", PI));
+    assert_shaped(
+        "annulus_2d",
+        shaped_case::<2>("annulus_2d", PI * (1.0 - 0.16)),
+    );
+    assert_shaped("l_shape_2d", shaped_case::<2>("l_shape_2d", 0.75));
+    let plate = 2.0 - PI * 0.04 - PI * 0.3 * 0.15;
+    assert_shaped("plate_holes_2d", shaped_case::<2>("plate_holes_2d", plate));
+}
+
+#[test]
+#[ignore = "slow (about 15 s in release)"]
+fn shaped_3d_cases_are_second_order_and_their_volumes_fill_the_domain() {
+    use std::f64::consts::PI;
+    assert_shaped("ball_3d", shaped_case::<3>("ball_3d", 4.0 * PI / 3.0));
+    assert_shaped(
+        "cube_bore_3d",
+        shaped_case::<3>("cube_bore_3d", 1.0 - PI * 0.04),
+    );
+}

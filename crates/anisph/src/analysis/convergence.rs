@@ -43,6 +43,9 @@ pub struct Setup<const D: usize> {
     /// When `cloud` was renumbered (see [`crate::cloud::order`]): its particle `k` is row
     /// `input_order[k]` of the file; outputs are written back in the file's order.
     pub input_order: Option<std::sync::Arc<Vec<u32>>>,
+    /// A domain that is not a box: clouds come from [`crate::cloud::shaped_lattice`] (`domain`
+    /// is its bounding box).
+    pub geometry: Option<std::sync::Arc<crate::domain::Geometry<D>>>,
     /// `cloud`'s kinds are the user's (a point file with a `kind` column): the boundary
     /// conditions check them ([`crate::problem::BoundaryConditions::check_kinds`]) instead of
     /// assigning them to the particles on the faces of the box.
@@ -71,6 +74,7 @@ impl<const D: usize> Setup<D> {
             gradient: GradientKind::default(),
             cloud: None,
             input_order: None,
+            geometry: None,
             kinds_given: false,
             problem,
             allow_incomplete_support: false,
@@ -108,7 +112,10 @@ fn discretise<const D: usize, T>(
             c.smoothing_length = setup.kappa * c.spacing;
             c
         }
-        None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
+        None => match &setup.geometry {
+            Some(g) => crate::cloud::shaped_lattice(g, n, setup.kappa, setup.distribution)?,
+            None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
+        },
     };
     let mut cloud = cloud;
     match setup.kinds_given && setup.cloud.is_some() {

@@ -51,8 +51,36 @@ impl std::fmt::Display for Distribution {
     }
 }
 
+/// At least 2 cells along the longest side, and $\kappa > 0$.
+pub(super) fn check_resolution(n: usize, kappa: f64) -> Result<()> {
+    if n < 2 {
+        return Err(Error::parameter(
+            "n",
+            format!("need at least 2 cells per side, got {n}"),
+        ));
+    }
+    if !(kappa.is_finite() && kappa > 0.0) {
+        return Err(Error::parameter(
+            "kappa",
+            format!("must be positive, got {kappa}"),
+        ));
+    }
+    Ok(())
+}
+
+/// A jitter amplitude in $[0, 0.5)$.
+pub(super) fn check_jitter(amplitude: f64) -> Result<()> {
+    match amplitude.is_finite() && (0.0..0.5).contains(&amplitude) {
+        true => Ok(()),
+        false => Err(Error::parameter(
+            "amplitude",
+            format!("jitter amplitude must be in [0, 0.5), got {amplitude}"),
+        )),
+    }
+}
+
 /// $\prod_k (c_k + 1)$, checked: at most `u32::MAX - 1` (the neighbour lists' indices).
-fn particle_count(cells: &[usize]) -> Result<usize> {
+pub(super) fn particle_count(cells: &[usize]) -> Result<usize> {
     let total = cells.iter().try_fold(1usize, |t, &c| {
         c.checked_add(1).and_then(|c| t.checked_mul(c))
     });
@@ -88,18 +116,7 @@ pub fn lattice<const D: usize>(
     kappa: f64,
     distribution: Distribution,
 ) -> Result<ParticleCloud<D>> {
-    if n < 2 {
-        return Err(Error::parameter(
-            "n",
-            format!("need at least 2 cells per side, got {n}"),
-        ));
-    }
-    if !(kappa.is_finite() && kappa > 0.0) {
-        return Err(Error::parameter(
-            "kappa",
-            format!("must be positive, got {kappa}"),
-        ));
-    }
+    check_resolution(n, kappa)?;
     let lengths = domain.lengths();
     let longest = lengths.iter().cloned().fold(0.0, f64::max);
     let spacing = longest / n as f64;
@@ -150,12 +167,7 @@ pub fn lattice<const D: usize>(
     match distribution {
         Distribution::Uniform => {}
         Distribution::Jitter { amplitude, seed } => {
-            if !(amplitude.is_finite() && (0.0..0.5).contains(&amplitude)) {
-                return Err(Error::parameter(
-                    "amplitude",
-                    format!("jitter amplitude must be in [0, 0.5), got {amplitude}"),
-                ));
-            }
+            check_jitter(amplitude)?;
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             for (p, &tag) in positions.iter_mut().zip(&faces) {
                 if tag == 0 {
@@ -200,6 +212,7 @@ pub fn lattice<const D: usize>(
         domain: *domain,
         spacing,
         smoothing_length: kappa * spacing,
+        surface: None,
     })
 }
 

@@ -2,9 +2,11 @@
 
 mod generate;
 pub mod order;
+mod shaped;
 
 pub use generate::{lattice, Distribution};
 pub use order::{morton_order, ParticleOrder};
+pub use shaped::shaped_lattice;
 
 /// Bytes per particle of a default solve at $\kappa = 1.3$, measured end to end with the full
 /// scheme: `anisph solve cases/deck_2d.toml --n N` peaks at 1.71 GB for 10⁶ particles and
@@ -81,6 +83,21 @@ pub struct ParticleCloud<const D: usize> {
     pub spacing: f64,
     /// Smoothing length $h = \kappa \Delta x$.
     pub smoothing_length: f64,
+    /// The boundary of a domain that is not a box ([`shaped_lattice`]): part names (bit `k` of
+    /// a face tag is part `k`), each particle's normal and surface measure. `None`: the face
+    /// tags are the box's faces.
+    pub surface: Option<Surface<D>>,
+}
+
+/// The boundary of a shaped cloud, per particle (zero for interior particles).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Surface<const D: usize> {
+    /// Names of the boundary parts.
+    pub names: Vec<String>,
+    /// Outward unit normals.
+    pub normals: Vec<crate::geometry::Vector<D>>,
+    /// Length (2D) or area (3D) each boundary particle stands for.
+    pub areas: Vec<f64>,
 }
 
 impl<const D: usize> ParticleCloud<D> {

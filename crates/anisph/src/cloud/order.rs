@@ -134,6 +134,11 @@ impl<const D: usize> ParticleCloud<D> {
             domain: self.domain,
             spacing: self.spacing,
             smoothing_length: self.smoothing_length,
+            surface: self.surface.as_ref().map(|s| super::Surface {
+                names: s.names.clone(),
+                normals: permute(&s.normals, order),
+                areas: permute(&s.areas, order),
+            }),
         }
     }
 }

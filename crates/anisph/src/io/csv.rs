@@ -194,6 +194,7 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
             domain,
             spacing,
             smoothing_length: kappa * spacing,
+            surface: None,
         },
         tensors: columns
             .tensor

@@ -21,6 +21,9 @@ pub struct PointData {
     pub points: Vec<[f64; 3]>,
     /// The fields.
     pub fields: Vec<Field>,
+    /// Names of the boundary parts (the values of the `boundary` field index them); written
+    /// to a `.vtu` as field data.
+    pub part_names: Vec<String>,
 }
 
 impl PointData {
@@ -32,6 +35,7 @@ impl PointData {
                 .map(|p| std::array::from_fn(|k| if k < D { p[k] } else { 0.0 }))
                 .collect(),
             fields: Vec::new(),
+            part_names: Vec::new(),
         }
     }
 

@@ -7,7 +7,9 @@ use crate::geometry::symmetric_eigen;
 
 /// Fields: `p`, `p_exact` and `p_error` (when exact), `u` and `u_exact`, `M_eigenvalues` (D
 /// components, ascending), `M_direction` (unit eigenvector of the largest eigenvalue), `volume`,
-/// `kind` (0 interior, 1 Dirichlet, 2 flux), `faces` (bit mask), `neighbours`, and, when given, the
+/// `kind` (0 interior, 1 Dirichlet, 2 flux), `faces` (bit mask), on a shaped domain `normal`
+/// (outward, 0 inside) and `boundary` (the part's index, -1 inside, names in
+/// [`PointData::part_names`]), `neighbours`, and, when given, the
 /// monotonicity flags `flag_positive_offdiagonal`, `flag_infeasible_stencil`,
 /// `flag_dmp_violation` (0/1).
 pub fn solution_fields<const D: usize>(
@@ -50,6 +52,17 @@ pub fn solution_fields<const D: usize>(
     out.scalar("volume", cloud.volumes.clone());
     out.integer("kind", cloud.kinds.iter().map(|k| k.code()));
     out.integer("faces", cloud.faces.iter().map(|&f| i64::from(f)));
+    if let Some(surface) = &cloud.surface {
+        out.vector("normal", &surface.normals);
+        out.integer(
+            "boundary",
+            cloud.faces.iter().map(|&f| match f {
+                0 => -1,
+                f => i64::from(f.trailing_zeros()),
+            }),
+        );
+        out.part_names = surface.names.clone();
+    }
     out.integer(
         "neighbours",
         (0..cloud.len()).map(|i| d.ctx.ops.neighbours.row(i).len() as i64),

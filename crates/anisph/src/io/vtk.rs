@@ -12,9 +12,21 @@ pub fn to_vtu(data: &PointData) -> String {
     let n = data.points.len();
     let mut s = String::with_capacity(64 * n * (1 + data.fields.len()));
     s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n");
+    s.push_str("  <UnstructuredGrid>\n");
+    if !data.part_names.is_empty() {
+        // one array per boundary part: its name, holding the index the `boundary` field uses
+        s.push_str("    <FieldData>\n");
+        for (k, name) in data.part_names.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "      <DataArray type=\"Int64\" Name=\"boundary:{name}\" NumberOfTuples=\"1\" format=\"ascii\">{k}</DataArray>"
+            );
+        }
+        s.push_str("    </FieldData>\n");
+    }
     let _ = writeln!(
         s,
-        "  <UnstructuredGrid>\n    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">"
+        "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">"
     );
     s.push_str("      <PointData>\n");
     for f in &data.fields {

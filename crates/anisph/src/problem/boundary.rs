@@ -45,11 +45,13 @@ impl FaceCondition {
     }
 }
 
-/// One condition per face of the domain box, in face-tag order (`left right bottom top back
-/// front`, see [`face_name`]).
+/// One condition per boundary part, in face-tag bit order: the faces of a box (`left right
+/// bottom top back front`, see [`face_name`]) or the named parts of a shaped domain
+/// ([`crate::domain::Geometry::names`]).
 #[derive(Clone, Debug)]
 pub struct BoundaryConditions {
     faces: Vec<FaceCondition>,
+    names: Vec<String>,
 }
 
 /// The row of a flux (Neumann or Robin) particle: $\alpha p + b\cdot M\nabla p = \gamma$ with
@@ -80,9 +82,7 @@ pub struct SampledBoundary<const D: usize> {
 impl BoundaryConditions {
     /// Dirichlet on every face of a `dimension`-dimensional box.
     pub fn all_dirichlet(dimension: usize) -> Self {
-        Self {
-            faces: vec![FaceCondition::Dirichlet(None); 2 * dimension],
-        }
+        Self::new(vec![FaceCondition::Dirichlet(None); 2 * dimension])
     }
 
     /// One condition per face, in face-tag order.
@@ -94,7 +94,26 @@ impl BoundaryConditions {
             !faces.is_empty() && faces.len() <= 6 && faces.len().is_multiple_of(2),
             "BoundaryConditions::new: one condition per face"
         );
-        Self { faces }
+        let names = (0..faces.len()).map(|b| face_name(b).to_string()).collect();
+        Self { faces, names }
+    }
+
+    /// One condition per named part of a shaped domain, in the order of its names.
+    ///
+    /// # Panics
+    /// If there are no parts or more than [`crate::domain::MAX_PARTS`].
+    pub fn named(parts: Vec<(String, FaceCondition)>) -> Self {
+        assert!(
+            !parts.is_empty() && parts.len() <= crate::domain::MAX_PARTS,
+            "BoundaryConditions::named: one condition per part"
+        );
+        let (names, faces) = parts.into_iter().unzip();
+        Self { faces, names }
+    }
+
+    /// The part names, in bit order.
+    pub fn names(&self) -> &[String] {
+        &self.names
     }
 
     /// The condition on face `bit`.
@@ -119,7 +138,7 @@ impl BoundaryConditions {
     /// [`Error::InvalidParameter`] naming the face.
     pub fn validate(&self, has_exact: bool) -> Result<()> {
         for (bit, f) in self.faces.iter().enumerate() {
-            let what = format!("boundary.{}", face_name(bit));
+            let what = format!("boundary.{}", self.names[bit]);
             match f {
                 FaceCondition::Neumann(None) if !has_exact => {
                     return Err(Error::parameter(
@@ -154,13 +173,13 @@ impl BoundaryConditions {
     /// # Panics
     /// If the conditions are not for dimension `D`.
     pub fn apply<const D: usize>(&self, cloud: &mut ParticleCloud<D>) {
-        assert_eq!(self.faces.len(), 2 * D, "boundary conditions: dimension");
+        self.check_parts(cloud);
         for i in 0..cloud.len() {
             let tag = cloud.faces[i];
             if cloud.kinds[i] == ParticleKind::Interior || tag == 0 {
                 continue;
             }
-            let dirichlet = (0..2 * D).any(|b| {
+            let dirichlet = (0..self.faces.len()).any(|b| {
                 tag & (1 << b) != 0 && matches!(self.faces[b], FaceCondition::Dirichlet(_))
             });
             cloud.kinds[i] = if dirichlet {
@@ -181,7 +200,7 @@ impl BoundaryConditions {
     /// # Panics
     /// If the conditions are not for dimension `D`.
     pub fn check_kinds<const D: usize>(&self, cloud: &ParticleCloud<D>) -> Result<()> {
-        assert_eq!(self.faces.len(), 2 * D, "boundary conditions: dimension");
+        self.check_parts(cloud);
         let mut first = None;
         let mut count = 0;
         for i in 0..cloud.len() {
@@ -210,7 +229,7 @@ impl BoundaryConditions {
         let names = |faces: &[usize]| {
             faces
                 .iter()
-                .map(|&b| format!("`{}`", face_name(b)))
+                .map(|&b| format!("`{}`", self.names[b]))
                 .collect::<Vec<_>>()
                 .join(", ")
         };
@@ -251,7 +270,7 @@ impl BoundaryConditions {
         let data = CompiledData::new(self, exact);
         let mut out = SampledBoundary::default();
         // surface weights only where the outflow integral needs them (Neumann faces)
-        let areas: Vec<Vec<f64>> = (0..2 * D)
+        let areas: Vec<Vec<f64>> = (0..self.faces.len())
             .map(|b| match self.faces[b] {
                 FaceCondition::Neumann(_) => face_areas(cloud, b),
                 _ => Vec::new(),
@@ -260,7 +279,7 @@ impl BoundaryConditions {
         for i in 0..cloud.len() {
             let tag = cloud.faces[i];
             let x = &cloud.positions[i];
-            let faces = (0..2 * D).filter(|b| tag & (1 << b) != 0);
+            let faces = (0..self.faces.len()).filter(|b| tag & (1 << b) != 0);
             match cloud.kinds[i] {
                 ParticleKind::Interior => {}
                 ParticleKind::Dirichlet => {
@@ -279,7 +298,7 @@ impl BoundaryConditions {
                         gamma: 0.0,
                     };
                     for b in faces {
-                        if let Some(q) = self.add_face_row(&data, b, i, x, &mut row)? {
+                        if let Some(q) = self.add_face_row(cloud, &data, b, i, x, &mut row)? {
                             out.outflow += areas[b][i] * q;
                             out.outflow_abs += areas[b][i] * q.abs();
                         }
@@ -295,14 +314,14 @@ impl BoundaryConditions {
     /// outward flux $q$ of a Neumann face.
     fn add_face_row<const D: usize>(
         &self,
+        cloud: &ParticleCloud<D>,
         data: &CompiledData,
         b: usize,
         i: usize,
         x: &[f64; D],
         row: &mut FluxRow<D>,
     ) -> Result<Option<f64>> {
-        let mut n = [0.0; D];
-        n[b / 2] = if b.is_multiple_of(2) { -1.0 } else { 1.0 };
+        let n = normal(cloud, b, i);
         // n . M grad p of the exact solution, = -n . u
         let exact_flux = || {
             let u = data.velocity.as_ref().expect("validated: exact solution");
@@ -376,6 +395,29 @@ fn kind_name(kind: ParticleKind) -> String {
     .into()
 }
 
+impl BoundaryConditions {
+    /// The conditions are for `cloud`'s parts: its box faces, or its surface's names.
+    fn check_parts<const D: usize>(&self, cloud: &ParticleCloud<D>) {
+        match &cloud.surface {
+            Some(s) => assert_eq!(s.names, self.names, "boundary conditions: part names"),
+            None => assert_eq!(self.faces.len(), 2 * D, "boundary conditions: dimension"),
+        }
+    }
+}
+
+/// The outward unit normal of part `b` at particle `i`: the particle's own on a shaped cloud,
+/// the face's on a box.
+fn normal<const D: usize>(cloud: &ParticleCloud<D>, b: usize, i: usize) -> [f64; D] {
+    match &cloud.surface {
+        Some(s) => s.normals[i],
+        None => {
+            let mut n = [0.0; D];
+            n[b / 2] = if b.is_multiple_of(2) { -1.0 } else { 1.0 };
+            n
+        }
+    }
+}
+
 fn finite<const D: usize>(v: f64, field: &str, particle: usize, x: &[f64; D]) -> Result<f64> {
     if v.is_finite() {
         Ok(v)
@@ -389,11 +431,20 @@ fn finite<const D: usize>(v: f64, field: &str, particle: usize, x: &[f64; D]) ->
     }
 }
 
-/// Surface quadrature weights of the particles on face `bit` (0 elsewhere). Where the face's
+/// Surface quadrature weights of the particles on face `bit` (0 elsewhere): on a shaped cloud
+/// the measures of its surface samples; on a box, where the face's
 /// particles form a tensor grid (lattices, and the smooth map, which leaves the boundary
 /// lattice in place) the weights are the product trapezoid rule; otherwise $2V_B/\Delta x$
 /// (exact for half-cell boundary volumes).
 pub fn face_areas<const D: usize>(cloud: &ParticleCloud<D>, bit: usize) -> Vec<f64> {
+    if let Some(s) = &cloud.surface {
+        return (0..cloud.len())
+            .map(|i| match cloud.faces[i] & (1 << bit) != 0 {
+                true => s.areas[i],
+                false => 0.0,
+            })
+            .collect();
+    }
     let mut w = vec![0.0; cloud.len()];
     let on: Vec<usize> = (0..cloud.len())
         .filter(|&i| cloud.faces[i] & (1 << bit) != 0)

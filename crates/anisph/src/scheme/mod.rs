@@ -90,7 +90,7 @@ pub enum SchemeKind {
     /// The deck's full scheme: `lv-spherical` + two-step deviatoric part (docs/method.md §7.1).
     #[default]
     LukyanovVuik,
-    /// Seibold's monotone meshless finite differences: positive stencils by LP (docs/method.md §11).
+    /// Seibold's monotone meshless finite differences: positive stencils by LP (docs/method.md §8.5).
     Seibold,
     /// Tensor-normalised spherical part, exact for quadratics on any cloud (docs/method.md §5), +
     /// two-step deviatoric part.

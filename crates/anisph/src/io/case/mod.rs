@@ -32,6 +32,7 @@ use crate::problem::{expr::Expr, Problem, ScalarField};
 use crate::scheme::SchemeKind;
 use std::path::Path;
 
+mod domain;
 mod sections;
 mod spec;
 
@@ -97,6 +98,7 @@ pub struct Case {
     /// Outputs of `anisph solve`.
     pub output: OutputOptions,
     tensor_from_file: bool,
+    shaped: Option<domain::DomainDesc>,
     min: Vec<f64>,
     max: Vec<f64>,
     exact: Option<Expr>,
@@ -179,6 +181,13 @@ impl Case {
         let d = raw.dimension;
         let at = sections::Parsing { source, d };
         sections::domain(&at, d, &raw.domain)?;
+        let shaped = domain::read(&at, &raw.domain)?;
+        if shaped.is_some() && raw.particles.file.is_some() {
+            return Err(at.error(
+                "particles.file",
+                "a point file brings its own particles; [[domain.part]] shapes generate them (give [domain] min and max, or no file)",
+            ));
+        }
         let p = &raw.particles;
         let (levels, distribution) = sections::particles(&at, p)?;
         let allow_incomplete_support = sections::incomplete_support(&at, p)?;
@@ -189,8 +198,12 @@ impl Case {
         let mut tensor = sections::tensor(&at, &raw.problem.tensor, points.is_some(), has_exact)?;
         let regions = sections::regions(&at, &raw.problem, &mut tensor)?;
         let random = sections::random_medium(&at, raw.problem.random.as_ref(), has_exact)?;
-        let (boundary, compatibility_tolerance) =
-            sections::boundary(&at, &raw.boundary, has_exact)?;
+        let (boundary, compatibility_tolerance) = sections::boundary(
+            &at,
+            &raw.boundary,
+            shaped.as_ref().map(|g| &g.names[..]),
+            has_exact,
+        )?;
         let (solver, solve_options, solve_keys) = sections::solver(&at, &raw.solver)?;
         let case = Case {
             source: source.to_string(),
@@ -216,8 +229,15 @@ impl Case {
                 matrix: raw.output.matrix,
             },
             tensor_from_file: tensor.from_file,
-            min: raw.domain.min,
-            max: raw.domain.max,
+            min: shaped.as_ref().map_or_else(
+                || raw.domain.min.clone().unwrap_or_default(),
+                |g| g.min.clone(),
+            ),
+            max: shaped.as_ref().map_or_else(
+                || raw.domain.max.clone().unwrap_or_default(),
+                |g| g.max.clone(),
+            ),
+            shaped,
             exact: data.exact,
             source_expr: data.source,
             dirichlet_expr: data.dirichlet,
@@ -315,6 +335,11 @@ impl Case {
             gradient: self.gradient,
             cloud: file.as_ref().map(|f| std::sync::Arc::new(f.cloud.clone())),
             input_order,
+            geometry: self
+                .shaped
+                .as_ref()
+                .map(|g| g.geometry::<D>().map(std::sync::Arc::new))
+                .transpose()?,
             kinds_given: file.as_ref().is_some_and(|f| f.kinds_given),
             allow_incomplete_support: self.allow_incomplete_support,
             problem: match &self.exact {
@@ -353,14 +378,9 @@ impl Case {
 
     /// The boundary conditions, e.g. `left dirichlet, right neumann, bottom robin, top dirichlet`.
     pub fn boundary_label(&self) -> String {
-        (0..2 * self.dimension)
-            .map(|b| {
-                format!(
-                    "{} {}",
-                    crate::cloud::face_name(b),
-                    self.boundary.face(b).name()
-                )
-            })
+        let names = self.boundary.names();
+        (0..names.len())
+            .map(|b| format!("{} {}", names[b], self.boundary.face(b).name()))
             .collect::<Vec<_>>()
             .join(", ")
     }

@@ -70,18 +70,29 @@ pub(super) fn domain(at: &Parsing, d: usize, domain: &DomainSpec) -> Result<()> 
     if !(1..=3).contains(&d) {
         return Err(at.error("dimension", format!("must be 1, 2 or 3, got {d}")));
     }
+    if !domain.part.is_empty() {
+        return Ok(());
+    }
+    let mut corners = Vec::new();
     for (key, v) in [("domain.min", &domain.min), ("domain.max", &domain.max)] {
+        let Some(v) = v else {
+            return Err(at.error(
+                key,
+                "a box domain needs min and max (or give [[domain.part]] shapes)",
+            ));
+        };
         if v.len() != d {
             return Err(at.error(key, format!("needs {d} coordinates, got {}", v.len())));
         }
+        corners.push(v);
     }
     for k in 0..d {
-        if domain.min[k].partial_cmp(&domain.max[k]) != Some(std::cmp::Ordering::Less) {
+        if corners[0][k].partial_cmp(&corners[1][k]) != Some(std::cmp::Ordering::Less) {
             return Err(at.error(
                 "domain",
                 format!(
                     "min[{k}] = {} must be below max[{k}] = {}",
-                    domain.min[k], domain.max[k]
+                    corners[0][k], corners[1][k]
                 ),
             ));
         }
@@ -377,14 +388,16 @@ pub(super) fn random_medium(
     Ok(Some(medium))
 }
 
-/// `[boundary]`: the faces' conditions and the compatibility tolerance of pure Neumann data.
+/// `[boundary]`: the conditions of the boundary parts `names` (a box's faces, or a shaped
+/// domain's names) and the compatibility tolerance of pure Neumann data.
 pub(super) fn boundary(
     at: &Parsing,
     spec: &BoundarySpec,
+    names: Option<&[String]>,
     has_exact: bool,
 ) -> Result<(crate::problem::BoundaryConditions, f64)> {
     let formula = |key: String, src: &str| at.formula(&key, src);
-    let conditions = boundary_conditions(at.d, spec, has_exact, &formula)
+    let conditions = boundary_conditions(at.d, spec, names, has_exact, &formula)
         .map_err(|(key, msg)| at.error(&key, msg))?;
     let tolerance = spec.compatibility_tolerance.unwrap_or(1e-2);
     if !(tolerance.is_finite() && tolerance > 0.0) {
@@ -465,7 +478,7 @@ fn spec_texts(d: usize, spec: &TensorSpec) -> std::result::Result<Vec<Vec<String
 }
 
 /// `"x > 0.5 and y <= 0.3"` as a product of Heaviside steps (1/2 on the boundary of a region).
-fn indicator(condition: &str) -> std::result::Result<String, String> {
+pub(super) fn indicator(condition: &str) -> std::result::Result<String, String> {
     let mut factors = Vec::new();
     for part in condition.split("and").flat_map(|p| p.split("&&")) {
         let part = part.trim();
@@ -486,86 +499,98 @@ fn indicator(condition: &str) -> std::result::Result<String, String> {
     Ok(factors.join("*"))
 }
 
-/// The `[boundary]` table: one condition per face of the box (Dirichlet where not given).
+/// The `[boundary]` table: one condition per face of the box, or per part of a shaped domain
+/// (`names`), Dirichlet where not given.
 fn boundary_conditions(
     d: usize,
     spec: &BoundarySpec,
+    names: Option<&[String]>,
     has_exact: bool,
     formula: &dyn Fn(String, &str) -> Result<Expr>,
 ) -> std::result::Result<crate::problem::BoundaryConditions, (String, String)> {
-    use crate::problem::FaceCondition;
-    let given = [
-        &spec.left,
-        &spec.right,
-        &spec.bottom,
-        &spec.top,
-        &spec.back,
-        &spec.front,
-    ];
-    let mut faces = Vec::new();
-    for (bit, f) in given.iter().enumerate() {
-        let name = crate::cloud::face_name(bit);
-        let key = format!("boundary.{name}");
-        if bit >= 2 * d {
-            if f.is_some() {
-                return Err((
-                    key,
-                    format!(
-                        "a {d}D box has no face `{name}` (faces: {})",
-                        (0..2 * d)
-                            .map(crate::cloud::face_name)
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                ));
-            }
-            continue;
-        }
-        let parse = |what: &str, src: &str| {
-            formula(format!("{key}.{what}"), src).map_err(|e| (key.clone(), e.to_string()))
+    let faces: Vec<String> = (0..2 * d)
+        .map(|b| crate::cloud::face_name(b).to_string())
+        .collect();
+    let known = names.unwrap_or(&faces);
+    if let Some(unknown) = spec.parts.keys().find(|k| !known.contains(k)) {
+        let what = match names {
+            Some(_) => "the domain has no part".to_string(),
+            None => format!("a {d}D box has no face"),
         };
-        let c = match f {
-            None => FaceCondition::Dirichlet(None),
-            Some(FaceSpec::Word(w)) => match w.as_str() {
-                "dirichlet" => FaceCondition::Dirichlet(None),
-                "neumann" if has_exact => FaceCondition::Neumann(None),
-                "neumann" => {
-                    return Err((
-                        key,
-                        "\"neumann\" derives the flux from `exact`; without one give { neumann = \"q\" } (q = -n.M grad p, outward)".into(),
-                    ))
-                }
-                other => {
-                    return Err((
-                        key,
-                        format!("`{other}`: expected \"dirichlet\" or \"neumann\", or a table {{ dirichlet | neumann | robin = ... }}"),
-                    ))
-                }
-            },
-            Some(FaceSpec::Table(t)) => match (&t.dirichlet, &t.neumann, &t.robin) {
-                (Some(p), None, None) => FaceCondition::Dirichlet(Some(parse("dirichlet", p)?)),
-                (None, Some(q), None) => FaceCondition::Neumann(Some(parse("neumann", q)?)),
-                (None, None, Some(r)) => FaceCondition::Robin {
-                    alpha: r.alpha,
-                    beta: r.beta,
-                    gamma: r.gamma.as_deref().map(|g| parse("robin.gamma", g)).transpose()?,
-                },
-                _ => {
-                    return Err((
-                        key,
-                        "give exactly one of `dirichlet`, `neumann`, `robin`".into(),
-                    ))
-                }
-            },
-        };
-        faces.push(c);
+        return Err((
+            format!("boundary.{unknown}"),
+            format!("{what} `{unknown}` (its boundary: {})", known.join(", ")),
+        ));
     }
-    let bc = crate::problem::BoundaryConditions::new(faces);
+    let mut conditions = Vec::new();
+    for name in known {
+        let key = format!("boundary.{name}");
+        conditions.push(face_condition(
+            &key,
+            spec.parts.get(name),
+            has_exact,
+            formula,
+        )?);
+    }
+    let bc = match names {
+        Some(n) => {
+            crate::problem::BoundaryConditions::named(n.iter().cloned().zip(conditions).collect())
+        }
+        None => crate::problem::BoundaryConditions::new(conditions),
+    };
     bc.validate(has_exact).map_err(|e| match e {
         Error::InvalidParameter { name, message } => (name, message),
         other => ("boundary".into(), other.to_string()),
     })?;
     Ok(bc)
+}
+
+/// The condition `f` of the part at `key` (Dirichlet if not given).
+fn face_condition(
+    key: &str,
+    f: Option<&FaceSpec>,
+    has_exact: bool,
+    formula: &dyn Fn(String, &str) -> Result<Expr>,
+) -> std::result::Result<crate::problem::FaceCondition, (String, String)> {
+    use crate::problem::FaceCondition;
+    let key = key.to_string();
+    let parse = |what: &str, src: &str| {
+        formula(format!("{key}.{what}"), src).map_err(|e| (key.clone(), e.to_string()))
+    };
+    Ok(match f {
+        None => FaceCondition::Dirichlet(None),
+        Some(FaceSpec::Word(w)) => match w.as_str() {
+            "dirichlet" => FaceCondition::Dirichlet(None),
+            "neumann" if has_exact => FaceCondition::Neumann(None),
+            "neumann" => {
+                return Err((
+                    key,
+                    "\"neumann\" derives the flux from `exact`; without one give { neumann = \"q\" } (q = -n.M grad p, outward)".into(),
+                ))
+            }
+            other => {
+                return Err((
+                    key,
+                    format!("`{other}`: expected \"dirichlet\" or \"neumann\", or a table {{ dirichlet | neumann | robin = ... }}"),
+                ))
+            }
+        },
+        Some(FaceSpec::Table(t)) => match (&t.dirichlet, &t.neumann, &t.robin) {
+            (Some(p), None, None) => FaceCondition::Dirichlet(Some(parse("dirichlet", p)?)),
+            (None, Some(q), None) => FaceCondition::Neumann(Some(parse("neumann", q)?)),
+            (None, None, Some(r)) => FaceCondition::Robin {
+                alpha: r.alpha,
+                beta: r.beta,
+                gamma: r.gamma.as_deref().map(|g| parse("robin.gamma", g)).transpose()?,
+            },
+            _ => {
+                return Err((
+                    key,
+                    "give exactly one of `dirichlet`, `neumann`, `robin`".into(),
+                ))
+            }
+        },
+    })
 }
 
 /// $R\,\mathrm{diag}(\lambda)\,R^T$: 2D $R$ = rotation by `angle` degrees; 3D

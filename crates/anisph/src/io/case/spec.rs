@@ -21,16 +21,13 @@ pub(super) struct CaseFile {
     pub(super) boundary: BoundarySpec,
 }
 
+/// `[boundary]`: a condition per face or part name (checked against the domain's names by
+/// `sections::boundary`), and the tolerance of pure Neumann data.
 #[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(super) struct BoundarySpec {
-    pub(super) left: Option<FaceSpec>,
-    pub(super) right: Option<FaceSpec>,
-    pub(super) bottom: Option<FaceSpec>,
-    pub(super) top: Option<FaceSpec>,
-    pub(super) back: Option<FaceSpec>,
-    pub(super) front: Option<FaceSpec>,
     pub(super) compatibility_tolerance: Option<f64>,
+    #[serde(flatten)]
+    pub(super) parts: std::collections::BTreeMap<String, FaceSpec>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -62,8 +59,40 @@ pub(super) struct RobinSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct DomainSpec {
-    pub(super) min: Vec<f64>,
-    pub(super) max: Vec<f64>,
+    pub(super) min: Option<Vec<f64>>,
+    pub(super) max: Option<Vec<f64>>,
+    #[serde(default)]
+    pub(super) part: Vec<PartSpec>,
+    #[serde(default)]
+    pub(super) label: Vec<LabelSpec>,
+}
+
+/// `[[domain.part]]`: a shape and its keys (`super::domain` checks which it takes).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PartSpec {
+    pub(super) shape: String,
+    pub(super) name: Option<String>,
+    pub(super) operation: Option<String>,
+    pub(super) min: Option<Vec<f64>>,
+    pub(super) max: Option<Vec<f64>>,
+    pub(super) centre: Option<Vec<f64>>,
+    pub(super) radius: Option<f64>,
+    pub(super) semi_axes: Option<Vec<f64>>,
+    pub(super) from: Option<Vec<f64>>,
+    pub(super) to: Option<Vec<f64>>,
+    pub(super) point: Option<Vec<f64>>,
+    pub(super) normal: Option<Vec<f64>>,
+    pub(super) sdf: Option<String>,
+}
+
+/// `[[domain.label]]`: boundary particles where `where` holds get `name`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct LabelSpec {
+    pub(super) name: String,
+    #[serde(rename = "where")]
+    pub(super) condition: String,
 }
 
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]

@@ -1,5 +1,5 @@
 //! Seibold's monotone meshless finite differences: positive stencils by linear programming
-//! (docs/method.md §11).
+//! (docs/method.md §8.5).
 //!
 //! For each interior particle $I$ with candidate neighbours $S$, find $T_S \ge 0$ minimising
 //! $\sum_S T_S (|x_S|/\Delta x)^q$ subject to the moment constraints
