@@ -1827,6 +1827,11 @@ fn shaped(parts: &str, extra: &str) -> String {
     format!("dimension = 2\n{parts}\n[particles]\nn = 20\n[problem]\nexact = \"x*y + x\"\ntensor = {{ eigenvalues = [1.0, 0.2], angle = 30 }}\n{extra}")
 }
 
+/// A 3D case on `parts`.
+fn shaped3(parts: &str) -> String {
+    format!("dimension = 3\n{parts}\n[particles]\nn = 8\n[problem]\nexact = \"x*y + z\"\ntensor = [[\"1\", \"0\", \"0\"], [\"0\", \"1\", \"0\"], [\"0\", \"0\", \"1\"]]\n")
+}
+
 const DISK: &str =
     "[[domain.part]]\nshape = \"disk\"\ncentre = [0.0, 0.0]\nradius = 1.0\nname = \"rim\"";
 
@@ -1847,10 +1852,49 @@ fn bad_geometry_is_refused_in_one_line_and_writes_nothing() {
         ("box-and-parts", shaped(&format!("[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n{DISK}"), ""), None, vec![], 2, vec!["not both"]),
         ("cylinder-2d", shaped("[[domain.part]]\nshape = \"cylinder\"\nfrom = [0.0, 0.0]\nto = [1.0, 0.0]\nradius = 1.0", ""), None, vec![], 2, vec!["cylinder is 3D"]),
         ("smooth-map", shaped(DISK, "").replace("n = 20", "n = 20\ndistribution = \"smooth\"\namplitude = 0.05"), None, vec![], 2, vec!["smooth map", "box"]),
+        ("bowtie", shaped("[[domain.part]]\nshape = \"polygon\"\nvertices = [[0.0, 0.0], [3.0, 1.0], [3.0, 0.0], [0.0, 2.0]]", ""), None, vec![], 2, vec!["domain.part[0].vertices", "crosses itself"]),
+        ("open-stl", shaped3("[[domain.part]]\nshape = \"stl\"\nfile = \"open.stl\""), None, vec![], 2, vec!["open.stl", "not closed"]),
+        ("empty-stl", shaped3("[[domain.part]]\nshape = \"stl\"\nfile = \"empty.stl\""), None, vec![], 2, vec!["empty.stl"]),
+        ("missing-geojson", shaped("[[domain.part]]\nshape = \"polygon\"\nfile = \"nowhere.geojson\"", ""), None, vec![], 2, vec!["nowhere.geojson"]),
+        ("line-geojson", shaped("[[domain.part]]\nshape = \"polygon\"\nfile = \"line.geojson\"", ""), None, vec![], 2, vec!["LineString is not a region"]),
     ];
     for (name, ..) in &cases {
         let _ = std::fs::remove_dir_all(scratch(name));
     }
+    // a tetrahedron without one face; an STL with no triangles; a GeoJSON line
+    let facet = |v: [[f64; 3]; 3]| {
+        let p: Vec<String> = v
+            .iter()
+            .map(|p| format!("    vertex {} {} {}", p[0], p[1], p[2]))
+            .collect();
+        format!(
+            "  facet normal 0 0 0\n   outer loop\n{}\n   endloop\n  endfacet\n",
+            p.join("\n")
+        )
+    };
+    let (o, a, b, c) = (
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    );
+    let open = format!(
+        "solid open\n{}{}{}endsolid open\n",
+        facet([o, b, a]),
+        facet([o, a, c]),
+        facet([a, b, c])
+    );
+    std::fs::write(scratch("open-stl").join("open.stl"), open).unwrap();
+    std::fs::write(
+        scratch("empty-stl").join("empty.stl"),
+        "solid empty\nendsolid empty\n",
+    )
+    .unwrap();
+    std::fs::write(
+        scratch("line-geojson").join("line.geojson"),
+        r#"{"type": "LineString", "coordinates": [[0, 0], [1, 1]]}"#,
+    )
+    .unwrap();
     let names: Vec<&str> = cases.iter().map(|c| c.0).collect();
     assert_refused(
         cases

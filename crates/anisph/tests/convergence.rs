@@ -238,6 +238,13 @@ fn shaped_2d_cases_are_second_order_and_their_volumes_fill_the_domain() {
     assert_shaped("l_shape_2d", shaped_case::<2>("l_shape_2d", 0.75));
     let plate = 2.0 - PI * 0.04 - PI * 0.3 * 0.15;
     assert_shaped("plate_holes_2d", shaped_case::<2>("plate_holes_2d", plate));
+    // the GeoJSON plate: its holes are 128-gons, of area (m/2) a b sin(2 pi/m)
+    let gon = 64.0 * (2.0 * PI / 128.0).sin();
+    let plate = 2.0 - gon * 0.04 - gon * 0.3 * 0.15;
+    assert_shaped(
+        "plate_geojson_2d",
+        shaped_case::<2>("plate_geojson_2d", plate),
+    );
 }
 
 #[test]

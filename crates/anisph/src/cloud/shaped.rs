@@ -169,7 +169,10 @@ fn inner_lattice<const D: usize>(
             clear.then(|| LatticeParticle {
                 position,
                 node,
-                deep: geometry.distance(&node) < -DEEP * dx,
+                deep: match position == node {
+                    true => phi,
+                    false => geometry.distance(&node),
+                } < -DEEP * dx,
             })
         })
         .collect())
@@ -259,9 +262,16 @@ fn layer_volumes<const D: usize>(
                     ck
                 });
                 let centre: Point<D> = std::array::from_fn(|k| min[k] + c[k] as f64 * dx);
-                if deep.contains(&c) || geometry.distance(&centre) > dx {
+                if deep.contains(&c) {
                     return shares;
                 }
+                let phi = geometry.distance(&centre);
+                if phi > dx {
+                    return shares;
+                }
+                // the cell's half-diagonal is sqrt(D)/2 dx: farther inside, no sample is outside
+                // (with a margin for the estimated distances of ellipsoids and formulas)
+                let whole = phi < -0.75 * (D as f64).sqrt() * dx;
                 // the particles of the cells one step away: every particle within REACH of a
                 // sample of this cell
                 let candidates: Vec<usize> = neighbourhood(&c, 1)
@@ -276,7 +286,7 @@ fn layer_volumes<const D: usize>(
                         rest /= per_axis;
                         centre[k] + (j as f64 + 0.5) * sub - 0.5 * dx
                     });
-                    if geometry.distance(&x) >= 0.0 {
+                    if !whole && geometry.distance(&x) >= 0.0 {
                         continue;
                     }
                     let near = closest(&candidates, layer, &x)

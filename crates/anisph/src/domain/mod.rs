@@ -7,8 +7,11 @@
 //! ellipsoid and a formula) and the samples of its boundary at a spacing $\Delta x$ with their
 //! outward normals, their surface measure and their part ([`Geometry::boundary`]).
 
+pub mod files;
+mod polygon;
 mod shapes;
 
+pub use polygon::{Polygon, Surface};
 pub use shapes::Shape;
 
 use crate::error::{Error, Result};
@@ -50,6 +53,9 @@ struct Part<const D: usize> {
     shape: Shape<D>,
     operation: Operation,
     name: usize,
+    /// The shape's bounding box, for a polygon, a surface or a formula (whose distances cost a
+    /// tree search or a formula): outside it, its distance is at least the box's.
+    costly_bounds: Option<Aabb<D>>,
 }
 
 /// A boundary sample: a point on $\partial\Omega$ with its outward unit normal, the surface
@@ -120,6 +126,10 @@ impl<const D: usize> Geometry<D> {
         let parts: Vec<Part<D>> = parts
             .into_iter()
             .map(|(shape, operation, name)| Part {
+                costly_bounds: match shape {
+                    Shape::Polygon(_) | Shape::Mesh(_) | Shape::Implicit { .. } => shape.bounds(),
+                    _ => None,
+                },
                 shape,
                 operation,
                 name: index(name),
@@ -176,11 +186,14 @@ impl<const D: usize> Geometry<D> {
     pub fn distance(&self, x: &Point<D>) -> f64 {
         let mut phi = self.parts[0].shape.distance(x);
         for p in &self.parts[1..] {
-            let q = p.shape.distance(x);
+            // a union or difference with a costly part far from x is decided by its box
+            let far = p.costly_bounds.as_ref().map_or(0.0, |b| outside(b, x));
             phi = match p.operation {
-                Operation::Union => phi.min(q),
-                Operation::Difference => phi.max(-q),
-                Operation::Intersection => phi.max(q),
+                Operation::Union if far >= phi => phi,
+                Operation::Difference if -far <= phi => phi,
+                Operation::Union => phi.min(p.shape.distance(x)),
+                Operation::Difference => phi.max(-p.shape.distance(x)),
+                Operation::Intersection => phi.max(p.shape.distance(x)),
             };
         }
         phi
@@ -235,6 +248,13 @@ impl<const D: usize> Geometry<D> {
         let outside = tilts.into_iter().any(|t| probe(1.0, t) > 0.0);
         inside && outside
     }
+}
+
+/// The distance from `x` to the box `b` (0 inside it).
+fn outside<const D: usize>(b: &Aabb<D>, x: &Point<D>) -> f64 {
+    norm::<D>(&std::array::from_fn(|k| {
+        (b.min[k] - x[k]).max(x[k] - b.max[k]).max(0.0)
+    }))
 }
 
 /// The bounding box of the parts applied in order (half-spaces and intersections clip).
@@ -499,6 +519,96 @@ mod tests {
         let cap = |x: &Point<3>| x[2].abs() == 1.0 && x[0].hypot(x[1]) < 0.5 - 1e-9;
         let (e, n) = worst_normal(&one(cyl), 0.1, cap, |x| [0.0, 0.0, x[2].signum()]);
         assert!(e < 1e-12 && n > 50, "cylinder caps: {e} over {n}");
+    }
+
+    #[test]
+    fn polygons_and_surfaces_from_files_have_their_edges_and_facets_normals() {
+        let shipped = |f: &str| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../cases/geometry")
+                .join(f)
+        };
+        // the GeoJSON plate: samples on edges carry the edge's outward normal
+        let plate = files::read_polygon(&shipped("plate_holes.geojson")).unwrap();
+        let g = one(Shape::polygon(Arc::new(plate)).unwrap());
+        assert!(
+            g.distance(&[0.5, 0.5]) > 0.0
+                && g.distance(&[1.0, 0.5]) < 0.0
+                && g.distance(&[1.4, 0.5]) > 0.0
+        );
+        let b = g.boundary(0.02);
+        for s in &b {
+            let [x, y] = s.position;
+            let on_outline = x == 0.0 || x == 2.0 || y == 0.0 || y == 1.0;
+            let corner = (x == 0.0 || x == 2.0) && (y == 0.0 || y == 1.0);
+            if on_outline && !corner {
+                let n = if x == 0.0 {
+                    [-1.0, 0.0]
+                } else if x == 2.0 {
+                    [1.0, 0.0]
+                } else if y == 0.0 {
+                    [0.0, -1.0]
+                } else {
+                    [0.0, 1.0]
+                };
+                assert_eq!(s.normal, n, "{:?}", s.position);
+            }
+            // a step along the normal leaves the domain, a step back enters it
+            let step = |t: f64| [x + t * s.normal[0], y + t * s.normal[1]];
+            assert!(
+                g.distance(&step(1e-6)) > 0.0 && g.distance(&step(-1e-6)) < 0.0,
+                "{:?}",
+                s.position
+            );
+        }
+        // the STL bore: every sample's normal is its facet's, horizontal on the side
+        let bore = files::read_stl(&shipped("bore.stl")).unwrap();
+        let g = one(Shape::mesh(Arc::new(bore)).unwrap());
+        assert!(g.distance(&[0.5, 0.5, 0.5]) < 0.0 && g.distance(&[0.9, 0.5, 0.5]) > 0.0);
+        let b = g.boundary(0.05);
+        let side: Vec<_> = b
+            .iter()
+            .filter(|s| s.position[2] > -0.5 + 1e-6 && s.position[2] < 1.5 - 1e-6)
+            .collect();
+        assert!(side.len() > 500);
+        for s in side {
+            let r = [s.position[0] - 0.5, s.position[1] - 0.5];
+            let radial = r.map(|v| v / r[0].hypot(r[1]));
+            // a facet's normal is within half a facet's angle (pi/128) of the radial direction
+            assert!(s.normal[2].abs() < 1e-6, "{:?}", s.normal);
+            let cos = radial[0] * s.normal[0] + radial[1] * s.normal[1];
+            assert!(cos > (std::f64::consts::PI / 128.0).cos() - 1e-6, "{cos}");
+        }
+    }
+
+    #[test]
+    fn bad_polygons_and_surfaces_are_errors() {
+        let bowtie = vec![[0.0, 0.0], [3.0, 1.0], [3.0, 0.0], [0.0, 2.0]];
+        let e = Polygon::new(vec![(bowtie, vec![])]).unwrap_err();
+        assert!(e.to_string().contains("crosses itself"), "{e}");
+        let square = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let outside = vec![[2.0, 2.0], [3.0, 2.0], [3.0, 3.0]];
+        let e = Polygon::new(vec![(square.clone(), vec![outside])]).unwrap_err();
+        assert!(e.to_string().contains("not inside"), "{e}");
+        let e = Polygon::new(vec![(vec![[0.0, 0.0], [1.0, 0.0]], vec![])]).unwrap_err();
+        assert!(e.to_string().contains("at least 3"), "{e}");
+        // a tetrahedron, then without one face
+        let v = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let t = vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]];
+        assert!(Surface::new(v.clone(), t.clone(), "t").is_ok());
+        let e = Surface::new(v.clone(), t[..3].to_vec(), "t").unwrap_err();
+        assert!(e.to_string().contains("not closed"), "{e}");
+        let e = Surface::new(v.clone(), vec![], "t").unwrap_err();
+        assert!(e.to_string().contains("no triangles"), "{e}");
+        let mut flipped = t.clone();
+        flipped[0] = [0, 1, 2];
+        let e = Surface::new(v, flipped, "t").unwrap_err();
+        assert!(e.to_string().contains("consistently oriented"), "{e}");
     }
 
     #[test]

@@ -45,6 +45,10 @@ pub enum Shape<const D: usize> {
         /// Outward unit normal.
         normal: Vector<D>,
     },
+    /// A 2D polygon region (holes allowed), from vertices, CSV or GeoJSON.
+    Polygon(Arc<super::polygon::Polygon>),
+    /// A region bounded by a closed triangle surface (3D, from STL).
+    Mesh(Arc<super::polygon::Surface>),
     /// $\{x : f(x) < 0\}$ inside a given box.
     Implicit {
         /// $f$.
@@ -126,6 +130,31 @@ impl<const D: usize> Shape<D> {
         })
     }
 
+    /// A polygon region (2D only).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] outside 2D.
+    pub fn polygon(p: Arc<super::polygon::Polygon>) -> Result<Self> {
+        match D {
+            2 => Ok(Shape::Polygon(p)),
+            _ => Err(Error::parameter("shape", "a polygon is 2D; in 3D use stl")),
+        }
+    }
+
+    /// A region bounded by a closed triangle surface (3D only).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] outside 3D.
+    pub fn mesh(m: Arc<super::polygon::Surface>) -> Result<Self> {
+        match D {
+            3 => Ok(Shape::Mesh(m)),
+            _ => Err(Error::parameter(
+                "shape",
+                "an STL surface is 3D; in 2D use a polygon",
+            )),
+        }
+    }
+
     /// The shape's name in case files.
     pub fn name(&self) -> &'static str {
         match self {
@@ -134,6 +163,8 @@ impl<const D: usize> Shape<D> {
             Shape::Ellipsoid { .. } => "ellipsoid",
             Shape::Cylinder { .. } => "cylinder",
             Shape::HalfSpace { .. } => "half-space",
+            Shape::Polygon(_) => "polygon",
+            Shape::Mesh(_) => "stl",
             Shape::Implicit { .. } => "sdf",
         }
     }
@@ -152,6 +183,20 @@ impl<const D: usize> Shape<D> {
                 min: std::array::from_fn(|k| from[k].min(to[k]) - radius),
                 max: std::array::from_fn(|k| from[k].max(to[k]) + radius),
             }),
+            Shape::Polygon(p) => {
+                let (lo, hi) = p.bounds();
+                Some(Aabb {
+                    min: std::array::from_fn(|k| lo[k]),
+                    max: std::array::from_fn(|k| hi[k]),
+                })
+            }
+            Shape::Mesh(m) => {
+                let (lo, hi) = m.bounds();
+                Some(Aabb {
+                    min: std::array::from_fn(|k| lo[k]),
+                    max: std::array::from_fn(|k| hi[k]),
+                })
+            }
             Shape::HalfSpace { .. } => None,
         }
     }
@@ -193,6 +238,8 @@ impl<const D: usize> Shape<D> {
                 norm(&q.map(|v| v.max(0.0))) + q[0].max(q[1]).min(0.0)
             }
             Shape::HalfSpace { point, normal } => dot(&sub(x, point), normal),
+            Shape::Polygon(p) => p.distance([x[0], x[1]]),
+            Shape::Mesh(m) => m.distance([x[0], x[1], x[2]]),
             Shape::Implicit {
                 value, gradient, ..
             } => {
@@ -211,6 +258,8 @@ impl<const D: usize> Shape<D> {
             Shape::Ellipsoid { centre, semi_axes } => ellipsoid_surface(centre, semi_axes, dx),
             Shape::Cylinder { from, to, radius } => cylinder_surface(from, to, *radius, dx),
             Shape::HalfSpace { point, normal } => plane_surface(point, normal, domain, dx),
+            Shape::Polygon(p) => in_dimension(p.samples(dx)),
+            Shape::Mesh(m) => in_dimension(m.samples(dx)),
             Shape::Implicit {
                 value,
                 gradient,
@@ -218,6 +267,22 @@ impl<const D: usize> Shape<D> {
             } => implicit_surface(value, gradient, bounds, dx),
         }
     }
+}
+
+/// Samples computed in dimension `E` (the shape's, which is `D`) as `D`-arrays.
+fn in_dimension<const D: usize, const E: usize>(
+    samples: Vec<([f64; E], [f64; E], f64)>,
+) -> Vec<(Point<D>, Vector<D>, f64)> {
+    samples
+        .into_iter()
+        .map(|(x, n, a)| {
+            (
+                std::array::from_fn(|k| x[k]),
+                std::array::from_fn(|k| n[k]),
+                a,
+            )
+        })
+        .collect()
 }
 
 fn sub<const D: usize>(a: &Point<D>, b: &Point<D>) -> Vector<D> {

@@ -45,6 +45,8 @@ enum ShapeDesc {
         min: Vec<f64>,
         max: Vec<f64>,
     },
+    Polygon(Arc<crate::domain::Polygon>),
+    Mesh(Arc<crate::domain::Surface>),
 }
 
 /// A shaped domain as read.
@@ -98,6 +100,8 @@ fn shape<const D: usize>(s: &ShapeDesc) -> Result<Shape<D>> {
             Shape::cylinder(array(from), array(to), *radius)?
         }
         ShapeDesc::HalfSpace { point, normal } => Shape::half_space(array(point), array(normal))?,
+        ShapeDesc::Polygon(p) => Shape::polygon(p.clone())?,
+        ShapeDesc::Mesh(m) => Shape::mesh(m.clone())?,
         ShapeDesc::Implicit { sdf, min, max } => {
             let value = sdf.compile();
             let gradient: Vec<_> = (0..D).map(|k| sdf.derivative(k).compile()).collect();
@@ -194,6 +198,8 @@ fn read_shape(at: &Parsing, key: &str, p: &PartSpec) -> Result<ShapeDesc> {
         ("point", p.point.is_some()),
         ("normal", p.normal.is_some()),
         ("sdf", p.sdf.is_some()),
+        ("vertices", p.vertices.is_some()),
+        ("file", p.file.is_some()),
     ];
     let takes: &[&str] = match p.shape.as_str() {
         "box" => &["min", "max"],
@@ -202,10 +208,13 @@ fn read_shape(at: &Parsing, key: &str, p: &PartSpec) -> Result<ShapeDesc> {
         "cylinder" => &["from", "to", "radius"],
         "half-space" => &["point", "normal"],
         "sdf" => &["sdf", "min", "max"],
+        "polygon" if p.file.is_some() => &["file"],
+        "polygon" => &["vertices"],
+        "stl" => &["file"],
         other => {
             return Err(at.error(
                 &format!("{key}.shape"),
-                format!("`{other}`: expected box, ball (disk), ellipsoid (ellipse), cylinder, half-space or sdf"),
+                format!("`{other}`: expected box, ball (disk), ellipsoid (ellipse), cylinder, half-space, sdf, polygon or stl"),
             ))
         }
     };
@@ -263,10 +272,49 @@ fn read_shape(at: &Parsing, key: &str, p: &PartSpec) -> Result<ShapeDesc> {
             point: coords("point", &p.point)?,
             normal: coords("normal", &p.normal)?,
         },
+        "polygon" | "stl" => read_file_shape(at, key, p)?,
         _ => ShapeDesc::Implicit {
             sdf: at.formula(&format!("{key}.sdf"), p.sdf.as_deref().unwrap_or(""))?,
             min: coords("min", &p.min)?,
             max: coords("max", &p.max)?,
         },
     })
+}
+
+/// A polygon (its `vertices`, or a `.csv`/`.geojson` file) or an STL surface; files are
+/// relative to the case.
+fn read_file_shape(at: &Parsing, key: &str, p: &PartSpec) -> Result<ShapeDesc> {
+    let base = std::path::Path::new(at.source)
+        .parent()
+        .unwrap_or(std::path::Path::new(""));
+    let located = |e: crate::Error| match e {
+        crate::Error::Config { location, message } => {
+            at.error(&format!("{key}.file"), format!("{location}: {message}"))
+        }
+        crate::Error::InvalidParameter { name, message } => {
+            at.error(&format!("{key}.vertices"), format!("{name}: {message}"))
+        }
+        other => at.error(&format!("{key}.file"), other.to_string()),
+    };
+    match (p.shape.as_str(), &p.file, &p.vertices) {
+        ("stl", Some(f), _) => Ok(ShapeDesc::Mesh(Arc::new(
+            crate::domain::files::read_stl(&base.join(f)).map_err(located)?,
+        ))),
+        (_, Some(f), _) => Ok(ShapeDesc::Polygon(Arc::new(
+            crate::domain::files::read_polygon(&base.join(f)).map_err(located)?,
+        ))),
+        (_, None, Some(v)) => {
+            if let Some(bad) = v.iter().find(|v| v.len() != 2) {
+                return Err(at.error(
+                    &format!("{key}.vertices"),
+                    format!("each vertex is [x, y], got {bad:?}"),
+                ));
+            }
+            let ring = v.iter().map(|v| [v[0], v[1]]).collect();
+            Ok(ShapeDesc::Polygon(Arc::new(
+                crate::domain::Polygon::new(vec![(ring, Vec::new())]).map_err(located)?,
+            )))
+        }
+        _ => unreachable!("the keys were checked"),
+    }
 }

@@ -84,6 +84,8 @@ pub(super) struct PartSpec {
     pub(super) point: Option<Vec<f64>>,
     pub(super) normal: Option<Vec<f64>>,
     pub(super) sdf: Option<String>,
+    pub(super) vertices: Option<Vec<Vec<f64>>>,
+    pub(super) file: Option<String>,
 }
 
 /// `[[domain.label]]`: boundary particles where `where` holds get `name`.

@@ -1,0 +1,165 @@
+//! Geometry files: a polygon's vertices as CSV (`x,y` per line; a blank line starts a hole),
+//! GeoJSON (`Polygon`, `MultiPolygon`, and features or collections of them; the first ring of a
+//! polygon is its outline, the others its holes), and STL surfaces (ASCII and binary).
+
+use super::polygon::{Polygon, PolygonRings, Surface};
+use crate::error::{Error, Result};
+use std::path::Path;
+
+fn bad(path: &Path, message: impl Into<String>) -> Error {
+    Error::Config {
+        location: path.display().to_string(),
+        message: message.into(),
+    }
+}
+
+/// Reads a polygon region from `.csv` or `.geojson`/`.json`.
+///
+/// # Errors
+/// [`Error::Io`] if it cannot be read; [`Error::Config`] naming the file for anything wrong
+/// in it (a value that is not a number, no polygon, a ring that crosses itself, ...).
+pub fn read_polygon(path: &Path) -> Result<Polygon> {
+    let text = std::fs::read_to_string(path).map_err(|cause| Error::io(path, cause))?;
+    let rings = match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => vec![csv_rings(&text, path)?],
+        Some("geojson" | "json") => geojson_polygons(&text, path)?,
+        _ => {
+            return Err(bad(
+                path,
+                "a polygon file is .csv (x,y per line) or .geojson",
+            ))
+        }
+    };
+    Polygon::new(rings).map_err(|e| bad(path, e.to_string()))
+}
+
+/// The rings of a CSV polygon: an optional `x,y` header, one vertex per line, a blank line
+/// between the outline and each hole.
+fn csv_rings(text: &str, path: &Path) -> Result<PolygonRings> {
+    let mut rings: Vec<Vec<[f64; 2]>> = vec![Vec::new()];
+    for (k, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            if !rings.last().is_some_and(Vec::is_empty) {
+                rings.push(Vec::new());
+            }
+            continue;
+        }
+        if k == 0 && line.replace(' ', "") == "x,y" {
+            continue;
+        }
+        let v: Vec<&str> = line.split(',').map(str::trim).collect();
+        let num = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite());
+        match (
+            v.len(),
+            v.first().and_then(|s| num(s)),
+            v.get(1).and_then(|s| num(s)),
+        ) {
+            (2, Some(x), Some(y)) => rings.last_mut().expect("a ring").push([x, y]),
+            _ => {
+                return Err(Error::Config {
+                    location: format!("{}:{}", path.display(), k + 1),
+                    message: format!("`{line}`: expected two numbers x,y"),
+                })
+            }
+        }
+    }
+    rings.retain(|r| !r.is_empty());
+    if rings.is_empty() {
+        return Err(bad(path, "no vertices"));
+    }
+    let outer = rings.remove(0);
+    Ok((outer, rings))
+}
+
+fn geojson_polygons(text: &str, path: &Path) -> Result<Vec<PolygonRings>> {
+    use geojson::{GeoJson, GeometryValue};
+    let json: GeoJson = text
+        .parse()
+        .map_err(|e| bad(path, format!("not GeoJSON: {e}")))?;
+    let geometries: Vec<geojson::Geometry> = match json {
+        GeoJson::Geometry(g) => vec![g],
+        GeoJson::Feature(f) => f.geometry.into_iter().collect(),
+        GeoJson::FeatureCollection(c) => {
+            c.features.into_iter().filter_map(|f| f.geometry).collect()
+        }
+    };
+    let mut polygons = Vec::new();
+    let ring = |r: &Vec<geojson::Position>| -> Vec<[f64; 2]> {
+        r.iter()
+            .map(|p| [p[0], p.as_slice().get(1).copied().unwrap_or(f64::NAN)])
+            .collect()
+    };
+    let mut push = |p: &Vec<Vec<geojson::Position>>| {
+        if let Some((outer, holes)) = p.split_first() {
+            polygons.push((ring(outer), holes.iter().map(ring).collect()));
+        }
+    };
+    for g in &geometries {
+        match &g.value {
+            GeometryValue::Polygon { coordinates } => push(coordinates),
+            GeometryValue::MultiPolygon { coordinates } => coordinates.iter().for_each(&mut push),
+            other => {
+                return Err(bad(
+                    path,
+                    format!(
+                        "a {} is not a region: expected Polygon or MultiPolygon",
+                        other.type_name()
+                    ),
+                ))
+            }
+        }
+    }
+    if polygons.is_empty() {
+        return Err(bad(path, "no Polygon in the file"));
+    }
+    Ok(polygons)
+}
+
+/// Reads a closed triangle surface from an STL file (ASCII or binary).
+///
+/// # Errors
+/// [`Error::Io`] if it cannot be read; [`Error::Config`] naming the file if it is not STL, is
+/// empty, or is not a closed, consistently oriented surface.
+pub fn read_stl(path: &Path) -> Result<Surface> {
+    let mut file = std::fs::File::open(path).map_err(|cause| Error::io(path, cause))?;
+    let mesh =
+        stl_io::read_stl(&mut file).map_err(|e| bad(path, format!("not an STL file: {e}")))?;
+    let vertices: Vec<[f64; 3]> = mesh
+        .vertices
+        .iter()
+        .map(|v| [f64::from(v[0]), f64::from(v[1]), f64::from(v[2])])
+        .collect();
+    let triangles: Vec<[usize; 3]> = mesh.faces.iter().map(|f| f.vertices).collect();
+    Surface::new(vertices, triangles, "stl").map_err(|e| bad(path, e.to_string()))
+}
+
+/// Writes a closed triangle surface as binary STL (for the shipped cases and the tests).
+///
+/// # Errors
+/// [`Error::Io`] naming the path.
+pub fn write_stl(path: &Path, vertices: &[[f64; 3]], triangles: &[[usize; 3]]) -> Result<()> {
+    let tris: Vec<stl_io::Triangle> = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| vertices[i]);
+            let (u, v) = (
+                [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+                [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+            );
+            let n = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            let f = |p: [f64; 3]| stl_io::Vertex::new(p.map(|x| x as f32));
+            stl_io::Triangle {
+                normal: stl_io::Normal::new(n.map(|x| (x / l) as f32)),
+                vertices: [f(a), f(b), f(c)],
+            }
+        })
+        .collect();
+    let mut file = std::fs::File::create(path).map_err(|cause| Error::io(path, cause))?;
+    stl_io::write_stl(&mut file, tris.iter()).map_err(|cause| Error::io(path, cause))
+}
