@@ -1,6 +1,7 @@
 //! A stable-toolchain fuzzer for the input readers: byte-level mutations of a corpus of valid
-//! inputs (the shipped cases, point files in CSV and VTU, formulas) fed to the case reader, the
-//! formula parser, evaluator and differentiator, and the point readers; every input must give a
+//! inputs (the shipped cases, point files in CSV and VTU, formulas, geometry files) fed to the
+//! case reader, the formula parser, evaluator and differentiator, the point readers and the
+//! polygon (CSV, GeoJSON) and STL (ASCII, binary) readers; every input must give a
 //! value or an error, never a panic. Valid mutated cases are also discretised and solved on a
 //! small cloud now and then.
 //!
@@ -15,7 +16,7 @@ use anisph::problem::expr::Expr;
 use rand::{Rng, SeedableRng};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-const CASES: [&str; 9] = [
+const CASES: [&str; 15] = [
     include_str!("../../../cases/deck_2d.toml"),
     include_str!("../../../cases/cube_3d.toml"),
     include_str!("../../../cases/rotated_aniso_2d.toml"),
@@ -25,7 +26,20 @@ const CASES: [&str; 9] = [
     include_str!("../../../cases/two_layer_2d.toml"),
     include_str!("../../../cases/lognormal_2d.toml"),
     include_str!("../../../cases/heterogeneous_2d.toml"),
+    include_str!("../../../cases/disk_2d.toml"),
+    include_str!("../../../cases/annulus_2d.toml"),
+    include_str!("../../../cases/l_shape_2d.toml"),
+    include_str!("../../../cases/plate_holes_2d.toml"),
+    include_str!("../../../cases/ball_3d.toml"),
+    include_str!("../../../cases/cube_bore_3d.toml"),
 ];
+
+/// Geometry files: the shipped GeoJSON plate, a CSV polygon with a hole, an ASCII STL
+/// tetrahedron, and the shipped binary STL.
+const GEOJSON: &str = include_str!("../../../cases/geometry/plate_holes.geojson");
+const POLYGON_CSV: &str = "x,y\n0,0\n2,0\n2,1\n0,1\n\n0.5,0.4\n0.7,0.5\n0.5,0.6\n";
+const STL_ASCII: &str = "solid t\n facet normal 0 0 -1\n  outer loop\n   vertex 0 0 0\n   vertex 0 1 0\n   vertex 1 0 0\n  endloop\n endfacet\n facet normal 0 -1 0\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n   vertex 0 0 1\n  endloop\n endfacet\n facet normal 1 1 1\n  outer loop\n   vertex 1 0 0\n   vertex 0 1 0\n   vertex 0 0 1\n  endloop\n endfacet\n facet normal -1 0 0\n  outer loop\n   vertex 0 0 0\n   vertex 0 0 1\n   vertex 0 1 0\n  endloop\n endfacet\nendsolid t\n";
+const STL_BINARY: &[u8] = include_bytes!("../../../cases/geometry/bore.stl");
 
 const FORMULAS: [&str; 8] = [
     "sin(pi*x)*cosh(y) + x*y^2",
@@ -171,6 +185,44 @@ fn points_target(text: &str) {
     let _ = read_points_str::<3>(text, "fuzz.csv", 1.3);
 }
 
+fn geometry_target(kind: &str, bytes: &[u8]) {
+    use anisph::domain::files::{polygon_from_csv, polygon_from_geojson, surface_from_stl};
+    let name = std::path::Path::new("fuzz");
+    let text = String::from_utf8_lossy(bytes);
+    let polygon = match kind {
+        "geojson" => polygon_from_geojson(&text, name).ok(),
+        "polygon" => polygon_from_csv(&text, name).ok(),
+        _ => None,
+    };
+    if let Some(p) = polygon {
+        let _ = p.distance([0.5, 0.5]);
+        // a spacing from the size, as a domain's is (50 cells along the longest side)
+        let (lo, hi) = p.bounds();
+        let dx = (hi[0] - lo[0]).max(hi[1] - lo[1]) / 50.0;
+        if dx.is_finite() && dx > 0.0 {
+            let _ = p.samples(dx);
+        }
+    }
+    if kind == "stl" {
+        if let Ok(s) = surface_from_stl(bytes, name) {
+            let _ = s.distance([0.5, 0.5, 0.5]);
+        }
+    }
+}
+
+/// `seed` with a few bytes changed, and now and then cut short (a binary file's mutations).
+fn flip_bytes(rng: &mut impl Rng, seed: &[u8]) -> Vec<u8> {
+    let mut b = seed.to_vec();
+    for _ in 0..rng.random_range(1..8) {
+        let i = rng.random_range(0..b.len());
+        b[i] = rng.random();
+    }
+    if rng.random_bool(0.1) {
+        b.truncate(rng.random_range(0..b.len()));
+    }
+    b
+}
+
 fn vtu_target(text: &str) {
     if let Ok(csv) = vtu_points_as_csv(text, "fuzz.vtu", 2) {
         let _ = read_points_str::<2>(&csv, "fuzz.vtu", 1.3);
@@ -185,7 +237,26 @@ fn fuzz(executions: usize, seed: u64) -> Vec<(String, String)> {
     let quiet = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     for k in 0..executions {
-        let (target, input): (&str, String) = match k % 4 {
+        if k % 5 == 4 {
+            let (kind, bytes) = match (k / 5) % 4 {
+                0 => (
+                    "geojson",
+                    mutate(&mut rng, GEOJSON, POLYGON_CSV).into_bytes(),
+                ),
+                1 => (
+                    "polygon",
+                    mutate(&mut rng, POLYGON_CSV, POLYGON_CSV).into_bytes(),
+                ),
+                2 => ("stl", mutate(&mut rng, STL_ASCII, STL_ASCII).into_bytes()),
+                _ => ("stl", flip_bytes(&mut rng, STL_BINARY)),
+            };
+            if catch_unwind(AssertUnwindSafe(|| geometry_target(kind, &bytes))).is_err() {
+                let shown = String::from_utf8_lossy(&bytes[..bytes.len().min(2000)]).into_owned();
+                crashes.push((kind.to_string(), shown));
+            }
+            continue;
+        }
+        let (target, input): (&str, String) = match k % 5 {
             0 => {
                 let s = CASES[rng.random_range(0..CASES.len())];
                 let o = CASES[rng.random_range(0..CASES.len())];

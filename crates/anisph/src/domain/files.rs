@@ -20,17 +20,30 @@ fn bad(path: &Path, message: impl Into<String>) -> Error {
 /// in it (a value that is not a number, no polygon, a ring that crosses itself, ...).
 pub fn read_polygon(path: &Path) -> Result<Polygon> {
     let text = std::fs::read_to_string(path).map_err(|cause| Error::io(path, cause))?;
-    let rings = match path.extension().and_then(|e| e.to_str()) {
-        Some("csv") => vec![csv_rings(&text, path)?],
-        Some("geojson" | "json") => geojson_polygons(&text, path)?,
-        _ => {
-            return Err(bad(
-                path,
-                "a polygon file is .csv (x,y per line) or .geojson",
-            ))
-        }
-    };
-    Polygon::new(rings).map_err(|e| bad(path, e.to_string()))
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => polygon_from_csv(&text, path),
+        Some("geojson" | "json") => polygon_from_geojson(&text, path),
+        _ => Err(bad(
+            path,
+            "a polygon file is .csv (x,y per line) or .geojson",
+        )),
+    }
+}
+
+/// A polygon from the text of a CSV file; `path` names it in errors.
+///
+/// # Errors
+/// As [`read_polygon`].
+pub fn polygon_from_csv(text: &str, path: &Path) -> Result<Polygon> {
+    Polygon::new(vec![csv_rings(text, path)?]).map_err(|e| bad(path, e.to_string()))
+}
+
+/// A polygon region from the text of a GeoJSON file; `path` names it in errors.
+///
+/// # Errors
+/// As [`read_polygon`].
+pub fn polygon_from_geojson(text: &str, path: &Path) -> Result<Polygon> {
+    Polygon::new(geojson_polygons(text, path)?).map_err(|e| bad(path, e.to_string()))
 }
 
 /// The rings of a CSV polygon: an optional `x,y` header, one vertex per line, a blank line
@@ -87,7 +100,11 @@ fn geojson_polygons(text: &str, path: &Path) -> Result<Vec<PolygonRings>> {
     let mut polygons = Vec::new();
     let ring = |r: &Vec<geojson::Position>| -> Vec<[f64; 2]> {
         r.iter()
-            .map(|p| [p[0], p.as_slice().get(1).copied().unwrap_or(f64::NAN)])
+            .map(|p| {
+                // a position without x or y is a vertex that is not finite
+                let c = |k: usize| p.as_slice().get(k).copied().unwrap_or(f64::NAN);
+                [c(0), c(1)]
+            })
             .collect()
     };
     let mut push = |p: &Vec<Vec<geojson::Position>>| {
@@ -122,9 +139,18 @@ fn geojson_polygons(text: &str, path: &Path) -> Result<Vec<PolygonRings>> {
 /// [`Error::Io`] if it cannot be read; [`Error::Config`] naming the file if it is not STL, is
 /// empty, or is not a closed, consistently oriented surface.
 pub fn read_stl(path: &Path) -> Result<Surface> {
-    let mut file = std::fs::File::open(path).map_err(|cause| Error::io(path, cause))?;
+    let bytes = std::fs::read(path).map_err(|cause| Error::io(path, cause))?;
+    surface_from_stl(&bytes, path)
+}
+
+/// A closed triangle surface from the bytes of an STL file; `path` names it in errors.
+///
+/// # Errors
+/// As [`read_stl`].
+pub fn surface_from_stl(bytes: &[u8], path: &Path) -> Result<Surface> {
+    let mut reader = std::io::Cursor::new(bytes);
     let mesh =
-        stl_io::read_stl(&mut file).map_err(|e| bad(path, format!("not an STL file: {e}")))?;
+        stl_io::read_stl(&mut reader).map_err(|e| bad(path, format!("not an STL file: {e}")))?;
     let vertices: Vec<[f64; 3]> = mesh
         .vertices
         .iter()

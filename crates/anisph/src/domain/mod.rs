@@ -583,6 +583,10 @@ mod tests {
 
     #[test]
     fn bad_polygons_and_surfaces_are_errors() {
+        // found by the fuzzer: an empty position indexed out of bounds
+        let text = r#"{"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [], [0, 0]]]}"#;
+        let e = files::polygon_from_geojson(text, std::path::Path::new("p.geojson")).unwrap_err();
+        assert!(e.to_string().contains("not finite"), "{e}");
         let bowtie = vec![[0.0, 0.0], [3.0, 1.0], [3.0, 0.0], [0.0, 2.0]];
         let e = Polygon::new(vec![(bowtie, vec![])]).unwrap_err();
         assert!(e.to_string().contains("crosses itself"), "{e}");

@@ -32,6 +32,8 @@ struct Ring {
 
 impl Ring {
     fn new(mut vertices: Vec<[f64; 2]>, what: &str) -> Result<Self> {
+        // a repeated vertex (the closing one included) is not an edge
+        vertices.dedup();
         if vertices.len() > 1 && vertices.first() == vertices.last() {
             vertices.pop();
         }
