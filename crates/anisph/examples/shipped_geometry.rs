@@ -2,7 +2,8 @@
 //! 2 × 1 plate with a circular and an elliptical hole, 128-gons) and `cases/geometry/bore.stl`
 //! (a cylinder of radius 0.2 along z through the unit cube, 128 facets around, binary STL).
 //! `cargo run --release -p anisph --example shipped_geometry -- [DIR]` (default
-//! `cases/geometry`); a test checks that the shipped files are what this writes.
+//! `cases/geometry`). The tests read the shipped files (normals, volumes, convergence), not
+//! this program's output: run it again after changing it, and commit what it writes.
 
 use std::f64::consts::PI;
 
