@@ -30,6 +30,28 @@ pub fn sub<const D: usize>(b: &Point<D>, a: &Point<D>) -> Vector<D> {
     std::array::from_fn(|k| b[k] - a[k])
 }
 
+/// Cross product (3D).
+#[inline]
+pub fn cross(u: &[f64; 3], v: &[f64; 3]) -> [f64; 3] {
+    [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ]
+}
+
+/// The multi-index of node `idx` of a lattice with `counts[k]` nodes along axis `k`, axis 0
+/// fastest.
+#[inline]
+pub fn lattice_index<const D: usize>(idx: usize, counts: &[usize; D]) -> [usize; D] {
+    let mut rest = idx;
+    std::array::from_fn(|k| {
+        let i = rest % counts[k];
+        rest /= counts[k];
+        i
+    })
+}
+
 /// Euclidean norm.
 #[inline]
 pub fn norm<const D: usize>(a: &Vector<D>) -> f64 {

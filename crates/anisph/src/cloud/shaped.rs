@@ -4,9 +4,9 @@
 
 use super::generate::{check_jitter, check_resolution, particle_count, Distribution};
 use super::{ParticleCloud, ParticleKind, Surface};
-use crate::domain::{BoundarySample, Geometry, SampleGrid};
+use crate::domain::{neighbourhood, BoundarySample, Geometry, SampleGrid};
 use crate::error::{Error, Result};
-use crate::geometry::{norm, Point};
+use crate::geometry::{lattice_index, norm, sub, Point};
 use rand::{Rng, SeedableRng};
 use std::collections::HashMap;
 
@@ -26,10 +26,11 @@ const SUBSAMPLES: usize = 4;
 /// [`Geometry::boundary`] (all Dirichlet until the boundary conditions say otherwise, face tag
 /// `1 << part`), and the nodes of the bounding box's lattice that lie inside, at least
 /// $\Delta x/2$ from the boundary and from every boundary particle, after the jitter if any.
-/// Volumes: $\Delta x^D$ for the lattice particles more than $3\Delta x$ inside; the rest of
-/// the domain is divided among the other particles by nearest particle (a Voronoi partition
-/// clipped to the domain, measured on a sub-lattice of spacing $\Delta x/4$), so that
-/// $\sum V \approx |\Omega|$. Particles are numbered along a Morton curve.
+/// Volumes: $\Delta x^D$ for the lattice particles whose cell is their Voronoi cell (see
+/// [`volumes`]); the rest of the domain is divided among the other particles by nearest
+/// particle (a Voronoi partition clipped to the domain, measured on a sub-lattice of spacing
+/// $\Delta x/4$), so that $\sum V \approx |\Omega|$. Particles are numbered along a Morton
+/// curve.
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for `n < 2`, $\kappa \le 0$, a jitter amplitude outside
@@ -139,15 +140,11 @@ fn inner_lattice<const D: usize>(
         near_boundary.insert(s.position);
     }
     let min = geometry.bounds().min;
-    let total: usize = cells.iter().map(|c| c + 1).product();
+    let nodes: [usize; D] = cells.map(|c| c + 1);
     let mut out = Vec::new();
-    for idx in 0..total {
-        let mut rest = idx;
-        let node: Point<D> = std::array::from_fn(|k| {
-            let ik = rest % (cells[k] + 1);
-            rest /= cells[k] + 1;
-            min[k] + ik as f64 * dx
-        });
+    for idx in 0..nodes.iter().product() {
+        let i = lattice_index(idx, &nodes);
+        let node: Point<D> = std::array::from_fn(|k| min[k] + i[k] as f64 * dx);
         let mut position = node;
         if let Some((amplitude, rng)) = rng.as_mut() {
             for p in position.iter_mut() {
@@ -188,10 +185,7 @@ fn volumes<const D: usize>(
     lattice: &[LatticeParticle<D>],
     dx: f64,
 ) -> Vec<f64> {
-    let min = geometry.bounds().min;
-    let key = |x: &Point<D>| -> [i64; D] {
-        std::array::from_fn(|k| ((x[k] - min[k]) / dx).round() as i64)
-    };
+    let key = |x: &Point<D>| cell_key(geometry, dx, x);
     let at_node: std::collections::HashSet<[i64; D]> = lattice
         .iter()
         .filter(|p| p.position == p.node)
@@ -205,12 +199,14 @@ fn volumes<const D: usize>(
     let whole: Vec<bool> = lattice.iter().map(|p| p.deep || surrounded(p)).collect();
     let mut v: Vec<f64> = vec![0.0; boundary.len()];
     v.extend(whole.iter().map(|&w| if w { cell } else { 0.0 }));
+    // boundary particles never keep a whole cell
+    let keeps_cell = |i: usize| i >= boundary.len() && whole[i - boundary.len()];
     let layer: Vec<(usize, Point<D>)> = boundary
         .iter()
         .map(|s| s.position)
         .chain(lattice.iter().map(|p| p.position))
         .enumerate()
-        .filter(|(i, _)| v[*i] == 0.0)
+        .filter(|(i, _)| !keeps_cell(*i))
         .collect();
     let covered: Vec<[i64; D]> = lattice
         .iter()
@@ -236,33 +232,27 @@ fn layer_volumes<const D: usize>(
 ) -> Vec<(usize, f64)> {
     use rayon::prelude::*;
     let min = geometry.bounds().min;
-    let key = |x: &Point<D>| -> [i64; D] {
-        std::array::from_fn(|k| ((x[k] - min[k]) / dx).round() as i64)
-    };
-    let deep: std::collections::HashSet<[i64; D]> = covered.iter().copied().collect();
+    let key = |x: &Point<D>| cell_key(geometry, dx, x);
+    let covered: std::collections::HashSet<[i64; D]> = covered.iter().copied().collect();
     let mut by_cell: HashMap<[i64; D], Vec<usize>> = HashMap::new();
     for (slot, (_, x)) in layer.iter().enumerate() {
         by_cell.entry(key(x)).or_default().push(slot);
     }
     let cells: [i64; D] =
         std::array::from_fn(|k| (geometry.bounds().lengths()[k] / dx).ceil() as i64 + 1);
-    let per_axis = SUBSAMPLES;
-    let sub = dx / per_axis as f64;
-    let weight = sub.powi(D as i32);
-    let total: i64 = cells.iter().map(|c| c + 2).product();
-    let shares = (0..total)
+    let step = dx / SUBSAMPLES as f64;
+    let weight = step.powi(D as i32);
+    // one cell more on each side than the lattice's nodes
+    let width: [usize; D] = cells.map(|c| c as usize + 2);
+    let shares = (0..width.iter().product::<usize>())
         .into_par_iter()
         .fold(
             || vec![0.0; layer.len()],
             |mut shares, idx| {
-                let mut rest = idx;
-                let c: [i64; D] = std::array::from_fn(|k| {
-                    let ck = rest % (cells[k] + 2) - 1;
-                    rest /= cells[k] + 2;
-                    ck
-                });
+                let i = lattice_index(idx, &width);
+                let c: [i64; D] = std::array::from_fn(|k| i[k] as i64 - 1);
                 let centre: Point<D> = std::array::from_fn(|k| min[k] + c[k] as f64 * dx);
-                if deep.contains(&c) {
+                if covered.contains(&c) {
                     return shares;
                 }
                 let phi = geometry.distance(&centre);
@@ -279,13 +269,10 @@ fn layer_volumes<const D: usize>(
                     .flatten()
                     .copied()
                     .collect();
-                for s in 0..per_axis.pow(D as u32) {
-                    let mut rest = s;
-                    let x: Point<D> = std::array::from_fn(|k| {
-                        let j = rest % per_axis;
-                        rest /= per_axis;
-                        centre[k] + (j as f64 + 0.5) * sub - 0.5 * dx
-                    });
+                for s in 0..SUBSAMPLES.pow(D as u32) {
+                    let j = lattice_index(s, &[SUBSAMPLES; D]);
+                    let x: Point<D> =
+                        std::array::from_fn(|k| centre[k] + (j[k] as f64 + 0.5) * step - 0.5 * dx);
                     if !whole && geometry.distance(&x) >= 0.0 {
                         continue;
                     }
@@ -313,22 +300,15 @@ fn layer_volumes<const D: usize>(
         .collect()
 }
 
+/// The lattice cell (the key of its node) that holds `x`.
+fn cell_key<const D: usize>(geometry: &Geometry<D>, dx: f64, x: &Point<D>) -> [i64; D] {
+    let min = geometry.bounds().min;
+    std::array::from_fn(|k| ((x[k] - min[k]) / dx).round() as i64)
+}
+
 /// Half the width of the searched cells less the samples' largest offset from their cell's
 /// centre (3/8): a particle this close to a sample is among its cell's candidates.
 const REACH: f64 = 1.5 - 0.375;
-
-/// The cells up to `reach` steps from `c` in every axis.
-fn neighbourhood<const D: usize>(c: &[i64; D], reach: i64) -> impl Iterator<Item = [i64; D]> + '_ {
-    let width = (2 * reach + 1) as usize;
-    (0..width.pow(D as u32)).map(move |o| {
-        let mut rest = o;
-        std::array::from_fn(|a| {
-            let d = (rest % width) as i64 - reach;
-            rest /= width;
-            c[a] + d
-        })
-    })
-}
 
 /// The nearest of `slots` to `x`, with its distance.
 fn closest<const D: usize>(
@@ -339,7 +319,7 @@ fn closest<const D: usize>(
     let mut best: Option<(f64, usize)> = None;
     for &slot in slots {
         let p = &layer[slot].1;
-        let d = norm::<D>(&std::array::from_fn(|a| p[a] - x[a]));
+        let d = norm(&sub(p, x));
         if best.is_none_or(|(b, _)| d < b) {
             best = Some((d, slot));
         }

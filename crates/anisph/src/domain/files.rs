@@ -4,6 +4,7 @@
 
 use super::polygon::{Polygon, PolygonRings, Surface};
 use crate::error::{Error, Result};
+use crate::geometry::{cross, norm, sub};
 use std::path::Path;
 
 fn bad(path: &Path, message: impl Into<String>) -> Error {
@@ -169,16 +170,8 @@ pub fn write_stl(path: &Path, vertices: &[[f64; 3]], triangles: &[[usize; 3]]) -
         .iter()
         .map(|t| {
             let [a, b, c] = t.map(|i| vertices[i]);
-            let (u, v) = (
-                [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
-                [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
-            );
-            let n = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
-            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            let n = cross(&sub(&b, &a), &sub(&c, &a));
+            let l = norm(&n);
             let f = |p: [f64; 3]| stl_io::Vertex::new(p.map(|x| x as f32));
             stl_io::Triangle {
                 normal: stl_io::Normal::new(n.map(|x| (x / l) as f32)),

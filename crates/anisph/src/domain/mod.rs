@@ -15,7 +15,7 @@ pub use polygon::{Polygon, Surface};
 pub use shapes::Shape;
 
 use crate::error::{Error, Result};
-use crate::geometry::{norm, Aabb, Point, Vector};
+use crate::geometry::{lattice_index, norm, sub, Aabb, Point, Vector};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -211,7 +211,8 @@ impl<const D: usize> Geometry<D> {
             let flip = part.operation == Operation::Difference;
             for (position, normal, area) in part.shape.surface(dx, &self.bounds) {
                 let normal = if flip { normal.map(|v| -v) } else { normal };
-                if !self.on_boundary(&position, &normal, eps) || grid.has_near(&position) {
+                // the grid lookup first: the probes cost 2(2D + 1) distances
+                if grid.has_near(&position) || !self.on_boundary(&position, &normal, eps) {
                     continue;
                 }
                 grid.insert(position);
@@ -324,21 +325,24 @@ impl<const D: usize> SampleGrid<D> {
 
     /// Some point closer than `radius` to `x`.
     pub(crate) fn has_near(&self, x: &Point<D>) -> bool {
-        let c = self.cell(x);
-        let offsets = 3usize.pow(D as u32);
-        (0..offsets).any(|o| {
-            let mut rest = o;
-            let key: [i64; D] = std::array::from_fn(|k| {
-                let d = (rest % 3) as i64 - 1;
-                rest /= 3;
-                c[k] + d
-            });
-            self.cells.get(&key).is_some_and(|v| {
-                v.iter()
-                    .any(|p| norm::<D>(&std::array::from_fn(|k| p[k] - x[k])) < self.radius)
-            })
+        neighbourhood(&self.cell(x), 1).any(|key| {
+            self.cells
+                .get(&key)
+                .is_some_and(|v| v.iter().any(|p| norm(&sub(p, x)) < self.radius))
         })
     }
+}
+
+/// The cells up to `reach` steps from cell `c` along every axis (axis 0 fastest).
+pub(crate) fn neighbourhood<const D: usize>(
+    c: &[i64; D],
+    reach: i64,
+) -> impl Iterator<Item = [i64; D]> + '_ {
+    let width = (2 * reach + 1) as usize;
+    (0..width.pow(D as u32)).map(move |o| {
+        let i = lattice_index(o, &[width; D]);
+        std::array::from_fn(|a| c[a] + i[a] as i64 - reach)
+    })
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! arclength (polygons) or per triangle (surfaces).
 
 use crate::error::{Error, Result};
+use crate::geometry::{bounds, cross, dot, norm, sub};
 use parry2d_f64::math::Vector as V2;
 use parry2d_f64::shape::Polyline;
 use parry3d_f64::math::Vector as V3;
@@ -215,15 +216,12 @@ impl Polygon {
 
     /// The bounding box.
     pub fn bounds(&self) -> ([f64; 2], [f64; 2]) {
-        let mut lo = [f64::INFINITY; 2];
-        let mut hi = [f64::NEG_INFINITY; 2];
-        for v in self.parts.iter().flat_map(|(o, _)| &o.vertices) {
-            for k in 0..2 {
-                lo[k] = lo[k].min(v[k]);
-                hi[k] = hi[k].max(v[k]);
-            }
-        }
-        (lo, hi)
+        let outlines: Vec<[f64; 2]> = self
+            .parts
+            .iter()
+            .flat_map(|(o, _)| o.vertices.iter().copied())
+            .collect();
+        bounds(&outlines)
     }
 
     /// Boundary samples at spacing about `dx`: (point, outward normal, length).
@@ -330,8 +328,7 @@ impl Surface {
                     merged[t[1] as usize],
                     merged[t[2] as usize],
                 );
-                a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                    + a[2] * (b[0] * c[1] - b[1] * c[0])
+                dot(&a, &cross(&b, &c))
             })
             .sum();
         if volume < 0.0 {
@@ -366,15 +363,7 @@ impl Surface {
 
     /// The bounding box.
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for v in &self.vertices {
-            for k in 0..3 {
-                lo[k] = lo[k].min(v[k]);
-                hi[k] = hi[k].max(v[k]);
-            }
-        }
-        (lo, hi)
+        bounds(&self.vertices)
     }
 
     /// Samples of every triangle on a barycentric grid of about `dx` spacing, with the
@@ -384,10 +373,10 @@ impl Surface {
         let mut out = Vec::new();
         for t in &self.triangles {
             let [a, b, c] = t.map(|i| self.vertices[i as usize]);
-            let (u, v) = (sub3(b, a), sub3(c, a));
-            let n = cross(u, v);
-            let area2 = norm3(n);
-            let longest = norm3(u).max(norm3(v)).max(norm3(sub3(c, b)));
+            let (u, v) = (sub(&b, &a), sub(&c, &a));
+            let n = cross(&u, &v);
+            let area2 = norm(&n);
+            let longest = norm(&u).max(norm(&v)).max(norm(&sub(&c, &b)));
             let m = ((longest / dx).round() as usize).max(1);
             let normal = n.map(|x| x / area2);
             let count = (m + 1) * (m + 2) / 2;
@@ -445,20 +434,4 @@ fn check_closed(tris: &[[u32; 3]], vertices: &[[f64; 3]], what: &str) -> Result<
         ));
     }
     Ok(())
-}
-
-fn sub3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
-    [
-        u[1] * v[2] - u[2] * v[1],
-        u[2] * v[0] - u[0] * v[2],
-        u[0] * v[1] - u[1] * v[0],
-    ]
-}
-
-fn norm3(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }

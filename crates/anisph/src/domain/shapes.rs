@@ -1,7 +1,7 @@
 //! The primitives: signed distance, bounding box and surface samples of each.
 
 use crate::error::{Error, Result};
-use crate::geometry::{dot, norm, Aabb, Point, Vector};
+use crate::geometry::{cross, dot, lattice_index, norm, sub, Aabb, Point, Vector};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -106,8 +106,10 @@ impl<const D: usize> Shape<D> {
                 "a cylinder is 3D; in 2D use a box",
             ));
         }
-        let axis: Vector<D> = std::array::from_fn(|k| to[k] - from[k]);
-        positive("length of the cylinder (|to - from|)", norm(&axis))?;
+        positive(
+            "length of the cylinder (|to - from|)",
+            norm(&sub(&to, &from)),
+        )?;
         Ok(Shape::Cylinder {
             from,
             to,
@@ -183,20 +185,8 @@ impl<const D: usize> Shape<D> {
                 min: std::array::from_fn(|k| from[k].min(to[k]) - radius),
                 max: std::array::from_fn(|k| from[k].max(to[k]) + radius),
             }),
-            Shape::Polygon(p) => {
-                let (lo, hi) = p.bounds();
-                Some(Aabb {
-                    min: std::array::from_fn(|k| lo[k]),
-                    max: std::array::from_fn(|k| hi[k]),
-                })
-            }
-            Shape::Mesh(m) => {
-                let (lo, hi) = m.bounds();
-                Some(Aabb {
-                    min: std::array::from_fn(|k| lo[k]),
-                    max: std::array::from_fn(|k| hi[k]),
-                })
-            }
+            Shape::Polygon(p) => Some(in_dimension_box(p.bounds())),
+            Shape::Mesh(m) => Some(in_dimension_box(m.bounds())),
             Shape::HalfSpace { .. } => None,
         }
     }
@@ -269,6 +259,14 @@ impl<const D: usize> Shape<D> {
     }
 }
 
+/// Bounds computed in dimension `E` (the shape's, which is `D`) as a `D`-box.
+fn in_dimension_box<const D: usize, const E: usize>((lo, hi): ([f64; E], [f64; E])) -> Aabb<D> {
+    Aabb {
+        min: std::array::from_fn(|k| lo[k]),
+        max: std::array::from_fn(|k| hi[k]),
+    }
+}
+
 /// Samples computed in dimension `E` (the shape's, which is `D`) as `D`-arrays.
 fn in_dimension<const D: usize, const E: usize>(
     samples: Vec<([f64; E], [f64; E], f64)>,
@@ -285,10 +283,6 @@ fn in_dimension<const D: usize, const E: usize>(
         .collect()
 }
 
-fn sub<const D: usize>(a: &Point<D>, b: &Point<D>) -> Vector<D> {
-    std::array::from_fn(|k| a[k] - b[k])
-}
-
 fn unit<const D: usize>(v: Vector<D>) -> Vector<D> {
     let l = norm(&v);
     v.map(|x| x / l)
@@ -301,15 +295,10 @@ fn cuboid_surface<const D: usize>(b: &Aabb<D>, dx: f64) -> Vec<(Point<D>, Vector
     let lengths = b.lengths();
     let cells: [usize; D] = std::array::from_fn(|k| ((lengths[k] / dx).round() as usize).max(1));
     let h: [f64; D] = std::array::from_fn(|k| lengths[k] / cells[k] as f64);
-    let total: usize = cells.iter().map(|c| c + 1).product();
+    let nodes: [usize; D] = cells.map(|c| c + 1);
     let mut out = Vec::new();
-    for idx in 0..total {
-        let mut rest = idx;
-        let i: [usize; D] = std::array::from_fn(|k| {
-            let ik = rest % (cells[k] + 1);
-            rest /= cells[k] + 1;
-            ik
-        });
+    for idx in 0..nodes.iter().product() {
+        let i = lattice_index(idx, &nodes);
         let side: [f64; D] = std::array::from_fn(|k| match i[k] {
             0 => -1.0,
             ik if ik == cells[k] => 1.0,
@@ -430,11 +419,7 @@ fn tangents<const D: usize>(a: &Vector<D>) -> (Vector<D>, Vector<D>) {
     let mut e = [0.0; D];
     e[helper] = 1.0;
     let u = unit(std::array::from_fn(|k| e[k] - dot(&e, a) * a[k]));
-    let v = [
-        a[1] * u[2] - a[2] * u[1],
-        a[2] * u[0] - a[0] * u[2],
-        a[0] * u[1] - a[1] * u[0],
-    ];
+    let v = cross(&[a[0], a[1], a[2]], &[u[0], u[1], u[2]]);
     (u, std::array::from_fn(|k| v[k]))
 }
 
@@ -554,17 +539,13 @@ fn implicit_surface<const D: usize>(
 ) -> Vec<(Point<D>, Vector<D>, f64)> {
     let lengths = bounds.lengths();
     let cells: [usize; D] = std::array::from_fn(|k| ((lengths[k] / dx).ceil() as usize).max(1));
-    let total: usize = cells.iter().map(|c| c + 1).product();
+    let nodes: [usize; D] = cells.map(|c| c + 1);
     let area = dx.powi(D as i32 - 1);
     let tolerance = 1e-12 * norm(&lengths);
     let mut out = Vec::new();
-    for idx in 0..total {
-        let mut rest = idx;
-        let mut x: Point<D> = std::array::from_fn(|k| {
-            let ik = rest % (cells[k] + 1);
-            rest /= cells[k] + 1;
-            bounds.min[k] + ik as f64 * dx
-        });
+    for idx in 0..nodes.iter().product() {
+        let i = lattice_index(idx, &nodes);
+        let mut x: Point<D> = std::array::from_fn(|k| bounds.min[k] + i[k] as f64 * dx);
         let g = gradient(&x);
         if value(&x).abs() / norm(&g).max(1e-300) >= dx {
             continue;

@@ -176,17 +176,24 @@ impl BoundaryConditions {
         self.check_parts(cloud);
         for i in 0..cloud.len() {
             let tag = cloud.faces[i];
-            if cloud.kinds[i] == ParticleKind::Interior || tag == 0 {
+            if cloud.kinds[i] == ParticleKind::Interior {
                 continue;
             }
-            let dirichlet = (0..self.faces.len()).any(|b| {
-                tag & (1 << b) != 0 && matches!(self.faces[b], FaceCondition::Dirichlet(_))
-            });
-            cloud.kinds[i] = if dirichlet {
-                ParticleKind::Dirichlet
-            } else {
-                ParticleKind::Flux
-            };
+            if let Some(kind) = self.kind_on_faces(tag) {
+                cloud.kinds[i] = kind;
+            }
+        }
+    }
+
+    /// The kind of a boundary particle with face tag `tag`: Dirichlet if any of its faces is,
+    /// else flux; `None` on no face.
+    fn kind_on_faces(&self, tag: u8) -> Option<ParticleKind> {
+        let on = |b: &usize| tag & (1 << b) != 0;
+        let mut faces = (0..self.faces.len()).filter(on).peekable();
+        faces.peek()?;
+        match faces.any(|b| matches!(self.faces[b], FaceCondition::Dirichlet(_))) {
+            true => Some(ParticleKind::Dirichlet),
+            false => Some(ParticleKind::Flux),
         }
     }
 
@@ -221,38 +228,35 @@ impl BoundaryConditions {
         }
     }
 
-    /// Why `kind` cannot be the kind of a particle with face tag `tag`, if it cannot.
+    /// Why `kind` cannot be the kind of a particle with face tag `tag` ([`Self::kind_on_faces`]
+    /// is the one it can be), if it cannot.
     fn kind_disagreement(&self, kind: ParticleKind, tag: u8) -> Option<String> {
-        let on: Vec<usize> = (0..self.faces.len())
-            .filter(|b| tag & (1 << b) != 0)
-            .collect();
-        let names = |faces: &[usize]| {
-            faces
-                .iter()
-                .map(|&b| format!("`{}`", self.names[b]))
+        let names = |dirichlet: bool| {
+            (0..self.faces.len())
+                .filter(|b| tag & (1 << b) != 0)
+                .filter(|&b| !dirichlet || matches!(self.faces[b], FaceCondition::Dirichlet(_)))
+                .map(|b| format!("`{}`", self.names[b]))
                 .collect::<Vec<_>>()
                 .join(", ")
         };
-        let dirichlet: Vec<usize> = on
-            .iter()
-            .copied()
-            .filter(|&b| matches!(self.faces[b], FaceCondition::Dirichlet(_)))
-            .collect();
-        match kind {
-            ParticleKind::Interior => None,
-            ParticleKind::Flux if on.is_empty() => Some(
+        match (kind, self.kind_on_faces(tag)) {
+            (ParticleKind::Interior, _) | (ParticleKind::Dirichlet, None) => None,
+            (given, Some(expected)) if given == expected => None,
+            (ParticleKind::Flux, None) => Some(
                 "it lies on no face of the bounding box, and a flux particle takes its condition from its face in [boundary] (flux conditions on other boundaries need boundary normals, which point files do not carry yet): mark it 1 (dirichlet)".into(),
             ),
-            ParticleKind::Flux if !dirichlet.is_empty() => Some(format!(
+            (ParticleKind::Flux, Some(_)) => Some(format!(
                 "it lies on {}, which [boundary] makes dirichlet (a particle with a Dirichlet face is Dirichlet): mark it 1 (dirichlet), or give the face a neumann or robin condition",
-                names(&dirichlet)
+                names(true)
             )),
-            ParticleKind::Dirichlet if !on.is_empty() && dirichlet.is_empty() => Some(format!(
-                "it lies only on {}, whose condition in [boundary] is {}: mark it 2 (flux), or make the face dirichlet",
-                names(&on),
-                self.faces[on[0]].name()
-            )),
-            _ => None,
+            (_, Some(_)) => {
+                let first = (0..self.faces.len()).find(|b| tag & (1 << b) != 0);
+                Some(format!(
+                    "it lies only on {}, whose condition in [boundary] is {}: mark it 2 (flux), or make the face dirichlet",
+                    names(false),
+                    first.map_or("", |b| self.faces[b].name())
+                ))
+            }
         }
     }
 
