@@ -125,3 +125,34 @@ fn the_factored_full_scheme_is_bitwise_independent_of_thread_count() {
         .install(run);
     assert_eq!(par, serial(run));
 }
+
+/// The cloud of a shaped case: positions, volumes, normals, as bits.
+fn shaped_cloud(name: &str, n: usize) -> Vec<u64> {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../cases/{name}.toml"));
+    let case = anisph::io::Case::from_path(&path).unwrap();
+    let setup = case.setup::<2>().unwrap();
+    let g = setup.geometry.as_ref().unwrap();
+    let c = anisph::cloud::shaped_lattice(g, n, setup.kappa, setup.distribution).unwrap();
+    let s = c.surface.as_ref().unwrap();
+    c.positions
+        .iter()
+        .flatten()
+        .chain(&c.volumes)
+        .chain(s.normals.iter().flatten())
+        .chain(&s.areas)
+        .map(|v| v.to_bits())
+        .collect()
+}
+
+#[test]
+fn shaped_clouds_are_bitwise_independent_of_thread_count() {
+    for name in ["disk_2d", "annulus_2d"] {
+        let par = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap()
+            .install(|| shaped_cloud(name, 160));
+        assert_eq!(par, serial(|| shaped_cloud(name, 160)), "{name}");
+    }
+}

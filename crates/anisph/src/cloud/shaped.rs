@@ -26,11 +26,11 @@ const SUBSAMPLES: usize = 4;
 /// [`Geometry::boundary`] (all Dirichlet until the boundary conditions say otherwise, face tag
 /// `1 << part`), and the nodes of the bounding box's lattice that lie inside, at least
 /// $\Delta x/2$ from the boundary and from every boundary particle, after the jitter if any.
-/// Volumes: $\Delta x^D$ for the lattice particles whose cell is their Voronoi cell (see
-/// [`volumes`]); the rest of the domain is divided among the other particles by nearest
-/// particle (a Voronoi partition clipped to the domain, measured on a sub-lattice of spacing
-/// $\Delta x/4$), so that $\sum V \approx |\Omega|$. Particles are numbered along a Morton
-/// curve.
+/// Volumes: $\Delta x^D$ for the lattice particles whose cell is their Voronoi cell (deep
+/// inside, or unjittered with a particle at every neighbouring node); the rest of the domain is
+/// divided among the other particles by nearest particle (a Voronoi partition clipped to the
+/// domain, measured on a sub-lattice of spacing $\Delta x/4$), so that
+/// $\sum V \approx |\Omega|$. Particles are numbered along a Morton curve.
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for `n < 2`, $\kappa \le 0$, a jitter amplitude outside
@@ -244,10 +244,12 @@ fn layer_volumes<const D: usize>(
     let weight = step.powi(D as i32);
     // one cell more on each side than the lattice's nodes
     let width: [usize; D] = cells.map(|c| c as usize + 2);
+    // samples are counted, not their volumes summed: integer sums do not depend on how the
+    // threads split the cells, so the cloud is the same for any thread count
     let shares = (0..width.iter().product::<usize>())
         .into_par_iter()
         .fold(
-            || vec![0.0; layer.len()],
+            || vec![0u64; layer.len()],
             |mut shares, idx| {
                 let i = lattice_index(idx, &width);
                 let c: [i64; D] = std::array::from_fn(|k| i[k] as i64 - 1);
@@ -280,14 +282,14 @@ fn layer_volumes<const D: usize>(
                         .filter(|&(d, _)| d <= REACH * dx)
                         .or_else(|| nearest(&by_cell, layer, &x, &c));
                     if let Some((_, slot)) = near {
-                        shares[slot] += weight;
+                        shares[slot] += 1;
                     }
                 }
                 shares
             },
         )
         .reduce(
-            || vec![0.0; layer.len()],
+            || vec![0u64; layer.len()],
             |mut a, b| {
                 a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
                 a
@@ -296,7 +298,7 @@ fn layer_volumes<const D: usize>(
     layer
         .iter()
         .zip(shares)
-        .map(|((i, _), v)| (*i, v))
+        .map(|((i, _), count)| (*i, count as f64 * weight))
         .collect()
 }
 
