@@ -231,36 +231,14 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
             let fr = &flux[flux_of[i] as usize];
             let mb = mobility[i].apply(&fr.normal);
             acc.add(i, -fr.alpha / h);
-            with_flux_gradient(ops, i, |columns, weights| {
-                for (&j, w) in columns.iter().zip(weights) {
-                    let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
-                    acc.add(j as usize, -c);
-                    acc.add(i, c);
-                }
-            });
+            let g = ops.flux_gradient_row(i, &mb);
+            for (&j, w) in g.columns.iter().zip(&g.weights) {
+                let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
+                acc.add(j as usize, -c);
+                acc.add(i, c);
+            }
         } else {
             scheme.add_row(ctx, i, acc);
-        }
-    }
-}
-
-/// Calls `f` with the gradient of flux particle `i`'s row: the cloud's quadratic gradient if
-/// built (it holds the same fallback), else this particle's fit alone, else the corrected one.
-fn with_flux_gradient<const D: usize, R>(
-    ops: &crate::operators::SphOperators<'_, D>,
-    i: usize,
-    f: impl FnOnce(&[u32], &[crate::geometry::Vector<D>]) -> R,
-) -> R {
-    use crate::operators::GradientKind;
-    if ops.quadratic_gradient.is_some() {
-        let (c, w) = ops.gradient_row(GradientKind::Quadratic, i);
-        return f(c, w);
-    }
-    match ops.quadratic_gradient_row(i) {
-        Some(r) => f(&r.columns, &r.weights),
-        None => {
-            let (c, w) = ops.gradient_row(GradientKind::Corrected, i);
-            f(c, w)
         }
     }
 }
@@ -274,23 +252,31 @@ pub fn two_point_nnz<const D: usize>(d: &Discretisation<'_, D>) -> usize {
     use rayon::prelude::*;
     let (kinds, ops) = (&d.cloud.kinds, d.ctx.ops);
     let unknown = |j: u32| kinds[j as usize] != ParticleKind::Dirichlet;
-    (0..d.cloud.len())
+    let interior: usize = (0..d.cloud.len())
         .into_par_iter()
-        .filter(|&i| unknown(i as u32))
-        .map(|i| match kinds[i] {
-            ParticleKind::Flux => with_flux_gradient(ops, i, |c, _| {
-                1 + c.iter().filter(|&&j| j as usize != i && unknown(j)).count()
-            }),
-            _ => {
-                1 + ops
-                    .neighbours
-                    .row(i)
-                    .iter()
-                    .filter(|&&j| unknown(j))
-                    .count()
-            }
+        .filter(|&i| kinds[i] == ParticleKind::Interior)
+        .map(|i| {
+            1 + ops
+                .neighbours
+                .row(i)
+                .iter()
+                .filter(|&&j| unknown(j))
+                .count()
         })
-        .sum()
+        .sum();
+    let flux: usize = (d.problem.boundary.rows)
+        .par_iter()
+        .map(|r| {
+            let i = r.particle;
+            let g = ops.flux_gradient_row(i, &d.problem.mobility[i].apply(&r.normal));
+            1 + g
+                .columns
+                .iter()
+                .filter(|&&j| j as usize != i && unknown(j))
+                .count()
+        })
+        .sum();
+    interior + flux
 }
 
 /// True for a pure-Neumann problem: no Dirichlet particle and every flux row a Neumann row

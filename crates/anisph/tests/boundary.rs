@@ -223,3 +223,73 @@ fn fused_assembly_equals_rows_then_restriction_bit_for_bit() {
         .unwrap();
     }
 }
+
+/// `-sum_L d.w_L / sum_L |d.w_L|` of a gradient row in the direction `d`: the sign and weight
+/// of a flux row's diagonal.
+fn diagonal_ratio(weights: &[[f64; 2]], d: &[f64; 2]) -> f64 {
+    let c: Vec<f64> = weights.iter().map(|w| w[0] * d[0] + w[1] * d[1]).collect();
+    -c.iter().sum::<f64>() / c.iter().map(|v| v.abs()).sum::<f64>()
+}
+
+#[test]
+fn flux_rows_on_a_jittered_curved_boundary_have_positive_diagonals_and_stay_quadratic_exact() {
+    use anisph::operators::{SphOperators, FLUX_DIAGONAL_RATIO};
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/plate_holes_2d.toml");
+    let case = anisph::io::Case::from_path(&path).unwrap();
+    let setup = case.setup::<2>().unwrap();
+    let m = [[0.8, 0.2 * 3f64.sqrt()], [0.2 * 3f64.sqrt(), 0.4]];
+    let mut signed_wrong_by_the_plain_fit = 0;
+    for seed in [7, 8, 9] {
+        let jitter = anisph::cloud::Distribution::Jitter {
+            amplitude: 0.3,
+            seed,
+        };
+        let g = setup.geometry.as_ref().unwrap();
+        let c = anisph::cloud::shaped_lattice(g, 80, setup.kappa, jitter).unwrap();
+        let nl = anisph::neighbours::cell_grid(&c.positions, 2.0 * c.smoothing_length);
+        let ops = SphOperators::new(&c, &nl, &setup.kernel)
+            .unwrap()
+            .with_quadratic_gradient();
+        let s = c.surface.as_ref().unwrap();
+        // the holes' particles (parts 1 and 2, face tags 2 and 4) are the flux particles
+        for (i, n) in s
+            .normals
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| c.faces[i] & 0b110 != 0)
+        {
+            let d = [
+                m[0][0] * n[0] + m[0][1] * n[1],
+                m[1][0] * n[0] + m[1][1] * n[1],
+            ];
+            let row = ops.flux_gradient_row(i, &d);
+            let ratio = diagonal_ratio(&row.weights, &d);
+            assert!(
+                ratio >= FLUX_DIAGONAL_RATIO,
+                "seed {seed}, particle {i}: ratio {ratio}"
+            );
+            // exact for a quadratic
+            let f = |x: &[f64; 2]| {
+                1.0 + 2.0 * x[0] - x[1] + 3.0 * x[0] * x[0] - x[0] * x[1] + 0.5 * x[1] * x[1]
+            };
+            let xi = c.positions[i];
+            let gx: [f64; 2] = std::array::from_fn(|k| {
+                row.columns
+                    .iter()
+                    .zip(&row.weights)
+                    .map(|(&j, w)| w[k] * (f(&c.positions[j as usize]) - f(&xi)))
+                    .sum()
+            });
+            let exact = [2.0 + 6.0 * xi[0] - xi[1], -1.0 - xi[0] + xi[1]];
+            assert!(
+                (gx[0] - exact[0]).abs() + (gx[1] - exact[1]).abs() < 1e-8,
+                "seed {seed}, particle {i}: {gx:?} vs {exact:?}"
+            );
+            let plain = ops.quadratic_gradient_row(i).unwrap();
+            signed_wrong_by_the_plain_fit += usize::from(diagonal_ratio(&plain.weights, &d) <= 0.0);
+        }
+    }
+    // the defect the choice removes: the plain least-squares fit signs some diagonals wrong
+    assert!(signed_wrong_by_the_plain_fit > 0);
+}

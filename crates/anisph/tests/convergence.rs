@@ -257,3 +257,30 @@ fn shaped_3d_cases_are_second_order_and_their_volumes_fill_the_domain() {
         shaped_case::<3>("cube_bore_3d", 1.0 - PI * 0.04),
     );
 }
+
+#[test]
+fn curved_flux_boundaries_are_second_order_for_every_jitter_seed_in_a_heterogeneous_medium() {
+    // before flux rows chose their fit by its diagonal, seeds 8 and 9 stalled at one level
+    // (error ratios 1.2 and 2.4 per halving) where one flux row's diagonal changed sign;
+    // measured now: ratios 3.7-6.3, alpha_p 2.04-2.17
+    let case = shipped("annulus_heterogeneous_2d");
+    for seed in [7, 8, 9] {
+        let setup = Setup {
+            distribution: anisph::cloud::Distribution::Jitter {
+                amplitude: 0.3,
+                seed,
+            },
+            ..case.setup::<2>().unwrap()
+        };
+        let r = study(&setup, &case.levels);
+        let errors: Vec<f64> = r.levels.iter().map(|l| l.err_p).collect();
+        for pair in errors.windows(2) {
+            assert!(
+                pair[0] / pair[1] >= 3.3,
+                "seed {seed}: errors per level {errors:?}"
+            );
+        }
+        let ap = r.alpha_p.unwrap();
+        assert!(ap >= 1.9, "seed {seed}: alpha_p = {ap}");
+    }
+}

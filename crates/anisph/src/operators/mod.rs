@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 mod quadratic;
 mod support;
-pub use quadratic::{GradientRow, QuadraticGradient, LEBESGUE_LIMIT};
+pub use quadratic::{GradientRow, QuadraticGradient, FLUX_DIAGONAL_RATIO, LEBESGUE_LIMIT};
 pub use support::{check_support, shepard_sums, INCOMPLETE_SUPPORT};
 
 /// Per-pair kernel weights and corrected gradient weights of a cloud.
