@@ -64,12 +64,12 @@ check("field plot is not blank", (img.min(axis=2) < 200).mean() > 0.05)
 
 # the HTML report in headless Chromium
 dom = (out / "dom.html").read_text()
-check("report renders in Chromium with both plots loaded", 'data-images-loaded="2"' in dom)
+check("report renders in Chromium with its three images loaded", 'data-images-loaded="3"' in dom)
 check("report has the deck's values", "1.991" in dom and "highly distorted" in dom)
 shot = np.asarray(Image.open(out / "report.png").convert("RGB"))
 dark = (shot.min(axis=2) < 128).mean()
 check("report screenshot is not blank", dark > 0.01, f"({100 * dark:.1f}% dark pixels)")
-for name in ["convergence_p.png", "convergence_u.png", "convergence_p.svg", "convergence_u.svg", "study.json"]:
+for name in ["cloud.png", "convergence_p.png", "convergence_u.png", "convergence_p.svg", "convergence_u.svg", "study.json"]:
     check(f"report has {name}", (out / "report" / name).stat().st_size > 1000)
 
 failed = results.count(False)

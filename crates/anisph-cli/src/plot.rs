@@ -226,18 +226,25 @@ pub fn convergence(
 }
 
 /// Particles of a 2D (or the x–y projection of a 3D) result coloured by `values` (blue = low,
-/// red = high), written as PNG or SVG by the extension of `path`. Written atomically: drawn to
+/// red = high; over `range`, else over the values' own), written as PNG or SVG by the
+/// extension of `path`. Written atomically: drawn to
 /// a temporary file beside `path` and renamed, so a failure leaves no partial file.
 ///
 /// # Errors
 /// An input error for another extension; [`anisph::Error::Io`] naming `path` if it cannot be
 /// written; a drawing failure.
-pub fn field(path: &Path, points: &[(f64, f64)], values: &[f64], title: &str) -> Result<()> {
+pub fn field(
+    path: &Path,
+    points: &[(f64, f64)],
+    values: &[f64],
+    title: &str,
+    range: Option<(f64, f64)>,
+) -> Result<()> {
     write_image(
         path,
         (900, 800),
-        |root| draw_field(root, points, values, title),
-        |root| draw_field(root, points, values, title),
+        |root| draw_field(root, points, values, title, range),
+        |root| draw_field(root, points, values, title, range),
     )
 }
 
@@ -297,6 +304,7 @@ fn draw_field<DB: DrawingBackend>(
     points: &[(f64, f64)],
     values: &[f64],
     title: &str,
+    range: Option<(f64, f64)>,
 ) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     let (mut x0, mut x1, mut y0, mut y1) = (
@@ -311,17 +319,20 @@ fn draw_field<DB: DrawingBackend>(
         y0 = y0.min(*y);
         y1 = y1.max(*y);
     }
-    let (v0, v1) = values
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-            (a.min(v), b.max(v))
-        });
+    let (v0, v1) = range.unwrap_or_else(|| {
+        values
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            })
+    });
+    let caption = match range {
+        Some(_) => title.to_string(),
+        None => format!("{title}   [min {v0:.3e}, max {v1:.3e}]"),
+    };
     let pad = 0.03 * (x1 - x0).max(y1 - y0).max(1e-300);
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("{title}   [min {v0:.3e}, max {v1:.3e}]"),
-            ("sans-serif", 20),
-        )
+        .caption(caption, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(60)

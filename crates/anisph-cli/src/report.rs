@@ -1,6 +1,7 @@
 //! The HTML report of a study (`anisph study ... --report DIR`): parameters, the table (with
 //! the deck's values where the rows are the deck's), errors per level, convergence plots (PNG
-//! and SVG), and the monotonicity summary of each row at its coarsest level.
+//! and SVG), the particles of the first row at its coarsest level, and the monotonicity summary
+//! of each row there.
 
 use crate::plot::{convergence, Quantity};
 use anisph::analysis::study::StudyReport;
@@ -39,18 +40,64 @@ fn plots(dir: &Path, report: &StudyReport) -> Result<()> {
     Ok(())
 }
 
+/// What a report shows beside the table.
+#[derive(Debug, Default)]
+pub struct Extras {
+    /// Per row: its label and the monotonicity summary at its coarsest level.
+    pub monotone: Vec<(String, String)>,
+    /// The particles of the first row at its coarsest level.
+    pub cloud: Option<CloudPicture>,
+}
+
+/// A cloud drawn by kind (seen along z in 3D).
+#[derive(Debug)]
+pub struct CloudPicture {
+    points: Vec<(f64, f64)>,
+    kinds: Vec<f64>,
+    title: String,
+}
+
+impl CloudPicture {
+    /// The picture of `cloud`: its x and y, coloured 0 interior, 1 Dirichlet, 2 flux.
+    pub fn new<const D: usize>(cloud: &anisph::cloud::ParticleCloud<D>, label: String) -> Self {
+        use anisph::cloud::ParticleKind;
+        let y = |p: &[f64; D]| if D > 1 { p[1] } else { 0.0 };
+        let mut order: Vec<usize> = (0..cloud.len()).collect();
+        // boundary particles drawn last, over the interior ones seen through them in 3D
+        order.sort_by_key(|&i| cloud.kinds[i] != ParticleKind::Interior);
+        let kind = |k: ParticleKind| match k {
+            ParticleKind::Interior => 0.0,
+            ParticleKind::Dirichlet => 1.0,
+            ParticleKind::Flux => 2.0,
+        };
+        let along_z = if D == 3 { ", seen along z" } else { "" };
+        Self {
+            points: order
+                .iter()
+                .map(|&i| (cloud.positions[i][0], y(&cloud.positions[i])))
+                .collect(),
+            kinds: order.iter().map(|&i| kind(cloud.kinds[i])).collect(),
+            title: format!(
+                "{label}, {} particles{along_z}: 0 interior, 1 Dirichlet, 2 flux",
+                cloud.len()
+            ),
+        }
+    }
+}
+
 /// Writes `index.html`, the plots and `study.json` into `dir`.
 ///
 /// # Errors
 /// If the folder cannot be created or a file cannot be written.
-pub fn write(
-    dir: &Path,
-    report: &StudyReport,
-    header: &[String],
-    monotone: &[(String, String)],
-) -> Result<()> {
+pub fn write(dir: &Path, report: &StudyReport, header: &[String], extras: &Extras) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::io(dir, cause))?;
     plots(dir, report)?;
+    if let Some(c) = &extras.cloud {
+        // kinds 0, 1, 2 in blue, green, red whichever occur
+        let range = Some((0.0, 2.0));
+        crate::plot::field(&dir.join("cloud.png"), &c.points, &c.kinds, &c.title, range)?;
+    }
+    let monotone = &extras.monotone;
     write_atomic(
         &dir.join("study.json"),
         serde_json::to_string_pretty(report)?.as_bytes(),
@@ -97,7 +144,11 @@ pub fn write(
             );
         }
     }
-    h.push_str("</table>\n<h2>Convergence plots</h2>\n<p><img src=\"convergence_p.png\" alt=\"pressure convergence\"> <a href=\"convergence_p.svg\">SVG</a></p>\n<p><img src=\"convergence_u.png\" alt=\"velocity convergence\"> <a href=\"convergence_u.svg\">SVG</a></p>\n");
+    h.push_str("</table>\n");
+    if extras.cloud.is_some() {
+        h.push_str("<h2>Particles (coarsest level)</h2>\n<p><img src=\"cloud.png\" alt=\"the particles by kind\"></p>\n");
+    }
+    h.push_str("<h2>Convergence plots</h2>\n<p><img src=\"convergence_p.png\" alt=\"pressure convergence\"> <a href=\"convergence_p.svg\">SVG</a></p>\n<p><img src=\"convergence_u.png\" alt=\"velocity convergence\"> <a href=\"convergence_u.svg\">SVG</a></p>\n");
     if !monotone.is_empty() {
         h.push_str("<h2>Monotonicity (coarsest level of each row)</h2>\n<table>");
         for (label, line) in monotone {

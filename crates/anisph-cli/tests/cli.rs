@@ -1727,6 +1727,21 @@ fn csv_column(path: &std::path::Path, column: &str) -> Vec<String> {
         .collect()
 }
 
+/// `solve CASE --n 20 --no-monotone --out OUT`, checked to succeed.
+fn solve_at_20(case: &std::path::Path, out: &std::path::Path) -> Output {
+    let run = anisph(&[
+        "solve",
+        case.to_str().unwrap(),
+        "--n",
+        "20",
+        "--no-monotone",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ok(&run);
+    run
+}
+
 /// A new kind for the particle at (x, y), or none to keep the file's.
 type KindChange = dyn Fn(f64, f64) -> Option<&'static str>;
 
@@ -1738,16 +1753,7 @@ fn a_solves_output_with_flux_particles_reads_back_and_kinds_must_match_the_bound
     )
     .unwrap();
     std::fs::write(d.join("generated.toml"), &case).unwrap();
-    let first = anisph(&[
-        "solve",
-        d.join("generated.toml").to_str().unwrap(),
-        "--n",
-        "20",
-        "--no-monotone",
-        "--out",
-        d.join("first").to_str().unwrap(),
-    ]);
-    assert_ok(&first);
+    let first = solve_at_20(&d.join("generated.toml"), &d.join("first"));
     let kinds = csv_column(&d.join("first/generated.csv"), "kind");
     assert!(kinds.iter().any(|k| k == "2") && kinds.iter().any(|k| k == "1"));
     // the same case on the solve's own output, .vtu and .csv: the same kinds, the same accuracy
@@ -1969,5 +1975,96 @@ fn a_shaped_solve_writes_normals_and_boundary_parts() {
     assert_eq!(seen, [63, 19]);
     let vtu = std::fs::read_to_string(d.join("out/annulus.vtu")).unwrap();
     assert!(vtu.contains("Name=\"boundary:rim\"") && vtu.contains("Name=\"boundary:hole\""));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_shaped_solve_read_back_with_its_normals_and_parts_solves_the_same_problem() {
+    let d = scratch("parts_back");
+    let case = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/annulus_2d.toml");
+    let first = solve_at_20(&case, &d.join("first"));
+    let kinds = csv_column(&d.join("first/annulus_2d.csv"), "kind");
+    // the same h as the lattice's (kappa 1.3, dx 0.1), from the file's mean volume
+    let volumes: Vec<f64> = csv_column(&d.join("first/annulus_2d.csv"), "volume")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let dx = (volumes.iter().sum::<f64>() / volumes.len() as f64).sqrt();
+    let back = |file: &str, boundary: &str| {
+        let text = format!(
+            "dimension = 2\n[domain]\nmin = [-1.0, -1.0]\nmax = [1.0, 1.0]\n[particles]\nfile = \"{file}\"\nkappa = {}\n[problem]\nexact = \"sin(2*x)*cosh(y) + x*y^2\"\ntensor = {{ eigenvalues = [1.0, 0.2], angle = 30 }}\n[boundary]\n{boundary}\n[scheme]\nname = \"lv-tensor\"\ngradient = \"quadratic\"\n",
+            0.13 / dx
+        );
+        std::fs::write(d.join("back.toml"), text).unwrap();
+        anisph(&[
+            "solve",
+            d.join("back.toml").to_str().unwrap(),
+            "--no-monotone",
+            "--out",
+            d.join("second").to_str().unwrap(),
+        ])
+    };
+    // the .vtu names its parts; a .csv numbers them
+    for (file, boundary) in [
+        ("first/annulus_2d.vtu", "hole = \"neumann\""),
+        ("first/annulus_2d.csv", "\"1\" = \"neumann\""),
+    ] {
+        let second = back(file, boundary);
+        assert_ok(&second);
+        assert_eq!(
+            csv_column(&d.join("second/back.csv"), "kind"),
+            kinds,
+            "{file}"
+        );
+        let (e1, e2) = (printed_p_error(&first), printed_p_error(&second));
+        assert!(
+            (e2 / e1 - 1.0).abs() < 1e-3,
+            "{file}: p error {e2} against {e1}"
+        );
+    }
+    // what is refused, in one line naming the key or the column
+    let refused = |file: &str, boundary: &str, expected: &str| {
+        let out = back(file, boundary);
+        assert_eq!(out.status.code(), Some(2), "{file} {boundary}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{err}");
+    };
+    refused(
+        "first/annulus_2d.vtu",
+        "well = \"neumann\"",
+        "boundary.well: the point file has no boundary part `well` (its `boundary` column names: outer, hole)",
+    );
+    refused(
+        "first/annulus_2d.vtu",
+        "left = \"neumann\"",
+        "no boundary part `left`",
+    );
+    let without = |keep_normals: bool, keep_boundary: bool| {
+        let text = std::fs::read_to_string(d.join("first/annulus_2d.csv")).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let keep: Vec<usize> = (0..header.len())
+            .filter(|&k| keep_normals || !header[k].starts_with("normal"))
+            .filter(|&k| keep_boundary || header[k] != "boundary")
+            .collect();
+        let out: String = text
+            .lines()
+            .map(|l| {
+                let v: Vec<&str> = l.split(',').collect();
+                keep.iter().map(|&k| v[k]).collect::<Vec<_>>().join(",") + "\n"
+            })
+            .collect();
+        std::fs::write(d.join("edited.csv"), out).unwrap();
+        "edited.csv"
+    };
+    refused(
+        without(false, true),
+        "\"1\" = \"neumann\"",
+        "boundary.1: a neumann part needs the particles' outward normals: add the columns nx, ny",
+    );
+    refused(
+        without(true, false),
+        "",
+        "normal and area columns need a `boundary` column",
+    );
     std::fs::remove_dir_all(d).unwrap();
 }

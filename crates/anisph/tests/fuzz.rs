@@ -81,16 +81,20 @@ const TOKENS: [&str; 24] = [
 ];
 
 fn csv_seed() -> String {
-    let mut s = String::from("x,y,volume,kind,m_xx,m_xy,m_yy\n");
+    let mut s = String::from("x,y,volume,kind,m_xx,m_xy,m_yy,boundary,nx,ny\n");
+    let side = |i: i32| f64::from(i32::from(i == 6) - i32::from(i == 0));
     for j in 0..=6 {
         for i in 0..=6 {
             let b = i == 0 || j == 0 || i == 6 || j == 6;
             s.push_str(&format!(
-                "{},{},{},{},1,0.1,0.5\n",
-                i as f64 / 6.0,
-                j as f64 / 6.0,
+                "{},{},{},{},1,0.1,0.5,{},{},{}\n",
+                f64::from(i) / 6.0,
+                f64::from(j) / 6.0,
                 1.0 / 36.0,
-                b as u8
+                u8::from(b),
+                if b { "wall" } else { "-1" },
+                side(i),
+                side(j)
             ));
         }
     }

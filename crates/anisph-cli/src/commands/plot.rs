@@ -81,6 +81,7 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         &pts,
         &vals,
         &format!("{} of {}", args.field, args.result.display()),
+        None,
     )?;
     println!("wrote {}", out.display());
     Ok(())

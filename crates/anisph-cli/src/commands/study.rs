@@ -134,10 +134,10 @@ fn convergence(
     run.choices.check()?;
     check_levels(&run.levels)?;
     out.check()?;
-    let (report, header, monotone) = study(run, out.quiet, out.report.is_some())?;
+    let (report, header, extras) = study(run, out.quiet, out.report.is_some())?;
     print_table(&report);
     if let Some(dir) = &out.report {
-        crate::report::write(dir, &report, &header, &monotone)?;
+        crate::report::write(dir, &report, &header, &extras)?;
         println!("\nwrote the report {}", dir.join("index.html").display());
     }
     if let Some(path) = &out.json {
@@ -148,7 +148,9 @@ fn convergence(
     Ok(())
 }
 
-type Summaries = Vec<(String, String)>;
+/// What a report shows beside the table: the monotonicity of each row at its coarsest level,
+/// and the particles of the first row there.
+pub type Summaries = crate::report::Extras;
 
 /// A case file's one row of a study, in its dimension.
 struct CaseRows<'a> {
@@ -173,7 +175,7 @@ fn run_rows<const D: usize>(
     quiet: bool,
     monotone: bool,
 ) -> Result<(Vec<StudyRow>, Summaries)> {
-    let mut summaries = Vec::new();
+    let mut summaries = Summaries::default();
     let pb = progress(rows.len() * levels.len(), quiet);
     let mut out = Vec::new();
     for (tensor, distribution, deck_row, setup) in rows {
@@ -185,8 +187,16 @@ fn run_rows<const D: usize>(
                 r.n, r.err_p, r.seconds
             ));
         })?;
+        if monotone && summaries.cloud.is_none() {
+            let title = format!("{distribution}, n = {}", levels[0]);
+            summaries.cloud = Some(anisph::analysis::with_discretisation(
+                &setup,
+                levels[0],
+                |d| Ok(crate::report::CloudPicture::new(d.cloud, title)),
+            )?);
+        }
         if monotone && setup.problem.boundary.is_pure_neumann() {
-            summaries.push((
+            summaries.monotone.push((
                 format!("{tensor} {distribution}"),
                 "monotonicity: not analysed (pure Neumann)".to_string(),
             ));
@@ -199,7 +209,7 @@ fn run_rows<const D: usize>(
             let m = anisph::analysis::with_discretisation(&setup, levels[0], |d| {
                 anisph::analysis::monotone::analyse(d, &params)
             })?;
-            summaries.push((
+            summaries.monotone.push((
                 format!("{tensor} {distribution}, n = {}", levels[0]),
                 m.summary(),
             ));

@@ -4,8 +4,13 @@
 //! optional `kind` (`interior`/`dirichlet`/`flux`, or 0/1/2), and optional tensor columns (`m_xx`;
 //! 2D `m_xx, m_xy, m_yy`; 3D `m_xx, m_xy, m_xz, m_yy, m_yz, m_zz`). Without `kind`, particles on
 //! the faces of the bounding box are Dirichlet. Without `volume`, every particle gets
-//! $V = |\text{box}|/N$. A `.vtu` file (ASCII, as anisph writes it) is read the same way: its
-//! points, and its `volume` and `kind` point data if present.
+//! $V = |\text{box}|/N$. A `boundary` column names the boundary part of each particle (a name,
+//! or an index as `solve` writes it; empty or `-1` for none): then the parts replace the box
+//! faces, `[boundary]` takes their names, and the optional normal columns (`nx, ny[, nz]`, or
+//! `normal_x, normal_y[, normal_z]` as `solve` writes them) and `area` give the flux rows their
+//! normals and the surface quadrature its weights ($\Delta x^{D-1}$ without `area`). A `.vtu`
+//! file (ASCII, as anisph writes it) is read the same way: its points, and its `volume`,
+//! `kind`, `normal` and `boundary` point data if present (the part names from its field data).
 
 use super::fields::PointData;
 use super::write_atomic;
@@ -65,6 +70,8 @@ pub struct PointFile<const D: usize> {
     /// The file has a `kind` column: its kinds are the user's, to be checked against the
     /// boundary conditions rather than assigned by them.
     pub kinds_given: bool,
+    /// The file has normal columns (with a `boundary` column: the cloud's surface normals).
+    pub normals_given: bool,
 }
 
 fn tensor_columns(d: usize) -> &'static [&'static str] {
@@ -75,7 +82,8 @@ fn tensor_columns(d: usize) -> &'static [&'static str] {
     }
 }
 
-/// Reads a point file; `kappa` sets $h = \kappa\,\Delta x$ with $\Delta x = (|\text{box}|/N)^{1/D}$.
+/// Reads a point file; `kappa` sets $h = \kappa\,\Delta x$ with $\Delta x = (\sum V/N)^{1/D}$ if the
+/// file has volumes, else $(|\text{box}|/N)^{1/D}$.
 ///
 /// # Errors
 /// [`Error::Config`] naming the file and line: missing columns, values that are not numbers,
@@ -173,13 +181,24 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
     let domain = Aabb::new(lo, hi)
         .map_err(|e| Error::config(name.to_string(), format!("flat bounding box: {e}")))?;
     let box_volume: f64 = domain.lengths().iter().product();
-    let spacing = (box_volume / n as f64).powf(1.0 / D as f64);
-    let faces = box_faces(&positions, &domain);
+    // the mean volume where the file gives volumes (a domain that is not its bounding box),
+    // else the box's share
+    let given: Option<f64> = rows.iter().map(|r| r.volume).sum();
+    let spacing = (given.unwrap_or(box_volume) / n as f64).powf(1.0 / D as f64);
+    let surface = match columns.boundary {
+        Some(_) => Some(surface(&rows, spacing, names)?),
+        None => None,
+    };
+    let faces = match &surface {
+        Some(s) => part_faces(&rows, &s.names),
+        None => box_faces(&positions, &domain),
+    };
     let default_volume = box_volume / n as f64;
     let default_kind = |tag: u8| match tag {
         0 => ParticleKind::Interior,
         _ => ParticleKind::Dirichlet,
     };
+    let normals_given = columns.normal.is_some();
     Ok(PointFile {
         cloud: ParticleCloud {
             volumes: rows
@@ -194,13 +213,70 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
             domain,
             spacing,
             smoothing_length: kappa * spacing,
-            surface: None,
+            surface,
         },
         tensors: columns
             .tensor
             .map(|_| rows.into_iter().filter_map(|r| r.tensor).collect()),
         kinds_given: columns.kind.is_some(),
+        normals_given,
     })
+}
+
+/// The boundary parts of a file with a `boundary` column: names in order of first appearance,
+/// unit normals (zero without normal columns), measures ($\Delta x^{D-1}$ without `area`).
+fn surface<const D: usize>(
+    rows: &[PointRow<D>],
+    spacing: f64,
+    names: &Rows,
+) -> Result<crate::cloud::Surface<D>> {
+    let mut parts: Vec<String> = Vec::new();
+    for (row, r) in rows.iter().enumerate() {
+        if let Some(b) = r.boundary.as_ref().filter(|b| !parts.contains(b)) {
+            if parts.len() == crate::domain::MAX_PARTS {
+                return Err(Error::config(
+                    names.at(row),
+                    format!(
+                        "boundary = `{b}`: at most {} boundary parts (found {})",
+                        crate::domain::MAX_PARTS,
+                        parts.join(", ")
+                    ),
+                ));
+            }
+            parts.push(b.clone());
+        }
+    }
+    if parts.is_empty() {
+        return Err(Error::config(
+            names.header(),
+            "the `boundary` column names no particle's part (empty or -1 everywhere)",
+        ));
+    }
+    let on = |r: &PointRow<D>| r.boundary.is_some();
+    Ok(crate::cloud::Surface {
+        names: parts,
+        normals: rows
+            .iter()
+            .map(|r| r.normal.filter(|_| on(r)).unwrap_or([0.0; D]))
+            .collect(),
+        areas: rows
+            .iter()
+            .map(|r| match on(r) {
+                true => r.area.unwrap_or(spacing.powi(D as i32 - 1)),
+                false => 0.0,
+            })
+            .collect(),
+    })
+}
+
+/// Face tags from the `boundary` column: bit k for part `parts[k]`, 0 off the boundary.
+fn part_faces<const D: usize>(rows: &[PointRow<D>], parts: &[String]) -> Vec<u8> {
+    rows.iter()
+        .map(|r| match &r.boundary {
+            Some(b) => 1 << parts.iter().position(|p| p == b).unwrap_or(0),
+            None => 0,
+        })
+        .collect()
 }
 
 /// The columns of a point file: coordinates (required), volume, kind, tensor entries.
@@ -209,6 +285,9 @@ struct Columns<const D: usize> {
     volume: Option<usize>,
     kind: Option<usize>,
     tensor: Option<Vec<usize>>,
+    boundary: Option<usize>,
+    normal: Option<[usize; D]>,
+    area: Option<usize>,
 }
 
 /// One row of a point file, checked.
@@ -217,9 +296,17 @@ struct PointRow<const D: usize> {
     volume: Option<f64>,
     kind: Option<ParticleKind>,
     tensor: Option<SymTensor<D>>,
+    /// The boundary part's name; `None` off the boundary.
+    boundary: Option<String>,
+    /// The unit outward normal, normalised from the file's.
+    normal: Option<[f64; D]>,
+    area: Option<f64>,
 }
 
 const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// The two spellings of the normal columns: `nx, ny, nz` and `normal_x, ...` (`solve`'s).
+const NORMALS: [[&str; 3]; 2] = [["nx", "ny", "nz"], ["normal_x", "normal_y", "normal_z"]];
 
 impl<const D: usize> Columns<D> {
     fn find(headers: &csv::StringRecord, names: &Rows) -> Result<Self> {
@@ -248,11 +335,22 @@ impl<const D: usize> Columns<D> {
                 ),
             ));
         }
+        let normal = normal_columns::<D>(headers, names)?;
+        let boundary = col("boundary");
+        if boundary.is_none() && (normal.is_some() || col("area").is_some()) {
+            return Err(Error::config(
+                names.header(),
+                "normal and area columns need a `boundary` column naming each particle's part (empty or -1 off the boundary)",
+            ));
+        }
         Ok(Self {
             coord,
             volume: col("volume"),
             kind: col("kind"),
             tensor,
+            boundary,
+            normal,
+            area: col("area"),
         })
     }
 
@@ -304,13 +402,67 @@ impl<const D: usize> Columns<D> {
                 Some(t)
             }
         };
+        let boundary = self
+            .boundary
+            .map(|c| rec.get(c).unwrap_or("").trim())
+            .filter(|b| !matches!(*b, "" | "-1"))
+            .map(str::to_string);
+        let normal = match (self.normal, &boundary) {
+            (Some(nc), Some(_)) => {
+                let mut v = [0.0; D];
+                for k in 0..D {
+                    v[k] = num(nc[k], NORMALS[0][k])?;
+                }
+                let length = crate::geometry::norm(&v);
+                if length == 0.0 {
+                    return Err(error(
+                        "a boundary particle needs a non-zero normal".to_string(),
+                    ));
+                }
+                Some(v.map(|c| c / length))
+            }
+            _ => None,
+        };
+        let area = match (self.area, &boundary) {
+            (Some(c), Some(_)) => match num(c, "area")? {
+                a if a <= 0.0 => return Err(error(format!("area = {a} must be positive"))),
+                a => Some(a),
+            },
+            _ => None,
+        };
         Ok(PointRow {
             position,
             volume,
             kind,
             tensor,
+            boundary,
+            normal,
+            area,
         })
     }
+}
+
+/// The normal columns, in one spelling, all `D` of them or none.
+fn normal_columns<const D: usize>(
+    headers: &csv::StringRecord,
+    names: &Rows,
+) -> Result<Option<[usize; D]>> {
+    for spelling in NORMALS {
+        let found: Vec<Option<usize>> = spelling[..D]
+            .iter()
+            .map(|c| headers.iter().position(|h| h == *c))
+            .collect();
+        if found.iter().all(Option::is_some) {
+            return Ok(Some(std::array::from_fn(|k| found[k].unwrap_or(0))));
+        }
+        if found.iter().any(Option::is_some) {
+            return Err(Error::config(
+                names.header(),
+                format!("normal columns need all of {}", spelling[..D].join(", ")),
+            ));
+        }
+    }
+    Ok(None)
 }
 
 /// Refuses a header that names a column twice, or names one of ours almost (`Volume`,
@@ -319,7 +471,9 @@ fn check_header(headers: &csv::StringRecord, at: String, d: usize) -> Result<()>
     let known: Vec<&str> = AXES[..d]
         .iter()
         .copied()
-        .chain(["volume", "kind"])
+        .chain(["volume", "kind", "boundary", "area"])
+        // all three normal components, as `solve` writes them in 2D too
+        .chain(NORMALS.iter().flatten().copied())
         .chain(tensor_columns(d).iter().copied())
         .collect();
     for (k, h) in headers.iter().enumerate() {

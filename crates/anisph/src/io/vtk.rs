@@ -130,20 +130,30 @@ pub fn vtu_points_as_csv(text: &str, name: &str, dimension: usize) -> Result<Str
     }
     let n = coords.len() / 3;
     let mut extra: Vec<(&str, Vec<String>)> = Vec::new();
-    for field in ["volume", "kind"] {
+    for (field, components) in [("volume", 1), ("kind", 1), ("boundary", 1), ("normal", 3)] {
         let key = format!("Name=\"{field}\"");
-        if let Some(pos) = text.find(&key) {
-            let start = text[..pos].rfind("<DataArray").unwrap_or(pos);
-            if let Some((_, body)) = data_array(text, start) {
-                let v = nums(body)?;
-                if v.len() != n {
-                    return Err(bad(&format!(
-                        "point data `{field}` has {} values for {n} points",
-                        v.len()
-                    )));
+        let Some(pos) = text.find(&key) else {
+            continue;
+        };
+        let start = text[..pos].rfind("<DataArray").unwrap_or(pos);
+        let Some((_, body)) = data_array(text, start) else {
+            continue;
+        };
+        let v = nums(body)?;
+        if v.len() != components * n {
+            return Err(bad(&format!(
+                "point data `{field}` has {} values for {n} points of {components} component(s)",
+                v.len()
+            )));
+        }
+        match field {
+            "normal" => {
+                for (k, column) in ["normal_x", "normal_y", "normal_z"].into_iter().enumerate() {
+                    extra.push((column, v.iter().skip(k).step_by(3).cloned().collect()));
                 }
-                extra.push((field, v));
             }
+            "boundary" => extra.push((field, part_names(text, v))),
+            _ => extra.push((field, v)),
         }
     }
     let axes = ["x", "y", "z"];
@@ -158,6 +168,35 @@ pub fn vtu_points_as_csv(text: &str, name: &str, dimension: usize) -> Result<Str
         out.push('\n');
     }
     Ok(out)
+}
+
+/// The `boundary` point data as part names: index `k` becomes the name of the field-data
+/// array `boundary:<name>` holding `k` (as [`to_vtu`] writes them), else stays the index; CSV
+/// quoting is not needed, names are written without commas.
+fn part_names(text: &str, indices: Vec<String>) -> Vec<String> {
+    let mut names: Vec<(String, String)> = Vec::new();
+    let mut from = 0;
+    while let Some(at) = text[from..].find("Name=\"boundary:") {
+        let start = from + at + "Name=\"boundary:".len();
+        let Some(end) = text[start..].find('"') else {
+            break;
+        };
+        let name = text[start..start + end].to_string();
+        let array_start = text[..start].rfind("<DataArray").unwrap_or(start);
+        if let Some((_, body)) = data_array(text, array_start) {
+            names.push((body.trim().to_string(), name));
+        }
+        from = start + end;
+    }
+    indices
+        .into_iter()
+        .map(|k| {
+            names
+                .iter()
+                .find(|(index, _)| *index == k)
+                .map_or(k, |(_, name)| format!("\"{}\"", name.replace('"', "\"\"")))
+        })
+        .collect()
 }
 
 #[cfg(test)]

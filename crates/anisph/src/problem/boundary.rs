@@ -243,7 +243,7 @@ impl BoundaryConditions {
             (ParticleKind::Interior, _) | (ParticleKind::Dirichlet, None) => None,
             (given, Some(expected)) if given == expected => None,
             (ParticleKind::Flux, None) => Some(
-                "it lies on no face of the bounding box, and a flux particle takes its condition from its face in [boundary] (flux conditions on other boundaries need boundary normals, which point files do not carry yet): mark it 1 (dirichlet)".into(),
+                "it lies on no face of the bounding box (nor on a part named in a `boundary` column), and a flux particle takes its condition from its part in [boundary]: mark it 1 (dirichlet), or name its part and its normal in `boundary` and `nx, ny[, nz]` columns".into(),
             ),
             (ParticleKind::Flux, Some(_)) => Some(format!(
                 "it lies on {}, which [boundary] makes dirichlet (a particle with a Dirichlet face is Dirichlet): mark it 1 (dirichlet), or give the face a neumann or robin condition",

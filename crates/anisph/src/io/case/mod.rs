@@ -107,6 +107,8 @@ pub struct Case {
     tensor: Vec<Vec<Expr>>,
     tensor_text: Vec<Vec<String>>,
     boundary: crate::problem::BoundaryConditions,
+    /// The parts `[boundary]` names (box faces or part names).
+    boundary_keys: Vec<String>,
     compatibility_tolerance: f64,
     random: Option<RandomMedium>,
     regions: usize,
@@ -198,10 +200,18 @@ impl Case {
         let mut tensor = sections::tensor(&at, &raw.problem.tensor, points.is_some(), has_exact)?;
         let regions = sections::regions(&at, &raw.problem, &mut tensor)?;
         let random = sections::random_medium(&at, raw.problem.random.as_ref(), has_exact)?;
+        // a point file's parts are known when it is read: here, the parts `[boundary]` names
+        let file_parts = points
+            .as_ref()
+            .and_then(|_| sections::point_file_parts(&at, &raw.boundary))
+            .transpose()?;
         let (boundary, compatibility_tolerance) = sections::boundary(
             &at,
             &raw.boundary,
-            shaped.as_ref().map(|g| &g.names[..]),
+            shaped
+                .as_ref()
+                .map(|g| &g.names[..])
+                .or(file_parts.as_deref()),
             has_exact,
         )?;
         let (solver, solve_options, solve_keys) = sections::solver(&at, &raw.solver)?;
@@ -244,6 +254,7 @@ impl Case {
             tensor: tensor.formulas,
             tensor_text: tensor.texts,
             boundary,
+            boundary_keys: raw.boundary.parts.keys().cloned().collect(),
             compatibility_tolerance,
             random,
             regions,
@@ -355,7 +366,10 @@ impl Case {
                 }
             },
         };
-        setup.problem.boundary = self.boundary.clone();
+        setup.problem.boundary = match &file {
+            Some(f) => self.point_file_boundary(f)?,
+            None => self.boundary.clone(),
+        };
         if let Some(r) = &self.random {
             let factor = r.field::<D>()?;
             setup.problem.mobility = crate::problem::TensorField::Lognormal {
@@ -374,6 +388,64 @@ impl Case {
             setup.problem.mobility = crate::problem::TensorField::Values(tensors);
         }
         Ok(setup)
+    }
+
+    /// The conditions on a point file's boundary: the box faces' as parsed, or, for a file with
+    /// a `boundary` column, one per part the file names (Dirichlet where `[boundary]` is
+    /// silent).
+    ///
+    /// # Errors
+    /// [`Error::Config`] at `boundary.<name>` for a name the file does not have, for box faces
+    /// given to a file with parts, and for a flux part without the particles' normals.
+    fn point_file_boundary<const D: usize>(
+        &self,
+        file: &super::csv::PointFile<D>,
+    ) -> Result<crate::problem::BoundaryConditions> {
+        use crate::problem::{BoundaryConditions, FaceCondition};
+        let at = |key: &str| format!("{}: boundary.{key}", self.source);
+        let faces = |b: &String| (0..2 * D).any(|f| crate::cloud::face_name(f) == b);
+        let Some(surface) = &file.cloud.surface else {
+            return match self.boundary_keys.iter().find(|k| !faces(k)) {
+                Some(k) => Err(Error::config(
+                    at(k),
+                    format!("the point file has no `boundary` column naming its parts, so its boundary is the faces of its bounding box ({})", self.boundary.names().join(", ")),
+                )),
+                None => Ok(self.boundary.clone()),
+            };
+        };
+        let parts = surface.names.join(", ");
+        if let Some(k) = self
+            .boundary_keys
+            .iter()
+            .find(|k| !surface.names.contains(k))
+        {
+            return Err(Error::config(
+                at(k),
+                format!("the point file has no boundary part `{k}` (its `boundary` column names: {parts})"),
+            ));
+        }
+        let named = self.boundary.names();
+        let conditions: Vec<(String, FaceCondition)> = (surface.names.iter())
+            .map(|name| {
+                let c = match named.iter().position(|n| n == name) {
+                    Some(b) if self.boundary_keys.contains(name) => self.boundary.face(b).clone(),
+                    _ => FaceCondition::Dirichlet(None),
+                };
+                (name.clone(), c)
+            })
+            .collect();
+        if !file.normals_given {
+            let flux = conditions
+                .iter()
+                .find(|(_, c)| !matches!(c, FaceCondition::Dirichlet(_)));
+            if let Some((name, c)) = flux {
+                return Err(Error::config(
+                    at(name),
+                    format!("a {} part needs the particles' outward normals: add the columns {} to the point file", c.name(), ["nx", "ny", "nz"][..D].join(", ")),
+                ));
+            }
+        }
+        Ok(BoundaryConditions::named(conditions))
     }
 
     /// The boundary conditions, e.g. `left dirichlet, right neumann, bottom robin, top dirichlet`.

@@ -499,6 +499,28 @@ pub(super) fn indicator(condition: &str) -> std::result::Result<String, String> 
     Ok(factors.join("*"))
 }
 
+/// For a case with a point file: the parts `[boundary]` names if any is not a box face (the
+/// file's `boundary` column names them; checked when the file is read), else `None` (box
+/// faces, as without a file).
+pub(super) fn point_file_parts(at: &Parsing, spec: &BoundarySpec) -> Option<Result<Vec<String>>> {
+    let face = |k: &String| (0..2 * at.d).any(|b| crate::cloud::face_name(b) == k);
+    if spec.parts.keys().all(face) {
+        return None;
+    }
+    let keys: Vec<String> = spec.parts.keys().cloned().collect();
+    Some(match keys.len() <= crate::domain::MAX_PARTS {
+        true => Ok(keys),
+        false => Err(at.error(
+            "boundary",
+            format!(
+                "at most {} boundary parts, got {}",
+                crate::domain::MAX_PARTS,
+                keys.len()
+            ),
+        )),
+    })
+}
+
 /// The `[boundary]` table: one condition per face of the box, or per part of a shaped domain
 /// (`names`), Dirichlet where not given.
 fn boundary_conditions(
