@@ -140,3 +140,8 @@ impl<const D: usize> ParticleCloud<D> {
 pub fn face_name(bit: usize) -> &'static str {
     ["left", "right", "bottom", "top", "back", "front"][bit]
 }
+
+/// True if `name` is a face of a `dimension`-dimensional box ([`face_name`]).
+pub fn is_face_name(dimension: usize, name: &str) -> bool {
+    (0..2 * dimension).any(|bit| face_name(bit) == name)
+}

@@ -208,13 +208,9 @@ impl<const D: usize> SphOperators<'_, D> {
 
     /// The fit on the kernel support, widened where its Lebesgue constant is too large.
     fn fit_row(&self, i: usize) -> Option<Fitted<D>> {
-        let nl = self.neighbours;
-        let v = &self.cloud.volumes;
-        let f = &self.weight[nl.range(i)];
-        let own = fit(self, i, nl.row(i), |k, _| v[nl.row(i)[k] as usize] * f[k]);
-        let own_lebesgue = own
-            .as_ref()
-            .map_or(f64::INFINITY, |w| self.lebesgue(i, nl.row(i), w));
+        let own = self.support_fit(i);
+        let own_lebesgue = own.as_ref().map_or(f64::INFINITY, |r| r.lebesgue);
+        let own = own.map(|r| r.weights);
         if own_lebesgue <= LEBESGUE_LIMIT {
             return own.map(Fitted::Support);
         }

@@ -403,7 +403,7 @@ impl Case {
     ) -> Result<crate::problem::BoundaryConditions> {
         use crate::problem::{BoundaryConditions, FaceCondition};
         let at = |key: &str| format!("{}: boundary.{key}", self.source);
-        let faces = |b: &String| (0..2 * D).any(|f| crate::cloud::face_name(f) == b);
+        let faces = |b: &String| crate::cloud::is_face_name(D, b);
         let Some(surface) = &file.cloud.surface else {
             return match self.boundary_keys.iter().find(|k| !faces(k)) {
                 Some(k) => Err(Error::config(

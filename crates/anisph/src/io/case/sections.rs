@@ -503,7 +503,7 @@ pub(super) fn indicator(condition: &str) -> std::result::Result<String, String> 
 /// file's `boundary` column names them; checked when the file is read), else `None` (box
 /// faces, as without a file).
 pub(super) fn point_file_parts(at: &Parsing, spec: &BoundarySpec) -> Option<Result<Vec<String>>> {
-    let face = |k: &String| (0..2 * at.d).any(|b| crate::cloud::face_name(b) == k);
+    let face = |k: &String| crate::cloud::is_face_name(at.d, k);
     if spec.parts.keys().all(face) {
         return None;
     }
