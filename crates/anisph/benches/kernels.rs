@@ -1,14 +1,17 @@
 //! Criterion benchmarks of the kernels that dominate a solve: neighbour search, assembly,
 //! SpMV, AMG set-up and an AMG-preconditioned GMRES solve, on the deck's 2D system
-//! (jittered lattice, N tensor). `cargo bench -p anisph`; the whole pipeline at 10^5-10^7
-//! particles is `anisph bench`.
+//! (jittered lattice, N tensor), and the generation of shaped clouds (the plate with holes,
+//! the STL cube with a bore). `cargo bench -p anisph`; the whole pipeline at 10^5-10^7
+//! particles is `anisph bench`, shaped clouds at 10^6 the example `shaped_cloud`.
 
 #![allow(missing_docs)] // criterion_group! generates an undocumented function
 
 use anisph::analysis::{deck, with_discretisation, Setup};
 use anisph::assembly::{assemble, LinearSystem};
+use anisph::cloud::shaped_lattice;
 use anisph::cloud::{lattice, Distribution};
 use anisph::geometry::Aabb;
+use anisph::io::Case;
 use anisph::kernel::{Kernel, KernelKind};
 use anisph::linalg::Amg;
 use anisph::linalg::{LinearSolver, SolverKind};
@@ -71,9 +74,30 @@ fn kernels(c: &mut Criterion) {
     });
 }
 
+/// The setup of a shipped case, read as a user's run reads it.
+fn shipped<const D: usize>(name: &str) -> Setup<D> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../cases")
+        .join(name);
+    Case::from_path(&path).unwrap().setup::<D>().unwrap()
+}
+
+fn shaped_clouds(c: &mut Criterion) {
+    let plate = shipped::<2>("plate_holes_2d.toml");
+    let plate_geometry = plate.geometry.clone().unwrap();
+    c.bench_function("shaped cloud plate with holes 2D n=300", |b| {
+        b.iter(|| shaped_lattice(&plate_geometry, 300, plate.kappa, plate.distribution).unwrap())
+    });
+    let bore = shipped::<3>("cube_stl_3d.toml");
+    let bore_geometry = bore.geometry.clone().unwrap();
+    c.bench_function("shaped cloud STL cube with a bore 3D n=40", |b| {
+        b.iter(|| shaped_lattice(&bore_geometry, 40, bore.kappa, bore.distribution).unwrap())
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10);
-    targets = kernels
+    targets = kernels, shaped_clouds
 }
 criterion_main!(benches);

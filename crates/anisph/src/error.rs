@@ -226,6 +226,9 @@ pub enum Error {
         /// Relative residual reached.
         residual: f64,
     },
+    /// The work was interrupted ([`request_interrupt`]: Ctrl-C in the Python module).
+    #[error("interrupted")]
+    Interrupted,
     /// Reading or writing a file failed. The message includes the cause, so the cause is not
     /// also given as [`std::error::Error::source`] (a reporter that walks the chain would
     /// print it twice).
@@ -270,6 +273,7 @@ impl Error {
             Error::SingularRenormalisation { .. }
                 | Error::Solver { .. }
                 | Error::NoConvergence { .. }
+                | Error::Interrupted
         )
     }
 
@@ -295,6 +299,32 @@ impl Error {
             name: name.into(),
             message: message.into(),
         }
+    }
+}
+
+static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Asks the work running in this process to stop at its next check ([`check_interrupt`]:
+/// each Krylov iteration, and between the stages of a discretisation), with
+/// [`Error::Interrupted`]. The Python module calls it on Ctrl-C; the command-line tool ends
+/// on the signal instead.
+pub fn request_interrupt() {
+    INTERRUPT.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Withdraws a [`request_interrupt`] (before new work starts).
+pub fn clear_interrupt() {
+    INTERRUPT.store(false, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// [`Error::Interrupted`] if an interrupt was requested.
+///
+/// # Errors
+/// [`Error::Interrupted`].
+pub fn check_interrupt() -> Result<()> {
+    match INTERRUPT.load(std::sync::atomic::Ordering::Relaxed) {
+        true => Err(Error::Interrupted),
+        false => Ok(()),
     }
 }
 

@@ -89,5 +89,5 @@ pub mod problem;
 pub mod scheme;
 pub mod solve;
 
-pub use error::{Error, Result};
+pub use error::{check_interrupt, clear_interrupt, request_interrupt, Error, Result};
 pub use memory::set_memory_check;

@@ -410,16 +410,9 @@ fn run_case(
         quiet,
         monotone,
     };
-    let (rows, summaries) = case.in_dimension(task)??;
-    let report = StudyReport {
-        scheme: case.scheme.to_string(),
-        kernel: case.kernel.to_string(),
-        kappa: case.kappa,
-        h_definition: "smoothing length h = kappa * dx",
-        parameters: serde_json::json!({ "case": case.source, "levels": case.levels, "solver": case.solver.label(), "boundary": case.boundary_label() }),
-        rows,
-    };
-    Ok((report, header, summaries))
+    let (mut rows, summaries) = case.in_dimension(task)??;
+    let row = rows.pop().expect("a case study has one row");
+    Ok((case.study_report(row.levels), header, summaries))
 }
 
 fn print_header(header: &[String]) {

@@ -134,6 +134,7 @@ fn discretise<const D: usize, T>(
         setup.kernel.support() * cloud.smoothing_length,
     );
     crate::operators::check_support(&cloud, &nl, &setup.kernel, setup.allow_incomplete_support)?;
+    crate::error::check_interrupt()?;
     let mut ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
     if setup.gradient == GradientKind::Quadratic {
         ops = ops.with_quadratic_gradient();
@@ -151,6 +152,7 @@ fn discretise<const D: usize, T>(
         Vec::new()
     };
     ctx.prepare(setup.scheme, &sampled.mobility, &divergence, setup.seibold)?;
+    crate::error::check_interrupt()?;
     f(&Discretisation {
         cloud: &cloud,
         problem: &sampled,

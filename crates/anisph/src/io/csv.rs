@@ -119,6 +119,107 @@ pub fn read_points_str<const D: usize>(text: &str, name: &str, kappa: f64) -> Re
     read_table(text, &rows, kappa)
 }
 
+/// A point cloud as arrays (the Python module's `Cloud.from_arrays`): entry `i` of every
+/// array is particle `i`, checked as the rows of a point file are, with the same defaults.
+#[derive(Clone, Debug, Default)]
+pub struct PointArrays {
+    /// 1, 2 or 3.
+    pub dimension: usize,
+    /// Coordinates, `dimension` per particle.
+    pub positions: Vec<f64>,
+    /// Volumes (default: the bounding box's share).
+    pub volumes: Option<Vec<f64>>,
+    /// Kinds as a point file spells them (`interior | dirichlet | flux` or `0 | 1 | 2`).
+    pub kinds: Option<Vec<String>>,
+    /// Each particle's boundary part as the `boundary` column spells it (empty or `-1`: none).
+    pub boundary: Option<Vec<String>>,
+    /// Outward normals, `dimension` per particle (read at boundary particles only).
+    pub normals: Option<Vec<f64>>,
+    /// Length (2D) or area (3D) each boundary particle stands for.
+    pub areas: Option<Vec<f64>>,
+}
+
+impl PointArrays {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.positions.len() / self.dimension.max(1)
+    }
+
+    /// True without particles.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The cloud of `arrays` (see [`PointArrays`]); errors name `name` and the particle.
+///
+/// # Errors
+/// As [`read_points`], and arrays whose lengths do not match the particle count.
+pub fn points_from_arrays<const D: usize>(
+    arrays: &PointArrays,
+    name: &str,
+    kappa: f64,
+) -> Result<PointFile<D>> {
+    let names = Rows {
+        name: name.to_string(),
+        points: true,
+    };
+    let n = arrays.len();
+    let length = |what: &str, len: Option<usize>, per: usize| match len {
+        Some(l) if l != n * per => Err(Error::config(
+            names.header(),
+            format!(
+                "`{what}` has {l} entries for {n} particles (expected {})",
+                n * per
+            ),
+        )),
+        _ => Ok(()),
+    };
+    length("points", Some(arrays.positions.len()), D)?;
+    length("volumes", arrays.volumes.as_ref().map(Vec::len), 1)?;
+    length("kinds", arrays.kinds.as_ref().map(Vec::len), 1)?;
+    length("boundary", arrays.boundary.as_ref().map(Vec::len), 1)?;
+    length("normals", arrays.normals.as_ref().map(Vec::len), D)?;
+    length("areas", arrays.areas.as_ref().map(Vec::len), 1)?;
+    if arrays.boundary.is_none() && (arrays.normals.is_some() || arrays.areas.is_some()) {
+        return Err(Error::config(
+            names.header(),
+            "normals and areas need `boundary`, naming each particle's part (empty or -1 off the boundary)",
+        ));
+    }
+    let rows = (0..n)
+        .map(|i| {
+            let at = names.at(i);
+            let boundary = (arrays.boundary.as_ref())
+                .map(|b| b[i].trim())
+                .filter(|b| !matches!(*b, "" | "-1"))
+                .map(str::to_string);
+            let kind = (arrays.kinds.as_ref())
+                .map(|k| parse_kind(k[i].trim()))
+                .transpose()
+                .map_err(|m| Error::config(at.clone(), m))?;
+            RawRow {
+                position: std::array::from_fn(|k| arrays.positions[i * D + k]),
+                volume: arrays.volumes.as_ref().map(|v| v[i]),
+                kind,
+                tensor: None,
+                normal: (arrays.normals.as_ref().filter(|_| boundary.is_some()))
+                    .map(|v| std::array::from_fn(|k| v[i * D + k])),
+                area: (arrays.areas.as_ref().filter(|_| boundary.is_some())).map(|a| a[i]),
+                boundary,
+            }
+            .check(i, &at)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let given = Given {
+        kinds: arrays.kinds.is_some(),
+        tensors: false,
+        normals: arrays.normals.is_some(),
+        boundary: arrays.boundary.is_some(),
+    };
+    point_file(rows, given, &names, kappa)
+}
+
 /// How errors name the rows of a table: the lines of a CSV file, or the points of a `.vtu`
 /// file converted to a table.
 struct Rows {
@@ -153,7 +254,6 @@ impl Rows {
 }
 
 fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<PointFile<D>> {
-    let name = names.name.as_str();
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(text.as_bytes());
@@ -168,6 +268,33 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
         let rec = rec.map_err(|e| Error::config(at.clone(), e.to_string()))?;
         rows.push(columns.read(&rec, row, &at)?);
     }
+    let given = Given {
+        kinds: columns.kind.is_some(),
+        tensors: columns.tensor.is_some(),
+        normals: columns.normal.is_some(),
+        boundary: columns.boundary.is_some(),
+    };
+    point_file(rows, given, names, kappa)
+}
+
+/// Which optional columns a point source has.
+#[derive(Clone, Copy)]
+struct Given {
+    kinds: bool,
+    tensors: bool,
+    normals: bool,
+    boundary: bool,
+}
+
+/// The cloud of checked rows: at least two particles, no duplicates, the bounding box as
+/// domain, $\Delta x$, the boundary parts or the box's faces, default volumes and kinds.
+fn point_file<const D: usize>(
+    rows: Vec<PointRow<D>>,
+    given: Given,
+    names: &Rows,
+    kappa: f64,
+) -> Result<PointFile<D>> {
+    let name = names.name.as_str();
     let n = rows.len();
     if n < 2 {
         return Err(Error::config(
@@ -183,11 +310,11 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
     let box_volume: f64 = domain.lengths().iter().product();
     // the mean volume where the file gives volumes (a domain that is not its bounding box),
     // else the box's share
-    let given: Option<f64> = rows.iter().map(|r| r.volume).sum();
-    let spacing = (given.unwrap_or(box_volume) / n as f64).powf(1.0 / D as f64);
-    let surface = match columns.boundary {
-        Some(_) => Some(surface(&rows, spacing, names)?),
-        None => None,
+    let volume_sum: Option<f64> = rows.iter().map(|r| r.volume).sum();
+    let spacing = (volume_sum.unwrap_or(box_volume) / n as f64).powf(1.0 / D as f64);
+    let surface = match given.boundary {
+        true => Some(surface(&rows, spacing, names)?),
+        false => None,
     };
     let faces = match &surface {
         Some(s) => part_faces(&rows, &s.names),
@@ -198,7 +325,6 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
         0 => ParticleKind::Interior,
         _ => ParticleKind::Dirichlet,
     };
-    let normals_given = columns.normal.is_some();
     Ok(PointFile {
         cloud: ParticleCloud {
             volumes: rows
@@ -215,11 +341,11 @@ fn read_table<const D: usize>(text: &str, names: &Rows, kappa: f64) -> Result<Po
             smoothing_length: kappa * spacing,
             surface,
         },
-        tensors: columns
-            .tensor
-            .map(|_| rows.into_iter().filter_map(|r| r.tensor).collect()),
-        kinds_given: columns.kind.is_some(),
-        normals_given,
+        tensors: given
+            .tensors
+            .then(|| rows.into_iter().filter_map(|r| r.tensor).collect()),
+        kinds_given: given.kinds,
+        normals_given: given.normals,
     })
 }
 
@@ -359,48 +485,16 @@ impl<const D: usize> Columns<D> {
         let error = |message: String| Error::config(at.to_string(), message);
         let num = |c: usize, what: &str| -> Result<f64> {
             let s = rec.get(c).unwrap_or("");
-            let v: f64 = s
-                .parse()
-                .map_err(|_| error(format!("{what} = `{s}` is not a number")))?;
-            match v.is_finite() {
-                true => Ok(v),
-                false => Err(error(format!("{what} = {v} is not finite"))),
-            }
+            s.parse()
+                .map_err(|_| error(format!("{what} = `{s}` is not a number")))
         };
         let mut position = [0.0; D];
         for k in 0..D {
             position[k] = num(self.coord[k], AXES[k])?;
         }
-        let volume = match self.volume {
-            Some(c) => match num(c, "volume")? {
-                v if v <= 0.0 => return Err(error(format!("volume = {v} must be positive"))),
-                v => Some(v),
-            },
-            None => None,
-        };
         let kind = match self.kind.map(|c| rec.get(c).unwrap_or("")) {
             None => None,
-            Some("interior" | "0") => Some(ParticleKind::Interior),
-            Some("dirichlet" | "1") => Some(ParticleKind::Dirichlet),
-            Some("flux" | "2") => Some(ParticleKind::Flux),
-            Some(other) => {
-                return Err(error(format!(
-                    "kind = `{other}`: expected interior/dirichlet/flux or 0/1/2"
-                )))
-            }
-        };
-        let tensor = match &self.tensor {
-            None => None,
-            Some(tc) => {
-                let v: Vec<f64> = tc
-                    .iter()
-                    .zip(tensor_columns(D))
-                    .map(|(&c, n)| num(c, n))
-                    .collect::<Result<_>>()?;
-                let t = SymTensor::new(upper_to_symmetric(&v), row, &position)
-                    .map_err(|e| error(e.to_string()))?;
-                Some(t)
-            }
+            Some(k) => Some(parse_kind(k).map_err(error)?),
         };
         let boundary = self
             .boundary
@@ -413,6 +507,94 @@ impl<const D: usize> Columns<D> {
                 for k in 0..D {
                     v[k] = num(nc[k], NORMALS[0][k])?;
                 }
+                Some(v)
+            }
+            _ => None,
+        };
+        let tensor = match &self.tensor {
+            None => None,
+            Some(tc) => Some(
+                tc.iter()
+                    .zip(tensor_columns(D))
+                    .map(|(&c, n)| num(c, n))
+                    .collect::<Result<Vec<f64>>>()?,
+            ),
+        };
+        RawRow {
+            position,
+            volume: self.volume.map(|c| num(c, "volume")).transpose()?,
+            kind,
+            tensor,
+            area: match (self.area, &boundary) {
+                (Some(c), Some(_)) => Some(num(c, "area")?),
+                _ => None,
+            },
+            boundary,
+            normal,
+        }
+        .check(row, at)
+    }
+}
+
+/// `interior | dirichlet | flux` or `0 | 1 | 2`.
+fn parse_kind(k: &str) -> std::result::Result<ParticleKind, String> {
+    match k {
+        "interior" | "0" => Ok(ParticleKind::Interior),
+        "dirichlet" | "1" => Ok(ParticleKind::Dirichlet),
+        "flux" | "2" => Ok(ParticleKind::Flux),
+        other => Err(format!(
+            "kind = `{other}`: expected interior/dirichlet/flux or 0/1/2"
+        )),
+    }
+}
+
+/// One particle's values as given (a CSV row parsed, or entries of arrays), not yet checked.
+struct RawRow<const D: usize> {
+    position: Point<D>,
+    volume: Option<f64>,
+    kind: Option<ParticleKind>,
+    /// The upper triangle, row by row (`m_xx, m_xy, m_yy`, ...).
+    tensor: Option<Vec<f64>>,
+    boundary: Option<String>,
+    normal: Option<[f64; D]>,
+    area: Option<f64>,
+}
+
+impl<const D: usize> RawRow<D> {
+    /// The checks every point source shares: finite values, positive volumes and areas, SPD
+    /// tensors, non-zero normals (made unit); `at` locates the row in messages.
+    fn check(self, row: usize, at: &str) -> Result<PointRow<D>> {
+        let error = |message: String| Error::config(at.to_string(), message);
+        let finite = |v: f64, what: &str| match v.is_finite() {
+            true => Ok(v),
+            false => Err(error(format!("{what} = {v} is not finite"))),
+        };
+        let positive = |v: Option<f64>, what: &str| -> Result<Option<f64>> {
+            match v.map(|v| finite(v, what)).transpose()? {
+                Some(v) if v <= 0.0 => Err(error(format!("{what} = {v} must be positive"))),
+                v => Ok(v),
+            }
+        };
+        for k in 0..D {
+            finite(self.position[k], AXES[k])?;
+        }
+        let volume = positive(self.volume, "volume")?;
+        let tensor = match &self.tensor {
+            None => None,
+            Some(v) => {
+                for (&x, n) in v.iter().zip(tensor_columns(D)) {
+                    finite(x, n)?;
+                }
+                let t = SymTensor::new(upper_to_symmetric(v), row, &self.position)
+                    .map_err(|e| error(e.to_string()))?;
+                Some(t)
+            }
+        };
+        let normal = match (self.normal, &self.boundary) {
+            (Some(v), Some(_)) => {
+                for k in 0..D {
+                    finite(v[k], NORMALS[0][k])?;
+                }
                 let length = crate::geometry::norm(&v);
                 if length == 0.0 {
                     return Err(error(
@@ -423,19 +605,16 @@ impl<const D: usize> Columns<D> {
             }
             _ => None,
         };
-        let area = match (self.area, &boundary) {
-            (Some(c), Some(_)) => match num(c, "area")? {
-                a if a <= 0.0 => return Err(error(format!("area = {a} must be positive"))),
-                a => Some(a),
-            },
-            _ => None,
+        let area = match &self.boundary {
+            Some(_) => positive(self.area, "area")?,
+            None => None,
         };
         Ok(PointRow {
-            position,
+            position: self.position,
             volume,
-            kind,
+            kind: self.kind,
             tensor,
-            boundary,
+            boundary: self.boundary,
             normal,
             area,
         })
@@ -600,6 +779,63 @@ fn box_faces<const D: usize>(positions: &[Point<D>], domain: &Aabb<D>) -> Vec<u8
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn arrays_give_the_cloud_of_the_same_point_file() {
+        let text = "x,y,volume,kind,boundary,nx,ny\n0,0,0.5,dirichlet,wall,0,-2\n1,0,0.25,1,wall,0,-1\n0.5,0.5,1,interior,,0,0\n0,1,0.5,flux,lid,0,3\n";
+        let from_text = read_points_str::<2>(text, "t.csv", 1.3).unwrap();
+        let arrays = PointArrays {
+            dimension: 2,
+            positions: vec![0.0, 0.0, 1.0, 0.0, 0.5, 0.5, 0.0, 1.0],
+            volumes: Some(vec![0.5, 0.25, 1.0, 0.5]),
+            kinds: Some(
+                ["dirichlet", "1", "interior", "flux"]
+                    .map(String::from)
+                    .to_vec(),
+            ),
+            boundary: Some(["wall", "wall", "", "lid"].map(String::from).to_vec()),
+            normals: Some(vec![0.0, -2.0, 0.0, -1.0, 0.0, 0.0, 0.0, 3.0]),
+            areas: None,
+        };
+        let from_arrays = points_from_arrays::<2>(&arrays, "arrays", 1.3).unwrap();
+        let (a, b) = (&from_text.cloud, &from_arrays.cloud);
+        assert_eq!(a.positions, b.positions);
+        assert_eq!(a.volumes, b.volumes);
+        assert_eq!(a.kinds, b.kinds);
+        assert_eq!(a.faces, b.faces);
+        assert_eq!(a.spacing, b.spacing);
+        let (sa, sb) = (a.surface.as_ref().unwrap(), b.surface.as_ref().unwrap());
+        assert_eq!(
+            (&sa.names, &sa.normals, &sa.areas),
+            (&sb.names, &sb.normals, &sb.areas)
+        );
+        assert!(from_arrays.kinds_given && from_arrays.normals_given);
+        // the same checks, naming the particle
+        let mut bad = arrays.clone();
+        bad.volumes = Some(vec![0.5, 0.25, -1.0, 0.5]);
+        let e = points_from_arrays::<2>(&bad, "arrays", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "arrays: point 2: volume = -1 must be positive");
+        let mut short = arrays.clone();
+        short.normals = Some(vec![0.0; 6]);
+        let e = points_from_arrays::<2>(&short, "arrays", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`normals` has 6 entries for 4 particles (expected 8)"),
+            "{e}"
+        );
+        let mut zero = arrays;
+        zero.normals = Some(vec![0.0; 8]);
+        let e = points_from_arrays::<2>(&zero, "arrays", 1.3)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "arrays: point 0: a boundary particle needs a non-zero normal"
+        );
+    }
 
     #[test]
     fn errors_in_a_vtu_name_its_points_not_the_lines_of_the_converted_table() {

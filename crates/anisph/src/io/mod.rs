@@ -8,7 +8,7 @@ pub mod mtx;
 pub mod output;
 pub mod vtk;
 
-pub use case::{Case, InDimension};
+pub use case::{Case, InDimension, ParticleValues};
 
 mod files;
 pub use files::{remove_pending_outputs, write_atomic, write_atomic_with, OutputSet};

@@ -49,20 +49,7 @@ pub fn solution_fields<const D: usize>(
     );
     let dirs: Vec<[f64; D]> = eig.iter().map(|(_, v)| v[D - 1]).collect();
     out.vector("M_direction", &dirs);
-    out.scalar("volume", cloud.volumes.clone());
-    out.integer("kind", cloud.kinds.iter().map(|k| k.code()));
-    out.integer("faces", cloud.faces.iter().map(|&f| i64::from(f)));
-    if let Some(surface) = &cloud.surface {
-        out.vector("normal", &surface.normals);
-        out.integer(
-            "boundary",
-            cloud.faces.iter().map(|&f| match f {
-                0 => -1,
-                f => i64::from(f.trailing_zeros()),
-            }),
-        );
-        out.part_names = surface.names.clone();
-    }
+    add_cloud_fields(&mut out, cloud);
     out.integer(
         "neighbours",
         (0..cloud.len()).map(|i| d.ctx.ops.neighbours.row(i).len() as i64),
@@ -82,4 +69,29 @@ pub fn solution_fields<const D: usize>(
         );
     }
     out
+}
+
+/// The fields of a cloud alone: `volume`, `kind`, `faces`, and on a domain with named parts
+/// `normal`, `boundary` and the part names (see [`solution_fields`]).
+pub fn cloud_fields<const D: usize>(cloud: &crate::cloud::ParticleCloud<D>) -> PointData {
+    let mut out = PointData::new(&cloud.positions);
+    add_cloud_fields(&mut out, cloud);
+    out
+}
+
+fn add_cloud_fields<const D: usize>(out: &mut PointData, cloud: &crate::cloud::ParticleCloud<D>) {
+    out.scalar("volume", cloud.volumes.clone());
+    out.integer("kind", cloud.kinds.iter().map(|k| k.code()));
+    out.integer("faces", cloud.faces.iter().map(|&f| i64::from(f)));
+    if let Some(surface) = &cloud.surface {
+        out.vector("normal", &surface.normals);
+        out.integer(
+            "boundary",
+            cloud.faces.iter().map(|&f| match f {
+                0 => -1,
+                f => i64::from(f.trailing_zeros()),
+            }),
+        );
+        out.part_names = surface.names.clone();
+    }
 }

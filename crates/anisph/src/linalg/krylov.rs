@@ -244,8 +244,9 @@ fn restarted(
 }
 
 /// Stops at a NaN or infinite residual (a failed preconditioner, an overflow) instead of
-/// iterating on to the limit.
+/// iterating on to the limit, and where an interrupt was requested.
 fn non_finite(solver: &str, res: f64, it: usize) -> Result<()> {
+    crate::error::check_interrupt()?;
     if res.is_finite() {
         return Ok(());
     }

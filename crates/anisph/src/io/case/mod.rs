@@ -35,6 +35,7 @@ use std::path::Path;
 mod domain;
 mod sections;
 mod spec;
+mod values;
 
 /// What `anisph solve` writes.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -112,6 +113,22 @@ pub struct Case {
     compatibility_tolerance: f64,
     random: Option<RandomMedium>,
     regions: usize,
+    /// Particles given as arrays ([`Case::with_points`]) instead of read from `points`.
+    given_points: Option<std::sync::Arc<super::csv::PointArrays>>,
+    /// Per-particle data given as arrays ([`Case::with_values`]).
+    values: ParticleValues,
+}
+
+/// Per-particle data given as arrays, in the order of the particles as given (a point
+/// cloud's rows, or a generated lattice's particles); each replaces the case's formula.
+#[derive(Clone, Debug, Default)]
+pub struct ParticleValues {
+    /// $M$ at each particle, row-major, $D^2$ entries per particle.
+    pub tensors: Option<Vec<f64>>,
+    /// $g$ at each particle.
+    pub source: Option<Vec<f64>>,
+    /// $p_D$ at each particle (read at the Dirichlet particles).
+    pub dirichlet: Option<Vec<f64>>,
 }
 
 /// `[problem.random]`, lengths already one per axis.
@@ -163,6 +180,52 @@ impl Case {
         self.solve_options.deviatoric = form;
         self.deviatoric_given = true;
         Ok(())
+    }
+
+    /// The particles of a case whose `particles.file` is given as arrays, not read from it
+    /// (the Python module's `Cloud.from_arrays`); checked as a point file is when set up.
+    ///
+    /// # Errors
+    /// [`Error::Config`] if the case reads no point file or the dimensions differ.
+    pub fn with_points(mut self, points: super::csv::PointArrays) -> Result<Self> {
+        if self.points.is_none() || points.dimension != self.dimension {
+            return Err(Error::config(
+                format!("{}: particles.file", self.source),
+                format!(
+                    "given {}D particles for a {}D case that {} a point file",
+                    points.dimension,
+                    self.dimension,
+                    if self.points.is_some() {
+                        "reads"
+                    } else {
+                        "does not read"
+                    }
+                ),
+            ));
+        }
+        self.given_points = Some(std::sync::Arc::new(points));
+        Ok(self)
+    }
+
+    /// Per-particle tensors, sources or Dirichlet values in place of the case's formulas
+    /// (validated, and their lengths checked, when set up at the case's `n`).
+    ///
+    /// # Errors
+    /// [`Error::Config`] at `problem.tensor` for tensors given with an `exact` solution (its
+    /// source and velocity are derived from the tensor's formulas).
+    pub fn with_values(mut self, values: ParticleValues) -> Result<Self> {
+        if values.tensors.is_some() && self.exact.is_some() {
+            return Err(Error::config(
+                format!("{}: problem.tensor", self.source),
+                "per-particle tensors cannot go with an `exact` solution (its source and velocity are derived from the tensor's formulas): give the tensor as formulas, or the source instead of `exact`",
+            ));
+        }
+        if values.tensors.is_some() {
+            let d = self.dimension;
+            self.tensor_text = vec![vec!["per-particle".to_string(); d]; d];
+        }
+        self.values = values;
+        Ok(self)
     }
 
     /// Reads and validates a case file.
@@ -258,6 +321,8 @@ impl Case {
             compatibility_tolerance,
             random,
             regions,
+            given_points: None,
+            values: ParticleValues::default(),
         };
         case.check_constant_tensor()?;
         Ok(case)
@@ -317,10 +382,17 @@ impl Case {
     /// [`Error::InvalidParameter`] for an invalid domain.
     pub fn setup<const D: usize>(&self) -> Result<Setup<D>> {
         assert_eq!(D, self.dimension, "Case::setup: wrong dimension");
-        let mut file = match &self.points {
-            Some(path) => Some(super::csv::read_points::<D>(path, self.kappa)?),
-            None => None,
+        let mut file = match (&self.given_points, &self.points) {
+            (Some(arrays), Some(path)) => Some(super::csv::points_from_arrays::<D>(
+                arrays,
+                &path.display().to_string(),
+                self.kappa,
+            )?),
+            (None, Some(path)) => Some(super::csv::read_points::<D>(path, self.kappa)?),
+            _ => None,
         };
+        // the particles the values are given at, in their given order
+        let values = self.particle_values(file.as_ref().map(|f| &f.cloud))?;
         let mut input_order = None;
         if let (Some(f), crate::cloud::ParticleOrder::Morton) = (file.as_mut(), self.order) {
             let order = crate::cloud::morton_order(&f.cloud.positions);
@@ -378,6 +450,10 @@ impl Case {
             };
         }
         setup.problem.compatibility_tolerance = self.compatibility_tolerance;
+        values.apply(
+            &mut setup.problem,
+            setup.input_order.as_deref().map(|o| &o[..]),
+        );
         if self.tensor_from_file {
             let tensors = file.and_then(|f| f.tensors).ok_or_else(|| {
                 Error::config(
@@ -446,6 +522,26 @@ impl Case {
             }
         }
         Ok(BoundaryConditions::named(conditions))
+    }
+
+    /// The study report of this case (`anisph study CASE --json`) from its one row of levels.
+    pub fn study_report(
+        &self,
+        levels: Vec<crate::analysis::LevelResult>,
+    ) -> crate::analysis::study::StudyReport {
+        let row = crate::analysis::study::StudyRow::new(
+            self.tensor_label(),
+            self.distribution.to_string(),
+            levels,
+        );
+        crate::analysis::study::StudyReport {
+            scheme: self.scheme.to_string(),
+            kernel: self.kernel.to_string(),
+            kappa: self.kappa,
+            h_definition: "smoothing length h = kappa * dx",
+            parameters: serde_json::json!({ "case": self.source, "levels": self.levels, "solver": self.solver.label(), "boundary": self.boundary_label() }),
+            rows: vec![row],
+        }
     }
 
     /// The boundary conditions, e.g. `left dirichlet, right neumann, bottom robin, top dirichlet`.
