@@ -202,13 +202,6 @@ impl Plan {
         Ok(Self { case })
     }
 
-    /// The case file at `path`.
-    #[staticmethod]
-    fn from_path(path: std::path::PathBuf) -> PyResult<Self> {
-        let case = Case::from_path(&path).map_err(|e| InputError::new_err(e.to_string()))?;
-        Ok(Self { case })
-    }
-
     /// What the case is: dimension, n, levels, scheme, kernel, gradient, kappa, solver,
     /// boundary, tensor, and whether it reads a point file.
     fn describe<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -228,7 +221,7 @@ impl Plan {
         Ok(d)
     }
 
-    /// The particles at the case's `n`: their fields (`points`, `volume`, `kind`, `faces`,
+    /// The particles at the case's `n` (generated and given their kinds, nothing more): their fields (`points`, `volume`, `kind`, `faces`,
     /// `normal`, `boundary`) and part names, in the caller's order.
     fn cloud<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let n = self.case.n;
@@ -323,8 +316,13 @@ struct CloudTask {
 impl InDimension for CloudTask {
     type Output = anisph::Result<PointData>;
     fn run<const D: usize>(self, setup: Setup<D>) -> Self::Output {
-        let mut data = with_discretisation(&setup, self.n, |d| Ok(output::cloud_fields(d.cloud)))?;
-        if let Some(order) = &setup.input_order {
+        let order = setup.input_order.as_deref();
+        let cloud = anisph::analysis::particles(&setup, self.n).map_err(|e| match order {
+            Some(o) => e.renumber_particle(o),
+            None => e,
+        })?;
+        let mut data = output::cloud_fields(&cloud);
+        if let Some(order) = order {
             data.restore_order(order);
         }
         Ok(data)

@@ -430,8 +430,12 @@ def _tensor_values(t: np.ndarray, dim: int, n: int) -> np.ndarray:
 # the pipeline
 
 
-def _plan(cloud: Cloud | None, values: dict | None, name: str, tables: dict, changes: dict):
-    """The compiled plan of `tables` changed by `changes`, with the cloud's arrays."""
+def _plan(cloud: Cloud | None, values: dict | None, name: str, tables: dict, changes: dict, text: str | None = None):
+    """The compiled plan of `tables` changed by `changes`, with the cloud's arrays; `text`
+    is the case file's own text, used as it is where nothing changes (so that messages give
+    its lines)."""
+    if text is not None and not changes:
+        return _anisph.Plan(text, name, None, values or None)
     tables = _merge(tables, changes)
     if "problem" not in tables:
         dim = tables["dimension"] if "dimension" in tables else cloud.dim  # type: ignore[union-attr]
@@ -449,7 +453,8 @@ class Discretisation:
     cached between calls but the row map.
     """
 
-    def __init__(self, cloud: Cloud | None, tables: dict, values: dict, name: str, dim: int):
+    def __init__(self, cloud: Cloud | None, tables: dict, values: dict, name: str, dim: int, text: str | None = None):
+        self._text = text
         self._cloud = cloud
         self._tables = tables
         self._values = values
@@ -459,7 +464,7 @@ class Discretisation:
         """After :meth:`matrix`: the particle (caller's numbering) of each unknown."""
 
     def _plan(self, **options: Any):
-        return _plan(self._cloud, self._values, self._name, self._tables, _run_changes(options))
+        return _plan(self._cloud, self._values, self._name, self._tables, _run_changes(options), self._text)
 
     def describe(self) -> dict[str, Any]:
         """The case as anisph reads it: dimension, n, scheme, kernel, solver, boundary, ..."""
@@ -644,10 +649,14 @@ class Case:
     >>> case.solve(n=40).errors["p"]                         # doctest: +SKIP
     """
 
-    def __init__(self, tables: dict[str, Any], name: str):
+    def __init__(self, tables: dict[str, Any], name: str, text: str | None = None):
         self._tables = tables
+        self._text = text
         self.name = name
-        _plan(None, None, name, tables, {})  # checked now: errors name the file
+        self._plan({})  # checked now: errors name the file
+
+    def _plan(self, changes: dict):
+        return _plan(None, None, self.name, self._tables, changes, self._text)
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> "Case":
@@ -655,13 +664,11 @@ class Case:
         import tomllib
 
         try:
-            with open(path, "rb") as f:
-                tables = tomllib.load(f)
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
         except OSError as e:
             raise InputError(f"{path}: {e.strerror}") from None
-        except tomllib.TOMLDecodeError as e:
-            raise InputError(f"{path}: {e}") from None
-        return cls(tables, os.fspath(path))
+        return cls.from_text(text, os.fspath(path))
 
     @classmethod
     def from_text(cls, text: str, name: str = "<text>") -> "Case":
@@ -669,9 +676,10 @@ class Case:
         import tomllib
 
         try:
-            return cls(tomllib.loads(text), name)
+            tables = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise InputError(f"{name}: {e}") from None
+        return cls(tables, name, text)
 
     @property
     def dim(self) -> int:
@@ -679,18 +687,17 @@ class Case:
 
     def describe(self, **options: Any) -> dict[str, Any]:
         """The case as anisph reads it (with ``options``)."""
-        return _plan(None, None, self.name, self._tables, _run_changes(options)).describe()
+        return self._plan(_run_changes(options)).describe()
 
     def discretise(self, **options: Any) -> Discretisation:
         """The case at its ``n`` (or ``n=``), with options as :func:`discretise`."""
-        tables = _merge(self._tables, _run_changes(options))
-        return Discretisation(None, tables, {}, self.name, self.dim)
+        changes = _run_changes(options)
+        text = self._text if not changes else None
+        return Discretisation(None, _merge(self._tables, changes), {}, self.name, self.dim, text)
 
     def cloud(self, **options: Any) -> Cloud:
         """The case's particles at its ``n`` (or ``n=``)."""
-        tables = _merge(self._tables, _run_changes(options))
-        cloud = Cloud(tables, None, self.dim)
-        return cloud
+        return Cloud(_merge(self._tables, _run_changes(options)), None, self.dim)
 
     def solve(self, **options: Any) -> Result:
         """``anisph solve CASE`` (without files): see :meth:`Discretisation.solve`."""
@@ -701,4 +708,4 @@ class Case:
         changes = _run_changes({**options, "levels": levels})
         if not levels and not self._tables.get("particles", {}).get("levels"):
             raise InputError(f"{self.name} has no `levels`; give levels=[...]")
-        return Study(json.loads(_plan(None, None, self.name, self._tables, changes).study()))
+        return Study(json.loads(self._plan(changes).study()))

@@ -101,12 +101,15 @@ pub fn with_discretisation<const D: usize, T>(
     }
 }
 
-fn discretise<const D: usize, T>(
-    setup: &Setup<D>,
-    n: usize,
-    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
-) -> Result<T> {
-    let cloud = match &setup.cloud {
+/// The particles of `setup` at level `n` (the given cloud, a shaped domain's or the box's
+/// lattice), with their kinds from the boundary conditions (or checked against them where the
+/// cloud brings its own): the cloud every discretisation of `setup` is built on.
+///
+/// # Errors
+/// Generation errors; kinds that do not fit the boundary conditions. Particles are numbered
+/// as inside (see [`with_discretisation`] for the renumbering of errors).
+pub fn particles<const D: usize>(setup: &Setup<D>, n: usize) -> Result<ParticleCloud<D>> {
+    let mut cloud = match &setup.cloud {
         Some(c) => {
             let mut c = (**c).clone();
             c.smoothing_length = setup.kappa * c.spacing;
@@ -117,11 +120,19 @@ fn discretise<const D: usize, T>(
             None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
         },
     };
-    let mut cloud = cloud;
     match setup.kinds_given && setup.cloud.is_some() {
         true => setup.problem.boundary.check_kinds(&cloud)?,
         false => setup.problem.boundary.apply(&mut cloud),
     }
+    Ok(cloud)
+}
+
+fn discretise<const D: usize, T>(
+    setup: &Setup<D>,
+    n: usize,
+    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
+) -> Result<T> {
+    let cloud = particles(setup, n)?;
     if setup.scheme == SchemeKind::Seibold && setup.problem.mobility.is_discontinuous() {
         return Err(crate::Error::InvalidParameter {
             name: "scheme".into(),

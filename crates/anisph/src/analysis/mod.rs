@@ -11,6 +11,6 @@ pub mod sweep;
 pub mod truncation;
 
 pub use convergence::{
-    fit_rate, run_level, solve_discretisation, with_discretisation, Discretisation, LevelResult,
-    NeumannReport, RateFit, Setup, Solution,
+    fit_rate, particles, run_level, solve_discretisation, with_discretisation, Discretisation,
+    LevelResult, NeumannReport, RateFit, Setup, Solution,
 };

@@ -243,9 +243,10 @@ fn restarted(
     }
 }
 
-/// Stops at a NaN or infinite residual (a failed preconditioner, an overflow) instead of
-/// iterating on to the limit, and where an interrupt was requested.
-fn non_finite(solver: &str, res: f64, it: usize) -> Result<()> {
+/// The check after every iteration: stops where an interrupt was requested, and at a NaN or
+/// infinite residual (a failed preconditioner, an overflow) instead of iterating on to the
+/// limit.
+fn check_iteration(solver: &str, res: f64, it: usize) -> Result<()> {
     crate::error::check_interrupt()?;
     if res.is_finite() {
         return Ok(());
@@ -300,7 +301,7 @@ fn gmres_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
         k_done = k + 1;
         let res = g[k + 1].abs() / nb;
         history.push(res);
-        non_finite("gmres", res, history.len() - 1)?;
+        check_iteration("gmres", res, history.len() - 1)?;
         met = res <= p.tolerance;
         if met || hk1 == 0.0 {
             break;
@@ -363,7 +364,7 @@ fn bicgstab_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
             .for_each(|(r, (s, t))| *r = s - omega * t);
         let res = norm(&r) / nb;
         history.push(res);
-        non_finite("bicgstab", res, history.len() - 1)?;
+        check_iteration("bicgstab", res, history.len() - 1)?;
         if res <= p.tolerance {
             return Ok((it, true));
         }
@@ -395,7 +396,7 @@ fn cg_cycle(s: System<'_>, c: Cycle<'_>) -> Result<CycleEnd> {
         axpy(&mut r, -alpha, &q);
         let res = norm(&r) / nb;
         history.push(res);
-        non_finite("cg", res, history.len() - 1)?;
+        check_iteration("cg", res, history.len() - 1)?;
         if res <= p.tolerance {
             return Ok((it, true));
         }

@@ -391,8 +391,11 @@ impl Case {
             (None, Some(path)) => Some(super::csv::read_points::<D>(path, self.kappa)?),
             _ => None,
         };
-        // the particles the values are given at, in their given order
-        let values = self.particle_values(file.as_ref().map(|f| &f.cloud))?;
+        // values at a point cloud's particles are checked in their given order
+        let given_values = file
+            .as_ref()
+            .map(|f| self.particle_values(true, || Ok(f.cloud.positions.clone())))
+            .transpose()?;
         let mut input_order = None;
         if let (Some(f), crate::cloud::ParticleOrder::Morton) = (file.as_mut(), self.order) {
             let order = crate::cloud::morton_order(&f.cloud.positions);
@@ -450,6 +453,12 @@ impl Case {
             };
         }
         setup.problem.compatibility_tolerance = self.compatibility_tolerance;
+        let values = match given_values {
+            Some(v) => v,
+            None => self.particle_values(false, || {
+                Ok(crate::analysis::particles(&setup, self.n)?.positions)
+            })?,
+        };
         values.apply(
             &mut setup.problem,
             setup.input_order.as_deref().map(|o| &o[..]),

@@ -2,7 +2,6 @@
 //! belong to, in the order they were given, then renumbered with the particles.
 
 use super::Case;
-use crate::cloud::ParticleCloud;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, SymTensor};
 use crate::problem::{Problem, ScalarField, TensorField};
@@ -15,11 +14,13 @@ pub(super) struct Values<const D: usize> {
 }
 
 impl Case {
-    /// The case's [`ParticleValues`](super::ParticleValues) checked against its particles: `given` (a point
-    /// cloud, in its given order) or the cloud the case generates at its `n`.
+    /// The case's [`ParticleValues`](super::ParticleValues) checked against the positions of
+    /// its particles, asked for only if there are values: a point cloud's in its given order
+    /// (`given`), else the cloud the case generates at its `n`.
     pub(super) fn particle_values<const D: usize>(
         &self,
-        given: Option<&ParticleCloud<D>>,
+        given: bool,
+        positions: impl FnOnce() -> Result<Vec<Point<D>>>,
     ) -> Result<Values<D>> {
         let v = &self.values;
         let mut out = Values {
@@ -30,14 +31,7 @@ impl Case {
         if v.tensors.is_none() && v.source.is_none() && v.dirichlet.is_none() {
             return Ok(out);
         }
-        let generated;
-        let positions: &[Point<D>] = match given {
-            Some(c) => &c.positions,
-            None => {
-                generated = self.generated_cloud::<D>()?;
-                &generated.positions
-            }
-        };
+        let positions = positions()?;
         let n = positions.len();
         let count = |key: &str, len: usize, per: usize| match len == n * per {
             true => Ok(()),
@@ -46,7 +40,7 @@ impl Case {
                 format!(
                     "{} values for {n} particles{}",
                     len as f64 / per as f64,
-                    if given.is_none() {
+                    if !given {
                         format!(" (n = {})", self.n)
                     } else {
                         String::new()
@@ -71,24 +65,6 @@ impl Case {
             out.tensors = Some(tensors.collect::<Result<_>>()?);
         }
         Ok(out)
-    }
-
-    /// The cloud the case generates at its `n` (a lattice in its box or shaped domain).
-    fn generated_cloud<const D: usize>(&self) -> Result<ParticleCloud<D>> {
-        match &self.shaped {
-            Some(g) => crate::cloud::shaped_lattice(
-                &g.geometry::<D>()?,
-                self.n,
-                self.kappa,
-                self.distribution,
-            ),
-            None => {
-                let min: [f64; D] = std::array::from_fn(|k| self.min[k]);
-                let max: [f64; D] = std::array::from_fn(|k| self.max[k]);
-                let domain = crate::geometry::Aabb::new(min, max)?;
-                crate::cloud::lattice(&domain, self.n, self.kappa, self.distribution)
-            }
-        }
     }
 }
 
