@@ -1,8 +1,10 @@
-"""Checks the outputs of .ci/e2e with independent readers (meshio, scipy, pillow).
+"""Checks the outputs of .ci/e2e with independent readers (meshio, VTK, scipy, pillow).
 
 Prints one line per check and a closing 'N passed, M failed' line; exits non-zero on failure.
 """
 import csv
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -48,6 +50,89 @@ sign = np.where(part == 0, 1.0, -1.0)[:, None]
 on = part >= 0
 check("shaped vtu normals are the circles' (outward, reversed on the hole)",
       on.sum() > 50 and np.allclose(normal[on, :2], sign[on] * radial[on], atol=1e-8))
+
+# every .vtu encoding, read by meshio and by VTK's own reader: the points and every field
+# equal the CSV's to the last bit
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
+
+
+def csv_columns(path):
+    with open(path) as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        table = np.array([[float(v) for v in row] for row in reader])
+    return {name: table[:, k] for k, name in enumerate(header)}
+
+
+def as_columns(points, point_data):
+    cols = {"x": points[:, 0], "y": points[:, 1]}
+    for name, v in point_data.items():
+        v = np.asarray(v, dtype=np.float64)
+        if v.ndim == 1 or v.shape[1] == 1:
+            cols[name] = v.ravel()
+        elif v.shape[1] == 3:
+            cols.update({f"{name}_{a}": v[:, k] for k, a in enumerate("xyz")})
+        else:
+            cols.update({f"{name}_{k}": v[:, k] for k in range(v.shape[1])})
+    return cols
+
+
+def vtk_read(path):
+    r = vtkXMLUnstructuredGridReader()
+    r.SetFileName(str(path))
+    r.Update()
+    g = r.GetOutput()
+    pd = g.GetPointData()
+    data = {pd.GetArrayName(k): vtk_to_numpy(pd.GetArray(k)) for k in range(pd.GetNumberOfArrays())}
+    return vtk_to_numpy(g.GetPoints().GetData()), data, r.GetErrorCode()
+
+
+variants = [("binary-true", solve / "rotated_aniso_2d.vtu", solve / "rotated_aniso_2d.csv")]
+variants += [(d.name, d / "case.vtu", d / "case.csv") for d in sorted((out / "enc").iterdir())]
+for name, vtu, table in variants:
+    want = csv_columns(table)
+    m = meshio.read(vtu)
+    got_meshio = as_columns(m.points, m.point_data)
+    pts, data, code = vtk_read(vtu)
+    got_vtk = as_columns(pts, data)
+    for reader, got in [("meshio", got_meshio), ("VTK", got_vtk)]:
+        bad = [k for k in want if k not in got or not np.array_equal(got[k], want[k])]
+        check(f"{name} vtu read by {reader}: points and {len(want) - 2} field columns equal the csv bit for bit",
+              not bad and len(want) >= 15 and len(got) == len(want), f"(differ: {bad[:5]})" if bad else "")
+    check(f"{name} vtu: VTK's reader reports no error", code == 0)
+sizes = {name: vtu.stat().st_size for name, vtu, _ in variants}
+check("binary compressed < binary < base64 < ascii in size",
+      sizes["binary-true"] < sizes["binary-false"] < sizes["base64-false"] < sizes["ascii-false"], f"{sizes}")
+
+# point files written by meshio (ASCII, binary, zlib-compressed) read back and solve to the
+# same answer (with a smooth source: the case's step source switches whole rows of particles on
+# or off at |x - 1/2| = 0.1, where meshio's 12-digit ASCII moves a point by an ulp)
+bin_ = os.environ["ANISPH_BIN"]
+cols = csv_columns(solve / "rotated_aniso_2d.csv")
+cloud = np.column_stack([cols["x"], cols["y"], np.zeros_like(cols["x"])])
+answers = {}
+for label, kw in [("ascii", dict(binary=False)), ("binary", dict(binary=True, compression=None)),
+                  ("zlib", dict(binary=True, compression="zlib"))]:
+    d = out / "meshio" / label
+    d.mkdir(parents=True)
+    meshio.write(d / "points.vtu", meshio.Mesh(cloud, [("vertex", np.arange(len(cloud))[:, None])],
+                 point_data={"kind": cols["kind"].astype(np.int32), "volume": cols["volume"]}), **kw)
+    case = out / "enc" / "ascii-false" / "case.toml"
+    text = case.read_text().split("[output]")[0].replace('distribution = "uniform"', 'file = "points.vtu"')
+    text = text.replace("n = 40\n", "").replace(
+        'source = "step(0.1 - abs(x - 0.5))*step(0.1 - abs(y - 0.5))"', 'source = "1 + x*y"')
+    (d / "case.toml").write_text(text + '[output]\ncsv = true\nvtu = false\n')
+    run = subprocess.run([bin_, "solve", str(d / "case.toml"), "-q", "--no-monotone", "--out", str(d)],
+                         capture_output=True, text=True)
+    check(f"meshio {label} point file solves", run.returncode == 0, run.stderr[-300:])
+    if run.returncode == 0:
+        answers[label] = csv_columns(d / "case.csv")["p"]
+ok = len(answers) == 3
+check("meshio's binary and zlib point files give the same p, bit for bit",
+      ok and np.array_equal(answers["binary"], answers["zlib"]))
+gap = np.abs(answers["ascii"] - answers["binary"]).max() / np.abs(answers["binary"]).max() if ok else np.inf
+check("meshio's ASCII point file gives that p to its 12 digits", gap < 1e-9, f"(relative gap {gap:.1e})")
 
 # the MatrixMarket system, read by scipy
 A = scipy.io.mmread(solve / "rotated_aniso_2d_A.mtx").tocsr()

@@ -937,6 +937,30 @@ fn a_written_vtu_can_be_read_back_as_the_particles_of_a_case() {
     // 11x11 jittered lattice, 81 unknowns; p = x + y is reproduced by the corrected scheme
     assert!(text.contains("121 particles, 81 unknowns"), "{text}");
     assert!(text.contains("p L2"), "{text}");
+    // the file is binary (appended, compressed): cut short, or with its data cut in the
+    // middle, it is refused with exit 2 naming the file (and the array), not read in part
+    let bytes = std::fs::read(out.join("first.vtu")).unwrap();
+    assert!(String::from_utf8_lossy(&bytes).contains("<AppendedData encoding=\"raw\">"));
+    let middle = bytes.len() / 2;
+    let spliced = [&bytes[..middle], &bytes[middle + 40..]].concat();
+    for (label, broken, message) in [
+        ("truncated", bytes[..bytes.len() - 30].to_vec(), "truncated"),
+        ("spliced", spliced, "array `"),
+    ] {
+        std::fs::write(out.join("first.vtu"), &broken).unwrap();
+        let r = anisph(&[
+            "solve",
+            d.join("second.toml").to_str().unwrap(),
+            "--no-monotone",
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{label}: {err}");
+        assert!(
+            err.contains("first.vtu") && err.contains(message),
+            "{label}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{label}: {err}");
+    }
 }
 
 #[test]
@@ -1973,7 +1997,8 @@ fn a_shaped_solve_writes_normals_and_boundary_parts() {
     }
     // round(2 pi r / dx) on each circle, dx = 2 / 20
     assert_eq!(seen, [63, 19]);
-    let vtu = std::fs::read_to_string(d.join("out/annulus.vtu")).unwrap();
+    let vtu =
+        String::from_utf8_lossy(&std::fs::read(d.join("out/annulus.vtu")).unwrap()).into_owned();
     assert!(vtu.contains("Name=\"boundary:rim\"") && vtu.contains("Name=\"boundary:hole\""));
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -46,6 +46,7 @@ fn main() -> anisph::Result<()> {
         vtk::write_vtu(
             "anisotropic.vtu".as_ref(),
             &output::solution_fields(d, &solution, None),
+            vtk::VtuFormat::default(),
         )?;
         println!("wrote anisotropic.vtu");
         Ok(())

@@ -214,6 +214,31 @@ fn geometry_target(kind: &str, bytes: &[u8]) {
     }
 }
 
+/// The ASCII seed re-written in appended raw binary (uncompressed and zlib-compressed) and
+/// base64 compressed.
+fn binary_vtu_seeds(ascii: &str) -> Vec<Vec<u8>> {
+    use anisph::io::fields::PointData;
+    use anisph::io::vtk::{to_vtu, Encoding, Vtu, VtuFormat};
+    let vtu = Vtu::parse(ascii.as_bytes(), "seed.vtu").expect("the seed is valid");
+    let p = vtu.points().expect("the seed is valid");
+    let points: Vec<[f64; 2]> = p.chunks(3).map(|c| [c[0], c[1]]).collect();
+    let mut d = PointData::new(&points);
+    for name in ["volume", "kind"] {
+        let a = vtu.point_data(name).expect("in the seed").expect("valid");
+        match a.integer {
+            true => d.integer(name, a.values.iter().map(|&v| v as i64)),
+            false => d.scalar(name, a.values),
+        };
+    }
+    [
+        (Encoding::Binary, false),
+        (Encoding::Binary, true),
+        (Encoding::Base64, true),
+    ]
+    .map(|(encoding, compress)| to_vtu(&d, VtuFormat { encoding, compress }))
+    .to_vec()
+}
+
 /// `seed` with a few bytes changed, and now and then cut short (a binary file's mutations).
 fn flip_bytes(rng: &mut impl Rng, seed: &[u8]) -> Vec<u8> {
     let mut b = seed.to_vec();
@@ -227,8 +252,8 @@ fn flip_bytes(rng: &mut impl Rng, seed: &[u8]) -> Vec<u8> {
     b
 }
 
-fn vtu_target(text: &str) {
-    if let Ok(csv) = vtu_points_as_csv(text, "fuzz.vtu", 2) {
+fn vtu_target(bytes: &[u8]) {
+    if let Ok(csv) = vtu_points_as_csv(bytes, "fuzz.vtu", 2) {
         let _ = read_points_str::<2>(&csv, "fuzz.vtu", 1.3);
     }
 }
@@ -237,12 +262,22 @@ fn vtu_target(text: &str) {
 fn fuzz(executions: usize, seed: u64) -> Vec<(String, String)> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (csv, vtu) = (csv_seed(), vtu_seed());
+    let binary_vtus = binary_vtu_seeds(&vtu);
     let mut crashes = Vec::new();
     let quiet = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     for k in 0..executions {
         if k % 5 == 4 {
-            let (kind, bytes) = match (k / 5) % 4 {
+            let (kind, bytes) = match (k / 5) % 7 {
+                4..=6 => {
+                    let seed = &binary_vtus[(k / 5) % 7 - 4];
+                    let bytes = flip_bytes(&mut rng, seed);
+                    if catch_unwind(AssertUnwindSafe(|| vtu_target(&bytes))).is_err() {
+                        let shown = String::from_utf8_lossy(&bytes[..bytes.len().min(2000)]);
+                        crashes.push(("binary vtu".to_string(), shown.into_owned()));
+                    }
+                    continue;
+                }
                 0 => (
                     "geojson",
                     mutate(&mut rng, GEOJSON, POLYGON_CSV).into_bytes(),
@@ -279,7 +314,7 @@ fn fuzz(executions: usize, seed: u64) -> Vec<(String, String)> {
             "case" => case_target(&input, solve),
             "formula" => formula_target(&input),
             "csv" => points_target(&input),
-            _ => vtu_target(&input),
+            _ => vtu_target(input.as_bytes()),
         }));
         if ran.is_err() {
             crashes.push((target.to_string(), input));

@@ -216,6 +216,16 @@ struct LocalityRows {
     morton_order_seconds: f64,
 }
 
+/// Writing a solve's outputs for the bench cloud: a `.vtu` per encoding and the CSV.
+#[derive(serde::Serialize)]
+struct OutputRow {
+    /// The fields written (those of a solve with an exact solution).
+    fields: usize,
+    /// `(format, seconds, bytes)`: binary compressed (the default), binary, base64
+    /// compressed, ASCII, CSV.
+    files: Vec<(String, f64, u64)>,
+}
+
 #[derive(serde::Serialize)]
 struct BenchRow {
     dimension: usize,
@@ -259,6 +269,7 @@ struct BenchRow {
     spmv_gb_per_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     locality: Option<LocalityRows>,
+    output: OutputRow,
     peak_memory_bytes: Option<u64>,
 }
 
@@ -711,6 +722,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         spmv_seconds,
         spmv_gb_per_s,
         locality: None,
+        output: output_row(&cloud, args.repeat, progress)?,
         peak_memory_bytes: None,
     };
     drop(systems);
@@ -725,6 +737,81 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         locality,
         peak_memory_bytes: peak_memory(),
         ..row
+    })
+}
+
+/// The fields of a solve with an exact solution on `cloud` (smooth values in every mantissa
+/// bit: `p`, `p_exact`, `p_error`, `u`, `u_exact`, the tensor's eigen-data, the cloud's fields,
+/// `neighbours` and three flags), written in each format to a temporary folder (atomically,
+/// as `solve` writes them).
+fn output_row<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    repeat: usize,
+    progress: &Progress,
+) -> Result<OutputRow> {
+    use anisph::io::{csv, fields::PointData, output, vtk};
+    progress.phase("writing outputs");
+    let mut data: PointData = output::cloud_fields(cloud);
+    let f = |i: usize, k: f64| (k * cloud.positions[i].iter().sum::<f64>()).sin();
+    let n = cloud.len();
+    let vector: Vec<[f64; D]> = (0..n)
+        .map(|i| std::array::from_fn(|k| f(i, 1.0 + k as f64)))
+        .collect();
+    for (k, name) in ["p", "p_exact", "p_error"].into_iter().enumerate() {
+        data.scalar(name, (0..n).map(|i| f(i, 2.0 + k as f64)).collect());
+    }
+    data.vector("u", &vector)
+        .vector("u_exact", &vector)
+        .vector("M_direction", &vector);
+    data.components(
+        "M_eigenvalues",
+        D,
+        (0..n * D).map(|i| 1.0 + (i % D) as f64).collect(),
+    );
+    for name in [
+        "neighbours",
+        "flag_positive_offdiagonal",
+        "flag_infeasible_stencil",
+        "flag_dmp_violation",
+    ] {
+        data.integer(name, (0..n).map(|i| (i % 2) as i64));
+    }
+    let dir = std::env::temp_dir().join(format!("anisph-bench-output-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|cause| anisph::Error::io(&dir, cause))?;
+    let vtu = |encoding, compress| vtk::VtuFormat { encoding, compress };
+    let formats = [
+        (
+            "vtu binary, compressed",
+            Some(vtu(vtk::Encoding::Binary, true)),
+        ),
+        ("vtu binary", Some(vtu(vtk::Encoding::Binary, false))),
+        (
+            "vtu base64, compressed",
+            Some(vtu(vtk::Encoding::Base64, true)),
+        ),
+        ("vtu ascii", Some(vtu(vtk::Encoding::Ascii, false))),
+        ("csv", None),
+    ];
+    let mut files = Vec::new();
+    for (name, format) in formats {
+        let path = dir.join(if format.is_some() {
+            "out.vtu"
+        } else {
+            "out.csv"
+        });
+        let ((), seconds) = timed(repeat, || {
+            Ok(match format {
+                Some(f) => vtk::write_vtu(&path, &data, f)?,
+                None => csv::write_csv(&path, &data, D)?,
+            })
+        })?;
+        let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+        files.push((name.to_string(), seconds, bytes));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(OutputRow {
+        fields: data.fields.len(),
+        files,
     })
 }
 
@@ -883,6 +970,14 @@ fn print_row(r: &BenchRow) {
             l.morton.neighbours_seconds,
             l.morton.spmv_seconds,
             l.morton.spmv_gb_per_s
+        );
+    }
+    for (name, seconds, bytes) in &r.output.files {
+        println!(
+            "  {:<40} {seconds:>9.3} s  ({:.1} MB, {} fields)",
+            format!("write {name}"),
+            *bytes as f64 / 1e6,
+            r.output.fields
         );
     }
     let ratio = r

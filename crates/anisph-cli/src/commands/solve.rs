@@ -81,7 +81,11 @@ impl Phases {
     }
 }
 
-struct Written(Vec<PathBuf>);
+/// The files a solve wrote, and the particles of a CSV left out by the size rule.
+struct Written {
+    files: Vec<PathBuf>,
+    csv_skipped: Option<usize>,
+}
 
 fn parse_deviatoric(s: &str) -> anisph::Result<anisph::solve::DeviatoricForm> {
     s.parse::<anisph::solve::DeviatoricForm>()
@@ -128,6 +132,7 @@ fn solve<const D: usize>(
             Some(m)
         };
         let mut written = Vec::new();
+        let mut csv_skipped = None;
         if let Some(dir) = out {
             phases.phase("writing outputs");
             std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::io(dir, cause))?;
@@ -137,15 +142,17 @@ fn solve<const D: usize>(
             }
             // the run's files appear together or not at all
             let mut files = anisph::io::OutputSet::new();
-            if opts.vtu {
-                files.write(
-                    &dir.join(format!("{name}.vtu")),
-                    vtk::to_vtu(&data).as_bytes(),
-                )?;
+            if let Some(format) = opts.vtu {
+                files.write_with(&dir.join(format!("{name}.vtu")), |w| {
+                    vtk::write_vtu_to(w, &data, format)
+                })?;
             }
-            if opts.csv {
-                let text = csv::to_csv(&data, D);
-                files.write(&dir.join(format!("{name}.csv")), text.as_bytes())?;
+            if opts.writes_csv(data.points.len()) {
+                files.write_with(&dir.join(format!("{name}.csv")), |w| {
+                    csv::write_csv_to(w, &data, D)
+                })?;
+            } else if opts.csv.is_none() {
+                csv_skipped = Some(data.points.len());
             }
             if opts.matrix || args.export_matrix {
                 let comment = format!(
@@ -182,7 +189,16 @@ fn solve<const D: usize>(
             }
             written = files.commit()?;
         }
-        Ok((r, report, Written(written)))
+        // what follows is the discretisation's memory handed back (a large run's last second)
+        phases.phase("releasing memory");
+        Ok((
+            r,
+            report,
+            Written {
+                files: written,
+                csv_skipped,
+            },
+        ))
     })?)
 }
 
@@ -315,16 +331,22 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             crate::commands::monotone::print_report(m);
         }
     }
-    if written.0.is_empty() {
+    if written.files.is_empty() {
         if args.no_output {
             println!("  (no outputs: --no-output)");
         } else if out.is_none() {
             println!("  (no outputs: give --out DIR or [output] directory)");
         }
     } else {
-        for p in &written.0 {
+        for p in &written.files {
             println!("  wrote {}", p.display());
         }
+    }
+    if let Some(n) = written.csv_skipped {
+        println!(
+            "  (no CSV: {n} particles, more than {}; [output] csv = true writes it)",
+            anisph::io::case::OutputOptions::CSV_AUTO_LIMIT
+        );
     }
     Ok(())
 }

@@ -13,17 +13,15 @@
 //! `kind`, `normal` and `boundary` point data if present (the part names from its field data).
 
 use super::fields::PointData;
-use super::write_atomic;
 use crate::cloud::{ParticleCloud, ParticleKind};
 use crate::error::{Error, Result};
 use crate::geometry::{Aabb, Matrix, Point, SymTensor};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// The CSV text of `data`: `x,y,z` then one column per component (`name` for scalars,
+/// The CSV header of `data`: `x,y,z` then one column per component (`name` for scalars,
 /// `name_x, name_y, name_z` for 3-vectors, `name_0 ...` otherwise).
-pub fn to_csv(data: &PointData, dimension: usize) -> String {
-    let mut s = String::new();
+fn csv_header(data: &PointData, dimension: usize) -> String {
     let axes = ["x", "y", "z"];
     let mut header: Vec<String> = axes[..dimension].iter().map(|a| a.to_string()).collect();
     for f in &data.fields {
@@ -33,23 +31,64 @@ pub fn to_csv(data: &PointData, dimension: usize) -> String {
             c => header.extend((0..c).map(|k| format!("{}_{k}", f.name))),
         }
     }
-    s.push_str(&header.join(","));
-    s.push('\n');
-    for (i, p) in data.points.iter().enumerate() {
-        let mut row: Vec<String> = p[..dimension].iter().map(|v| format!("{v:e}")).collect();
-        for f in &data.fields {
-            for k in 0..f.components {
-                let v = f.values[i * f.components + k];
-                row.push(if f.integer {
-                    format!("{}", v as i64)
-                } else {
-                    format!("{v:e}")
-                });
-            }
+    header.join(",")
+}
+
+/// Writes `data` as CSV to `w`: the header, then one row per point (real values in the
+/// shortest form that reads back to the same `f64`, integers as integers). Rows are formatted
+/// in parallel, in blocks, and each block written once.
+///
+/// # Errors
+/// What `w` returns.
+pub fn write_csv_to(
+    w: &mut dyn std::io::Write,
+    data: &PointData,
+    dimension: usize,
+) -> std::io::Result<()> {
+    use rayon::prelude::*;
+    writeln!(w, "{}", csv_header(data, dimension))?;
+    const ROWS: usize = 1 << 13;
+    let n = data.points.len();
+    let blocks: Vec<usize> = (0..n).step_by(ROWS).collect();
+    for group in blocks.chunks(4 * rayon::current_num_threads().max(1)) {
+        let texts: Vec<String> = group
+            .par_iter()
+            .map(|&start| {
+                let mut s = String::with_capacity(ROWS * 24 * (dimension + data.fields.len()));
+                for i in start..(start + ROWS).min(n) {
+                    push_row(&mut s, data, dimension, i);
+                }
+                s
+            })
+            .collect();
+        for t in texts {
+            w.write_all(t.as_bytes())?;
         }
-        let _ = writeln!(s, "{}", row.join(","));
     }
-    s
+    Ok(())
+}
+
+/// Row `i` of the CSV.
+fn push_row(s: &mut String, data: &PointData, dimension: usize, i: usize) {
+    for (k, v) in data.points[i][..dimension].iter().enumerate() {
+        let _ = write!(s, "{}{v:e}", if k == 0 { "" } else { "," });
+    }
+    for f in &data.fields {
+        for v in &f.values[i * f.components..(i + 1) * f.components] {
+            let _ = match f.integer {
+                true => write!(s, ",{}", *v as i64),
+                false => write!(s, ",{v:e}"),
+            };
+        }
+    }
+    s.push('\n');
+}
+
+/// The CSV text of `data` (see [`write_csv_to`]).
+pub fn to_csv(data: &PointData, dimension: usize) -> String {
+    let mut out = Vec::new();
+    write_csv_to(&mut out, data, dimension).expect("writing to a Vec does not fail");
+    String::from_utf8(out).expect("the CSV is UTF-8")
 }
 
 /// Writes `data` as CSV (atomically).
@@ -57,7 +96,7 @@ pub fn to_csv(data: &PointData, dimension: usize) -> String {
 /// # Errors
 /// [`Error::Io`] naming the path.
 pub fn write_csv(path: &Path, data: &PointData, dimension: usize) -> Result<()> {
-    write_atomic(path, to_csv(data, dimension).as_bytes())
+    super::write_atomic_with(path, |w| write_csv_to(w, data, dimension))
 }
 
 /// A point cloud read from a file, before $h$ is chosen.
@@ -91,12 +130,22 @@ fn tensor_columns(d: usize) -> &'static [&'static str] {
 /// cloud with fewer than two particles or a flat bounding box.
 pub fn read_points<const D: usize>(path: &Path, kappa: f64) -> Result<PointFile<D>> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|cause| Error::io(path, cause))?;
+    let bytes = std::fs::read(path).map_err(|cause| Error::io(path, cause))?;
     if path.extension().is_some_and(|e| e == "vtu") {
-        let csv = super::vtk::vtu_points_as_csv(&text, &name, D)?;
+        let csv = super::vtk::vtu_points_as_csv(&bytes, &name, D)?;
         // the rows of the converted table are the file's points, not its lines
         return read_table(&csv, &Rows { name, points: true }, kappa);
     }
+    let text = String::from_utf8(bytes).map_err(|e| Error::Config {
+        location: format!(
+            "{name}:{}",
+            1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
+                .iter()
+                .filter(|&&b| b == b'\n')
+                .count()
+        ),
+        message: "not UTF-8 text (is it a binary file?)".into(),
+    })?;
     read_table(
         &text,
         &Rows {
@@ -843,14 +892,19 @@ mod tests {
             crate::io::fields::PointData::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]]);
         d.integer("kind", [1, 1, 7, 1]);
         let path = std::env::temp_dir().join(format!("anisph-{}-points.vtu", std::process::id()));
-        std::fs::write(&path, super::super::vtk::to_vtu(&d)).unwrap();
+        let vtk = super::super::vtk::VtuFormat::default();
+        std::fs::write(&path, super::super::vtk::to_vtu(&d, vtk)).unwrap();
         let e = read_points::<2>(&path, 1.3).unwrap_err().to_string();
         assert!(
             e.contains("points.vtu: point 2") && e.contains("kind = `7`"),
             "{e}"
         );
         d.fields.clear();
-        std::fs::write(&path, super::super::vtk::to_vtu(&d)).unwrap();
+        let uncompressed = super::super::vtk::VtuFormat {
+            compress: false,
+            ..vtk
+        };
+        std::fs::write(&path, super::super::vtk::to_vtu(&d, uncompressed)).unwrap();
         let e = read_points::<2>(&path, 1.3).unwrap_err().to_string();
         assert!(
             e.contains("point 3") && e.contains("same point as point 1"),

@@ -1,7 +1,9 @@
 //! Writing files so that a run's outputs appear complete, together, or not at all.
 //!
-//! Every file is written to a temporary name beside it (`.name.tmp-PID`), flushed to disk and
-//! renamed. [`OutputSet`] does that for several files: all are written first, then renamed
+//! Every file is written to a temporary name beside it (`.name.tmp-PID`), handed to the
+//! operating system and renamed: whatever stops the run (an error, a full disk, a signal, a
+//! crash), a file is complete or absent. (It is not forced to the disk with `fsync`: a power
+//! cut just after a run may lose what the OS had not yet written.) [`OutputSet`] does that for several files: all are written first, then renamed
 //! one after the other; if any write fails, or the set is dropped uncommitted, its temporaries
 //! are removed and none of its files replaces an old one. Temporaries being written are listed
 //! process-wide, so that a handler for SIGINT/SIGTERM can remove them
@@ -51,7 +53,7 @@ fn temporary(path: &Path) -> Result<PathBuf> {
     )))
 }
 
-/// Writes the temporary of `path` with `write`, flushed to disk; listed in [`PENDING`] until
+/// Writes the temporary of `path` with `write`; listed in [`PENDING`] until
 /// renamed or removed.
 fn write_temporary(
     path: &Path,
@@ -63,8 +65,10 @@ fn write_temporary(
         let f = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
         write(&mut w)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()
+        // handed to the OS (not `fsync`ed: that would double the time of a large output, and
+        // guards only against a power cut, not against the failures of the run itself)
+        w.into_inner().map_err(|e| e.into_error())?;
+        Ok(())
     })();
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);

@@ -4,6 +4,7 @@ use super::fields::PointData;
 use crate::analysis::monotone::ParticleFlags;
 use crate::analysis::{Discretisation, Solution};
 use crate::geometry::symmetric_eigen;
+use rayon::prelude::*;
 
 /// Fields: `p`, `p_exact` and `p_error` (when exact), `u` and `u_exact`, `M_eigenvalues` (D
 /// components, ascending), `M_direction` (unit eigenvector of the largest eigenvalue), `volume`,
@@ -39,7 +40,7 @@ pub fn solution_fields<const D: usize>(
     let eig: Vec<_> = d
         .problem
         .mobility
-        .iter()
+        .par_iter()
         .map(|m| symmetric_eigen(m.matrix()))
         .collect();
     out.components(

@@ -42,12 +42,24 @@ mod values;
 pub struct OutputOptions {
     /// Output folder (the case's `directory`, relative to the case file), if the case names one.
     pub directory: Option<std::path::PathBuf>,
-    /// Write `<case>.vtu`.
-    pub vtu: bool,
-    /// Write `<case>.csv`.
-    pub csv: bool,
+    /// Write `<case>.vtu`, in this format.
+    pub vtu: Option<crate::io::vtk::VtuFormat>,
+    /// Write `<case>.csv`: always (`Some(true)`), never (`Some(false)`), or up to
+    /// [`OutputOptions::CSV_AUTO_LIMIT`] particles (`None`, the default).
+    pub csv: Option<bool>,
     /// Write the system as MatrixMarket.
     pub matrix: bool,
+}
+
+impl OutputOptions {
+    /// Above this many particles the CSV is written only when `[output] csv = true`: at
+    /// $10^6$ it is hundreds of MB that take longer to write than the solve.
+    pub const CSV_AUTO_LIMIT: usize = 200_000;
+
+    /// Whether the CSV is written for `particles`.
+    pub fn writes_csv(&self, particles: usize) -> bool {
+        self.csv.unwrap_or(particles <= Self::CSV_AUTO_LIMIT)
+    }
 }
 
 /// Work on a case's [`Setup`] in the dimension the case file names (see
@@ -296,8 +308,8 @@ impl Case {
             order: p.order.unwrap_or_default(),
             allow_incomplete_support,
             output: OutputOptions {
+                vtu: sections::vtu_format(&at, &raw.output)?,
                 directory: raw.output.directory.map(|d| base.join(d)),
-                vtu: raw.output.vtu,
                 csv: raw.output.csv,
                 matrix: raw.output.matrix,
             },

@@ -3,11 +3,12 @@
 
 use super::spec::{
     BoundarySpec, CaseFile, CorrelationLength, DistributionName, DomainSpec, EigenSpec, Entry,
-    FaceSpec, ParticlesSpec, ProblemSpec, RandomSpec, SolverSpec, TensorSpec,
+    FaceSpec, OutputSpec, ParticlesSpec, ProblemSpec, RandomSpec, SolverSpec, TensorSpec, VtuSpec,
 };
 use super::RandomMedium;
 use crate::cloud::Distribution;
 use crate::error::{Error, Result};
+use crate::io::vtk::{Encoding, VtuFormat};
 use crate::linalg::SolverKind;
 use crate::problem::{expr::Expr, parse_in};
 
@@ -41,6 +42,31 @@ impl Parsing<'_> {
     fn optional(&self, key: &str, src: &Option<String>) -> Result<Option<Expr>> {
         src.as_ref().map(|s| self.formula(key, s)).transpose()
     }
+}
+
+/// `[output] vtu` and `compress`: the `.vtu`'s format, or none.
+pub(super) fn vtu_format(at: &Parsing, o: &OutputSpec) -> Result<Option<VtuFormat>> {
+    let encoding = match &o.vtu {
+        VtuSpec::Written(false) => return Ok(None),
+        VtuSpec::Written(true) => Encoding::default(),
+        VtuSpec::Encoding(name) => Encoding::from_name(name).ok_or_else(|| {
+            let names = Encoding::NAMES.join("\", \"");
+            at.error(
+                "output.vtu",
+                format!("`{name}` is not an encoding: \"{names}\" (or true, false)"),
+            )
+        })?,
+    };
+    if o.compress == Some(true) && encoding == Encoding::Ascii {
+        return Err(at.error(
+            "output.compress",
+            "ASCII is not compressed: give vtu = \"binary\" or \"base64\"",
+        ));
+    }
+    Ok(Some(VtuFormat {
+        encoding,
+        compress: o.compress.unwrap_or(encoding != Encoding::Ascii),
+    }))
 }
 
 /// 1-based line and column of a byte offset.

@@ -224,24 +224,38 @@ pub(super) fn default_solver() -> String {
 #[serde(deny_unknown_fields)]
 pub(super) struct OutputSpec {
     pub(super) directory: Option<String>,
-    #[serde(default = "yes")]
-    pub(super) vtu: bool,
-    #[serde(default = "yes")]
-    pub(super) csv: bool,
+    #[serde(default)]
+    pub(super) vtu: VtuSpec,
+    pub(super) compress: Option<bool>,
+    pub(super) csv: Option<bool>,
     #[serde(default)]
     pub(super) matrix: bool,
 }
 
-pub(super) fn yes() -> bool {
-    true
+/// `[output] vtu`: written or not, or the encoding.
+#[derive(Debug, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "true, false, or an encoding: \"binary\", \"base64\" or \"ascii\""
+)]
+pub(super) enum VtuSpec {
+    Written(bool),
+    Encoding(String),
+}
+
+impl Default for VtuSpec {
+    fn default() -> Self {
+        Self::Written(true)
+    }
 }
 
 impl Default for OutputSpec {
     fn default() -> Self {
         Self {
             directory: None,
-            vtu: true,
-            csv: true,
+            vtu: VtuSpec::default(),
+            compress: None,
+            csv: None,
             matrix: false,
         }
     }
