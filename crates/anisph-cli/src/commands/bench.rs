@@ -800,10 +800,11 @@ fn output_row<const D: usize>(
             "out.csv"
         });
         let ((), seconds) = timed(repeat, || {
-            Ok(match format {
+            match format {
                 Some(f) => vtk::write_vtu(&path, &data, f)?,
                 None => csv::write_csv(&path, &data, D)?,
-            })
+            }
+            Ok(())
         })?;
         let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
         files.push((name.to_string(), seconds, bytes));

@@ -220,7 +220,7 @@ pub(super) fn default_solver() -> String {
     "auto".into()
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct OutputSpec {
     pub(super) directory: Option<String>,
@@ -246,18 +246,6 @@ pub(super) enum VtuSpec {
 impl Default for VtuSpec {
     fn default() -> Self {
         Self::Written(true)
-    }
-}
-
-impl Default for OutputSpec {
-    fn default() -> Self {
-        Self {
-            directory: None,
-            vtu: VtuSpec::default(),
-            compress: None,
-            csv: None,
-            matrix: false,
-        }
     }
 }
 

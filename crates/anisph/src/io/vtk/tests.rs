@@ -179,7 +179,7 @@ fn truncated_and_corrupt_binary_files_are_errors_naming_the_array() {
         .fields
         .iter()
         .find_map(|f| v.point_data(&f.name).unwrap().err());
-    let e = e.map_or_else(|| v.points().unwrap_err(), |e| e).to_string();
+    let e = e.unwrap_or_else(|| v.points().unwrap_err()).to_string();
     assert!(e.contains("cut.vtu: array `"), "{e}");
 }
 
