@@ -9,8 +9,9 @@
 //! faces, `[boundary]` takes their names, and the optional normal columns (`nx, ny[, nz]`, or
 //! `normal_x, normal_y[, normal_z]` as `solve` writes them) and `area` give the flux rows their
 //! normals and the surface quadrature its weights ($\Delta x^{D-1}$ without `area`). A `.vtu`
-//! file (ASCII, as anisph writes it) is read the same way: its points, and its `volume`,
-//! `kind`, `normal` and `boundary` point data if present (the part names from its field data).
+//! file (any encoding, see [`super::vtk::Vtu`]) is read the same way: its points, and its
+//! `volume`, `kind`, `normal` and `boundary` point data if present (the part names from its
+//! field data).
 
 use super::fields::PointData;
 use crate::cloud::{ParticleCloud, ParticleKind};

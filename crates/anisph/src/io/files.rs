@@ -3,11 +3,11 @@
 //! Every file is written to a temporary name beside it (`.name.tmp-PID`), handed to the
 //! operating system and renamed: whatever stops the run (an error, a full disk, a signal, a
 //! crash), a file is complete or absent. (It is not forced to the disk with `fsync`: a power
-//! cut just after a run may lose what the OS had not yet written.) [`OutputSet`] does that for several files: all are written first, then renamed
-//! one after the other; if any write fails, or the set is dropped uncommitted, its temporaries
-//! are removed and none of its files replaces an old one. Temporaries being written are listed
-//! process-wide, so that a handler for SIGINT/SIGTERM can remove them
-//! ([`remove_pending_outputs`]; the CLI installs one).
+//! cut just after a run may lose what the OS had not yet written.) [`OutputSet`] does that for
+//! several files: all are written first, then renamed one after the other; if any write fails,
+//! or the set is dropped uncommitted, its temporaries are removed and none of its files
+//! replaces an old one. Temporaries being written are listed process-wide, so that a handler
+//! for SIGINT/SIGTERM can remove them ([`remove_pending_outputs`]; the CLI installs one).
 
 use crate::error::{Error, Result};
 use std::io::Write;

@@ -3,10 +3,10 @@
 //! Written ([`write_vtu_to`]) in one of three encodings ([`Encoding`]): appended raw binary
 //! (the default: the arrays' bytes after the XML, `header_type="UInt64"`), base64 inline, or
 //! ASCII; binary arrays zlib-compressed by default in VTK's blocked layout (blocks compressed
-//! in parallel, or stored where they do not compress). Points and real fields are `Float64`; integer fields take the narrowest of
-//! `UInt8`, `Int32`, `Int64` that holds their values. Opens in ParaView and VisIt; read back by
-//! meshio and VTK's own reader in CI, and by [`Vtu`] (what anisph writes and what meshio and
-//! VTK write) for point files.
+//! in parallel, or stored where they do not compress). Points and real fields are `Float64`;
+//! integer fields take the narrowest of `UInt8`, `Int32`, `Int64` that holds their values.
+//! Opens in ParaView and VisIt; read back by meshio and VTK's own reader in CI, and by [`Vtu`]
+//! (what anisph writes and what meshio and VTK write) for point files.
 
 use super::fields::PointData;
 use crate::error::Result;
@@ -231,9 +231,10 @@ impl Block {
 
 /// One block as a zlib stream: compressed at the fastest level if a probe of its first
 /// [`PROBE`] bytes compresses to less than half, else stored (zlib's level 0, a copy).
-/// Solution fields in `Float64` compress by a third at best (the zero third component of a 2D
-/// vector) at several times the cost of writing them; integers, constant fields and lattice
-/// coordinates compress to almost nothing, fast.
+/// Measured on `cases/deck_2d.toml` at 10⁶ particles: the 2D velocity (its third component
+/// zero) compresses by 30 % at ~34 MB/s, several times the cost of writing it, and the other
+/// `Float64` solution fields and the jittered points hardly at all; integer fields and
+/// constant ones (a constant tensor's eigen-data, the volumes of a lattice) to 1–3 %, fast.
 fn zlib(bytes: &[u8]) -> Vec<u8> {
     use flate2::Compression;
     let probe = &bytes[..bytes.len().min(PROBE)];
@@ -318,6 +319,8 @@ pub fn write_vtu_to(w: &mut dyn Write, data: &PointData, format: VtuFormat) -> s
         offsets.push(at);
         at += b.len();
     }
+    // each array's block and offset, taken in the order the arrays are written
+    let mut slots = blocks.iter().zip(offsets);
     let compressor = if compress {
         " compressor=\"vtkZLibDataCompressor\""
     } else {
@@ -331,21 +334,16 @@ pub fn write_vtu_to(w: &mut dyn Write, data: &PointData, format: VtuFormat) -> s
         w,
         "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">"
     )?;
-    let mut k = 0;
-    let mut array = |w: &mut dyn Write, a: &Array, indent: &str| -> std::io::Result<()> {
-        let r = write_array(w, a, format.encoding, blocks.get(k), offsets.get(k), indent);
-        k += 1;
-        r
-    };
+    let encoding = format.encoding;
     writeln!(w, "      <PointData>")?;
     for a in &fields {
-        array(w, a, "        ")?;
+        write_array(w, a, encoding, slots.next())?;
     }
     writeln!(w, "      </PointData>\n      <Points>")?;
-    array(w, &points, "        ")?;
+    write_array(w, &points, encoding, slots.next())?;
     writeln!(w, "      </Points>\n      <Cells>")?;
     for a in &cells {
-        array(w, a, "        ")?;
+        write_array(w, a, encoding, slots.next())?;
     }
     writeln!(w, "      </Cells>\n    </Piece>\n  </UnstructuredGrid>")?;
     if format.encoding == Encoding::Binary {
@@ -375,25 +373,24 @@ fn write_part_names(w: &mut dyn Write, names: &[String]) -> std::io::Result<()> 
     writeln!(w, "    </FieldData>")
 }
 
-/// One `DataArray`: inline (ASCII or base64 of `block`) or a reference to its `offset` in the
-/// appended data.
+/// One `DataArray`: inline (ASCII, or base64 of its block) or a reference to its block's
+/// offset in the appended data (`slot`: the block and offset, none for ASCII).
 fn write_array(
     w: &mut dyn Write,
     a: &Array,
     encoding: Encoding,
-    block: Option<&Block>,
-    offset: Option<&usize>,
-    indent: &str,
+    slot: Option<(&Block, usize)>,
 ) -> std::io::Result<()> {
     let attributes = a.attributes();
-    match (encoding, block, offset) {
-        (Encoding::Binary, _, Some(offset)) => {
+    let indent = "        ";
+    match (encoding, slot) {
+        (Encoding::Binary, Some((_, offset))) => {
             writeln!(
                 w,
                 "{indent}<DataArray {attributes} format=\"appended\" offset=\"{offset}\"/>"
             )
         }
-        (Encoding::Base64, Some(block), _) => {
+        (Encoding::Base64, Some((block, _))) => {
             write!(
                 w,
                 "{indent}<DataArray {attributes} format=\"binary\">\n{indent}  "
@@ -414,8 +411,12 @@ fn write_base64(w: &mut dyn Write, block: &Block) -> std::io::Result<()> {
     use base64::Engine;
     let engine = base64::engine::general_purpose::STANDARD;
     w.write_all(engine.encode(&block.header).as_bytes())?;
-    let data = block.pieces.concat();
-    // encoded in parallel, in pieces of a multiple of 3 bytes (no padding between them)
+    // the data contiguous (a copy only for compressed blocks), encoded in parallel in pieces
+    // of a multiple of 3 bytes (no padding between them)
+    let data: std::borrow::Cow<[u8]> = match block.pieces.as_slice() {
+        [one] => one.into(),
+        many => many.concat().into(),
+    };
     let pieces: Vec<String> = data.par_chunks(3 << 16).map(|c| engine.encode(c)).collect();
     for p in pieces {
         w.write_all(p.as_bytes())?;

@@ -7,6 +7,7 @@
 use crate::error::{Error, Result};
 use quick_xml::events::{BytesStart, Event};
 use rayon::prelude::*;
+use std::fmt::Write as _;
 
 /// A scalar type of a `DataArray`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -133,7 +134,8 @@ pub struct Vtu<'a> {
     name: String,
     bytes: &'a [u8],
     points: usize,
-    header_words: usize,
+    /// Bytes per header word: 4 (`UInt32`) or 8 (`UInt64`).
+    word_size: usize,
     big_endian: bool,
     compressed: bool,
     arrays: Vec<Declared>,
@@ -158,7 +160,7 @@ impl<'a> Vtu<'a> {
             name: name.to_string(),
             bytes,
             points: 0,
-            header_words: 4,
+            word_size: 4,
             big_endian: false,
             compressed: false,
             arrays: Vec::new(),
@@ -183,8 +185,8 @@ impl<'a> Vtu<'a> {
         Ok(vtu)
     }
 
-    /// Reads the XML header's elements (the text before any appended data).
-    /// Whether the XML closes (`</VTKFile>` before any appended data).
+    /// Reads the XML header's elements (the text before any appended data); returns whether
+    /// it closes (`</VTKFile>`).
     fn read_xml(&mut self, xml: &str) -> std::result::Result<bool, String> {
         let mut reader = quick_xml::Reader::from_str(xml);
         let (mut section, mut grid, mut pieces, mut closed) = (Section::Other, false, 0, false);
@@ -259,7 +261,7 @@ impl<'a> Vtu<'a> {
     /// The `VTKFile` element's settings; whether it is an unstructured grid.
     fn file_attributes(&mut self, a: &[(String, String)]) -> std::result::Result<bool, String> {
         self.big_endian = get(a, "byte_order") == Some("BigEndian");
-        self.header_words = match get(a, "header_type").unwrap_or("UInt32") {
+        self.word_size = match get(a, "header_type").unwrap_or("UInt32") {
             "UInt32" => 4,
             "UInt64" => 8,
             t => return Err(format!("header_type `{t}` is neither UInt32 nor UInt64")),
@@ -410,16 +412,16 @@ impl<'a> Vtu<'a> {
         } else {
             let size = self.word(bytes, 0)? as usize;
             let end = self
-                .header_words
+                .word_size
                 .checked_add(size)
                 .filter(|&e| e <= bytes.len());
             let end = end.ok_or_else(|| {
                 format!(
                     "truncated: the header announces {size} bytes, {} follow",
-                    bytes.len().saturating_sub(self.header_words)
+                    bytes.len().saturating_sub(self.word_size)
                 )
             })?;
-            std::borrow::Cow::Borrowed(&bytes[self.header_words..end])
+            std::borrow::Cow::Borrowed(&bytes[self.word_size..end])
         };
         if data.len() % scalar.size() != 0 {
             return Err(format!(
@@ -437,7 +439,7 @@ impl<'a> Vtu<'a> {
 
     /// Header word `k` of `bytes`.
     fn word(&self, bytes: &[u8], k: usize) -> std::result::Result<u64, String> {
-        let w = self.header_words;
+        let w = self.word_size;
         let b = bytes
             .get(k * w..(k + 1) * w)
             .ok_or_else(|| "truncated: the array's header is cut off".to_string())?;
@@ -460,7 +462,7 @@ impl<'a> Vtu<'a> {
         let (size, last) = (self.word(bytes, 1)? as usize, self.word(bytes, 2)? as usize);
         let header = blocks
             .checked_add(3)
-            .and_then(|w| w.checked_mul(self.header_words))
+            .and_then(|w| w.checked_mul(self.word_size))
             .filter(|&h| h <= bytes.len())
             .ok_or_else(|| format!("truncated: the header announces {blocks} compressed blocks"))?;
         let sizes: Vec<usize> = (0..blocks)
@@ -715,11 +717,18 @@ pub fn vtu_points_as_csv(bytes: &[u8], name: &str, dimension: usize) -> Result<S
     let mut out = header.join(",");
     out.push('\n');
     for i in 0..n {
-        let mut row: Vec<String> = (0..dimension)
-            .map(|k| format!("{:e}", coords[3 * i + k]))
-            .collect();
-        row.extend(columns.iter().map(|c| c.1[i].clone()));
-        out.push_str(&row.join(","));
+        for k in 0..dimension {
+            let _ = write!(
+                out,
+                "{}{:e}",
+                if k == 0 { "" } else { "," },
+                coords[3 * i + k]
+            );
+        }
+        for c in &columns {
+            out.push(',');
+            out.push_str(&c.1[i]);
+        }
         out.push('\n');
     }
     Ok(out)
