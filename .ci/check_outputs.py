@@ -134,6 +134,44 @@ check("meshio's binary and zlib point files give the same p, bit for bit",
 gap = np.abs(answers["ascii"] - answers["binary"]).max() / np.abs(answers["binary"]).max() if ok else np.inf
 check("meshio's ASCII point file gives that p to its 12 digits", gap < 1e-9, f"(relative gap {gap:.1e})")
 
+# grids: anisph's .npy read by numpy (axis 0 is x), its .vti by VTK (cells x fastest); numpy's
+# own files (Fortran order, float32, a scalar layout) solve as anisph's C-order float64 ones
+grid = out / "grid"
+k = np.load(grid / "formula.npy")
+xc, yc = np.meshgrid((np.arange(5) + 0.5) * 2 / 5, (np.arange(3) + 0.5) / 3, indexing="ij")
+expected = np.stack([1 + xc + 10 * yc, 2 + yc * yc, 0.1 * xc], axis=-1)
+check("numpy reads anisph's grid .npy: shape (nx, ny, 3), cell [i, j] at index [i, j]",
+      k.shape == (5, 3, 3) and np.allclose(k, expected, rtol=1e-14, atol=0))
+from vtkmodules.vtkIOXML import vtkXMLImageDataReader
+reader = vtkXMLImageDataReader()
+reader.SetFileName(str(grid / "formula.vti"))
+reader.Update()
+image = reader.GetOutput()
+cells = vtk_to_numpy(image.GetCellData().GetArray("tensor")) if image.GetCellData().GetArray("tensor") else None
+check("VTK reads anisph's .vti: 15 cells x fastest, bounds [0, 2] x [0, 1]",
+      cells is not None and np.array_equal(cells, k.transpose(1, 0, 2).reshape(-1, 3))
+      and np.allclose(image.GetBounds()[:4], [0, 2, 0, 1]))
+layers = np.array([[1.0, 4.0, 16.0], [2.0, 8.0, 32.0]])  # 2 x 3 cells, exact in float32
+np.save(grid / "c64.npy", layers)
+np.save(grid / "f32.npy", np.asfortranarray(layers.astype(np.float32)))
+pressures = {}
+for name in ["c64", "f32"]:
+    (grid / f"{name}.toml").write_text(f"""dimension = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[particles]
+n = 25
+[problem]
+source = "1"
+tensor = {{ grid = "{name}.npy" }}
+""")
+    run = subprocess.run([os.environ["ANISPH_BIN"], "solve", str(grid / f"{name}.toml"), "-q", "--no-monotone", "--out", str(grid / "out")], capture_output=True, text=True)
+    ok = run.returncode == 0
+    pressures[name] = np.array(csv_columns(grid / "out" / f"{name}.csv")["p"]) if ok else None
+check("numpy's Fortran-order float32 .npy solves exactly as its C-order float64 one",
+      all(v is not None for v in pressures.values()) and np.array_equal(pressures["c64"], pressures["f32"]))
+
 # the MatrixMarket system, read by scipy
 A = scipy.io.mmread(solve / "rotated_aniso_2d_A.mtx").tocsr()
 b = scipy.io.mmread(solve / "rotated_aniso_2d_b.mtx").ravel()

@@ -31,6 +31,8 @@ enum Command {
     Monotone(commands::monotone::MonotoneArgs),
     /// Draw the particles of a result CSV coloured by a field (PNG or SVG).
     Plot(commands::plot::PlotArgs),
+    /// Write a case's tensor at the cells of a grid (.npy or .vti), as `tensor = { grid }` reads it
+    Grid(commands::grid::GridArgs),
     /// Time every phase (neighbours, assembly, AMG, solve, SpMV) at given sizes.
     Bench(commands::bench::BenchArgs),
     /// List the discretisation schemes.
@@ -62,6 +64,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Solve(args) => commands::solve::run(&args),
         Command::Plot(args) => commands::plot::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
+        Command::Grid(args) => commands::grid::run(&args),
         Command::Schemes => {
             commands::schemes::run();
             Ok(())

@@ -2093,3 +2093,6 @@ fn a_shaped_solve_read_back_with_its_normals_and_parts_solves_the_same_problem()
     );
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[path = "cli/media.rs"]
+mod media;

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod distortion;
+pub mod grid;
 pub mod layered;
 pub mod monotone;
 pub mod plot;

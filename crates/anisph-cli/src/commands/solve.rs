@@ -290,6 +290,12 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             c.multiplier
         );
     }
+    if let Some(m) = &r.medium {
+        println!(
+            "  medium at the particles: log10(tr M/D) mean {:.3}, std {:.3}, range [{:.3}, {:.3}]; anisotropy (largest/smallest eigenvalue) up to {:.3}",
+            m.log10_mean, m.log10_std, m.log10_min, m.log10_max, m.anisotropy_max
+        );
+    }
     println!(
         "  {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros{}",
         r.particles,

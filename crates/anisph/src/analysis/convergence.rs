@@ -5,7 +5,7 @@ use crate::analysis::norms::{relative_l2, relative_max};
 use crate::assembly::LinearSystem;
 use crate::cloud::{lattice, Distribution, ParticleCloud};
 use crate::error::Result;
-use crate::geometry::{Aabb, Vector};
+use crate::geometry::{Aabb, SymTensor, Vector};
 use crate::kernel::{Kernel, KernelKind};
 use crate::linalg::{SolveInfo, SolverKind};
 use crate::neighbours::cell_grid;
@@ -14,6 +14,7 @@ use crate::problem::{Problem, SampledProblem};
 use crate::scheme::mfd::SeiboldParams;
 use crate::scheme::{SchemeContext, SchemeKind};
 use crate::solve::{SolveOptions, Solved};
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Everything that defines a run except the resolution.
@@ -207,8 +208,52 @@ pub struct LevelResult {
     /// For a pure-Neumann problem: the compatibility of its data.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub neumann: Option<NeumannReport>,
+    /// The medium as the particles sampled it (none for a constant tensor).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub medium: Option<MediumStats>,
     /// Wall time of the whole level, seconds.
     pub seconds: f64,
+}
+
+/// Log-scale statistics of the tensor at the particles: of $\log_{10}$ of its spherical part
+/// $\operatorname{tr}M/D$, and its anisotropy (largest over smallest eigenvalue).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct MediumStats {
+    /// Mean of $\log_{10}(\operatorname{tr}M/D)$ over the particles.
+    pub log10_mean: f64,
+    /// Its standard deviation.
+    pub log10_std: f64,
+    /// Its smallest value.
+    pub log10_min: f64,
+    /// Its largest value.
+    pub log10_max: f64,
+    /// The largest $\lambda_{max}/\lambda_{min}$ at a particle.
+    pub anisotropy_max: f64,
+}
+
+impl MediumStats {
+    /// The statistics of `tensors`; `None` if all are the same.
+    pub fn of<const D: usize>(tensors: &[SymTensor<D>]) -> Option<Self> {
+        let first = tensors.first()?;
+        if tensors.iter().all(|t| t.matrix() == first.matrix()) {
+            return None;
+        }
+        let logs: Vec<f64> = tensors.iter().map(|t| t.spherical().log10()).collect();
+        let n = logs.len() as f64;
+        let mean = logs.iter().sum::<f64>() / n;
+        let var = logs.iter().map(|l| (l - mean) * (l - mean)).sum::<f64>() / n;
+        let anisotropy = |t: &SymTensor<D>| {
+            let e = t.eigenvalues();
+            e[D - 1] / e[0]
+        };
+        Some(Self {
+            log10_mean: mean,
+            log10_std: var.sqrt(),
+            log10_min: logs.iter().copied().fold(f64::INFINITY, f64::min),
+            log10_max: logs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            anisotropy_max: tensors.par_iter().map(anisotropy).reduce(|| 1.0, f64::max),
+        })
+    }
 }
 
 /// The compatibility of a pure-Neumann solve.
@@ -355,6 +400,7 @@ pub fn solve_discretisation<const D: usize>(
             err_u_max,
             solve,
             neumann: compatibility,
+            medium: MediumStats::of(&sampled.mobility),
             seconds: t0.elapsed().as_secs_f64(),
         };
         Ok((

@@ -119,7 +119,9 @@ fn spherical_source<const D: usize>(setup: &Setup<D>) -> Option<ScalarField> {
     let diagonal: Vec<Expr> = match &setup.problem.mobility {
         TensorField::Constant(t) => (0..D).map(|k| Expr::Num(t.matrix()[k][k])).collect(),
         TensorField::Formula(e) => (0..D).map(|k| e[k][k].clone()).collect(),
-        TensorField::Values(_) | TensorField::Lognormal { .. } => return None,
+        TensorField::Values(_) | TensorField::Grid(_) | TensorField::Lognormal { .. } => {
+            return None
+        }
     };
     let ms = Expr::product(Expr::sum(diagonal), Expr::Num(1.0 / D as f64));
     let m: [[Expr; D]; D] = std::array::from_fn(|r| {

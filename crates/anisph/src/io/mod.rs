@@ -1,9 +1,10 @@
 //! Input and output: case files (TOML), point files and per-particle output (CSV), VTK XML
-//! (`.vtu`), MatrixMarket, and atomic file writes.
+//! (`.vtu`, and `.vti` grids), NumPy `.npy` grids, MatrixMarket, and atomic file writes.
 
 pub mod case;
 pub mod csv;
 pub mod fields;
+pub mod grid;
 pub mod mtx;
 pub mod output;
 pub mod vtk;

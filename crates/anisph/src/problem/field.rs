@@ -59,6 +59,8 @@ pub enum TensorField<const D: usize> {
     Formula(Box<[[Expr; D]; D]>),
     /// One tensor per particle.
     Values(Vec<SymTensor<D>>),
+    /// Data on a grid of cells (a permeability file).
+    Grid(std::sync::Arc<super::grid::GridTensor<D>>),
     /// $e^{Y(r)}$ times a base field, $Y$ a seeded Gaussian random field.
     Lognormal {
         /// The base tensor field $T(r)$.
@@ -98,6 +100,22 @@ impl<const D: usize> TensorField<D> {
                     })
                     .collect()
             }
+            TensorField::Grid(g) => {
+                if let Some(i) = points.iter().position(|p| !g.contains(p)) {
+                    return Err(Error::Config {
+                        location: g.name().to_string(),
+                        message: format!(
+                            "particle {i} at {:?} lies outside the grid's box: the grid must cover the domain",
+                            points[i]
+                        ),
+                    });
+                }
+                points
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| SymTensor::new(g.at(p), i, p))
+                    .collect()
+            }
             TensorField::Lognormal { base, factor } => base
                 .sample(points)?
                 .iter()
@@ -118,7 +136,7 @@ impl<const D: usize> TensorField<D> {
     pub fn divergence(&self, points: &[Point<D>]) -> Option<Vec<[f64; D]>> {
         match self {
             TensorField::Constant(_) => Some(vec![[0.0; D]; points.len()]),
-            TensorField::Values(_) | TensorField::Lognormal { .. } => None,
+            TensorField::Values(_) | TensorField::Grid(_) | TensorField::Lognormal { .. } => None,
             TensorField::Formula(e) => {
                 let div: Vec<crate::problem::expr::Compiled> = (0..D)
                     .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))).compile())
@@ -133,9 +151,11 @@ impl<const D: usize> TensorField<D> {
         }
     }
 
-    /// True if the field may jump: a formula with `step` or `sign` (a layered medium).
+    /// True if the field may jump: a formula with `step` or `sign` (a layered medium), or grid
+    /// data read cell by cell.
     pub fn is_discontinuous(&self) -> bool {
         match self {
+            TensorField::Grid(g) => g.sampling() == super::grid::GridSampling::Cell,
             TensorField::Formula(e) => e.iter().flatten().any(Expr::is_discontinuous),
             TensorField::Lognormal { base, .. } => base.is_discontinuous(),
             TensorField::Constant(_) | TensorField::Values(_) => false,
@@ -152,6 +172,10 @@ impl<const D: usize> TensorField<D> {
             }
             TensorField::Lognormal { base, factor } => {
                 base.spherical_at(r).map(|s| s * factor.value(r))
+            }
+            TensorField::Grid(g) => {
+                let m = g.at(r);
+                Some((0..D).map(|k| m[k][k]).sum::<f64>() / D as f64)
             }
             TensorField::Values(_) => None,
         }

@@ -4,6 +4,7 @@
 mod boundary;
 pub mod expr;
 mod field;
+pub mod grid;
 mod manufactured;
 pub mod random;
 

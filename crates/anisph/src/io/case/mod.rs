@@ -33,6 +33,7 @@ use crate::scheme::SchemeKind;
 use std::path::Path;
 
 mod domain;
+mod grid;
 mod sections;
 mod spec;
 mod values;
@@ -111,6 +112,8 @@ pub struct Case {
     /// Outputs of `anisph solve`.
     pub output: OutputOptions,
     tensor_from_file: bool,
+    /// `tensor = { grid = ... }`.
+    grid: Option<grid::GridInput>,
     shaped: Option<domain::DomainDesc>,
     min: Vec<f64>,
     max: Vec<f64>,
@@ -273,6 +276,17 @@ impl Case {
         let points = p.file.as_ref().map(|f| base.join(f));
         let has_exact = data.exact.is_some();
         let mut tensor = sections::tensor(&at, &raw.problem.tensor, points.is_some(), has_exact)?;
+        let (min, max) = shaped.as_ref().map_or_else(
+            || {
+                let box_of = |b: &Option<Vec<f64>>| b.clone().unwrap_or_default();
+                (box_of(&raw.domain.min), box_of(&raw.domain.max))
+            },
+            |g| (g.min.clone(), g.max.clone()),
+        );
+        let grid = match &raw.problem.tensor {
+            spec::TensorSpec::Grid(g) => Some(grid::read(&at, g, base, (&min, &max))?),
+            _ => None,
+        };
         let regions = sections::regions(&at, &raw.problem, &mut tensor)?;
         let random = sections::random_medium(&at, raw.problem.random.as_ref(), has_exact)?;
         // a point file's parts are known when it is read: here, the parts `[boundary]` names
@@ -314,14 +328,9 @@ impl Case {
                 matrix: raw.output.matrix,
             },
             tensor_from_file: tensor.from_file,
-            min: shaped.as_ref().map_or_else(
-                || raw.domain.min.clone().unwrap_or_default(),
-                |g| g.min.clone(),
-            ),
-            max: shaped.as_ref().map_or_else(
-                || raw.domain.max.clone().unwrap_or_default(),
-                |g| g.max.clone(),
-            ),
+            grid,
+            min,
+            max,
             shaped,
             exact: data.exact,
             source_expr: data.source,
@@ -342,7 +351,10 @@ impl Case {
 
     /// A constant tensor is validated at load time, so the error names the key.
     fn check_constant_tensor(&self) -> Result<()> {
-        if self.tensor_from_file || !self.tensor.iter().flatten().all(Expr::is_constant) {
+        if self.tensor_from_file
+            || self.grid.is_some()
+            || !self.tensor.iter().flatten().all(Expr::is_constant)
+        {
             return Ok(());
         }
         let d = self.dimension;
@@ -457,6 +469,10 @@ impl Case {
             Some(f) => self.point_file_boundary(f)?,
             None => self.boundary.clone(),
         };
+        if let Some(g) = &self.grid {
+            setup.problem.mobility =
+                crate::problem::TensorField::Grid(std::sync::Arc::new(g.field::<D>()?));
+        }
         if let Some(r) = &self.random {
             let factor = r.field::<D>()?;
             setup.problem.mobility = crate::problem::TensorField::Lognormal {
@@ -581,7 +597,10 @@ impl Case {
             .iter()
             .map(|r| format!("[{}]", r.join(", ")))
             .collect();
-        let mut label = format!("[{}]", rows.join(", "));
+        let mut label = match &self.grid {
+            Some(g) => g.label(),
+            None => format!("[{}]", rows.join(", ")),
+        };
         if self.regions > 0 {
             label.push_str(&format!(" + {} region(s)", self.regions));
         }

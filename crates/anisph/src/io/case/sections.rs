@@ -329,6 +329,13 @@ pub(super) fn tensor(
             t.formulas = vec![vec![Expr::Num(0.0); d]; d];
             t.texts = vec![vec!["file".into(); d]; d];
         }
+        TensorSpec::Grid(g) => {
+            if has_exact {
+                return Err(at.error("problem", "an exact solution needs the tensor as formulas (its source is derived symbolically); give `source` instead"));
+            }
+            t.formulas = vec![vec![Expr::Num(0.0); d]; d];
+            t.texts = vec![vec![format!("grid {}", g.grid); d]; d];
+        }
     }
     Ok(t)
 }
@@ -339,10 +346,10 @@ pub(super) fn regions(at: &Parsing, problem: &ProblemSpec, t: &mut TensorEntries
     if problem.region.is_empty() {
         return Ok(0);
     }
-    if t.from_file {
+    if t.from_file || matches!(problem.tensor, TensorSpec::Grid(_)) {
         return Err(at.error(
             "problem.region",
-            "regions need the background tensor as formulas, not \"file\"",
+            "regions need the background tensor as formulas, not \"file\" or a grid",
         ));
     }
     let d = at.d;
@@ -497,8 +504,9 @@ fn spec_texts(d: usize, spec: &TensorSpec) -> std::result::Result<Vec<Vec<String
             .iter()
             .map(|r| r.iter().map(|v| format!("{v:.17e}")).collect())
             .collect()),
-        TensorSpec::File(_) => Err(
-            "a region tensor must be a matrix or { eigenvalues, angle(s) }, not \"file\"".into(),
+        TensorSpec::File(_) | TensorSpec::Grid(_) => Err(
+            "a region tensor must be a matrix or { eigenvalues, angle(s) }, not \"file\" or a grid"
+                .into(),
         ),
     }
 }
@@ -655,20 +663,40 @@ pub(super) fn eigen_tensor(d: usize, e: &EigenSpec) -> std::result::Result<Vec<V
             "eigenvalue {bad} is not positive: the tensor must be positive definite"
         ));
     }
-    let rot: Vec<Vec<f64>> = match d {
+    let rot = rotation(d, e.angle, e.angles.as_deref())?;
+    Ok((0..d)
+        .map(|i| {
+            (0..d)
+                .map(|j| {
+                    (0..d)
+                        .map(|k| rot[i][k] * e.eigenvalues[k] * rot[j][k])
+                        .sum()
+                })
+                .collect()
+        })
+        .collect())
+}
+
+/// The rotation of `angle` (2D, degrees) or `angles = [z, y, x]` (3D: $R_z R_y R_x$).
+pub(super) fn rotation(
+    d: usize,
+    angle: Option<f64>,
+    angles: Option<&[f64]>,
+) -> std::result::Result<Vec<Vec<f64>>, String> {
+    Ok(match d {
         1 => vec![vec![1.0]],
         2 => {
-            if e.angles.is_some() {
+            if angles.is_some() {
                 return Err("2D takes `angle` (degrees), not `angles`".into());
             }
-            let (s, c) = e.angle.unwrap_or(0.0).to_radians().sin_cos();
+            let (s, c) = angle.unwrap_or(0.0).to_radians().sin_cos();
             vec![vec![c, -s], vec![s, c]]
         }
         _ => {
-            if e.angle.is_some() {
+            if angle.is_some() {
                 return Err("3D takes `angles = [z, y, x]` (degrees), not `angle`".into());
             }
-            let a = e.angles.clone().unwrap_or_else(|| vec![0.0; 3]);
+            let a = angles.map_or_else(|| vec![0.0; 3], <[f64]>::to_vec);
             if a.len() != 3 {
                 return Err(format!(
                     "`angles` needs 3 values (z, y, x rotations in degrees), got {}",
@@ -691,16 +719,5 @@ pub(super) fn eigen_tensor(d: usize, e: &EigenSpec) -> std::result::Result<Vec<V
                 .map(|r| r.to_vec())
                 .collect()
         }
-    };
-    Ok((0..d)
-        .map(|i| {
-            (0..d)
-                .map(|j| {
-                    (0..d)
-                        .map(|k| rot[i][k] * e.eigenvalues[k] * rot[j][k])
-                        .sum()
-                })
-                .collect()
-        })
-        .collect())
+    })
 }

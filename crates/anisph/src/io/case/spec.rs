@@ -252,12 +252,30 @@ impl Default for VtuSpec {
 #[derive(Debug, Deserialize)]
 #[serde(
     untagged,
-    expecting = "a DxD array of numbers or formulas, a table { eigenvalues = [...], angle = degrees } (2D) / { eigenvalues = [...], angles = [z, y, x] } (3D), or \"file\" (columns of the point file)"
+    expecting = "a DxD array of numbers or formulas, a table { eigenvalues = [...], angle = degrees } (2D) / { eigenvalues = [...], angles = [z, y, x] } (3D), \"file\" (columns of the point file), or { grid = \"perm.npy\" | \"perm.vti\", sample = \"cell\" | \"linear\", array, min, max, angle(s) }"
 )]
 pub(super) enum TensorSpec {
     Matrix(Vec<Vec<Entry>>),
     Eigen(EigenSpec),
     File(String),
+    Grid(GridSpec),
+}
+
+/// `tensor = { grid = "perm.npy", ... }`: cell data from a file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct GridSpec {
+    pub(super) grid: String,
+    /// The `.vti` cell array (default: its only one).
+    pub(super) array: Option<String>,
+    /// `cell` (default) or `linear`.
+    pub(super) sample: Option<String>,
+    /// The grid's box for a `.npy` (default: the domain's box).
+    pub(super) min: Option<Vec<f64>>,
+    pub(super) max: Option<Vec<f64>>,
+    /// Every cell's tensor turned, as for `{ eigenvalues, angle(s) }`.
+    pub(super) angle: Option<f64>,
+    pub(super) angles: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

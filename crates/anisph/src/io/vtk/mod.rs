@@ -15,7 +15,7 @@ use std::io::Write;
 use std::path::Path;
 
 mod read;
-pub use read::{vtu_points_as_csv, Vtu, VtuArray};
+pub use read::{vtu_points_as_csv, ImageGeometry, Vtu, VtuArray};
 
 /// How the arrays of a `.vtu` are stored.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

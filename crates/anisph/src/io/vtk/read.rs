@@ -1,4 +1,5 @@
-//! Reading `.vtu` files: the XML header with `quick-xml`, then each array as it is stored
+//! Reading VTK XML files (`.vtu` unstructured grids, `.vti` image data): the XML header with
+//! `quick-xml`, then each array as it is stored
 //! (ASCII, base64 inline, appended raw or base64; uncompressed or zlib-compressed blocks;
 //! `UInt32` or `UInt64` headers; either byte order). Every count and size is checked against
 //! the bytes present before anything is allocated, so a truncated or corrupt file is an error
@@ -81,6 +82,7 @@ impl Scalar {
 enum Section {
     Points,
     PointData,
+    CellData,
     FieldData,
     Other,
 }
@@ -103,6 +105,60 @@ struct Declared {
     storage: Storage,
     /// The tuples of a field-data array.
     tuples: Option<usize>,
+}
+
+/// `ImageData`'s `WholeExtent`, `Origin` and `Spacing`; an identity `Direction`.
+fn image_attributes(a: &[(String, String)]) -> std::result::Result<ImageGeometry, String> {
+    let numbers = |key: &str, default: &str| -> std::result::Result<[f64; 3], String> {
+        let text = get(a, key).unwrap_or(default);
+        let v: Vec<f64> = text
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|_| format!("{key} = `{text}` is not three numbers"))?;
+        <[f64; 3]>::try_from(v).map_err(|_| format!("{key} = `{text}` is not three numbers"))
+    };
+    let direction = get(a, "Direction").unwrap_or("1 0 0 0 1 0 0 0 1");
+    let identity = direction
+        .split_whitespace()
+        .map(str::parse::<f64>)
+        .eq([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0].map(Ok));
+    if !identity {
+        return Err(format!(
+            "Direction = `{direction}`: only axis-aligned images are read (identity Direction)"
+        ));
+    }
+    let whole = get(a, "WholeExtent").ok_or("ImageData has no WholeExtent")?;
+    let image = ImageGeometry {
+        extent: extent(whole)?,
+        origin: numbers("Origin", "0 0 0")?,
+        spacing: numbers("Spacing", "1 1 1")?,
+    };
+    if image.spacing.iter().any(|s| !(s.is_finite() && *s > 0.0))
+        || image.origin.iter().any(|o| !o.is_finite())
+    {
+        return Err(format!(
+            "Spacing {:?} must be positive and Origin {:?} finite",
+            image.spacing, image.origin
+        ));
+    }
+    Ok(image)
+}
+
+/// Six point indices `x0 x1 y0 y1 z0 z1`, each pair ordered.
+fn extent(text: &str) -> std::result::Result<[i64; 6], String> {
+    let v: Vec<i64> = text
+        .split_whitespace()
+        .map(str::parse)
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| format!("extent `{text}` is not six integers"))?;
+    let e = <[i64; 6]>::try_from(v).map_err(|_| format!("extent `{text}` is not six integers"))?;
+    if (0..3).any(|k| e[2 * k] > e[2 * k + 1]) || e.iter().any(|v| v.abs() > 1 << 40) {
+        return Err(format!(
+            "extent `{text}`: each first index must be at most its last"
+        ));
+    }
+    Ok(e)
 }
 
 /// The appended data block.
@@ -128,11 +184,39 @@ pub struct VtuArray {
     pub values: Vec<f64>,
 }
 
-/// A parsed `.vtu` file (one piece): its arrays are decoded when asked for.
+/// The geometry of a VTK image (`<ImageData>`): a regular grid of points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImageGeometry {
+    /// `WholeExtent`: first and last point index per axis.
+    pub extent: [i64; 6],
+    /// `Origin`: the position of point index 0.
+    pub origin: [f64; 3],
+    /// `Spacing` between points, per axis.
+    pub spacing: [f64; 3],
+}
+
+impl ImageGeometry {
+    /// Cells per axis (1 along an axis with a single layer of points).
+    pub fn cells(&self) -> [usize; 3] {
+        std::array::from_fn(|k| (self.extent[2 * k + 1] - self.extent[2 * k]).max(1) as usize)
+    }
+
+    /// The box of the cells, per axis.
+    pub fn bounds(&self, axis: usize) -> (f64, f64) {
+        let lo = self.origin[axis] + self.extent[2 * axis] as f64 * self.spacing[axis];
+        (lo, lo + self.cells()[axis] as f64 * self.spacing[axis])
+    }
+}
+
+/// A parsed VTK XML file (one piece, a `.vtu` or a `.vti`): its arrays are decoded when asked
+/// for.
 #[derive(Debug)]
 pub struct Vtu<'a> {
     name: String,
     bytes: &'a [u8],
+    /// The `VTKFile`'s `type`.
+    kind: String,
+    image: Option<ImageGeometry>,
     points: usize,
     /// Bytes per header word: 4 (`UInt32`) or 8 (`UInt64`).
     word_size: usize,
@@ -149,6 +233,25 @@ impl<'a> Vtu<'a> {
     /// [`Error::Config`] naming the file: not a VTK unstructured grid, malformed XML, several
     /// pieces, unknown types or formats, compressors other than zlib.
     pub fn parse(bytes: &'a [u8], name: &str) -> Result<Self> {
+        Self::parse_as(bytes, name, "UnstructuredGrid")
+    }
+
+    /// Parses a `.vti` file (VTK image data: a regular grid, its cell data read with
+    /// [`Vtu::cell_data`]).
+    ///
+    /// # Errors
+    /// As [`Vtu::parse`]; an image that is not axis-aligned (`Direction`) or whose piece is not
+    /// the whole extent.
+    pub fn parse_image(bytes: &'a [u8], name: &str) -> Result<Self> {
+        Self::parse_as(bytes, name, "ImageData")
+    }
+
+    /// The image's grid (for a `.vti`).
+    pub fn image(&self) -> Option<&ImageGeometry> {
+        self.image.as_ref()
+    }
+
+    fn parse_as(bytes: &'a [u8], name: &str, kind: &str) -> Result<Self> {
         let bad = |m: String| Error::Config {
             location: name.to_string(),
             message: m,
@@ -159,6 +262,8 @@ impl<'a> Vtu<'a> {
         let mut vtu = Vtu {
             name: name.to_string(),
             bytes,
+            kind: String::new(),
+            image: None,
             points: 0,
             word_size: 4,
             big_endian: false,
@@ -167,6 +272,13 @@ impl<'a> Vtu<'a> {
             appended: None,
         };
         let closed = vtu.read_xml(xml).map_err(bad)?;
+        if vtu.kind != kind {
+            let what = match kind {
+                "ImageData" => "VTK image data (<VTKFile type=\"ImageData\">, a .vti)",
+                _ => "a VTK unstructured grid (<VTKFile type=\"UnstructuredGrid\">)",
+            };
+            return Err(bad(format!("not {what}")));
+        }
         if xml_end < bytes.len() {
             vtu.appended = Some(appended(bytes, xml_end).map_err(bad)?);
         } else if !closed {
@@ -189,7 +301,7 @@ impl<'a> Vtu<'a> {
     /// it closes (`</VTKFile>`).
     fn read_xml(&mut self, xml: &str) -> std::result::Result<bool, String> {
         let mut reader = quick_xml::Reader::from_str(xml);
-        let (mut section, mut grid, mut pieces, mut closed) = (Section::Other, false, 0, false);
+        let (mut section, mut pieces, mut closed) = (Section::Other, 0, false);
         let mut open: Option<Declared> = None;
         loop {
             let at = reader.buffer_position();
@@ -201,21 +313,17 @@ impl<'a> Vtu<'a> {
                     let empty = matches!(event, Event::Empty(_));
                     let a = attributes(e)?;
                     match e.name().as_ref() {
-                        "VTKFile" => {
-                            grid = self.file_attributes(&a)?;
-                        }
+                        "VTKFile" => self.file_attributes(&a)?,
+                        "ImageData" => self.image = Some(image_attributes(&a)?),
                         "Piece" => {
                             pieces += 1;
-                            let n = get(&a, "NumberOfPoints").unwrap_or("0");
-                            self.points = n
-                                .trim()
-                                .parse()
-                                .map_err(|_| format!("NumberOfPoints = `{n}` is not a count"))?;
+                            self.piece_attributes(&a)?;
                         }
                         "Points" => section = Section::Points,
                         "PointData" => section = Section::PointData,
+                        "CellData" => section = Section::CellData,
                         "FieldData" => section = Section::FieldData,
-                        "CellData" | "Cells" => section = Section::Other,
+                        "Cells" => section = Section::Other,
                         "DataArray" => {
                             let d = declared(&a, section)?;
                             if empty {
@@ -247,9 +355,6 @@ impl<'a> Vtu<'a> {
                 _ => {}
             }
         }
-        if !grid {
-            return Err("not a VTK unstructured grid (<VTKFile type=\"UnstructuredGrid\">)".into());
-        }
         if pieces != 1 {
             return Err(format!(
                 "{pieces} pieces; one is read (merge the pieces first)"
@@ -258,8 +363,9 @@ impl<'a> Vtu<'a> {
         Ok(closed)
     }
 
-    /// The `VTKFile` element's settings; whether it is an unstructured grid.
-    fn file_attributes(&mut self, a: &[(String, String)]) -> std::result::Result<bool, String> {
+    /// The `VTKFile` element's settings.
+    fn file_attributes(&mut self, a: &[(String, String)]) -> std::result::Result<(), String> {
+        self.kind = get(a, "type").unwrap_or("").to_string();
         self.big_endian = get(a, "byte_order") == Some("BigEndian");
         self.word_size = match get(a, "header_type").unwrap_or("UInt32") {
             "UInt32" => 4,
@@ -275,7 +381,25 @@ impl<'a> Vtu<'a> {
                 ))
             }
         };
-        Ok(get(a, "type") == Some("UnstructuredGrid"))
+        Ok(())
+    }
+
+    /// A `Piece`'s size: `NumberOfPoints` (unstructured grid), or an `Extent` that must be the
+    /// image's whole extent.
+    fn piece_attributes(&mut self, a: &[(String, String)]) -> std::result::Result<(), String> {
+        if let Some(image) = &self.image {
+            let extent = get(a, "Extent").map(extent).transpose()?;
+            if extent.is_some_and(|e| e != image.extent) {
+                return Err("the piece's Extent is not the WholeExtent: one piece covering the image is read".into());
+            }
+            return Ok(());
+        }
+        let n = get(a, "NumberOfPoints").unwrap_or("0");
+        self.points = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("NumberOfPoints = `{n}` is not a count"))?;
+        Ok(())
     }
 
     /// The file's points.
@@ -300,6 +424,51 @@ impl<'a> Vtu<'a> {
             )));
         }
         Ok(self.decode(d, Some(3 * self.points))?.values)
+    }
+
+    /// The image's cell data array `name`, or its only one if `name` is `None`.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the file: not an image, no such array (the ones there are
+    /// listed), several arrays and no name; values that do not decode, or not a whole number
+    /// of tuples per cell.
+    pub fn cell_data(&self, name: Option<&str>) -> Result<VtuArray> {
+        let image = self
+            .image
+            .as_ref()
+            .ok_or_else(|| self.error("no <ImageData>: not a VTK image".into()))?;
+        let arrays: Vec<&Declared> = self
+            .arrays
+            .iter()
+            .filter(|a| a.section == Section::CellData)
+            .collect();
+        let names = || {
+            let n: Vec<&str> = arrays.iter().map(|a| a.name.as_str()).collect();
+            if n.is_empty() {
+                "none".to_string()
+            } else {
+                n.join(", ")
+            }
+        };
+        let d = match name {
+            Some(name) => arrays.iter().find(|a| a.name == name).ok_or_else(|| {
+                self.error(format!("no cell data array `{name}` (it has: {})", names()))
+            })?,
+            None if arrays.len() == 1 => &arrays[0],
+            None => {
+                return Err(self.error(format!(
+                    "{} cell data arrays ({}): name the one to read (`array`)",
+                    arrays.len(),
+                    names()
+                )))
+            }
+        };
+        let values = image
+            .cells()
+            .iter()
+            .try_fold(d.components, |a, &c| a.checked_mul(c))
+            .ok_or_else(|| self.error(format!("extent {:?}: too many cells", image.extent)))?;
+        self.decode(d, Some(values))
     }
 
     /// The point data array `name`, if the file has it.

@@ -1,0 +1,198 @@
+//! Media from data: tensor grids (`.npy`, `.vti`) written by `anisph grid` and read by a case.
+
+use super::*;
+
+/// A NumPy `.npy` (version 1.0, little-endian `f8`, C order) of `shape` holding `values`.
+fn npy(shape: &[usize], values: &[f64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(ToString::to_string).collect();
+    let tuple = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {tuple}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// A 2D case on the unit square, `n = 41` (no particle on a quarter line), with `tensor`.
+fn medium_case(tensor: &str) -> String {
+    format!(
+        r#"dimension = 2
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[particles]
+n = 41
+[problem]
+source = "1"
+dirichlet = "x*y"
+tensor = {tensor}
+[scheme]
+name = "lv-tensor"
+gradient = "quadratic"
+"#
+    )
+}
+
+/// The pressure column of a solve's CSV.
+fn pressure(csv: &std::path::Path) -> Vec<f64> {
+    xyp(&std::fs::read_to_string(csv).unwrap())
+        .iter()
+        .map(|r| r[2])
+        .collect()
+}
+
+#[test]
+fn a_grid_written_from_a_formula_solves_as_the_formula_and_npy_equals_vti() {
+    let d = scratch("grid-formula");
+    // rotated anisotropy (ratio ~9) times a factor constant on each of 4 x 4 cells
+    let f = "(1 + 9*step(x - 0.5) + 3*step(y - 0.25) + 20*step(x - 0.75)*step(y - 0.5))";
+    let formula = medium_case(&format!(
+        "[[\"{f}*0.9\", \"{f}*0.3\"], [\"{f}*0.3\", \"{f}*0.2\"]]"
+    ));
+    std::fs::write(d.join("formula.toml"), &formula).unwrap();
+    let case = |name: &str| d.join(name).to_str().unwrap().to_string();
+    for grid in ["perm.npy", "perm.vti"] {
+        let out = anisph(&[
+            "grid",
+            &case("formula.toml"),
+            "--cells",
+            "4",
+            "--out",
+            &case(grid),
+        ]);
+        assert_ok(&out);
+        let name = grid.replace('.', "_");
+        std::fs::write(
+            d.join(format!("{name}.toml")),
+            medium_case(&format!("{{ grid = \"{grid}\" }}")),
+        )
+        .unwrap();
+    }
+    for name in ["formula", "perm_npy", "perm_vti"] {
+        let out = anisph(&[
+            "solve",
+            &case(&format!("{name}.toml")),
+            "--no-monotone",
+            "--out",
+            &case("out"),
+        ]);
+        assert_ok(&out);
+        if name == "perm_npy" {
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(
+                text.contains("4 x 4 cells, symmetric, cell values"),
+                "{text}"
+            );
+            assert!(
+                text.contains("medium at the particles: log10(tr M/D)"),
+                "{text}"
+            );
+        }
+    }
+    let p = |name: &str| pressure(&d.join("out").join(format!("{name}.csv")));
+    let (formula, npy, vti) = (p("formula"), p("perm_npy"), p("perm_vti"));
+    let scale = formula.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let diff = formula
+        .iter()
+        .zip(&npy)
+        .fold(0.0_f64, |a, (x, y)| a.max((x - y).abs()));
+    assert!(
+        diff <= 1e-12 * scale,
+        "grid against formula: {diff:e} of {scale:e}"
+    );
+    assert_eq!(npy, vti, "the .npy and the .vti of the same data");
+    // the field really varies: a constant tensor would give another answer
+    let constant = medium_case("[[\"0.9\", \"0.3\"], [\"0.3\", \"0.2\"]]");
+    std::fs::write(d.join("constant.toml"), constant).unwrap();
+    assert_ok(&anisph(&[
+        "solve",
+        &case("constant.toml"),
+        "--no-monotone",
+        "--out",
+        &case("out"),
+    ]));
+    let c = p("constant");
+    assert!(c
+        .iter()
+        .zip(&npy)
+        .any(|(x, y)| (x - y).abs() > 1e-3 * scale));
+}
+
+#[test]
+fn bad_grid_data_is_refused_naming_the_file_and_the_cell() {
+    let grid = |name: &str, file: &str, bytes: &[u8]| {
+        std::fs::write(scratch(name).join(file), bytes).unwrap();
+    };
+    // cell [i, j] at C-order index 2 i + j
+    let scalar = |v: &[f64]| npy(&[2, 2], v);
+    grid("grid-shape", "k.npy", &npy(&[2, 2, 5], &[1.0; 20]));
+    grid("grid-nan", "k.npy", &scalar(&[1.0, 1.0, f64::NAN, 1.0]));
+    grid("grid-negative", "k.npy", &scalar(&[1.0, -2.0, 1.0, 1.0]));
+    grid("grid-zero", "k.npy", &scalar(&[1.0, 1.0, 1.0, 0.0]));
+    grid("grid-short", "k.npy", &scalar(&[1.0; 4]));
+    grid("grid-format", "k.txt", b"1 2 3 4");
+    grid("grid-missing", "other.npy", &scalar(&[1.0; 4]));
+    grid("grid-array", "k.npy", &scalar(&[1.0; 4]));
+    let case = |tensor: &str| medium_case(tensor);
+    let cases: Vec<BadInput> = vec![
+        ("grid-shape", case("{ grid = \"k.npy\" }"), None, vec![], 2,
+         vec!["k.npy", "5 values per cell", "1 (scalar), 2 (diagonal), 3 (symmetric) or 4 (full)"]),
+        ("grid-nan", case("{ grid = \"k.npy\" }"), None, vec![], 2,
+         vec!["k.npy: cell [1, 0]: value 0 is NaN"]),
+        ("grid-negative", case("{ grid = \"k.npy\" }"), None, vec![], 2,
+         vec!["k.npy: cell [0, 1]", "not positive definite"]),
+        ("grid-zero", case("{ grid = \"k.npy\" }"), None, vec![], 2,
+         vec!["k.npy: cell [1, 1]", "not positive definite"]),
+        ("grid-short", case("{ grid = \"k.npy\", min = [0.0, 0.0], max = [1.0, 0.5] }"), None, vec![], 2,
+         vec!["k.npy: the grid spans y in [0, 0.5], the domain [0, 1]: the grid must cover the domain"]),
+        ("grid-format", case("{ grid = \"k.txt\" }"), None, vec![], 2,
+         vec!["k.txt: a grid is read from .npy or .vti"]),
+        ("grid-missing", case("{ grid = \"k.npy\" }"), None, vec![], 2, vec!["k.npy"]),
+        ("grid-array", case("{ grid = \"k.npy\", array = \"perm\" }"), None, vec![], 2,
+         vec!["k.npy: `array` names a .vti cell array"]),
+        ("grid-sample", case("{ grid = \"k.npy\", sample = \"cubic\" }"), None, vec![], 2,
+         vec!["sample", "cubic"]),
+    ];
+    assert_refused(cases);
+    // a .vti over a smaller box than the domain
+    let d = scratch("grid-vti-small");
+    let small = medium_case("[[\"1\", \"0\"], [\"0\", \"1\"]]")
+        .replace("max = [1.0, 1.0]", "max = [0.5, 1.0]");
+    std::fs::write(d.join("small.toml"), small).unwrap();
+    let out = anisph(&[
+        "grid",
+        d.join("small.toml").to_str().unwrap(),
+        "--cells",
+        "2,4",
+        "--out",
+        d.join("k.vti").to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let (code, err) = solve_case("grid-vti-small", &case("{ grid = \"k.vti\" }"), None, &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("k.vti: the grid spans x in [0, 0.5], the domain [0, 1]"),
+        "{err}"
+    );
+    // anisph grid's own bad input
+    let out = anisph(&[
+        "grid",
+        d.join("small.toml").to_str().unwrap(),
+        "--cells",
+        "2,3,4",
+        "--out",
+        d.join("k.npy").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--cells"));
+}
