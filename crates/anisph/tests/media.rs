@@ -373,3 +373,72 @@ fn lv_tensor_with_the_quadratic_gradient_is_second_order_on_the_smooth_map() {
     let (ap, au, _) = orders(&setup, &LEVELS);
     assert!(ap >= 1.9 && au >= 1.8, "alpha_p {ap}, alpha_u {au}");
 }
+
+/// A well (point source of rate 1, spread over r_w = 0.2) at the centre of [-1, 1]² in a
+/// rotated anisotropic medium (eigenvalues 10 and 1 at 30°), with the free-space Green's
+/// function on the boundary: away from the well (|r| > 3 r_w) `lv-tensor` with the quadratic
+/// gradient converges to it at second order. Measured (rms error outside 3 r_w): n = 40, 80,
+/// 160, 320: 5.97e-4, 1.94e-4, 5.47e-5, 1.43e-5 (orders 1.62, 1.83, 1.94). The discrete rate
+/// is the well's rate to rounding at every level.
+#[test]
+fn a_point_source_converges_to_the_anisotropic_greens_function_away_from_the_well() {
+    // M^-1 = R diag(1/10, 1) R^T, R the rotation by 30 degrees; det M = 10
+    let (c, s) = (std::f64::consts::FRAC_PI_6.cos(), 0.5);
+    let (a, b, d) = (0.1 * c * c + s * s, -0.9 * c * s, 0.1 * s * s + c * c);
+    let green = move |x: f64, y: f64| {
+        -(a * x * x + 2.0 * b * x * y + d * y * y).ln()
+            / (4.0 * std::f64::consts::PI * 10f64.sqrt())
+    };
+    let toml = r#"dimension = 2
+[domain]
+min = [-1.0, -1.0]
+max = [1.0, 1.0]
+[particles]
+n = 40
+[problem]
+source = "0"
+dirichlet = "-log((0.1*cos(pi/6)^2 + sin(pi/6)^2)*x^2 - 2*0.9*cos(pi/6)*sin(pi/6)*x*y + (0.1*sin(pi/6)^2 + cos(pi/6)^2)*y^2 + 1e-30)/(4*pi*sqrt(10))"
+tensor = { eigenvalues = [10.0, 1.0], angle = 30.0 }
+[[problem.well]]
+at = [0.0, 0.0]
+rate = 1.0
+radius = 0.2
+[scheme]
+name = "lv-tensor"
+gradient = "quadratic"
+"#;
+    let case = Case::from_toml(toml, "well.toml").unwrap();
+    let setup = case.setup::<2>().unwrap();
+    let (mut h, mut e) = (Vec::new(), Vec::new());
+    for n in [80, 160, 320] {
+        let (err, rate) = anisph::analysis::with_discretisation(&setup, n, |dis| {
+            let (_, sol) = anisph::analysis::solve_discretisation(
+                dis,
+                setup.solver,
+                setup.solve_options,
+                n,
+                std::time::Instant::now(),
+            )?;
+            let cloud = dis.cloud;
+            let rate: f64 = (0..cloud.len())
+                .filter(|&i| cloud.kinds[i] == anisph::cloud::ParticleKind::Interior)
+                .map(|i| cloud.volumes[i] * dis.problem.source[i])
+                .sum();
+            let far: Vec<f64> = cloud
+                .positions
+                .iter()
+                .zip(&sol.pressure)
+                .filter(|(r, _)| r[0].hypot(r[1]) > 0.6)
+                .map(|(r, p)| p - green(r[0], r[1]))
+                .collect();
+            let rms = (far.iter().map(|v| v * v).sum::<f64>() / far.len() as f64).sqrt();
+            Ok((rms, rate))
+        })
+        .unwrap();
+        assert!((rate - 1.0).abs() < 1e-13, "n = {n}: discrete rate {rate}");
+        h.push(2.0 / n as f64);
+        e.push(err);
+    }
+    let fit = anisph::analysis::fit_rate(&h, &e).unwrap();
+    assert!(fit.order >= 1.8, "alpha_p {:.2} (errors {e:?})", fit.order);
+}

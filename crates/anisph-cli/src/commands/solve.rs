@@ -290,6 +290,12 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             c.multiplier
         );
     }
+    for w in &r.wells {
+        println!(
+            "  well {}: rate {:.6e}, pressure {:.6e} (weighted mean over its {} particles)",
+            w.name, w.rate, w.pressure, w.particles
+        );
+    }
     if let Some(m) = &r.medium {
         println!(
             "  medium at the particles: log10(tr M/D) mean {:.3}, std {:.3}, range [{:.3}, {:.3}]; anisotropy (largest/smallest eigenvalue) up to {:.3}",

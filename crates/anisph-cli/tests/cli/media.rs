@@ -196,3 +196,105 @@ fn bad_grid_data_is_refused_naming_the_file_and_the_cell() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--cells"));
 }
+
+#[test]
+fn bad_wells_are_refused_naming_the_well() {
+    let well = |w: &str| {
+        medium_case("[[\"1\", \"0\"], [\"0\", \"1\"]]") + &format!("[[problem.well]]\n{w}\n")
+    };
+    let cases: Vec<BadInput> = vec![
+        (
+            "well-outside",
+            well("name = \"inj\"\nat = [1.5, 0.5]\nrate = 1.0\nradius = 0.1"),
+            None,
+            vec![],
+            2,
+            vec!["problem.well `inj`", "[1.5, 0.5] lies outside the domain"],
+        ),
+        (
+            "well-dirichlet",
+            well("at = [0.02, 0.5]\nrate = 1.0\nradius = 0.1"),
+            None,
+            vec![],
+            2,
+            vec![
+                "problem.well `well1`",
+                "Dirichlet particle",
+                "within its radius 0.1",
+            ],
+        ),
+        (
+            "well-empty",
+            well("at = [0.5, 0.5]\nrate = 1.0\nradius = 0.001"),
+            None,
+            vec![],
+            2,
+            vec![
+                "problem.well `well1`",
+                "no interior particle within its radius 0.001",
+            ],
+        ),
+        (
+            "well-both",
+            well("at = [0.5, 0.5]\nfrom = [0.5, 0.4]\nto = [0.5, 0.6]\nrate = 1.0\nradius = 0.1"),
+            None,
+            vec![],
+            2,
+            vec!["problem.well[0]", "not both"],
+        ),
+        (
+            "well-radius",
+            well("at = [0.5, 0.5]\nrate = 1.0\nradius = 0.0"),
+            None,
+            vec![],
+            2,
+            vec!["problem.well[0].radius", "must be positive"],
+        ),
+        (
+            "well-dimension",
+            well("at = [0.5, 0.5, 0.5]\nrate = 1.0\nradius = 0.1"),
+            None,
+            vec![],
+            2,
+            vec!["problem.well[0]", "not a point of the 2D domain"],
+        ),
+    ];
+    assert_refused(cases);
+}
+
+/// An injector and a producer of equal rates: the discrete rates balance, the injector's
+/// pressure is above the producer's, and `solve` prints both.
+#[test]
+fn a_well_pair_reports_its_pressures() {
+    let case = medium_case("{ eigenvalues = [4.0, 1.0], angle = 30.0 }").replace("source = \"1\"\ndirichlet = \"x*y\"", "source = \"0\"\ndirichlet = \"0\"")
+        + "[[problem.well]]\nname = \"injector\"\nat = [0.3, 0.3]\nrate = 1.0\nradius = 0.1\n"
+        + "[[problem.well]]\nname = \"producer\"\nfrom = [0.7, 0.6]\nto = [0.7, 0.8]\nrate = -1.0\nradius = 0.1\n";
+    let d = scratch("well-pair");
+    std::fs::write(d.join("case.toml"), case).unwrap();
+    let out = anisph(&[
+        "solve",
+        d.join("case.toml").to_str().unwrap(),
+        "--no-monotone",
+        "--no-output",
+    ]);
+    assert_ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let pressure = |name: &str| -> f64 {
+        let line = text
+            .lines()
+            .find(|l| l.contains(&format!("well {name}:")))
+            .unwrap_or_else(|| panic!("{text}"));
+        line.split("pressure ")
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(
+        pressure("injector") > 0.0 && pressure("producer") < 0.0,
+        "{text}"
+    );
+}

@@ -208,11 +208,27 @@ pub struct LevelResult {
     /// For a pure-Neumann problem: the compatibility of its data.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub neumann: Option<NeumannReport>,
+    /// The wells: rate and pressure.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub wells: Vec<WellReport>,
     /// The medium as the particles sampled it (none for a constant tensor).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub medium: Option<MediumStats>,
     /// Wall time of the whole level, seconds.
     pub seconds: f64,
+}
+
+/// A well's rate and pressure after the solve.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct WellReport {
+    /// Its name.
+    pub name: String,
+    /// The rate it injects (negative: produces).
+    pub rate: f64,
+    /// The mean pressure over its particles, weighted as its source.
+    pub pressure: f64,
+    /// The interior particles it is spread over.
+    pub particles: usize,
 }
 
 /// Log-scale statistics of the tensor at the particles: of $\log_{10}$ of its spherical part
@@ -401,6 +417,16 @@ pub fn solve_discretisation<const D: usize>(
             solve,
             neumann: compatibility,
             medium: MediumStats::of(&sampled.mobility),
+            wells: sampled
+                .wells
+                .iter()
+                .map(|w| WellReport {
+                    name: w.name.clone(),
+                    rate: w.rate,
+                    pressure: w.pressure(&pressure, &cloud.volumes),
+                    particles: w.particles.len(),
+                })
+                .collect(),
             seconds: t0.elapsed().as_secs_f64(),
         };
         Ok((

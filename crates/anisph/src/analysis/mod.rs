@@ -12,5 +12,5 @@ pub mod truncation;
 
 pub use convergence::{
     fit_rate, particles, run_level, solve_discretisation, with_discretisation, Discretisation,
-    LevelResult, NeumannReport, RateFit, Setup, Solution,
+    LevelResult, MediumStats, NeumannReport, RateFit, Setup, Solution, WellReport,
 };

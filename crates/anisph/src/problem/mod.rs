@@ -7,10 +7,12 @@ mod field;
 pub mod grid;
 mod manufactured;
 pub mod random;
+mod well;
 
 pub use boundary::{face_areas, BoundaryConditions, FaceCondition, FluxRow, SampledBoundary};
 pub use field::{ScalarField, TensorField};
 pub use manufactured::ManufacturedSolution;
+pub use well::{SampledWell, Well, WellShape};
 
 use crate::cloud::ParticleCloud;
 use crate::error::{Error, Result};
@@ -34,6 +36,8 @@ pub struct Problem<const D: usize> {
     /// accepted for a pure-Neumann problem (default $10^{-2}$ (anisph's choice): well above the
     /// quadrature error of compatible data on the coarsest useful lattices).
     pub compatibility_tolerance: f64,
+    /// Point and line sources added to $g$.
+    pub wells: Vec<Well<D>>,
 }
 
 impl<const D: usize> Problem<D> {
@@ -46,6 +50,7 @@ impl<const D: usize> Problem<D> {
             exact: None,
             boundary: BoundaryConditions::all_dirichlet(D),
             compatibility_tolerance: 1e-2,
+            wells: Vec::new(),
         }
     }
 
@@ -88,6 +93,7 @@ impl<const D: usize> Problem<D> {
             exact: Some(exact),
             boundary: BoundaryConditions::all_dirichlet(D),
             compatibility_tolerance: 1e-2,
+            wells: Vec::new(),
         }
     }
 
@@ -100,7 +106,20 @@ impl<const D: usize> Problem<D> {
         let x = &cloud.positions;
         let mobility = self.mobility.sample(x)?;
         check_mobility_scale(&mobility)?;
-        let source = self.source.sample(x, "source")?;
+        let mut source = self.source.sample(x, "source")?;
+        let wells = self
+            .wells
+            .iter()
+            .map(|w| {
+                // the tensor at the particle nearest the well shapes its spreading
+                let a = w.anchor();
+                let dist = |p: &[f64; D]| (0..D).map(|k| (p[k] - a[k]).powi(2)).sum::<f64>();
+                let nearest = (0..x.len())
+                    .min_by(|&i, &j| dist(&x[i]).total_cmp(&dist(&x[j])))
+                    .unwrap_or(0);
+                w.spread(cloud, &mobility[nearest], &mut source)
+            })
+            .collect::<Result<Vec<_>>>()?;
         let mut dirichlet = self.dirichlet.sample(x, "Dirichlet data")?;
         self.boundary.validate(self.exact.is_some())?;
         let boundary = self
@@ -122,6 +141,7 @@ impl<const D: usize> Problem<D> {
         Ok(SampledProblem {
             mobility,
             source,
+            wells,
             dirichlet,
             boundary,
             exact_pressure,
@@ -175,8 +195,10 @@ pub fn parse_in<const D: usize>(src: &str, what: &str) -> Result<Expr> {
 pub struct SampledProblem<const D: usize> {
     /// $M(r_I)$, validated SPD.
     pub mobility: Vec<SymTensor<D>>,
-    /// $g(r_I)$.
+    /// $g(r_I)$, wells included.
     pub source: Vec<f64>,
+    /// The wells, as spread over the particles.
+    pub wells: Vec<SampledWell>,
     /// $p_D(r_I)$ (used at Dirichlet particles).
     pub dirichlet: Vec<f64>,
     /// The rows of the flux (Neumann/Robin) particles and the Neumann outflow.

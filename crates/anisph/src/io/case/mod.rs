@@ -114,6 +114,8 @@ pub struct Case {
     tensor_from_file: bool,
     /// `tensor = { grid = ... }`.
     grid: Option<grid::GridInput>,
+    /// `[[problem.well]]`, checked.
+    wells: Vec<spec::WellSpec>,
     shaped: Option<domain::DomainDesc>,
     min: Vec<f64>,
     max: Vec<f64>,
@@ -132,6 +134,22 @@ pub struct Case {
     given_points: Option<std::sync::Arc<super::csv::PointArrays>>,
     /// Per-particle data given as arrays ([`Case::with_values`]).
     values: ParticleValues,
+}
+
+/// A checked `[[problem.well]]` in dimension `D`.
+fn well<const D: usize>(w: &spec::WellSpec) -> crate::problem::Well<D> {
+    let point = |p: &Vec<f64>| std::array::from_fn(|k| p[k]);
+    let shape = match (&w.at, &w.from, &w.to) {
+        (Some(a), _, _) => crate::problem::WellShape::Point(point(a)),
+        (_, Some(a), Some(b)) => crate::problem::WellShape::Segment(point(a), point(b)),
+        _ => unreachable!("sections::wells checks the shape"),
+    };
+    crate::problem::Well {
+        name: w.name.clone().unwrap_or_default(),
+        shape,
+        rate: w.rate,
+        radius: w.radius,
+    }
 }
 
 /// Per-particle data given as arrays, in the order of the particles as given (a point
@@ -289,6 +307,13 @@ impl Case {
         };
         let regions = sections::regions(&at, &raw.problem, &mut tensor)?;
         let random = sections::random_medium(&at, raw.problem.random.as_ref(), has_exact)?;
+        let wells = sections::wells(&at, &raw.problem.well)?;
+        if has_exact && !wells.is_empty() {
+            return Err(at.error(
+                "problem.well",
+                "wells add to the source: give `source` (and `dirichlet`), not `exact`",
+            ));
+        }
         // a point file's parts are known when it is read: here, the parts `[boundary]` names
         let file_parts = points
             .as_ref()
@@ -329,6 +354,7 @@ impl Case {
             },
             tensor_from_file: tensor.from_file,
             grid,
+            wells,
             min,
             max,
             shaped,
@@ -481,6 +507,7 @@ impl Case {
             };
         }
         setup.problem.compatibility_tolerance = self.compatibility_tolerance;
+        setup.problem.wells = self.wells.iter().map(well::<D>).collect();
         let values = match given_values {
             Some(v) => v,
             None => self.particle_values(false, || {

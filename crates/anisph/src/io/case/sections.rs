@@ -721,3 +721,55 @@ pub(super) fn rotation(
         }
     })
 }
+
+/// `[[problem.well]]`: each a point or a segment in the case's dimension, a finite rate, a
+/// positive radius; names default to `well1`, `well2`, ...
+pub(super) fn wells(
+    at: &Parsing,
+    wells: &[super::spec::WellSpec],
+) -> Result<Vec<super::spec::WellSpec>> {
+    let d = at.d;
+    let mut out = Vec::new();
+    for (k, w) in wells.iter().enumerate() {
+        let key = format!("problem.well[{k}]");
+        let points: Vec<&Vec<f64>> = [&w.at, &w.from, &w.to].into_iter().flatten().collect();
+        let shape_ok = matches!(
+            (&w.at, &w.from, &w.to),
+            (Some(_), None, None) | (None, Some(_), Some(_))
+        );
+        if !shape_ok {
+            return Err(at.error(
+                &key,
+                "give `at = [...]` (a point source) or `from` and `to` (a line source), not both",
+            ));
+        }
+        if let Some(p) = points
+            .iter()
+            .find(|p| p.len() != d || p.iter().any(|v| !v.is_finite()))
+        {
+            return Err(at.error(&key, format!("{p:?} is not a point of the {d}D domain")));
+        }
+        if w.from.is_some() && w.from == w.to {
+            return Err(at.error(
+                &key,
+                "`from` and `to` are the same point: give `at` for a point source",
+            ));
+        }
+        if !w.rate.is_finite() {
+            return Err(at.error(
+                &format!("{key}.rate"),
+                format!("must be a finite number, got {}", w.rate),
+            ));
+        }
+        if !(w.radius.is_finite() && w.radius > 0.0) {
+            return Err(at.error(
+                &format!("{key}.radius"),
+                format!("must be positive, got {}", w.radius),
+            ));
+        }
+        let mut w = w.clone();
+        w.name.get_or_insert_with(|| format!("well{}", k + 1));
+        out.push(w);
+    }
+    Ok(out)
+}

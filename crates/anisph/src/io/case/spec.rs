@@ -144,6 +144,20 @@ pub(super) struct ProblemSpec {
     #[serde(default)]
     pub(super) region: Vec<RegionSpec>,
     pub(super) random: Option<RandomSpec>,
+    #[serde(default)]
+    pub(super) well: Vec<WellSpec>,
+}
+
+/// `[[problem.well]]`: a point (`at`) or line (`from`, `to`) source of a rate.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct WellSpec {
+    pub(super) name: Option<String>,
+    pub(super) at: Option<Vec<f64>>,
+    pub(super) from: Option<Vec<f64>>,
+    pub(super) to: Option<Vec<f64>>,
+    pub(super) rate: f64,
+    pub(super) radius: f64,
 }
 
 #[derive(Debug, Deserialize)]
