@@ -126,7 +126,10 @@ fn read_npy(bytes: &[u8], name: &str, d: usize) -> Result<CellGrid> {
 /// A `.vti`'s cell data array, over the box of its image.
 fn read_vti(bytes: &[u8], name: &str, d: usize, array: Option<&str>) -> Result<CellGrid> {
     let vti = super::vtk::Vtu::parse_image(bytes, name)?;
-    let image = vti.image().expect("parse_image reads the image").clone();
+    let image = vti
+        .image()
+        .ok_or_else(|| bad(name, "no <ImageData> element: not a VTK image"))?
+        .clone();
     let all = image.cells();
     if let Some(k) = (d..3).find(|&k| all[k] != 1) {
         return Err(bad(
@@ -171,11 +174,9 @@ pub fn sample_grid<const D: usize>(
     let count: usize = cells.iter().product();
     let centres: Vec<[f64; D]> = (0..count)
         .map(|c| {
-            let mut rest = c;
+            let index = crate::problem::grid::cell_index(c, &cells);
             std::array::from_fn(|k| {
-                let i = rest % cells[k];
-                rest /= cells[k];
-                min[k] + (i as f64 + 0.5) * (max[k] - min[k]) / cells[k] as f64
+                min[k] + (index[k] as f64 + 0.5) * (max[k] - min[k]) / cells[k] as f64
             })
         })
         .collect();

@@ -71,8 +71,9 @@ impl CellLayout {
     /// entries for `scalar` (beyond a relative $10^{-12}$).
     pub fn values<const D: usize>(self, m: &Matrix<D>) -> std::result::Result<Vec<f64>, String> {
         let scale = m.iter().flatten().fold(0.0_f64, |a, v| a.max(v.abs()));
-        let off = (0..D).flat_map(|i| (0..D).filter(move |&j| j != i).map(move |j| (i, j)));
-        let off_zero = off.clone().all(|(i, j)| m[i][j].abs() <= 1e-12 * scale);
+        let off_zero = (0..D)
+            .flat_map(|i| (0..D).filter(move |&j| j != i).map(move |j| (i, j)))
+            .all(|(i, j)| m[i][j].abs() <= 1e-12 * scale);
         match self {
             Self::Scalar
                 if off_zero && (0..D).all(|k| (m[k][k] - m[0][0]).abs() <= 1e-12 * scale) =>
@@ -293,16 +294,13 @@ impl<const D: usize> GridTensor<D> {
     }
 }
 
-/// The per-axis index of cell number `c` ($x$ fastest).
-fn cell_index<const D: usize>(mut c: usize, cells: &[usize; D]) -> Vec<usize> {
-    cells
-        .iter()
-        .map(|&n| {
-            let i = c % n;
-            c /= n;
-            i
-        })
-        .collect()
+/// The per-axis index of cell number `c` of a grid of `cells` ($x$ fastest).
+pub fn cell_index<const D: usize>(mut c: usize, cells: &[usize; D]) -> [usize; D] {
+    std::array::from_fn(|k| {
+        let i = c % cells[k];
+        c /= cells[k];
+        i
+    })
 }
 
 /// $R M R^T$.
