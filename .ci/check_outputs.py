@@ -184,6 +184,9 @@ check("p_h of the matrix equals p of the csv at the unknowns", np.allclose(x, p_
 # the field plot
 img = np.asarray(Image.open(solve / "rotated_aniso_2d_p.png").convert("RGB"))
 check("field plot is not blank", (img.min(axis=2) < 200).mean() > 0.05)
+arrows = np.asarray(Image.open(solve / "rotated_aniso_2d_u.png").convert("RGB"))
+black = (arrows.max(axis=2) < 40).mean()
+check("the velocity plot draws black arrows over the colours", black > 0.005 and (img.max(axis=2) < 40).mean() < black, f"({100 * black:.1f}% black pixels)")
 
 # the HTML report in headless Chromium
 dom = (out / "dom.html").read_text()

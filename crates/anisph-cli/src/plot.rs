@@ -240,11 +240,96 @@ pub fn field(
     title: &str,
     range: Option<(f64, f64)>,
 ) -> Result<()> {
+    field_with_arrows(path, points, values, None, title, range)
+}
+
+/// As [`field`], with the direction of `arrows` (one vector per point) drawn as arrows of one
+/// length on a regular grid of about [`ARROWS_PER_SIDE`]² of the particles.
+///
+/// # Errors
+/// As [`field`].
+pub fn field_with_arrows(
+    path: &Path,
+    points: &[(f64, f64)],
+    values: &[f64],
+    arrows: Option<&[(f64, f64)]>,
+    title: &str,
+    range: Option<(f64, f64)>,
+) -> Result<()> {
+    let glyphs = arrows.map_or_else(Vec::new, |v| arrow_glyphs(points, v));
     write_image(
         path,
         (900, 800),
-        |root| draw_field(root, points, values, title, range),
-        |root| draw_field(root, points, values, title, range),
+        |root: DrawingArea<BitMapBackend<'_>, Shift>| {
+            draw_field(root, points, values, title, range, &glyphs)
+        },
+        |root: DrawingArea<SVGBackend<'_>, Shift>| {
+            draw_field(root, points, values, title, range, &glyphs)
+        },
+    )
+}
+
+/// Arrows per side of the plot's bounding box in [`field_with_arrows`].
+pub const ARROWS_PER_SIDE: usize = 24;
+
+/// One arrow: a shaft from tail to tip and the two strokes of its head.
+type Glyph = [[(f64, f64); 2]; 3];
+
+/// The arrows of [`field_with_arrows`]: in each cell of an [`ARROWS_PER_SIDE`]-wide grid over
+/// the points, at the point nearest the cell's centre, the unit direction of its vector scaled
+/// to 0.8 cells (points with a zero or non-finite vector get none).
+fn arrow_glyphs(points: &[(f64, f64)], vectors: &[(f64, f64)]) -> Vec<Glyph> {
+    let (lo, hi) = extent(points);
+    let cell = (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-300) / ARROWS_PER_SIDE as f64;
+    let cells = |a: f64, b: f64| ((b - a) / cell).floor() as usize + 1;
+    let (nx, ny) = (cells(lo.0, hi.0), cells(lo.1, hi.1));
+    let mut nearest: Vec<Option<(f64, usize)>> = vec![None; nx * ny];
+    for (k, &(x, y)) in points.iter().enumerate() {
+        let (i, j) = (
+            (((x - lo.0) / cell) as usize).min(nx - 1),
+            (((y - lo.1) / cell) as usize).min(ny - 1),
+        );
+        let centre = (
+            lo.0 + (i as f64 + 0.5) * cell,
+            lo.1 + (j as f64 + 0.5) * cell,
+        );
+        let d = (x - centre.0).hypot(y - centre.1);
+        let slot = &mut nearest[j * nx + i];
+        if slot.is_none_or(|(best, _)| d < best) {
+            *slot = Some((d, k));
+        }
+    }
+    nearest
+        .into_iter()
+        .flatten()
+        .filter_map(|(_, k)| {
+            let (u, v) = vectors[k];
+            let len = u.hypot(v);
+            (len > 0.0 && len.is_finite()).then(|| {
+                let (dx, dy) = (0.8 * cell * u / len, 0.8 * cell * v / len);
+                let tail = (points[k].0 - 0.5 * dx, points[k].1 - 0.5 * dy);
+                let tip = (tail.0 + dx, tail.1 + dy);
+                let head = |turn: f64| {
+                    let (c, s) = (turn.cos(), turn.sin());
+                    (
+                        tip.0 - 0.3 * (c * dx - s * dy),
+                        tip.1 - 0.3 * (s * dx + c * dy),
+                    )
+                };
+                [[tail, tip], [tip, head(0.45)], [tip, head(-0.45)]]
+            })
+        })
+        .collect()
+}
+
+/// The smallest and largest coordinates of `points`.
+fn extent(points: &[(f64, f64)]) -> ((f64, f64), (f64, f64)) {
+    points.iter().fold(
+        (
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        ),
+        |(lo, hi), &(x, y)| ((lo.0.min(x), lo.1.min(y)), (hi.0.max(x), hi.1.max(y))),
     )
 }
 
@@ -299,26 +384,17 @@ fn write_image(
     result
 }
 
+/// The coloured particles, then `glyphs` over them in black.
 fn draw_field<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     points: &[(f64, f64)],
     values: &[f64],
     title: &str,
     range: Option<(f64, f64)>,
+    glyphs: &[Glyph],
 ) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for (x, y) in points {
-        x0 = x0.min(*x);
-        x1 = x1.max(*x);
-        y0 = y0.min(*y);
-        y1 = y1.max(*y);
-    }
+    let ((x0, y0), (x1, y1)) = extent(points);
     let (v0, v1) = range.unwrap_or_else(|| {
         values
             .iter()
@@ -352,6 +428,11 @@ fn draw_field<DB: DrawingBackend>(
             let t = ((v - v0) / span).clamp(0.0, 1.0);
             Circle::new(*p, size, HSLColor(0.66 * (1.0 - t), 0.85, 0.5).filled())
         }))
+        .map_err(err)?;
+    chart
+        .draw_series(
+            (glyphs.iter().flatten()).map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(2))),
+        )
         .map_err(err)?;
     root.present().map_err(err)?;
     Ok(())

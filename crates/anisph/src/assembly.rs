@@ -321,19 +321,8 @@ pub fn assemble<const D: usize, S: Scheme<D>>(
     if !is_pure_neumann(cloud, problem) {
         return Ok(system);
     }
-    let source_integral: f64 = cloud
-        .volumes
-        .iter()
-        .zip(&problem.source)
-        .map(|(v, g)| v * g)
-        .sum();
-    let source_abs: f64 = cloud
-        .volumes
-        .iter()
-        .zip(&problem.source)
-        .map(|(v, g)| v * g.abs())
-        .sum();
-    let outflow = problem.boundary.outflow;
+    let (source_integral, source_abs) = problem.source_integral(&cloud.volumes);
+    let outflow = problem.boundary.outflow();
     let defect = source_integral - outflow;
     let scale = source_abs + problem.boundary.outflow_abs;
     let relative = if scale > 0.0 {

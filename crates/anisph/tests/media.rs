@@ -442,3 +442,79 @@ gradient = "quadratic"
     let fit = anisph::analysis::fit_rate(&h, &e).unwrap();
     assert!(fit.order >= 1.8, "alpha_p {:.2} (errors {e:?})", fit.order);
 }
+
+/// A well at a no-flow corner is a quarter of the same well in the middle of a box twice the
+/// size (mirror symmetry): the quarter's well pressure must match the full well's, and its
+/// mass balance must fall with h. Measured (isotropic, r_w = 0.2, quarter n = 20, 40, 80,
+/// full n = 160 on [-1, 1]^2): well pressure 0.3399, 0.3790, 0.3832 against 0.3839; balance
+/// 1.23e-1, 1.57e-2, 1.97e-3. Before the flux particles within r_w took their share of the
+/// spread source (normalised over the interior only) the quarter gave 0.442 at n = 80 and a
+/// balance of 1.6e-1, converging at first order.
+#[test]
+fn a_well_at_a_no_flow_corner_is_a_quarter_of_the_centred_well() {
+    let case = |min: f64, rate: f64, flux_faces: &str| {
+        let toml = format!(
+            r#"dimension = 2
+[domain]
+min = [{min}, {min}]
+max = [1.0, 1.0]
+[particles]
+n = 20
+[problem]
+source = "0"
+dirichlet = "0"
+tensor = [[1, 0], [0, 1]]
+[[problem.well]]
+name = "w"
+at = [0.0, 0.0]
+rate = {rate}
+radius = 0.2
+[boundary]
+{flux_faces}
+[scheme]
+name = "lv-tensor"
+gradient = "quadratic"
+"#
+        );
+        Case::from_toml(&toml, "well.toml")
+            .unwrap()
+            .setup::<2>()
+            .unwrap()
+    };
+    let full = case(-1.0, 1.0, "");
+    let (reference, _) = anisph::analysis::run_level(&full, 160).unwrap();
+    assert!(reference.balance.relative < 1e-3, "{:?}", reference.balance);
+    let quarter = case(
+        0.0,
+        0.25,
+        "left = { neumann = \"0\" }\nbottom = { neumann = \"0\" }",
+    );
+    let (mut h, mut balance) = (Vec::new(), Vec::new());
+    let mut pressure = 0.0;
+    for n in [20, 40, 80] {
+        let (r, _) = anisph::analysis::run_level(&quarter, n).unwrap();
+        assert!((r.balance.sources - 0.25).abs() < 1e-14, "{:?}", r.balance);
+        let no_flow: f64 = (r.boundary_flow.iter())
+            .filter(|p| p.condition == "neumann")
+            .map(|p| p.outflow.abs())
+            .sum();
+        assert!(
+            no_flow < 1e-4,
+            "n = {n}: leak through the no-flow faces {no_flow}"
+        );
+        h.push(1.0 / n as f64);
+        balance.push(r.balance.relative);
+        pressure = r.wells[0].pressure;
+    }
+    let well = reference.wells[0].pressure;
+    assert!(
+        (pressure - well).abs() < 0.01 * well,
+        "well pressure {pressure} in the quarter, {well} in the full box"
+    );
+    let fit = anisph::analysis::fit_rate(&h, &balance).unwrap();
+    assert!(
+        fit.order >= 2.0,
+        "balance {balance:?}: order {:.2}",
+        fit.order
+    );
+}

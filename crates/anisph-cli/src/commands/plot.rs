@@ -8,7 +8,8 @@ use std::path::PathBuf;
 pub struct PlotArgs {
     /// A CSV written by `anisph solve` (columns x, y[, z] and the fields).
     result: PathBuf,
-    /// The column to colour by (e.g. p, p_error, u_x, volume, flag_dmp_violation).
+    /// The column to colour by (e.g. p, p_error, u_x, volume, flag_dmp_violation); `u` colours
+    /// by log10 |u| and draws the direction of u as arrows.
     #[arg(long, default_value = "p")]
     field: String,
     /// The image to write, PNG or SVG by its extension (default: RESULT with `_<field>.png`).
@@ -43,14 +44,22 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         col("y")
             .ok_or_else(|| bad("no column `y` (1D results cannot be drawn as a cloud)".into()))?,
     );
-    let cf = col(&args.field).ok_or_else(|| {
+    let missing = |c: &str| {
         bad(format!(
-            "no column `{}` (columns: {})",
-            args.field,
+            "no column `{c}` (columns: {})",
             headers.iter().collect::<Vec<_>>().join(", ")
         ))
-    })?;
-    let (mut pts, mut vals) = (Vec::new(), Vec::new());
+    };
+    // `u` (when no column is called so): log10 |u| and arrows from u_x, u_y
+    let velocity = args.field == "u" && col("u").is_none();
+    let fields: Vec<usize> = match velocity {
+        true => ["u_x", "u_y"]
+            .iter()
+            .map(|c| col(c).ok_or_else(|| missing(c)))
+            .collect::<Result<_, _>>()?,
+        false => vec![col(&args.field).ok_or_else(|| missing(&args.field))?],
+    };
+    let (mut pts, mut vals, mut arrows) = (Vec::new(), Vec::new(), Vec::new());
     for (k, rec) in rdr.records().enumerate() {
         let rec = rec.map_err(|e| bad(format!("line {}: {e}", k + 2)))?;
         let num = |c: usize| -> Result<f64> {
@@ -63,7 +72,14 @@ pub fn run(args: &PlotArgs) -> Result<()> {
             })
         };
         pts.push((num(cx)?, num(cy)?));
-        vals.push(num(cf)?);
+        match velocity {
+            true => {
+                let u = (num(fields[0])?, num(fields[1])?);
+                vals.push(u.0.hypot(u.1).max(f64::MIN_POSITIVE).log10());
+                arrows.push(u);
+            }
+            false => vals.push(num(fields[0])?),
+        }
     }
     if pts.is_empty() {
         return Err(bad("no particles".into()).into());
@@ -76,13 +92,15 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         args.result
             .with_file_name(format!("{stem}_{}.png", args.field))
     });
-    crate::plot::field(
-        &out,
-        &pts,
-        &vals,
-        &format!("{} of {}", args.field, args.result.display()),
-        None,
-    )?;
+    let title = match velocity {
+        true => format!(
+            "log10 |u| and the direction of u, {}",
+            args.result.display()
+        ),
+        false => format!("{} of {}", args.field, args.result.display()),
+    };
+    let arrows = velocity.then_some(arrows.as_slice());
+    crate::plot::field_with_arrows(&out, &pts, &vals, arrows, &title, None)?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -6,7 +6,7 @@ use anisph::analysis::{solve_discretisation, with_discretisation, Setup};
 use anisph::io::case::OutputOptions;
 use anisph::io::{csv, mtx, output, vtk, Case};
 use anisph::solve::DeviatoricForm;
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -20,7 +20,8 @@ pub struct SolveArgs {
     /// written).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// Write no files, not even to the case's [output] directory.
+    /// Write no solution files (.vtu, .csv, matrix), not even to the case's [output] directory
+    /// (`--json` is still written).
     #[arg(long, conflicts_with_all = ["out", "export_matrix"])]
     no_output: bool,
     /// Also write the assembled system: <case>_A.mtx, <case>_b.mtx and the solution <case>_x.mtx.
@@ -38,6 +39,10 @@ pub struct SolveArgs {
     /// case's `[solver] deviatoric`, else factored). Writing the matrix out takes `assembled`.
     #[arg(long, value_name = "FORM", value_parser = parse_deviatoric)]
     deviatoric: Option<anisph::solve::DeviatoricForm>,
+    /// Write the level's results as JSON to FILE: errors, sizes, the solve, the wells, the
+    /// outflow per boundary part and the mass balance.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
     /// Skip the monotonicity analysis (two extra solves, and a dense inverse up to 3000 unknowns).
     #[arg(long)]
     no_monotone: bool,
@@ -247,6 +252,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     if let Some(dir) = &out {
         super::check_output_dir(dir)?;
     }
+    if let Some(path) = &args.json {
+        super::check_output_file(path)?;
+    }
     let name = stem(&args.case);
     let mut phases = Phases::new(args.quiet);
     let task = SolveTask {
@@ -259,6 +267,16 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     };
     let (r, mono, written) = case.in_dimension(task)??;
     let times = phases.finish();
+    if let Some(path) = &args.json {
+        let report = serde_json::json!({
+            "case": case.source,
+            "dimension": case.dimension,
+            "scheme": case.scheme.to_string(),
+            "level": r,
+        });
+        let text = serde_json::to_string_pretty(&report).context("serialising the results")?;
+        anisph::io::write_atomic(path, text.as_bytes())?;
+    }
     if args.quiet {
         return Ok(());
     }
@@ -296,6 +314,7 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             w.name, w.rate, w.pressure, w.particles
         );
     }
+    print_flow(&r);
     if let Some(m) = &r.medium {
         println!(
             "  medium at the particles: log10(tr M/D) mean {:.3}, std {:.3}, range [{:.3}, {:.3}]; anisotropy (largest/smallest eigenvalue) up to {:.3}",
@@ -354,6 +373,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             println!("  wrote {}", p.display());
         }
     }
+    if let Some(path) = &args.json {
+        println!("  wrote {}", path.display());
+    }
     if let Some(n) = written.csv_skipped {
         println!(
             "  (no CSV: {n} particles, more than {}; [output] csv = true writes it)",
@@ -362,3 +384,35 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// The outflow through each boundary part and the mass balance.
+fn print_flow(r: &anisph::analysis::LevelResult) {
+    let parts: Vec<String> = (r.boundary_flow.iter())
+        .map(|p| {
+            let mut notes = vec![p.condition.to_string()];
+            notes.extend(p.prescribed.map(|q| format!("prescribed {q:.4e}")));
+            notes.extend(p.exact.map(|q| format!("exact {q:.4e}")));
+            format!("{} {:.4e} ({})", p.name, p.outflow, notes.join(", "))
+        })
+        .collect();
+    println!(
+        "  outflow through the boundary (integral of u.n of the solution): {}",
+        parts.join(", ")
+    );
+    let b = &r.balance;
+    println!(
+        "  balance: sources {:.6e}, outflow {:.6e}; |sources - outflow| / {:.6e} (the larger of the integral of |g| and the through-flow) = {:.3e}",
+        b.sources, b.outflow, b.scale, b.relative
+    );
+    if b.relative > BALANCE_WARNING {
+        println!(
+            "  warning: the mass balance is off by {:.0} % (more than {:.0} %): at this spacing the velocity at the boundary does not carry what the sources put in (a coarse cloud, or a well, hole or face under-resolved): refine with --n",
+            100.0 * b.relative,
+            100.0 * BALANCE_WARNING
+        );
+    }
+}
+
+/// The mass balance above which `solve` warns (anisph's choice: the shipped cases' balances
+/// at their default levels are at most 0.2, an under-resolved well's 0.5–0.95).
+const BALANCE_WARNING: f64 = 0.25;

@@ -298,3 +298,54 @@ fn a_well_pair_reports_its_pressures() {
         "{text}"
     );
 }
+
+/// The quarter five-spot as shipped: the producer (a Dirichlet hole) takes what the injector
+/// injects, nothing leaves through the no-flow sides, and the mass balance falls as h falls
+/// over the case's three levels (measured 6.7e-2, 3.9e-2, 2.9e-2 at n = 80, 160, 320).
+#[test]
+fn the_five_spot_reports_its_fluxes_and_a_balance_that_falls_with_h() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/five_spot_2d.toml");
+    let d = scratch("five-spot");
+    let mut balance = Vec::new();
+    for n in [80, 160, 320] {
+        let json = d.join(format!("n{n}.json"));
+        let n = n.to_string();
+        let out = anisph(&[
+            "solve",
+            case,
+            "--n",
+            &n,
+            "--no-output",
+            "--no-monotone",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert_ok(&out);
+        let text = String::from_utf8_lossy(&out.stdout);
+        for needle in [
+            "well injector: rate 1.000000e0",
+            "producer",
+            "balance: sources",
+        ] {
+            assert!(text.contains(needle), "{needle}: {text}");
+        }
+        let level = &read_json(&json)["level"];
+        let flux = |part: &str| {
+            let parts = level["boundary_flow"].as_array().unwrap();
+            let p = parts.iter().find(|p| p["name"] == part).unwrap();
+            p["outflow"].as_f64().unwrap()
+        };
+        assert!(flux("sides").abs() < 1e-8, "leak {}", flux("sides"));
+        assert!(
+            (flux("producer") - 1.0).abs() < 0.1,
+            "producer {}",
+            flux("producer")
+        );
+        assert_eq!(level["wells"][0]["rate"].as_f64(), Some(1.0));
+        balance.push(level["balance"]["relative"].as_f64().unwrap());
+    }
+    assert!(
+        balance[1] < balance[0] && balance[2] < balance[1],
+        "balance {balance:?}"
+    );
+}

@@ -1,6 +1,7 @@
 //! One level of the pipeline (cloud → neighbours → operators → assembly → solve → errors)
 //! and the least-squares rate fit $\log e = \log C + \alpha \log h$.
 
+use crate::analysis::flow::{boundary_flow, Balance, PartFlux, WellReport};
 use crate::analysis::norms::{relative_l2, relative_max};
 use crate::assembly::LinearSystem;
 use crate::cloud::{lattice, Distribution, ParticleCloud};
@@ -211,24 +212,15 @@ pub struct LevelResult {
     /// The wells: rate and pressure.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub wells: Vec<WellReport>,
+    /// The outflow through each boundary part ([`crate::analysis::flow`]).
+    pub boundary_flow: Vec<PartFlux>,
+    /// Sources against the outflow through the boundary.
+    pub balance: Balance,
     /// The medium as the particles sampled it (none for a constant tensor).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub medium: Option<MediumStats>,
     /// Wall time of the whole level, seconds.
     pub seconds: f64,
-}
-
-/// A well's rate and pressure after the solve.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct WellReport {
-    /// Its name.
-    pub name: String,
-    /// The rate it injects (negative: produces).
-    pub rate: f64,
-    /// The mean pressure over its particles, weighted as its source.
-    pub pressure: f64,
-    /// The interior particles it is spread over.
-    pub particles: usize,
 }
 
 /// Log-scale statistics of the tensor at the particles: of $\log_{10}$ of its spherical part
@@ -386,6 +378,7 @@ pub fn solve_discretisation<const D: usize>(
                 std::array::from_fn(|k| -u[k])
             })
             .collect();
+        let (boundary_flow, balance) = boundary_flow(sampled, &cloud.volumes, &velocity);
         let interior = &system.unknowns;
         let (err_p, err_p_max, err_u, err_u_max) = match (&exact_pressure, &sampled.exact_velocity)
         {
@@ -417,16 +410,11 @@ pub fn solve_discretisation<const D: usize>(
             solve,
             neumann: compatibility,
             medium: MediumStats::of(&sampled.mobility),
-            wells: sampled
-                .wells
-                .iter()
-                .map(|w| WellReport {
-                    name: w.name.clone(),
-                    rate: w.rate,
-                    pressure: w.pressure(&pressure, &cloud.volumes),
-                    particles: w.particles.len(),
-                })
+            wells: (sampled.wells.iter())
+                .map(|w| WellReport::of(w, &pressure, &cloud.volumes))
                 .collect(),
+            boundary_flow,
+            balance,
             seconds: t0.elapsed().as_secs_f64(),
         };
         Ok((

@@ -3,6 +3,7 @@
 pub mod convergence;
 pub mod deck;
 pub mod distortion;
+pub mod flow;
 pub mod layered;
 pub mod monotone;
 pub mod norms;
@@ -12,5 +13,6 @@ pub mod truncation;
 
 pub use convergence::{
     fit_rate, particles, run_level, solve_discretisation, with_discretisation, Discretisation,
-    LevelResult, MediumStats, NeumannReport, RateFit, Setup, Solution, WellReport,
+    LevelResult, MediumStats, NeumannReport, RateFit, Setup, Solution,
 };
+pub use flow::{Balance, PartFlux, WellReport};

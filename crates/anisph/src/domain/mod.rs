@@ -58,6 +58,17 @@ struct Part<const D: usize> {
     costly_bounds: Option<Aabb<D>>,
 }
 
+impl<const D: usize> Part<D> {
+    /// The outward normal of the whole at a sample of this part's surface with normal `n`
+    /// (reversed where the part is subtracted).
+    fn outward(&self, n: Vector<D>) -> Vector<D> {
+        match self.operation {
+            Operation::Difference => n.map(|v| -v),
+            _ => n,
+        }
+    }
+}
+
 /// A boundary sample: a point on $\partial\Omega$ with its outward unit normal, the surface
 /// measure it stands for and the index of its part's name.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -202,20 +213,28 @@ impl<const D: usize> Geometry<D> {
     /// The boundary sampled at spacing `dx`: each part's surface samples that lie on the
     /// boundary of the whole (inside just behind them, outside just ahead), normals of
     /// subtracted parts reversed, samples closer than `dx / 2` to an earlier one dropped, then
-    /// the labels applied.
+    /// the labels applied. The measure of each sample is that of the boundary it stands for
+    /// (docs/method.md §8.5): where a part's surface is cut by another part, only its piece
+    /// on the boundary counts.
     pub fn boundary(&self, dx: f64) -> Vec<BoundarySample<D>> {
         let eps = 1e-6 * dx;
         let mut kept: Vec<BoundarySample<D>> = Vec::new();
+        let mut shape_of = Vec::new();
+        let mut rejected = vec![Vec::new(); self.parts.len()];
         let mut grid = SampleGrid::new(0.5 * dx);
-        for part in &self.parts {
-            let flip = part.operation == Operation::Difference;
+        for (k, part) in self.parts.iter().enumerate() {
             for (position, normal, area) in part.shape.surface(dx, &self.bounds) {
-                let normal = if flip { normal.map(|v| -v) } else { normal };
+                let normal = part.outward(normal);
                 // the grid lookup first: the probes cost 2(2D + 1) distances
-                if grid.has_near(&position) || !self.on_boundary(&position, &normal, eps) {
+                if grid.has_near(&position) {
+                    continue;
+                }
+                if !self.on_boundary(&position, &normal, eps) {
+                    rejected[k].push(position);
                     continue;
                 }
                 grid.insert(position);
+                shape_of.push(k);
                 kept.push(BoundarySample {
                     position,
                     normal,
@@ -224,12 +243,71 @@ impl<const D: usize> Geometry<D> {
                 });
             }
         }
+        let measures = self.measures(dx, &kept, &shape_of, &rejected);
+        for (s, a) in kept.iter_mut().zip(measures) {
+            s.area = a;
+        }
         for s in &mut kept {
             if let Some((name, _)) = self.labels.iter().rev().find(|(_, w)| w(&s.position)) {
                 s.part = *name;
             }
         }
         kept
+    }
+
+    /// The surface measure each of `kept` (from part `shape_of[k]`) stands for: every part's
+    /// surface sampled [`MEASURE_REFINEMENT`] times finer (not a triangle surface or a formula,
+    /// whose samples keep their own measures), and each fine sample on the
+    /// boundary of the whole gives its measure to the nearest kept sample of its own part
+    /// (within 2 `dx`; else of any part). So the pieces of a surface cut by another part,
+    /// and the samples dropped beside an earlier one, are measured to within a fraction
+    /// of the spacing, not by whole samples. Only the fine samples within 2 `dx` of a sample
+    /// of their part that is not on the boundary (`rejected`) or of another part's kept one
+    /// are probed: elsewhere the part's surface is on the boundary as its coarse samples are.
+    fn measures(
+        &self,
+        dx: f64,
+        kept: &[BoundarySample<D>],
+        shape_of: &[usize],
+        rejected: &[Vec<Point<D>>],
+    ) -> Vec<f64> {
+        let fine = dx / MEASURE_REFINEMENT[D - 1] as f64;
+        let eps = 1e-6 * fine;
+        let own = |k: usize| {
+            let members = (0..kept.len()).filter(|&i| shape_of[i] == k);
+            NearestSample::new(dx, members.map(|i| (i, kept[i].position)))
+        };
+        let any = NearestSample::new(dx, kept.iter().map(|s| s.position).enumerate());
+        let mut measure = vec![0.0; kept.len()];
+        for (k, part) in self.parts.iter().enumerate() {
+            let nearest = own(k);
+            let mut unsure = SampleGrid::new(2.0 * dx);
+            let others = (0..kept.len()).filter(|&i| shape_of[i] != k);
+            for x in rejected[k]
+                .iter()
+                .copied()
+                .chain(others.map(|i| kept[i].position))
+            {
+                unsure.insert(x);
+            }
+            if !part.shape.is_sampled_finely() {
+                for i in (0..kept.len()).filter(|&i| shape_of[i] == k) {
+                    measure[i] += kept[i].area;
+                }
+                continue;
+            }
+            for (position, normal, area) in part.shape.surface(fine, &self.bounds) {
+                let probe = unsure.has_near(&position);
+                if probe && !self.on_boundary(&position, &part.outward(normal), eps) {
+                    continue;
+                }
+                let to = nearest.find(&position).or_else(|| any.find(&position));
+                if let Some(i) = to {
+                    measure[i] += area;
+                }
+            }
+        }
+        measure
     }
 
     /// Inside at some point just behind `x` (along $-n$, and tilted by $\pm\varepsilon$ along
@@ -301,6 +379,44 @@ fn bounds_of<const D: usize>(parts: &[Part<D>]) -> Result<Aabb<D>> {
     Aabb::new(lo, hi)
 }
 
+/// How many times finer than the particle spacing the boundary measures sample the
+/// surfaces, by dimension (in 3D the samples grow with its square).
+pub const MEASURE_REFINEMENT: [usize; 3] = [1, 8, 4];
+
+/// Indexed points hashed into cells of side `2 dx`, for "which is nearest to `x`, within
+/// `2 dx`?".
+struct NearestSample<const D: usize> {
+    /// The reach, 2 `dx`, and the side of the cells.
+    reach: f64,
+    cells: HashMap<[i64; D], Vec<(usize, Point<D>)>>,
+}
+
+impl<const D: usize> NearestSample<D> {
+    fn new(dx: f64, points: impl Iterator<Item = (usize, Point<D>)>) -> Self {
+        let reach = 2.0 * dx;
+        let mut cells: HashMap<[i64; D], Vec<(usize, Point<D>)>> = HashMap::new();
+        for (i, x) in points {
+            cells.entry(cell_of(&x, reach)).or_default().push((i, x));
+        }
+        Self { reach, cells }
+    }
+
+    fn find(&self, x: &Point<D>) -> Option<usize> {
+        let centre = cell_of(x, self.reach);
+        let near = neighbourhood(&centre, 1)
+            .filter_map(|key| self.cells.get(&key))
+            .flatten()
+            .map(|(i, p)| (norm(&sub(p, x)), *i))
+            .filter(|(d, _)| *d <= self.reach);
+        near.min_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, i)| i)
+    }
+}
+
+/// The cell of side `side` that holds `x`.
+fn cell_of<const D: usize>(x: &Point<D>, side: f64) -> [i64; D] {
+    std::array::from_fn(|k| (x[k] / side).floor() as i64)
+}
+
 /// Points hashed into cells of side `radius`, for "is any point within `radius`?".
 pub(crate) struct SampleGrid<const D: usize> {
     radius: f64,
@@ -316,7 +432,7 @@ impl<const D: usize> SampleGrid<D> {
     }
 
     fn cell(&self, x: &Point<D>) -> [i64; D] {
-        std::array::from_fn(|k| (x[k] / self.radius).floor() as i64)
+        cell_of(x, self.radius)
     }
 
     pub(crate) fn insert(&mut self, x: Point<D>) {

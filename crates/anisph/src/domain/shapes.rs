@@ -239,6 +239,13 @@ impl<const D: usize> Shape<D> {
         }
     }
 
+    /// False for a triangle surface and a formula, whose samples follow the triangles and the
+    /// lattice: sampling them finer than the particle spacing costs more than it measures
+    /// (a finely triangulated surface already has many samples per particle spacing).
+    pub(super) fn is_sampled_finely(&self) -> bool {
+        !matches!(self, Shape::Mesh(_) | Shape::Implicit { .. })
+    }
+
     /// Samples of the surface at spacing about `dx`: (point, outward unit normal, measure).
     /// A half-space is sampled inside `domain` only.
     pub(super) fn surface(&self, dx: f64, domain: &Aabb<D>) -> Vec<(Point<D>, Vector<D>, f64)> {

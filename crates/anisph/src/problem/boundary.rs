@@ -73,10 +73,50 @@ pub struct FluxRow<const D: usize> {
 pub struct SampledBoundary<const D: usize> {
     /// One row per flux particle, ascending particle order.
     pub rows: Vec<FluxRow<D>>,
-    /// $\oint q\,dS$ over the Neumann faces (surface quadrature on the boundary particles).
-    pub outflow: f64,
-    /// $\oint |q|\,dS$ (the scale of `outflow`).
+    /// The boundary parts, in face-tag bit order.
+    pub parts: Vec<SampledPart<D>>,
+    /// $\oint |q|\,dS$ over the Neumann parts (the scale of [`SampledBoundary::outflow`]).
     pub outflow_abs: f64,
+}
+
+impl<const D: usize> SampledBoundary<D> {
+    /// $\oint q\,dS$ over the Neumann parts (surface quadrature on their flux particles).
+    pub fn outflow(&self) -> f64 {
+        self.parts.iter().filter_map(|p| p.prescribed).sum()
+    }
+}
+
+/// One boundary part as the particles see it: its surface quadrature, and on a Neumann part
+/// the outflow its datum prescribes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampledPart<const D: usize> {
+    /// Its name: a face of the box or a part of a shaped domain.
+    pub name: String,
+    /// Its condition: `dirichlet`, `neumann` or `robin`.
+    pub condition: &'static str,
+    /// The boundary particles on it (ascending), each with its surface weight and the part's
+    /// outward unit normal there ([`face_areas`]).
+    pub quadrature: Vec<(usize, f64, Vector<D>)>,
+    /// $\oint q\,dS$ over its flux particles on a Neumann part; `None` on the others.
+    pub prescribed: Option<f64>,
+}
+
+impl<const D: usize> SampledPart<D> {
+    /// $\oint u\cdot n\,dS$ of `velocity` (one vector per particle) by the part's quadrature:
+    /// the flux out of the domain through this part.
+    pub fn outflow(&self, velocity: &[Vector<D>]) -> f64 {
+        let un = |&(i, w, n): &(usize, f64, Vector<D>)| {
+            w * (0..D).map(|k| n[k] * velocity[i][k]).sum::<f64>()
+        };
+        self.quadrature.iter().map(un).sum()
+    }
+
+    /// The surface weight of particle `i` on this part (0 off it).
+    fn weight(&self, i: usize) -> f64 {
+        self.quadrature
+            .binary_search_by_key(&i, |q| q.0)
+            .map_or(0.0, |k| self.quadrature[k].1)
+    }
 }
 
 impl BoundaryConditions {
@@ -272,14 +312,10 @@ impl BoundaryConditions {
         dirichlet: &mut [f64],
     ) -> Result<SampledBoundary<D>> {
         let data = CompiledData::new(self, exact);
-        let mut out = SampledBoundary::default();
-        // surface weights only where the outflow integral needs them (Neumann faces)
-        let areas: Vec<Vec<f64>> = (0..self.faces.len())
-            .map(|b| match self.faces[b] {
-                FaceCondition::Neumann(_) => face_areas(cloud, b),
-                _ => Vec::new(),
-            })
-            .collect();
+        let mut out = SampledBoundary {
+            parts: self.sample_parts(cloud),
+            ..SampledBoundary::default()
+        };
         for i in 0..cloud.len() {
             let tag = cloud.faces[i];
             let x = &cloud.positions[i];
@@ -303,8 +339,10 @@ impl BoundaryConditions {
                     };
                     for b in faces {
                         if let Some(q) = self.add_face_row(cloud, &data, b, i, x, &mut row)? {
-                            out.outflow += areas[b][i] * q;
-                            out.outflow_abs += areas[b][i] * q.abs();
+                            let part = &mut out.parts[b];
+                            let w = part.weight(i);
+                            *part.prescribed.get_or_insert(0.0) += w * q;
+                            out.outflow_abs += w * q.abs();
                         }
                     }
                     out.rows.push(row);
@@ -312,6 +350,22 @@ impl BoundaryConditions {
             }
         }
         Ok(out)
+    }
+
+    /// Every part's name, condition and surface quadrature; the Neumann parts' prescribed
+    /// outflow starts at 0.
+    fn sample_parts<const D: usize>(&self, cloud: &ParticleCloud<D>) -> Vec<SampledPart<D>> {
+        (0..self.faces.len())
+            .map(|b| SampledPart {
+                name: self.names[b].clone(),
+                condition: self.faces[b].name(),
+                quadrature: face_areas(cloud, b)
+                    .into_iter()
+                    .map(|(i, w)| (i, w, normal(cloud, b, i)))
+                    .collect(),
+                prescribed: matches!(self.faces[b], FaceCondition::Neumann(_)).then_some(0.0),
+            })
+            .collect()
     }
 
     /// Adds face `b`'s condition at flux particle `i` (at `x`) to its row; returns the
@@ -435,26 +489,17 @@ fn finite<const D: usize>(v: f64, field: &str, particle: usize, x: &[f64; D]) ->
     }
 }
 
-/// Surface quadrature weights of the particles on face `bit` (0 elsewhere): on a shaped cloud
-/// the measures of its surface samples; on a box, where the face's
-/// particles form a tensor grid (lattices, and the smooth map, which leaves the boundary
-/// lattice in place) the weights are the product trapezoid rule; otherwise $2V_B/\Delta x$
-/// (exact for half-cell boundary volumes).
-pub fn face_areas<const D: usize>(cloud: &ParticleCloud<D>, bit: usize) -> Vec<f64> {
-    if let Some(s) = &cloud.surface {
-        return (0..cloud.len())
-            .map(|i| match cloud.faces[i] & (1 << bit) != 0 {
-                true => s.areas[i],
-                false => 0.0,
-            })
-            .collect();
-    }
-    let mut w = vec![0.0; cloud.len()];
+/// The particles on part `bit` (ascending) with their surface quadrature weights: on a shaped
+/// cloud the measures of its surface samples; on a box, where the face's particles form a
+/// tensor grid (lattices, and the smooth map, which leaves the boundary lattice in place) the
+/// weights are the product trapezoid rule; otherwise $2V_B/\Delta x$ (exact for half-cell
+/// boundary volumes).
+pub fn face_areas<const D: usize>(cloud: &ParticleCloud<D>, bit: usize) -> Vec<(usize, f64)> {
     let on: Vec<usize> = (0..cloud.len())
         .filter(|&i| cloud.faces[i] & (1 << bit) != 0)
         .collect();
-    if on.is_empty() {
-        return w;
+    if let Some(s) = &cloud.surface {
+        return on.into_iter().map(|i| (i, s.areas[i])).collect();
     }
     let axis = bit / 2;
     let tangential: Vec<usize> = (0..D).filter(|&k| k != axis).collect();
@@ -476,8 +521,8 @@ pub fn face_areas<const D: usize>(cloud: &ParticleCloud<D>, bit: usize) -> Vec<f
         .collect();
     let cells: usize = grids.iter().map(Vec::len).product();
     let grid_ok = cells == on.len() && grids.iter().all(|g| g.len() >= 2);
-    for &i in &on {
-        w[i] = if grid_ok {
+    let weight = |i: usize| {
+        if grid_ok {
             tangential
                 .iter()
                 .zip(&grids)
@@ -487,9 +532,9 @@ pub fn face_areas<const D: usize>(cloud: &ParticleCloud<D>, bit: usize) -> Vec<f
             1.0
         } else {
             2.0 * cloud.volumes[i] / cloud.spacing
-        };
-    }
-    w
+        }
+    };
+    on.into_iter().map(|i| (i, weight(i))).collect()
 }
 
 fn trapezoid_weight(grid: &[f64], t: f64, tol: f64) -> f64 {
@@ -513,7 +558,7 @@ mod tests {
     fn face_areas_sum_to_the_face_and_corners_are_flux_or_dirichlet() {
         let c = lattice(&Aabb::<2>::unit(), 10, 1.3, Distribution::Uniform).unwrap();
         for bit in 0..4 {
-            let a: f64 = face_areas(&c, bit).iter().sum();
+            let a: f64 = face_areas(&c, bit).iter().map(|q| q.1).sum();
             assert!((a - 1.0).abs() < 1e-12, "face {bit}: {a}");
         }
         let s = lattice(
@@ -523,7 +568,7 @@ mod tests {
             Distribution::Smooth { amplitude: 0.1 },
         )
         .unwrap();
-        let a: f64 = face_areas(&s, 5).iter().sum();
+        let a: f64 = face_areas(&s, 5).iter().map(|q| q.1).sum();
         assert!((a - 1.0).abs() < 1e-12, "3D top face: {a}");
 
         let bc = BoundaryConditions::new(vec![

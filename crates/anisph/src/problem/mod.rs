@@ -9,7 +9,9 @@ mod manufactured;
 pub mod random;
 mod well;
 
-pub use boundary::{face_areas, BoundaryConditions, FaceCondition, FluxRow, SampledBoundary};
+pub use boundary::{
+    face_areas, BoundaryConditions, FaceCondition, FluxRow, SampledBoundary, SampledPart,
+};
 pub use field::{ScalarField, TensorField};
 pub use manufactured::ManufacturedSolution;
 pub use well::{SampledWell, Well, WellShape};
@@ -207,4 +209,15 @@ pub struct SampledProblem<const D: usize> {
     pub exact_pressure: Option<Vec<f64>>,
     /// $u(r_I)$ if the exact solution is known.
     pub exact_velocity: Option<Vec<Vector<D>>>,
+}
+
+impl<const D: usize> SampledProblem<D> {
+    /// $\int g\,dV$ and $\int |g|\,dV$ by the particle volumes, over every particle (the wells'
+    /// share of the first is exactly their total rate).
+    pub fn source_integral(&self, volumes: &[f64]) -> (f64, f64) {
+        volumes
+            .iter()
+            .zip(&self.source)
+            .fold((0.0, 0.0), |(s, a), (v, g)| (s + v * g, a + v * g.abs()))
+    }
 }

@@ -1,8 +1,10 @@
 //! Wells: point sources (2D, 3D) and line sources (3D segments) of a given rate, spread over
-//! the interior particles near them so that the discrete total is the rate exactly.
+//! the particles near them so that the discrete total is the rate exactly.
 //!
-//! A well at $a$ with rate $Q$ adds $g_I = Q\,w_I / \sum_J V_J w_J$ at the interior particles
-//! (sums over them), with $w_I = (1 - s_I^2)^3$ for $s_I < 1$ (a smooth bump, anisph's choice)
+//! A well at $a$ with rate $Q$ adds $g_I = Q\,w_I / \sum_J V_J w_J$ at the interior and flux
+//! particles (sums over them: the volume quadrature of the bump, boundary half-cells included,
+//! so that $g_I$ is the value of the spread density at $r_I$ also where the bump meets a no-flow
+//! face; normalising over the interior particles alone inflates it there by $O(\Delta x / r_w)$), with $w_I = (1 - s_I^2)^3$ for $s_I < 1$ (a smooth bump, anisph's choice)
 //! and $s_I$ the distance from $a$ (or from the segment) measured in the metric of the well's
 //! tensor $M_a$: $s = \sqrt{\lambda_{max}(M_a)\; d^T M_a^{-1} d}\,/\,r_w$, an ellipse along
 //! $M_a$'s axes whose longest semi-axis is $r_w$. In the coordinates $M_a^{-1/2} r$, where the
@@ -44,7 +46,8 @@ pub struct SampledWell {
     pub name: String,
     /// Its rate.
     pub rate: f64,
-    /// The interior particles it is spread over, with their weights $w_I / \sum_J V_J w_J$.
+    /// The particles it is spread over (interior and flux), with their weights
+    /// $w_I / \sum_J V_J w_J$.
     #[serde(skip)]
     pub particles: Vec<(usize, f64)>,
 }
@@ -123,18 +126,20 @@ impl<const D: usize> Well<D> {
                 continue;
             }
             match cloud.kinds[i] {
-                ParticleKind::Interior => weights.push((i, (1.0 - s2).powi(3))),
+                ParticleKind::Interior | ParticleKind::Flux => {
+                    weights.push((i, (1.0 - s2).powi(3)));
+                }
                 ParticleKind::Dirichlet => {
                     return Err(Error::parameter(&key, format!(
                         "at {:?}: Dirichlet particle {i} at {r:?} lies within its radius {}: move the well or shrink the radius (a rate spread onto a Dirichlet boundary is lost)",
                         a, self.radius
                     )))
                 }
-                ParticleKind::Flux => {}
             }
         }
         let total: f64 = weights.iter().map(|&(i, w)| cloud.volumes[i] * w).sum();
-        if weights.is_empty() || total <= 0.0 {
+        let interior = |&(i, _): &(usize, f64)| cloud.kinds[i] == ParticleKind::Interior;
+        if !weights.iter().any(interior) || total <= 0.0 {
             return Err(Error::parameter(&key, format!(
                 "at {:?}: no interior particle within its radius {} (the spacing is {:.3e}): give a larger radius or more particles",
                 a, self.radius, cloud.spacing
