@@ -1164,8 +1164,21 @@ fn bench_writes_json_and_the_exported_systems() {
             "factored_product_seconds",
             "amg_setup_seconds",
             "spmv_gb_per_s",
+            "triad_gb_per_s",
+            "spmv_bandwidth_fraction",
+            "amg_setup_spmvs",
+            "amg_cycle_seconds",
+            "amg_cycle_spmvs",
+            "amg_cycle_bandwidth_fraction",
+            "amg_spmv_seconds",
         ] {
             assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
+        }
+        // the hierarchy: the finest level is the full system's, the complexities at least 1
+        let levels = r["amg_levels"].as_array().unwrap();
+        assert_eq!(levels[0], r["unknowns"]);
+        for key in ["amg_operator_complexity", "amg_grid_complexity"] {
+            assert!(r[key].as_f64().unwrap() >= 1.0, "{key}");
         }
         assert!(r["solve_full"]["residual"].as_f64().unwrap() <= 1e-7);
         assert!(r["solve_full_spherical_amg"]["residual"].as_f64().unwrap() <= 1e-7);

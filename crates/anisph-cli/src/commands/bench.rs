@@ -166,11 +166,6 @@ fn matrix_bytes(a: &CsrMatrix) -> f64 {
     (a.nnz() * (8 + 4) + (a.nrows() + 1) * 8) as f64
 }
 
-/// Bytes one SpMV moves at least: values and column indices, row pointers, x and y once.
-fn spmv_bytes(a: &CsrMatrix) -> f64 {
-    (a.nnz() * (8 + 4) + a.nrows() * (8 + 8 + 8)) as f64
-}
-
 /// Runs `f` `repeat` times: median set-up and solve times, the last run's iterations.
 fn median_solve(
     repeat: usize,
@@ -241,11 +236,9 @@ struct BenchRow {
     /// bytes (values, column indices, row pointers); `None` where `/proc` cannot tell.
     assembly_two_point_memory_ratio: Option<f64>,
     assembly_full_seconds: Option<f64>,
-    /// AMG set-up on the full matrix (`--full both`), else on the two-point one.
-    amg_setup_seconds: f64,
-    amg_matrix: &'static str,
-    amg_levels: Vec<usize>,
-    amg_operator_complexity: f64,
+    /// AMG on the full matrix (`--full both`), else on the two-point one.
+    #[serde(flatten)]
+    amg: AmgRow,
     solve_two_point: SolveRow,
     /// GMRES on the full matrix preconditioned by AMG of the full matrix (`--full both`).
     solve_full: Option<SolveRow>,
@@ -267,10 +260,112 @@ struct BenchRow {
     spmv_matrix: &'static str,
     spmv_seconds: f64,
     spmv_gb_per_s: f64,
+    /// The in-process STREAM triad of this run ([`triad_gb_per_s`]).
+    triad_gb_per_s: f64,
+    /// `spmv_gb_per_s` / `triad_gb_per_s`.
+    spmv_bandwidth_fraction: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     locality: Option<LocalityRows>,
     output: OutputRow,
     peak_memory_bytes: Option<u64>,
+}
+
+/// The AMG hierarchy of the bench matrix and its costs in units of one SpMV of that matrix
+/// (ratios measured in one run, comparable across machines).
+#[derive(serde::Serialize)]
+struct AmgRow {
+    amg_matrix: &'static str,
+    /// Unknowns per level, finest first.
+    amg_levels: Vec<usize>,
+    amg_operator_complexity: f64,
+    amg_grid_complexity: f64,
+    amg_setup_seconds: f64,
+    /// The set-up in SpMVs of the finest matrix.
+    amg_setup_spmvs: f64,
+    /// One V-cycle (the preconditioner applied once).
+    amg_cycle_seconds: f64,
+    amg_cycle_spmvs: f64,
+    /// The bytes a V-cycle moves at least ([`anisph::linalg::Amg::cycle_bytes`]) / its time /
+    /// the triad bandwidth.
+    amg_cycle_bandwidth_fraction: f64,
+    /// The unit: one SpMV of the finest matrix.
+    amg_spmv_seconds: f64,
+}
+
+/// Builds the AMG of `a` (median of `repeat` set-ups), times one V-cycle and one SpMV of `a`.
+fn amg_row(
+    a: &CsrMatrix,
+    matrix: &'static str,
+    repeat: usize,
+    triad_gb_per_s: f64,
+    progress: &Progress,
+) -> Result<AmgRow> {
+    progress.phase(&format!("AMG set-up ({matrix})"));
+    // one hierarchy alive at a time (at 10^7 unknowns it is gigabytes)
+    let (mut amg, mut times) = (None, Vec::new());
+    for _ in 0..repeat.max(1) {
+        drop(amg.take());
+        let t = Instant::now();
+        amg = Some(Amg::new(a, &Default::default())?);
+        times.push(t.elapsed().as_secs_f64());
+    }
+    let (amg, setup) = (amg.expect("at least one set-up"), median(times));
+    progress.phase("V-cycle");
+    let cycle = product_time(&Cycle(&amg, a.nrows()), repeat)?;
+    let spmv = product_time(a, repeat)?;
+    Ok(AmgRow {
+        amg_matrix: matrix,
+        amg_levels: amg.sizes(),
+        amg_operator_complexity: amg.operator_complexity(),
+        amg_grid_complexity: amg.grid_complexity(),
+        amg_setup_seconds: setup,
+        amg_setup_spmvs: setup / spmv,
+        amg_cycle_seconds: cycle,
+        amg_cycle_spmvs: cycle / spmv,
+        amg_cycle_bandwidth_fraction: amg.cycle_bytes() / cycle / 1e9 / triad_gb_per_s,
+        amg_spmv_seconds: spmv,
+    })
+}
+
+/// One V-cycle of an AMG as a product, for [`product_time`].
+struct Cycle<'a>(&'a Amg, usize);
+
+impl LinearOperator for Cycle<'_> {
+    fn nrows(&self) -> usize {
+        self.1
+    }
+    fn apply_into(&self, x: &[f64], y: &mut [f64]) {
+        anisph::linalg::Preconditioner::apply(self.0, x, y);
+    }
+}
+
+/// Elements per array of [`triad_gb_per_s`]: 128 MiB each, far beyond any cache.
+const TRIAD_LEN: usize = 1 << 24;
+
+/// The STREAM triad $a = b + s\,c$ over three arrays of [`TRIAD_LEN`] doubles on the bench's
+/// threads (rayon), in GB/s counting 24 bytes per element (STREAM's convention): the bandwidth
+/// bound the SpMV and the V-cycle are measured against, in the same run. Median of `repeat`
+/// timed runs of five passes.
+fn triad_gb_per_s(repeat: usize) -> Result<f64> {
+    use rayon::prelude::*;
+    let (b, c) = (vec![1.0_f64; TRIAD_LEN], vec![2.0_f64; TRIAD_LEN]);
+    let mut a = vec![0.0_f64; TRIAD_LEN];
+    let passes = 5;
+    let (_, t) = timed(repeat, || {
+        // one contiguous share per thread, as OpenMP's static schedule in bench/stream.c
+        let share = TRIAD_LEN.div_ceil(rayon::current_num_threads());
+        for k in 0..passes {
+            let s = 0.5 + k as f64;
+            let chunks = a.par_chunks_mut(share).zip(b.par_chunks(share));
+            chunks.zip(c.par_chunks(share)).for_each(|((a, b), c)| {
+                for (a, (b, c)) in a.iter_mut().zip(b.iter().zip(c)) {
+                    *a = b + s * c;
+                }
+            });
+        }
+        Ok(std::hint::black_box(a[TRIAD_LEN / 2]))
+    })?;
+    Ok(24.0 * TRIAD_LEN as f64 * passes as f64 / t / 1e9)
 }
 
 /// GMRES on `a` preconditioned by the AMG of `spherical` (strategy (b)); the AMG's set-up,
@@ -322,7 +417,7 @@ fn locality<const D: usize>(
     Ok(Locality {
         neighbours_seconds: nb_s,
         spmv_seconds: t,
-        spmv_gb_per_s: spmv_bytes(&sys.matrix) / t / 1e9,
+        spmv_gb_per_s: sys.matrix.product_bytes() / t / 1e9,
     })
 }
 
@@ -428,10 +523,7 @@ fn assembly_phases<'a, const D: usize>(
 
 /// The solver rows: AMG set-up, GMRES + AMG on each system, the factored operator, hypre.
 struct Solves {
-    amg_setup_seconds: f64,
-    amg_matrix: &'static str,
-    amg_levels: Vec<usize>,
-    amg_operator_complexity: f64,
+    amg: AmgRow,
     two_point: SolveRow,
     full: Option<SolveRow>,
     full_spherical_amg: Option<SolveRow>,
@@ -443,6 +535,7 @@ struct Solves {
 
 fn solve_phases<const D: usize>(
     args: &BenchArgs,
+    triad_gb_per_s: f64,
     systems: &mut Assembled<'_, D>,
     spherical_part: impl FnOnce() -> Result<LinearSystem>,
     progress: &Progress,
@@ -453,12 +546,13 @@ fn solve_phases<const D: usize>(
         (Some(f), true) => (&f.matrix, "full"),
         _ => (&systems.two_point.matrix, "two-point"),
     };
-    progress.phase(&format!("AMG set-up ({amg_matrix})"));
-    // the hierarchy is dropped at once: only its shape is kept
-    let ((amg_levels, amg_operator_complexity), amg_setup_seconds) = timed(args.repeat, || {
-        let amg = Amg::new(amg_target, &Default::default())?;
-        Ok((amg.sizes(), amg.operator_complexity()))
-    })?;
+    let amg = amg_row(
+        amg_target,
+        amg_matrix,
+        args.repeat,
+        triad_gb_per_s,
+        progress,
+    )?;
     let params = KrylovParams {
         tolerance: args.tolerance,
         max_iterations: 500,
@@ -522,10 +616,7 @@ fn solve_phases<const D: usize>(
         (None, None)
     };
     Ok(Solves {
-        amg_setup_seconds,
-        amg_matrix,
-        amg_levels,
-        amg_operator_complexity,
+        amg,
         two_point,
         full,
         full_spherical_amg,
@@ -658,6 +749,8 @@ fn locality_rows<const D: usize>(
 /// Every phase at one size in dimension `D`.
 fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> Result<BenchRow> {
     progress.size(D, size);
+    progress.phase("triad bandwidth");
+    let triad_gb_per_s = triad_gb_per_s(args.repeat)?;
     progress.phase("cloud generation");
     let n = (size.powf(1.0 / D as f64).round() as usize).max(2) - 1;
     let dist = Distribution::Jitter {
@@ -681,7 +774,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         let part = anisph::scheme::SphericalPart(SchemeKind::LukyanovVuik);
         Ok(assemble(&part, &ctx_full, &cloud, &full, 1e-2)?)
     };
-    let solves = solve_phases(args, &mut systems, spherical_part, progress)?;
+    let solves = solve_phases(args, triad_gb_per_s, &mut systems, spherical_part, progress)?;
     let sys_full = systems.full.as_ref().map(|(s, _)| s);
     let (spmv_a, spmv_matrix) = match sys_full {
         Some(f) => (&f.matrix, "full"),
@@ -689,7 +782,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
     };
     progress.phase("SpMV");
     let spmv_seconds = product_time(spmv_a, args.repeat)?;
-    let spmv_gb_per_s = spmv_bytes(spmv_a) / spmv_seconds / 1e9;
+    let spmv_gb_per_s = spmv_a.product_bytes() / spmv_seconds / 1e9;
     if let Some(dir) = &args.export_matrix {
         progress.phase(&format!("exporting to {}", dir.display()));
         export_systems(args, dir, &cloud, &systems, (n, nb_s))?;
@@ -706,10 +799,7 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         assembly_two_point_seconds: systems.two_point_seconds,
         assembly_two_point_memory_ratio: systems.two_point_memory_ratio,
         assembly_full_seconds: systems.full.as_ref().map(|(_, t)| *t),
-        amg_setup_seconds: solves.amg_setup_seconds,
-        amg_matrix: solves.amg_matrix,
-        amg_levels: solves.amg_levels,
-        amg_operator_complexity: solves.amg_operator_complexity,
+        amg: solves.amg,
         solve_two_point: solves.two_point,
         solve_full: solves.full,
         solve_full_spherical_amg: solves.full_spherical_amg,
@@ -721,6 +811,8 @@ fn run_dim<const D: usize>(args: &BenchArgs, size: f64, progress: &Progress) -> 
         spmv_matrix,
         spmv_seconds,
         spmv_gb_per_s,
+        triad_gb_per_s,
+        spmv_bandwidth_fraction: spmv_gb_per_s / triad_gb_per_s,
         locality: None,
         output: output_row(&cloud, args.repeat, progress)?,
         peak_memory_bytes: None,
@@ -918,8 +1010,8 @@ fn print_row(r: &BenchRow) {
         lines.push(("assembly, full scheme, factored".to_string(), t));
     }
     lines.push((
-        format!("AMG set-up ({})", r.amg_matrix),
-        r.amg_setup_seconds,
+        format!("AMG set-up ({})", r.amg.amg_matrix),
+        r.amg.amg_setup_seconds,
     ));
     for (name, t) in lines {
         println!("  {name:<40} {t:>9.3} s");
@@ -952,13 +1044,34 @@ fn print_row(r: &BenchRow) {
         );
     }
     println!(
-        "  {:<40} {:>9.4} s  ({:.1} GB/s)",
+        "  {:<40} {:>9.4} s  ({:.1} GB/s, {:.0} % of the triad's {:.1} GB/s)",
         format!("SpMV ({})", r.spmv_matrix),
         r.spmv_seconds,
-        r.spmv_gb_per_s
+        r.spmv_gb_per_s,
+        100.0 * r.spmv_bandwidth_fraction,
+        r.triad_gb_per_s
+    );
+    let a = &r.amg;
+    println!(
+        "  AMG ({}) in SpMVs of its finest matrix ({:.4} s): set-up {:.1}, one V-cycle {:.2} ({:.4} s, {:.0} % of the triad bandwidth)",
+        a.amg_matrix,
+        a.amg_spmv_seconds,
+        a.amg_setup_spmvs,
+        a.amg_cycle_spmvs,
+        a.amg_cycle_seconds,
+        100.0 * a.amg_cycle_bandwidth_fraction
+    );
+    println!(
+        "  AMG levels {:?}, operator complexity {:.3}, grid complexity {:.3}",
+        a.amg_levels, a.amg_operator_complexity, a.amg_grid_complexity
     );
     if let Some(t) = r.factored_product_seconds {
-        println!("  {:<40} {t:>9.4} s", "product (full, factored)");
+        println!(
+            "  {:<40} {t:>9.4} s  ({:.2} SpMVs of the {} matrix)",
+            "product (full, factored)",
+            t / r.spmv_seconds,
+            r.spmv_matrix
+        );
     }
     if let Some(l) = &r.locality {
         println!(
@@ -985,9 +1098,7 @@ fn print_row(r: &BenchRow) {
         .assembly_two_point_memory_ratio
         .map_or("unknown".into(), |x| format!("{x:.2}x the matrix"));
     println!(
-        "  AMG levels {:?}, operator complexity {:.2}; two-point assembly memory {ratio}; peak memory {}",
-        r.amg_levels,
-        r.amg_operator_complexity,
+        "  two-point assembly memory {ratio}; peak memory {}",
         r.peak_memory_bytes
             .map_or("unknown".into(), |b| format!("{:.2} GB", b as f64 / 1e9))
     );

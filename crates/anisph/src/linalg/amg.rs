@@ -132,6 +132,23 @@ impl Amg {
         total as f64 / fine.max(1) as f64
     }
 
+    /// Grid complexity $\sum_\ell n_\ell / n_0$.
+    pub fn grid_complexity(&self) -> f64 {
+        let sizes = self.sizes();
+        sizes.iter().sum::<usize>() as f64 / sizes[0].max(1) as f64
+    }
+
+    /// The bytes one V-cycle moves at least: on each level the smoother's sweeps before and
+    /// after and the residual stream $A_\ell$ once each, restriction and prolongation their
+    /// matrices ([`CsrMatrix::product_bytes`]); the coarsest level its dense inverse.
+    pub fn cycle_bytes(&self) -> f64 {
+        let passes = (2 * self.params.sweeps + 1) as f64;
+        let levels: f64 = (self.levels.iter())
+            .map(|l| passes * l.a.product_bytes() + l.r.product_bytes() + l.p.product_bytes())
+            .sum();
+        levels + (self.coarse.nrows() * self.coarse.nrows() * 8) as f64
+    }
+
     fn cycle(&self, k: usize, b: &[f64], x: &mut [f64]) {
         if k == self.levels.len() {
             let n = b.len();

@@ -358,6 +358,12 @@ impl CsrMatrix {
         self.vals.len()
     }
 
+    /// The bytes one product $y = Ax$ moves at least: values (f64) and column indices (u32)
+    /// once, and per row its pointer, $x_i$ and $y_i$ (the numerator of a bandwidth bound).
+    pub fn product_bytes(&self) -> f64 {
+        (self.nnz() * (8 + 4) + self.nrows * (8 + 8 + 8)) as f64
+    }
+
     /// Takes the matrix apart: row starts, column indices, values.
     pub fn into_parts(self) -> (Vec<usize>, Vec<u32>, Vec<f64>) {
         (self.row_ptr, self.cols, self.vals)
