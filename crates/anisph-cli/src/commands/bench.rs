@@ -120,6 +120,8 @@ fn timed<T>(repeat: usize, mut f: impl FnMut() -> Result<T>) -> Result<(T, f64)>
     let mut times = Vec::new();
     let mut last = None;
     for _ in 0..repeat.max(1) {
+        // one result alive at a time (an AMG hierarchy at 10^7 unknowns is gigabytes)
+        drop(last.take());
         let t = Instant::now();
         let out = f()?;
         times.push(t.elapsed().as_secs_f64());
@@ -301,15 +303,7 @@ fn amg_row(
     progress: &Progress,
 ) -> Result<AmgRow> {
     progress.phase(&format!("AMG set-up ({matrix})"));
-    // one hierarchy alive at a time (at 10^7 unknowns it is gigabytes)
-    let (mut amg, mut times) = (None, Vec::new());
-    for _ in 0..repeat.max(1) {
-        drop(amg.take());
-        let t = Instant::now();
-        amg = Some(Amg::new(a, &Default::default())?);
-        times.push(t.elapsed().as_secs_f64());
-    }
-    let (amg, setup) = (amg.expect("at least one set-up"), median(times));
+    let (amg, setup) = timed(repeat, || Ok(Amg::new(a, &Default::default())?))?;
     progress.phase("V-cycle");
     let cycle = product_time(&Cycle(&amg, a.nrows()), repeat)?;
     let spmv = product_time(a, repeat)?;

@@ -301,7 +301,7 @@ fn a_well_pair_reports_its_pressures() {
 
 /// The quarter five-spot as shipped: the producer (a Dirichlet hole) takes what the injector
 /// injects, nothing leaves through the no-flow sides, and the mass balance falls as h falls
-/// over the case's three levels (measured 6.7e-2, 3.9e-2, 2.9e-2 at n = 80, 160, 320).
+/// over the case's three levels (measured 6.7e-2, 4.1e-2, 2.5e-2 at n = 80, 160, 320).
 #[test]
 fn the_five_spot_reports_its_fluxes_and_a_balance_that_falls_with_h() {
     let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/five_spot_2d.toml");

@@ -255,11 +255,13 @@ impl<const D: usize> Geometry<D> {
         kept
     }
 
-    /// The surface measure each of `kept` (from part `shape_of[k]`) stands for: every part's
-    /// surface sampled [`MEASURE_REFINEMENT`] times finer (not a triangle surface or a formula,
-    /// whose samples keep their own measures), and each fine sample on the
-    /// boundary of the whole gives its measure to the nearest kept sample of its own part
-    /// (within 2 `dx`; else of any part). So the pieces of a surface cut by another part,
+    /// The surface measure each of `kept` (from part `shape_of[k]`) stands for. A sample within
+    /// 3 `dx` of a sample of its part that is not on the boundary (`rejected`) or of another
+    /// part's kept one is cut: its part's surface is sampled [`MEASURE_REFINEMENT`] times finer
+    /// (not a triangle surface or a formula, whose samples keep their own measures), and each
+    /// fine sample on the boundary of the whole whose nearest kept sample of its own part
+    /// (within 2 `dx`; else of any part) is cut gives it its measure. The other samples keep
+    /// their own. So the pieces of a surface cut by another part,
     /// and the samples dropped beside an earlier one, are measured to within a fraction
     /// of the spacing, not by whole samples. Only the fine samples within 2 `dx` of a sample
     /// of their part that is not on the boundary (`rejected`) or of another part's kept one
@@ -273,36 +275,44 @@ impl<const D: usize> Geometry<D> {
     ) -> Vec<f64> {
         let fine = dx / MEASURE_REFINEMENT[D - 1] as f64;
         let eps = 1e-6 * fine;
-        let own = |k: usize| {
-            let members = (0..kept.len()).filter(|&i| shape_of[i] == k);
-            NearestSample::new(dx, members.map(|i| (i, kept[i].position)))
-        };
+        let members = |k: usize| (0..kept.len()).filter(move |&i| shape_of[i] == k);
         let any = NearestSample::new(dx, kept.iter().map(|s| s.position).enumerate());
-        let mut measure = vec![0.0; kept.len()];
+        // a sample is cut when the boundary may end or turn within 3 dx of it: only those are
+        // measured from the fine samples, the others keep their own (exact on a whole circle)
+        let mut cut = vec![false; kept.len()];
+        let mut unsure = Vec::new();
         for (k, part) in self.parts.iter().enumerate() {
-            if !part.shape.is_sampled_finely() {
-                for i in (0..kept.len()).filter(|&i| shape_of[i] == k) {
-                    measure[i] += kept[i].area;
-                }
+            let grid = |radius: f64| {
+                let mut g = SampleGrid::new(radius);
+                let others = (0..kept.len()).filter(|&i| shape_of[i] != k);
+                rejected[k]
+                    .iter()
+                    .copied()
+                    .chain(others.map(|i| kept[i].position))
+                    .for_each(|x| g.insert(x));
+                g
+            };
+            let near = grid(3.0 * dx);
+            if part.shape.is_sampled_finely() {
+                members(k).for_each(|i| cut[i] = near.has_near(&kept[i].position));
+            }
+            unsure.push(grid(2.0 * dx));
+        }
+        let mut measure: Vec<f64> = (kept.iter().zip(&cut))
+            .map(|(s, &c)| if c { 0.0 } else { s.area })
+            .collect();
+        for (k, part) in self.parts.iter().enumerate() {
+            if !members(k).any(|i| cut[i]) {
                 continue;
             }
-            let nearest = own(k);
-            let mut unsure = SampleGrid::new(2.0 * dx);
-            let others = (0..kept.len()).filter(|&i| shape_of[i] != k);
-            for x in rejected[k]
-                .iter()
-                .copied()
-                .chain(others.map(|i| kept[i].position))
-            {
-                unsure.insert(x);
-            }
+            let nearest = NearestSample::new(dx, members(k).map(|i| (i, kept[i].position)));
             for (position, normal, area) in part.shape.surface(fine, &self.bounds) {
-                let probe = unsure.has_near(&position);
+                let probe = unsure[k].has_near(&position);
                 if probe && !self.on_boundary(&position, &part.outward(normal), eps) {
                     continue;
                 }
                 let to = nearest.find(&position).or_else(|| any.find(&position));
-                if let Some(i) = to {
+                if let Some(i) = to.filter(|&i| cut[i]) {
                     measure[i] += area;
                 }
             }
@@ -381,7 +391,7 @@ fn bounds_of<const D: usize>(parts: &[Part<D>]) -> Result<Aabb<D>> {
 
 /// How many times finer than the particle spacing the boundary measures sample the
 /// surfaces, by dimension (in 3D the samples grow with its square).
-pub const MEASURE_REFINEMENT: [usize; 3] = [1, 8, 4];
+const MEASURE_REFINEMENT: [usize; 3] = [1, 8, 4];
 
 /// Indexed points hashed into cells of side `2 dx`, for "which is nearest to `x`, within
 /// `2 dx`?".
