@@ -1552,7 +1552,7 @@ fn every_study_flag_changes_the_run_or_is_refused() {
     .unwrap();
     let out = anisph(&["study", lattice.to_str().unwrap(), "--seed", "2", "-q"]);
     assert_eq!(out.status.code(), Some(2), "{out:?}");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not jittered"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("neither jittered nor graded"));
     // the sweeps do not take each other's flags
     for args in [
         vec!["study", "monotone", "--kappa", "1.6"],

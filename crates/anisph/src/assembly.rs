@@ -221,7 +221,6 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
         flux_of[r.particle] = k as u32;
     }
     let ops = ctx.ops;
-    let h = cloud.smoothing_length;
     move |i, acc| {
         if cloud.kinds[i] == ParticleKind::Flux {
             assert!(
@@ -230,6 +229,7 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
             );
             let fr = &flux[flux_of[i] as usize];
             let mb = mobility[i].apply(&fr.normal);
+            let h = cloud.smoothing_length_of(i);
             acc.add(i, -fr.alpha / h);
             let g = ops.flux_gradient_row(i, &mb);
             for (&j, w) in g.columns.iter().zip(&g.weights) {
@@ -296,7 +296,7 @@ pub fn is_pure_neumann<const D: usize>(
 pub fn base_rhs<const D: usize>(cloud: &ParticleCloud<D>, problem: &SampledProblem<D>) -> Vec<f64> {
     let mut b = problem.source.clone();
     for r in &problem.boundary.rows {
-        b[r.particle] = r.gamma / cloud.smoothing_length;
+        b[r.particle] = r.gamma / cloud.smoothing_length_of(r.particle);
     }
     b
 }

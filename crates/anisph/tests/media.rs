@@ -518,3 +518,87 @@ gradient = "quadratic"
         fit.order
     );
 }
+
+// ---- graded clouds ----
+
+use anisph::analysis::run_level;
+use anisph::cloud::Grading;
+use std::sync::Arc;
+
+/// Relative spacing 1/4 at (0.3, 0.3), 1 far from it: a 4:1 graded cloud.
+const REFINED: &str = "1 - 0.75*exp(-((x-0.3)^2 + (y-0.3)^2)/0.04)";
+/// A bump of width 0.1 at the refined spot on a bilinear background.
+const BUMP: &str = "exp(-((x-0.3)^2 + (y-0.3)^2)/0.01) + x*y";
+
+fn graded(setup: Setup<2>) -> Setup<2> {
+    let expr = anisph::problem::expr::Expr::parse(REFINED)
+        .unwrap()
+        .compile();
+    let grading = Grading::new(REFINED, 7, move |x| expr.eval(x));
+    Setup {
+        grading: Some(Arc::new(grading)),
+        ..setup
+    }
+}
+
+/// The bump in a heterogeneous, rotated anisotropic medium with a Neumann face (lv-tensor,
+/// quadratic gradient): second order on the graded cloud, and its level 96, with under half the
+/// particles of the uniform lattice at n = 160, has the smaller error (measured below).
+#[test]
+fn a_graded_cloud_is_second_order_and_reaches_the_uniform_error_with_half_the_particles() {
+    let uniform = het_setup(BUMP, &scaled(N2, M), "DNDD", Distribution::Uniform);
+    let refined = graded(het_setup(
+        BUMP,
+        &scaled(N2, M),
+        "DNDD",
+        Distribution::Uniform,
+    ));
+    let (ap, au, r) = orders(&refined, &[24, 48, 96]);
+    assert!(ap >= 1.7 && au >= 1.5, "graded alpha_p {ap}, alpha_u {au}");
+    let (fine, _) = run_level(&uniform, 160).unwrap();
+    let g = &r.levels[2];
+    assert!(
+        g.err_p <= fine.err_p && 2 * g.particles <= fine.particles,
+        "graded {} particles e_p {:.3e}, uniform {} particles e_p {:.3e}",
+        g.particles,
+        g.err_p,
+        fine.particles,
+        fine.err_p
+    );
+}
+
+/// The pair rule reduces to today's scheme: a lattice given per-particle smoothing lengths that
+/// are all equal solves to the same bits (every scheme path: corrected and quadratic
+/// gradients, the deviatoric part, a Neumann and a Robin face, seibold's LP).
+#[test]
+fn equal_per_particle_smoothing_lengths_give_the_uniform_cloud_bit_for_bit() {
+    let jitter = Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 7,
+    };
+    for (scheme, gradient) in [
+        (SchemeKind::LvTensor, GradientKind::Quadratic),
+        (SchemeKind::LukyanovVuik, GradientKind::Corrected),
+        (SchemeKind::Seibold, GradientKind::Corrected),
+    ] {
+        let base = Setup {
+            scheme,
+            gradient,
+            ..het_setup(P2, &scaled(N2, M), "DNDR", jitter)
+        };
+        let mut cloud = anisph::analysis::particles(&base, 24).unwrap();
+        let plain = Setup {
+            cloud: Some(Arc::new(cloud.clone())),
+            ..base.clone()
+        };
+        cloud.smoothing_lengths = Some(vec![cloud.smoothing_length; cloud.len()]);
+        let per_particle = Setup {
+            cloud: Some(Arc::new(cloud)),
+            ..base
+        };
+        let (_, a) = run_level(&plain, 24).unwrap();
+        let (_, b) = run_level(&per_particle, 24).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.pressure), bits(&b.pressure), "{scheme:?}");
+    }
+}

@@ -53,7 +53,7 @@ impl Choices {
     /// refuses a `[solver]` key it would leave without effect).
     ///
     /// # Errors
-    /// [`Choices::check`]'s, `--seed` for a case whose particles are not jittered, and
+    /// [`Choices::check`]'s, `--seed` for a case whose particles are neither jittered nor graded, and
     /// [`anisph::io::Case::set_solver`]'s.
     pub fn apply(
         &self,
@@ -68,7 +68,9 @@ impl Choices {
             warn_kappa(case.kappa);
         }
         case.kappa = self.kappa.unwrap_or(case.kappa);
-        if let Some(seed) = self.seed {
+        if let (Some(seed), Some(g)) = (self.seed, case.grading.as_mut()) {
+            *g = std::sync::Arc::new(g.with_seed(seed));
+        } else if let Some(seed) = self.seed {
             match &mut case.distribution {
                 anisph::cloud::Distribution::Jitter { seed: s, .. } if case.points.is_none() => {
                     *s = seed;
@@ -76,7 +78,7 @@ impl Choices {
                 _ => anyhow::bail!(anisph::Error::parameter(
                     "seed",
                     format!(
-                        "--seed has no effect: the particles of {} are not jittered",
+                        "--seed has no effect: the particles of {} are neither jittered nor graded",
                         case.source
                     )
                 )),

@@ -130,7 +130,10 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
     }
     println!(
         "anisph monotone {}: scheme {}, n = {n}, kappa {}, {}",
-        case.source, case.scheme, case.kappa, case.distribution
+        case.source,
+        case.scheme,
+        case.kappa,
+        case.particles_label()
     );
     let params = MonotoneParams::default();
     println!(

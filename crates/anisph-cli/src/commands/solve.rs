@@ -287,7 +287,7 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             p.display(),
             case.order
         ),
-        None => format!("{}, n = {n}", case.distribution),
+        None => format!("{}, n = {n}", case.particles_label()),
     };
     println!(
         "  {}D, tensor {}, particles {particles}, kappa {}, kernel {}",

@@ -389,7 +389,7 @@ fn run_case(
         "  {}D, tensor {}, particles {}",
         case.dimension,
         case.tensor_label(),
-        case.distribution
+        case.particles_label()
     ));
     header.push(format!(
         "  scheme {}, kernel {}, gradient {}, kappa {} (h = kappa*dx), solver {}, levels n = {}",

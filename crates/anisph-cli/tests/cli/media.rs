@@ -349,3 +349,78 @@ fn the_five_spot_reports_its_fluxes_and_a_balance_that_falls_with_h() {
         "balance {balance:?}"
     );
 }
+
+/// The shipped graded case runs, says it is graded and writes graded particles (their spacing
+/// varies 4:1 over the box); `--seed` moves them; the keys it cannot take are exit 2.
+#[test]
+fn a_graded_case_solves_on_a_graded_cloud_and_refuses_what_it_cannot_take() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/graded_2d.toml");
+    let d = scratch("graded");
+    let mut first_rows = Vec::new();
+    for (seed, dir) in [("7", "a"), ("8", "b")] {
+        let out_dir = d.join(dir);
+        let out = anisph(&[
+            "solve",
+            case,
+            "--n",
+            "24",
+            "--no-monotone",
+            "--seed",
+            seed,
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        assert_ok(&out);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            text.contains("particles graded(spacing = 1 - 0.75*exp"),
+            "{text}"
+        );
+        let csv = std::fs::read_to_string(out_dir.join("graded_2d.csv")).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let (x, y, v) = (col("x"), col("y"), col("volume"));
+        // volumes of interior particles near the bump and far from it: about (1/4)^2 apart
+        let (mut near, mut far) = (f64::INFINITY, 0.0f64);
+        for line in csv.lines().skip(1) {
+            let f: Vec<f64> = line
+                .split(',')
+                .map(|s| s.parse().unwrap_or(f64::NAN))
+                .collect();
+            let r = ((f[x] - 0.3).powi(2) + (f[y] - 0.3).powi(2)).sqrt();
+            if f[x] > 0.0 && f[x] < 1.0 && f[y] > 0.0 && f[y] < 1.0 {
+                if r < 0.05 {
+                    near = near.min(f[v]);
+                } else if r > 0.6 {
+                    far = far.max(f[v]);
+                }
+            }
+        }
+        assert!(far / near > 10.0, "volumes near {near}, far {far}");
+        first_rows.push(csv.lines().nth(1).unwrap().to_string());
+    }
+    assert_ne!(first_rows[0], first_rows[1], "--seed moves the particles");
+    let text = std::fs::read_to_string(case).unwrap();
+    for (change, needle) in [
+        (
+            text.replace("seed = 7", "distribution = \"jitter\"\namplitude = 0.1"),
+            "is irregular itself",
+        ),
+        (
+            text.replace("spacing = \"1 - 0.75", "spacing = \"0.5 - 0.75"),
+            "must be positive and finite over the whole box",
+        ),
+        (
+            text.replace("seed = 7", "file = \"points.csv\"")
+                .replace("levels = [24, 48, 96]", ""),
+            "particles.spacing",
+        ),
+    ] {
+        let path = d.join("bad.toml");
+        std::fs::write(&path, change).unwrap();
+        let out = anisph(&["solve", path.to_str().unwrap(), "--n", "12", "--no-output"]);
+        assert_eq!(out.status.code(), Some(2), "{needle}: {out:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{needle}: {err}");
+    }
+}

@@ -9,7 +9,6 @@ use crate::error::Result;
 use crate::geometry::{Aabb, SymTensor, Vector};
 use crate::kernel::{Kernel, KernelKind};
 use crate::linalg::{SolveInfo, SolverKind};
-use crate::neighbours::cell_grid;
 use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
 use crate::scheme::mfd::SeiboldParams;
@@ -48,6 +47,9 @@ pub struct Setup<const D: usize> {
     /// A domain that is not a box: clouds come from [`crate::cloud::shaped_lattice`] (`domain`
     /// is its bounding box).
     pub geometry: Option<std::sync::Arc<crate::domain::Geometry<D>>>,
+    /// A spacing that varies over the box: clouds come from [`crate::cloud::graded_fill`]
+    /// (`distribution` is then uniform, the fill being irregular itself).
+    pub grading: Option<std::sync::Arc<crate::cloud::Grading>>,
     /// `cloud`'s kinds are the user's (a point file with a `kind` column): the boundary
     /// conditions check them ([`crate::problem::BoundaryConditions::check_kinds`]) instead of
     /// assigning them to the particles on the faces of the box.
@@ -77,6 +79,7 @@ impl<const D: usize> Setup<D> {
             cloud: None,
             input_order: None,
             geometry: None,
+            grading: None,
             kinds_given: false,
             problem,
             allow_incomplete_support: false,
@@ -117,9 +120,18 @@ pub fn particles<const D: usize>(setup: &Setup<D>, n: usize) -> Result<ParticleC
             c.smoothing_length = setup.kappa * c.spacing;
             c
         }
-        None => match &setup.geometry {
-            Some(g) => crate::cloud::shaped_lattice(g, n, setup.kappa, setup.distribution)?,
-            None => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
+        None => match (&setup.geometry, &setup.grading) {
+            (Some(_), Some(_)) => {
+                return Err(crate::Error::parameter(
+                    "particles.spacing",
+                    "graded clouds are generated on boxes only: a shaped domain takes a uniform spacing",
+                ))
+            }
+            (Some(g), None) => {
+                crate::cloud::shaped_lattice(g, n, setup.kappa, setup.distribution)?
+            }
+            (None, Some(g)) => crate::cloud::graded_fill(&setup.domain, n, setup.kappa, g)?,
+            (None, None) => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
         },
     };
     match setup.kinds_given && setup.cloud.is_some() {
@@ -142,10 +154,7 @@ fn discretise<const D: usize, T>(
         });
     }
     let sampled = setup.problem.sample(&cloud)?;
-    let nl = cell_grid(
-        &cloud.positions,
-        setup.kernel.support() * cloud.smoothing_length,
-    );
+    let nl = cloud.neighbours(setup.kernel.support());
     crate::operators::check_support(&cloud, &nl, &setup.kernel, setup.allow_incomplete_support)?;
     crate::error::check_interrupt()?;
     let mut ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;

@@ -212,6 +212,7 @@ pub fn lattice<const D: usize>(
         domain: *domain,
         spacing,
         smoothing_length: kappa * spacing,
+        smoothing_lengths: None,
         surface: None,
     })
 }

@@ -1,10 +1,12 @@
 //! Particle clouds: positions, volumes, kinds and boundary tags, as a struct of arrays.
 
 mod generate;
+mod graded;
 pub mod order;
 mod shaped;
 
 pub use generate::{lattice, Distribution};
+pub use graded::{graded_fill, Grading};
 pub use order::{morton_order, ParticleOrder};
 pub use shaped::shaped_lattice;
 
@@ -81,8 +83,13 @@ pub struct ParticleCloud<const D: usize> {
     pub domain: Aabb<D>,
     /// Mean particle spacing $\Delta x$.
     pub spacing: f64,
-    /// Smoothing length $h = \kappa \Delta x$.
+    /// Smoothing length $h = \kappa \Delta x$; on a graded cloud the largest of the particles'
+    /// own.
     pub smoothing_length: f64,
+    /// A graded cloud's smoothing lengths, one per particle ($h_I = \kappa\,\Delta x(r_I)$,
+    /// [`graded_fill`]); a pair uses $h_{IJ} = (h_I + h_J)/2$ ([`ParticleCloud::pair_smoothing_length`]).
+    /// `None`: every particle has `smoothing_length`.
+    pub smoothing_lengths: Option<Vec<f64>>,
     /// The boundary of a domain that is not a box ([`shaped_lattice`]): part names (bit `k` of
     /// a face tag is part `k`), each particle's normal and surface measure. `None`: the face
     /// tags are the box's faces.
@@ -132,6 +139,49 @@ impl<const D: usize> ParticleCloud<D> {
     /// $\kappa = h / \Delta x$.
     pub fn kappa(&self) -> f64 {
         self.smoothing_length / self.spacing
+    }
+
+    /// Particle `i`'s own smoothing length $h_I$.
+    #[inline]
+    pub fn smoothing_length_of(&self, i: usize) -> f64 {
+        match &self.smoothing_lengths {
+            Some(h) => h[i],
+            None => self.smoothing_length,
+        }
+    }
+
+    /// Particle `i`'s own spacing $\Delta x_I = h_I / \kappa$.
+    #[inline]
+    pub fn spacing_of(&self, i: usize) -> f64 {
+        match &self.smoothing_lengths {
+            Some(h) => h[i] / self.kappa(),
+            None => self.spacing,
+        }
+    }
+
+    /// The smoothing length of the pair $(I, J)$: $h_{IJ} = (h_I + h_J)/2$, symmetric, and
+    /// exactly `smoothing_length` on a cloud that is not graded.
+    #[inline]
+    pub fn pair_smoothing_length(&self, i: usize, j: usize) -> f64 {
+        match &self.smoothing_lengths {
+            Some(h) => 0.5 * (h[i] + h[j]),
+            None => self.smoothing_length,
+        }
+    }
+
+    /// The neighbour list of the kernel whose support is `support` smoothing lengths: the
+    /// pairs closer than `support` $\cdot\, h_{IJ}$.
+    pub fn neighbours(&self, support: f64) -> crate::neighbours::NeighbourList {
+        let all = crate::neighbours::cell_grid(&self.positions, support * self.smoothing_length);
+        match &self.smoothing_lengths {
+            None => all,
+            Some(_) => all.filtered(|i, j| {
+                crate::geometry::norm(&crate::geometry::sub(
+                    &self.positions[j],
+                    &self.positions[i],
+                )) < support * self.pair_smoothing_length(i, j)
+            }),
+        }
     }
 }
 

@@ -134,6 +134,7 @@ impl<const D: usize> ParticleCloud<D> {
             domain: self.domain,
             spacing: self.spacing,
             smoothing_length: self.smoothing_length,
+            smoothing_lengths: self.smoothing_lengths.as_ref().map(|h| permute(h, order)),
             surface: self.surface.as_ref().map(|s| super::Surface {
                 names: s.names.clone(),
                 normals: permute(&s.normals, order),

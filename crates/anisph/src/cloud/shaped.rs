@@ -92,6 +92,7 @@ pub fn shaped_lattice<const D: usize>(
         domain: bounds,
         spacing,
         smoothing_length: kappa * spacing,
+        smoothing_lengths: None,
         surface: Some(Surface {
             names: geometry.names().to_vec(),
             normals: (0..total)

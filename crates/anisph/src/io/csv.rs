@@ -389,6 +389,7 @@ fn point_file<const D: usize>(
             domain,
             spacing,
             smoothing_length: kappa * spacing,
+            smoothing_lengths: None,
             surface,
         },
         tensors: given

@@ -151,6 +151,23 @@ impl NeighbourList {
     pub fn mean_count(&self) -> f64 {
         self.pairs() as f64 / self.len().max(1) as f64
     }
+
+    /// The pairs $(i, j)$ for which `keep(i, j)` holds (rows stay sorted; the radius stays the
+    /// search radius). `keep` must be symmetric for the list to be.
+    pub fn filtered(&self, keep: impl Fn(usize, usize) -> bool + Sync) -> Self {
+        use rayon::prelude::*;
+        let rows: Vec<Vec<u32>> = (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                self.row(i)
+                    .iter()
+                    .copied()
+                    .filter(|&j| keep(i, j as usize))
+                    .collect()
+            })
+            .collect();
+        Self::from_rows(rows, self.radius())
+    }
 }
 
 #[cfg(test)]

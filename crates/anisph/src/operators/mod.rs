@@ -98,7 +98,6 @@ impl<'a, const D: usize> SphOperators<'a, D> {
         neighbours: &'a NeighbourList,
         kernel: &KernelKind,
     ) -> Result<Self> {
-        let h = cloud.smoothing_length;
         let x = &cloud.positions;
         if let Some(i) = (0..cloud.len()).find(|&i| neighbours.row(i).len() < D) {
             return Err(Error::TooFewNeighbours {
@@ -112,7 +111,8 @@ impl<'a, const D: usize> SphOperators<'a, D> {
         let mut weight = vec![0.0; neighbours.pairs()];
         neighbours.par_map_rows(&mut weight, |i, w| {
             for (slot, &j) in w.iter_mut().zip(neighbours.row(i)) {
-                *slot = kernel.weight::<D>(norm(&sub(&x[j as usize], &x[i])), h);
+                let (j, h) = (j as usize, cloud.pair_smoothing_length(i, j as usize));
+                *slot = kernel.weight::<D>(norm(&sub(&x[j], &x[i])), h);
             }
         });
         // the lowest singular particle, whatever order the threads met them in

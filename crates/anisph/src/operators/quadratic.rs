@@ -238,7 +238,7 @@ impl<const D: usize> SphOperators<'_, D> {
     /// the neighbours of `i`, weighted by the kernel at smoothing length $s h$.
     fn widened_fit(&self, i: usize, s: f64) -> Option<GradientRow<D>> {
         let nl = self.neighbours;
-        let h = self.cloud.smoothing_length;
+        let h = self.cloud.smoothing_length_of(i);
         let radius = s * self.kernel.support() * h;
         let xi = &self.cloud.positions[i];
         let mut columns: Vec<u32> = nl
@@ -281,7 +281,7 @@ fn fit<const D: usize>(
 ) -> Option<Vec<Vector<D>>> {
     let basis: Vec<(usize, usize)> = (0..D).flat_map(|k| (k..D).map(move |l| (k, l))).collect();
     let m = D + basis.len();
-    let h = ops.cloud.smoothing_length;
+    let h = ops.cloud.smoothing_length_of(i);
     let mut w = Vec::with_capacity(columns.len());
     let p: Vec<Vec<f64>> = columns
         .iter()

@@ -49,7 +49,6 @@ fn zeroth_and_first_moments<const D: usize>(
     neighbours: &NeighbourList,
     kernel: &KernelKind,
 ) -> Vec<(f64, [f64; D])> {
-    let h = cloud.smoothing_length;
     (0..cloud.len())
         .into_par_iter()
         .map(|i| {
@@ -58,6 +57,7 @@ fn zeroth_and_first_moments<const D: usize>(
             let mut moment = [0.0; D];
             for &j in neighbours.row(i) {
                 let d = sub(&cloud.positions[j as usize], x);
+                let h = cloud.pair_smoothing_length(i, j as usize);
                 let w = cloud.volumes[j as usize] * kernel.value::<D>(norm(&d), h);
                 sum += w;
                 for k in 0..D {

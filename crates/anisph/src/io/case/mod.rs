@@ -101,6 +101,8 @@ pub struct Case {
     pub kappa: f64,
     /// The distribution.
     pub distribution: Distribution,
+    /// `particles.spacing`: a graded cloud's relative spacing (`None`: uniform spacing).
+    pub grading: Option<std::sync::Arc<crate::cloud::Grading>>,
     /// A point file to read instead of generating a lattice (path resolved against the case).
     pub points: Option<std::path::PathBuf>,
     /// How the particles of the point file are numbered for the solve (outputs keep the
@@ -289,6 +291,13 @@ impl Case {
         let p = &raw.particles;
         let (levels, distribution) = sections::particles(&at, p)?;
         let allow_incomplete_support = sections::incomplete_support(&at, p)?;
+        let grading = sections::grading(&at, p)?.map(std::sync::Arc::new);
+        if grading.is_some() && shaped.is_some() {
+            return Err(at.error(
+                "particles.spacing",
+                "graded clouds are generated on boxes only: a shaped domain ([[domain.part]]) takes a uniform spacing",
+            ));
+        }
         let data = sections::scalar_data(&at, &raw.problem)?;
         let base = Path::new(source).parent().unwrap_or(Path::new(""));
         let points = p.file.as_ref().map(|f| base.join(f));
@@ -343,6 +352,7 @@ impl Case {
             solve_keys,
             kappa: p.kappa,
             distribution,
+            grading,
             points,
             order: p.order.unwrap_or_default(),
             allow_incomplete_support,
@@ -462,6 +472,7 @@ impl Case {
         let mut setup = Setup {
             domain: Aabb::new(min, max)?,
             distribution: self.distribution,
+            grading: self.grading.clone(),
             kappa: self.kappa,
             kernel: self.kernel,
             scheme: self.scheme,
@@ -588,6 +599,14 @@ impl Case {
         Ok(BoundaryConditions::named(conditions))
     }
 
+    /// How the particles are generated: the distribution, or the grading of a graded cloud.
+    pub fn particles_label(&self) -> String {
+        match &self.grading {
+            Some(g) => g.to_string(),
+            None => self.distribution.to_string(),
+        }
+    }
+
     /// The study report of this case (`anisph study CASE --json`) from its one row of levels.
     pub fn study_report(
         &self,
@@ -595,7 +614,7 @@ impl Case {
     ) -> crate::analysis::study::StudyReport {
         let row = crate::analysis::study::StudyRow::new(
             self.tensor_label(),
-            self.distribution.to_string(),
+            self.particles_label(),
             levels,
         );
         crate::analysis::study::StudyReport {

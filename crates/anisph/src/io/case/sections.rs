@@ -158,6 +158,7 @@ pub(super) fn particles(at: &Parsing, p: &ParticlesSpec) -> Result<(Vec<usize>, 
             ("distribution", p.distribution.is_some()),
             ("amplitude", p.amplitude.is_some()),
             ("seed", p.seed.is_some()),
+            ("spacing", p.spacing.is_some()),
         ];
         if let Some((key, _)) = generated.iter().find(|(_, given)| *given) {
             return Err(at.error(
@@ -181,6 +182,22 @@ pub(super) fn particles(at: &Parsing, p: &ParticlesSpec) -> Result<(Vec<usize>, 
     Ok((levels, distribution(at, p)?))
 }
 
+/// `particles.spacing`: the relative spacing of a graded cloud, a positive number or formula
+/// (docs/case-format.md), with the fill's seed `particles.seed`.
+pub(super) fn grading(at: &Parsing, p: &ParticlesSpec) -> Result<Option<crate::cloud::Grading>> {
+    let key = "particles.spacing";
+    let formula = match &p.spacing {
+        None => return Ok(None),
+        Some(Entry::Number(v)) => v.to_string(),
+        Some(Entry::Formula(f)) => f.clone(),
+    };
+    let expr = at.formula(key, &formula)?.compile();
+    let seed = p.seed.unwrap_or(super::spec::default_seed());
+    Ok(Some(crate::cloud::Grading::new(formula, seed, move |x| {
+        expr.eval(x)
+    })))
+}
+
 /// `particles.incomplete_support`: `"error"` (the default) or `"allow"`.
 pub(super) fn incomplete_support(at: &Parsing, p: &ParticlesSpec) -> Result<bool> {
     match p.incomplete_support.as_deref() {
@@ -199,6 +216,15 @@ fn distribution(at: &Parsing, p: &ParticlesSpec) -> Result<Distribution> {
             .ok_or_else(|| at.error("particles.amplitude", format!("missing: {what}")))
     };
     let name = p.distribution.unwrap_or(DistributionName::Uniform);
+    if p.spacing.is_some() {
+        if name != DistributionName::Uniform || p.amplitude.is_some() {
+            return Err(at.error(
+                "particles.distribution",
+                "a graded cloud (`spacing`) is irregular itself: it takes no distribution or amplitude (its `seed` seeds the fill)",
+            ));
+        }
+        return Ok(Distribution::Uniform);
+    }
     if name == DistributionName::Uniform {
         for (key, given) in [
             ("amplitude", p.amplitude.is_some()),

@@ -118,6 +118,7 @@ pub(super) struct ParticlesSpec {
     pub(super) file: Option<String>,
     pub(super) order: Option<crate::cloud::ParticleOrder>,
     pub(super) incomplete_support: Option<String>,
+    pub(super) spacing: Option<Entry>,
 }
 
 pub(super) fn default_seed() -> u64 {

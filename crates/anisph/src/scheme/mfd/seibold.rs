@@ -32,6 +32,7 @@
 use crate::cloud::ParticleKind;
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, SymTensor, Vector};
+use crate::kernel::Kernel;
 use crate::linalg::solve_small;
 use crate::neighbours::cell_grid;
 use crate::operators::SphOperators;
@@ -110,8 +111,12 @@ impl Seibold {
             ));
         }
         let cloud = ops.cloud;
-        let dx = cloud.spacing;
-        let r0 = ops.neighbours.radius();
+        let dx = |i: usize| cloud.spacing_of(i);
+        // a graded cloud's list is searched at the largest radius: each row widens its own
+        let r0 = |i: usize| match cloud.smoothing_lengths {
+            Some(_) => ops.kernel.support() * cloud.smoothing_length_of(i),
+            None => ops.neighbours.radius(),
+        };
         let first: Vec<Option<(Vec<u32>, Vec<f64>)>> = (0..cloud.len())
             .into_par_iter()
             .map(|i| {
@@ -119,7 +124,7 @@ impl Seibold {
                     return Some((Vec::new(), Vec::new()));
                 }
                 let cand: Vec<u32> = ops.neighbours.row(i).to_vec();
-                positive_stencil(ops, i, &cand, &mobility[i], &divergence[i], dx, &params)
+                positive_stencil(ops, i, &cand, &mobility[i], &divergence[i], dx(i), &params)
             })
             .collect();
         let mut status: Vec<StencilStatus> = (0..cloud.len())
@@ -143,33 +148,49 @@ impl Seibold {
                 params,
             });
         }
-        let rmax = r0 * params.widen_factor.powi(params.max_widenings as i32);
+        let rmax = ops.neighbours.radius() * params.widen_factor.powi(params.max_widenings as i32);
         let wide = cell_grid(&cloud.positions, rmax);
         let results: Vec<(usize, Result<(StencilStatus, SparseRow)>)> = pending
             .par_iter()
             .map(|&i| {
                 let x = &cloud.positions;
                 for step in 1..=params.max_widenings {
-                    let r = r0 * params.widen_factor.powi(step as i32);
+                    let r = r0(i) * params.widen_factor.powi(step as i32);
                     let cand: Vec<u32> = wide
                         .row(i)
                         .iter()
                         .copied()
                         .filter(|&j| norm(&sub(&x[j as usize], &x[i])) < r)
                         .collect();
-                    if let Some(s) =
-                        positive_stencil(ops, i, &cand, &mobility[i], &divergence[i], dx, &params)
-                    {
+                    if let Some(s) = positive_stencil(
+                        ops,
+                        i,
+                        &cand,
+                        &mobility[i],
+                        &divergence[i],
+                        dx(i),
+                        &params,
+                    ) {
                         return (i, Ok((StencilStatus::Positive(step as u8), s)));
                     }
                 }
+                let widest = r0(i) * params.widen_factor.powi(params.max_widenings as i32);
+                let cand: Vec<u32> = wide
+                    .row(i)
+                    .iter()
+                    .copied()
+                    .filter(|&j| {
+                        cloud.smoothing_lengths.is_none()
+                            || norm(&sub(&x[j as usize], &x[i])) < widest
+                    })
+                    .collect();
                 let ls = least_squares_stencil(
                     ops,
                     i,
-                    wide.row(i),
+                    &cand,
                     &mobility[i],
                     &divergence[i],
-                    dx,
+                    dx(i),
                     params.weight_power,
                 );
                 (i, ls.map(|s| (StencilStatus::LeastSquares, s)))
