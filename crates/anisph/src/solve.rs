@@ -382,12 +382,33 @@ fn lu_fallback(
     e: &Error,
     lu: Option<&LuFactors>,
 ) -> Result<(Vec<f64>, SolveInfo)> {
-    let (x, mut info) = match lu {
-        Some(lu) => lu.solve(a, b, false)?,
-        None => LuFactors::new(a)?.solve(a, b, true)?,
+    let lu_solve = match lu {
+        Some(lu) => lu.solve(a, b, false),
+        None => LuFactors::new(a).and_then(|lu| lu.solve(a, b, true)),
     };
+    let (x, mut info) = lu_solve.map_err(|lu_error| both_failed(e, &lu_error))?;
     info.solver = auto_fallback_label(e);
     Ok((x, info))
+}
+
+/// `auto`'s error where GMRES failed with `gmres` and the LU fallback with `lu`: both causes,
+/// and where GMRES stalled close to the tolerance, the looser tolerance that would accept it.
+fn both_failed(gmres: &Error, lu: &Error) -> Error {
+    let hint = match gmres {
+        Error::NoConvergence { residual, .. } if *residual < 1e-6 => format!(
+            "; GMRES stalled at a relative residual of {residual:.1e}, the accuracy double \
+             precision attains on this system: `[solver] tolerance = {:.0e}` accepts it",
+            10f64.powf(residual.log10().ceil())
+        ),
+        _ => String::new(),
+    };
+    Error::Solver {
+        solver: "auto".into(),
+        message: format!(
+            "gmres+amg failed ({gmres}), and so did its fallback, the LU of the assembled \
+             system ({lu}){hint}"
+        ),
+    }
 }
 
 /// A solver set up once for many right-hand sides: the LU factors or the preconditioner are
@@ -524,5 +545,29 @@ mod tests {
         }
         // nothing given explicitly: nothing to refuse
         assert!(o.check(SolverKind::Direct, &[]).is_ok());
+    }
+
+    /// Where GMRES stalled near the tolerance and the LU fallback ran out of memory (the quarter
+    /// five-spot with two rate wells at 10^5 particles), the error names both and the tolerance
+    /// that accepts the stalled residual.
+    #[test]
+    fn a_failed_fallback_names_both_failures_and_the_tolerance_that_would_do() {
+        let gmres = Error::NoConvergence {
+            iterations: 87,
+            residual: 4.443e-9,
+        };
+        let lu = Error::Solver {
+            solver: "direct".into(),
+            message: "factorisation failed: OutOfMemory".into(),
+        };
+        let m = both_failed(&gmres, &lu).to_string();
+        for needle in ["4.443e-9", "87", "OutOfMemory", "tolerance = 1e-8"] {
+            assert!(m.contains(needle), "{needle}: {m}");
+        }
+        let far = Error::NoConvergence {
+            iterations: 10_000,
+            residual: 0.3,
+        };
+        assert!(!both_failed(&far, &lu).to_string().contains("tolerance ="));
     }
 }
