@@ -235,6 +235,21 @@ fn bad_wells_are_refused_naming_the_well() {
             ],
         ),
         (
+            // at a no-flow corner with a radius under two spacings, the bump lies on the
+            // boundary particles: 1 % on interior ones (the equations would see 1 % of it)
+            "well-on-the-boundary",
+            well("at = [0.0, 0.0]\nrate = 1.0\nradius = 0.04")
+                + "[boundary]\nleft = { neumann = \"0\" }\nbottom = { neumann = \"0\" }\n",
+            None,
+            vec![],
+            2,
+            vec![
+                "problem.well `well1`",
+                "of its spread source falls on interior particles",
+                "radius of several spacings",
+            ],
+        ),
+        (
             "well-both",
             well("at = [0.5, 0.5]\nfrom = [0.5, 0.4]\nto = [0.5, 0.6]\nrate = 1.0\nradius = 0.1"),
             None,
@@ -423,4 +438,63 @@ fn a_graded_case_solves_on_a_graded_cloud_and_refuses_what_it_cannot_take() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{needle}: {err}");
     }
+}
+
+/// The 3D line wells on their graded cloud: the injector's pressure settles (measured 7.89 at
+/// n = 30, 7.65 at n = 40, 7.57 at n = 60), and on the uniform lattice at n = 30, where each
+/// well lies on the no-flow faces' particles, the solve is refused instead of giving
+/// pressures 150 times too small.
+#[test]
+fn line_wells_on_a_graded_cloud_settle_and_an_unresolved_well_is_refused() {
+    let case = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../cases/line_wells_3d.toml"
+    );
+    let d = scratch("line-wells");
+    let mut injector = Vec::new();
+    for n in ["30", "40"] {
+        let json = d.join(format!("n{n}.json"));
+        let out = anisph(&[
+            "solve",
+            case,
+            "--n",
+            n,
+            "--no-output",
+            "--no-monotone",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert_ok(&out);
+        let level: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let wells = level["level"]["wells"].as_array().unwrap();
+        let p = |name: &str| {
+            wells.iter().find(|w| w["name"] == name).unwrap()["pressure"]
+                .as_f64()
+                .unwrap()
+        };
+        // the medium and the wells are symmetric: p(injector) = -p(producer) to the fill's noise
+        assert!((p("injector") + p("producer")).abs() < 0.05 * p("injector"));
+        injector.push(p("injector"));
+    }
+    assert!(
+        (injector[0] - injector[1]).abs() < 0.05 * injector[1] && injector[1] > 7.0,
+        "{injector:?}"
+    );
+    let text = std::fs::read_to_string(case).unwrap();
+    let uniform = d.join("uniform.toml");
+    std::fs::write(&uniform, text.replace("spacing = ", "# spacing = ")).unwrap();
+    let out = anisph(&[
+        "solve",
+        uniform.to_str().unwrap(),
+        "--n",
+        "30",
+        "--no-output",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("problem.well `injector`") && err.contains("% of its spread source"),
+        "{err}"
+    );
 }

@@ -145,6 +145,21 @@ impl<const D: usize> Well<D> {
                 a, self.radius, cloud.spacing
             )));
         }
+        let on_interior: f64 = weights
+            .iter()
+            .filter(|p| interior(p))
+            .map(|&(i, w)| cloud.volumes[i] * w)
+            .sum();
+        if on_interior < MIN_INTERIOR_SHARE * total {
+            let nearest = weights
+                .iter()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or(0, |w| w.0);
+            return Err(Error::parameter(&key, format!(
+                "at {:?}: only {:.1} % of its spread source falls on interior particles, the rest on boundary particles (whose rows are the boundary condition), so the equations would see a fraction of its rate: give a radius of several spacings (it is {}, the spacing there {:.3e}) or more particles",
+                a, 100.0 * on_interior / total, self.radius, cloud.spacing_of(nearest)
+            )));
+        }
         for (i, w) in &mut weights {
             *w /= total;
             source[*i] += self.rate * *w;
@@ -156,6 +171,14 @@ impl<const D: usize> Well<D> {
         })
     }
 }
+
+/// The least share of a well's spread source (its volume-weighted bump) that interior particles
+/// must carry: below it the bump is resolved by boundary particles alone and the discrete
+/// equations, whose boundary rows are the boundary condition, see a fraction of the rate (a
+/// line well of radius 0.05 along a no-flow edge at spacing 1/30 put 0.1 % on interior particles
+/// and gave well pressures 150 times too small, with a balance of 1e-16). A resolved well at a
+/// no-flow corner or edge carries 1 − O(Δx/r_w) (about 0.6–0.8 at r_w = 4Δx).
+const MIN_INTERIOR_SHARE: f64 = 0.25;
 
 /// $d^T A d$.
 fn quadratic_form<const D: usize>(a: &[[f64; D]; D], d: &[f64; D]) -> f64 {
