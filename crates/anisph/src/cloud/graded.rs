@@ -163,9 +163,10 @@ fn survey<const D: usize>(
         smallest = smallest.min(s);
         count += cell_volume / s.powi(D as i32);
     }
+    // each of the (c + 1)^D nodes stood for a whole cell: scale the sum to the c^D cells
     Ok((
         smallest,
-        count * total as f64 / cells.iter().product::<usize>() as f64,
+        count * cells.iter().product::<usize>() as f64 / total as f64,
     ))
 }
 
