@@ -123,22 +123,33 @@ pub fn graded_fill<const D: usize>(
     for (axis, fixed) in edges::<D>() {
         nodes.extend(edge(domain, axis, fixed, smallest, &spacing)?);
     }
+    let own = nodes.iter().map(&spacing).collect::<Result<_>>()?;
+    let mut placed = Placed { nodes, own };
     if D == 3 {
         for face in 0..2 * D {
-            let on: Vec<Point<D>> = nodes
-                .iter()
-                .filter(|p| on_face(domain, p, face))
-                .copied()
-                .collect();
+            let on = (0..placed.nodes.len()).filter(|&i| on_face(domain, &placed.nodes[i], face));
+            let seeds = Placed {
+                nodes: on.clone().map(|i| placed.nodes[i]).collect(),
+                own: on.map(|i| placed.own[i]).collect(),
+            };
+            let first_new = seeds.nodes.len();
             let axes: Vec<usize> = (0..D).filter(|&k| k != face / 2).collect();
-            let seeds = on.len();
-            let filled = fill(domain, on, &axes, smallest, estimate, &spacing, &mut rng)?;
-            nodes.extend_from_slice(&filled[seeds..]);
+            let filled = fill(domain, seeds, &axes, smallest, estimate, &spacing, &mut rng)?;
+            placed.nodes.extend_from_slice(&filled.nodes[first_new..]);
+            placed.own.extend_from_slice(&filled.own[first_new..]);
         }
     }
     let axes: Vec<usize> = (0..D).collect();
-    let nodes = fill(domain, nodes, &axes, smallest, estimate, &spacing, &mut rng)?;
-    assemble(domain, nodes, kappa, &spacing)
+    let placed = fill(
+        domain, placed, &axes, smallest, estimate, &spacing, &mut rng,
+    )?;
+    Ok(assemble(domain, placed, kappa))
+}
+
+/// Particles placed so far and the spacing at each.
+struct Placed<const D: usize> {
+    nodes: Vec<Point<D>>,
+    own: Vec<f64>,
 }
 
 /// The smallest spacing on a lattice of step `base`/2 over the box, and the expected number of
@@ -154,8 +165,8 @@ fn survey<const D: usize>(
     let total: usize = cells.iter().map(|c| c + 1).product();
     let cell_volume: f64 = (0..D).map(|k| lengths[k] / cells[k] as f64).product();
     let (mut smallest, mut count) = (f64::INFINITY, 0.0);
+    let counts: [usize; D] = std::array::from_fn(|k| cells[k] + 1);
     for idx in 0..total {
-        let counts: [usize; D] = std::array::from_fn(|k| cells[k] + 1);
         let at = crate::geometry::lattice_index(idx, &counts);
         let x: Point<D> =
             std::array::from_fn(|k| domain.min[k] + lengths[k] * at[k] as f64 / cells[k] as f64);
@@ -324,18 +335,17 @@ fn random_rotation(rng: &mut impl Rng) -> [[f64; 3]; 3] {
 /// `axes` and farther than their own spacing from every node.
 fn fill<const D: usize>(
     domain: &Aabb<D>,
-    mut nodes: Vec<Point<D>>,
+    placed: Placed<D>,
     axes: &[usize],
     smallest: f64,
     estimate: f64,
     spacing: &impl Fn(&Point<D>) -> Result<f64>,
     rng: &mut impl Rng,
-) -> Result<Vec<Point<D>>> {
+) -> Result<Placed<D>> {
+    let Placed { mut nodes, mut own } = placed;
     let mut index = Index::new(domain, smallest, estimate);
-    let mut own = Vec::with_capacity(nodes.len());
     for (i, p) in nodes.iter().enumerate() {
         index.insert(p, i as u32);
-        own.push(spacing(p)?);
     }
     let mut next = 0;
     while next < nodes.len() {
@@ -364,7 +374,7 @@ fn fill<const D: usize>(
             crate::error::check_interrupt()?;
         }
     }
-    Ok(nodes)
+    Ok(Placed { nodes, own })
 }
 
 /// A uniform grid of cells over the box, each a linked list of the nodes inside.
@@ -436,12 +446,8 @@ impl<const D: usize> Index<D> {
 }
 
 /// The cloud of the filled `nodes`: face tags, kinds, volumes, smoothing lengths, Morton order.
-fn assemble<const D: usize>(
-    domain: &Aabb<D>,
-    nodes: Vec<Point<D>>,
-    kappa: f64,
-    spacing: &impl Fn(&Point<D>) -> Result<f64>,
-) -> Result<ParticleCloud<D>> {
+fn assemble<const D: usize>(domain: &Aabb<D>, placed: Placed<D>, kappa: f64) -> ParticleCloud<D> {
+    let Placed { nodes, own } = placed;
     let faces: Vec<u8> = nodes
         .iter()
         .map(|p| {
@@ -450,7 +456,6 @@ fn assemble<const D: usize>(
                 .fold(0u8, |t, f| t | 1 << f)
         })
         .collect();
-    let own: Vec<f64> = nodes.iter().map(spacing).collect::<Result<_>>()?;
     let mut volumes: Vec<f64> = own
         .iter()
         .zip(&faces)
@@ -479,7 +484,7 @@ fn assemble<const D: usize>(
         surface: None,
         positions: nodes,
     };
-    Ok(cloud.permuted(&super::morton_order(&cloud.positions)))
+    cloud.permuted(&super::morton_order(&cloud.positions))
 }
 
 #[cfg(test)]

@@ -282,21 +282,19 @@ impl<const D: usize> Geometry<D> {
         let mut cut = vec![false; kept.len()];
         let mut unsure = Vec::new();
         for (k, part) in self.parts.iter().enumerate() {
-            let grid = |radius: f64| {
-                let mut g = SampleGrid::new(radius);
-                let others = (0..kept.len()).filter(|&i| shape_of[i] != k);
-                rejected[k]
-                    .iter()
-                    .copied()
-                    .chain(others.map(|i| kept[i].position))
-                    .for_each(|x| g.insert(x));
-                g
-            };
-            let near = grid(3.0 * dx);
+            // the samples where the boundary may end or turn: the part's rejected ones and the
+            // other parts' kept ones
+            let mut near = SampleGrid::new(3.0 * dx);
+            let others = (0..kept.len()).filter(|&i| shape_of[i] != k);
+            rejected[k]
+                .iter()
+                .copied()
+                .chain(others.map(|i| kept[i].position))
+                .for_each(|x| near.insert(x));
             if part.shape.is_sampled_finely() {
                 members(k).for_each(|i| cut[i] = near.has_near(&kept[i].position));
             }
-            unsure.push(grid(2.0 * dx));
+            unsure.push(near);
         }
         let mut measure: Vec<f64> = (kept.iter().zip(&cut))
             .map(|(s, &c)| if c { 0.0 } else { s.area })
@@ -307,7 +305,7 @@ impl<const D: usize> Geometry<D> {
             }
             let nearest = NearestSample::new(dx, members(k).map(|i| (i, kept[i].position)));
             for (position, normal, area) in part.shape.surface(fine, &self.bounds) {
-                let probe = unsure[k].has_near(&position);
+                let probe = unsure[k].has_within(&position, 2.0 * dx);
                 if probe && !self.on_boundary(&position, &part.outward(normal), eps) {
                     continue;
                 }
@@ -451,10 +449,20 @@ impl<const D: usize> SampleGrid<D> {
 
     /// Some point closer than `radius` to `x`.
     pub(crate) fn has_near(&self, x: &Point<D>) -> bool {
+        self.has_within(x, self.radius)
+    }
+
+    /// Some point closer than `r` (at most `radius`) to `x`.
+    pub(crate) fn has_within(&self, x: &Point<D>, r: f64) -> bool {
+        debug_assert!(
+            r <= self.radius,
+            "has_within: {r} beyond the cells' {}",
+            self.radius
+        );
         neighbourhood(&self.cell(x), 1).any(|key| {
             self.cells
                 .get(&key)
-                .is_some_and(|v| v.iter().any(|p| norm(&sub(p, x)) < self.radius))
+                .is_some_and(|v| v.iter().any(|p| norm(&sub(p, x)) < r))
         })
     }
 }
