@@ -175,9 +175,12 @@ impl<const D: usize> Well<D> {
 /// The least share of a well's spread source (its volume-weighted bump) that interior particles
 /// must carry: below it the bump is resolved by boundary particles alone and the discrete
 /// equations, whose boundary rows are the boundary condition, see a fraction of the rate (a
-/// line well of radius 0.05 along a no-flow edge at spacing 1/30 put 0.1 % on interior particles
+/// line well of radius 0.05 along a no-flow edge at spacing 1/30 put 0.3 % on interior particles
 /// and gave well pressures 150 times too small, with a balance of 1e-16). A resolved well at a
-/// no-flow corner or edge carries 1 − O(Δx/r_w) (about 0.6–0.8 at r_w = 4Δx).
+/// no-flow corner or edge carries 1 − O(Δx/r_w): on a lattice, computed from the bump and the
+/// boundary half-cells, 0.16, 0.37, 0.50, 0.65 at a 2D corner for r_w = 2, 3, 4, 6 Δx (0.14,
+/// 0.32, 0.44, 0.58 along a 3D edge with 9 cells in z), so the limit refuses r_w below about
+/// 2.5 Δx at a corner.
 const MIN_INTERIOR_SHARE: f64 = 0.25;
 
 /// $d^T A d$.
