@@ -220,7 +220,6 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
     for (k, r) in flux.iter().enumerate() {
         flux_of[r.particle] = k as u32;
     }
-    let ops = ctx.ops;
     move |i, acc| {
         if cloud.kinds[i] == ParticleKind::Flux {
             assert!(
@@ -231,7 +230,7 @@ fn system_row_filler<'s, const D: usize, S: Scheme<D>>(
             let mb = mobility[i].apply(&fr.normal);
             let h = cloud.smoothing_length_of(i);
             acc.add(i, -fr.alpha / h);
-            let g = ops.flux_gradient_row(i, &mb);
+            let g = ctx.flux_gradient_row(i, &mb);
             for (&j, w) in g.columns.iter().zip(&g.weights) {
                 let c: f64 = (0..D).map(|k| mb[k] * w[k]).sum::<f64>() / h;
                 acc.add(j as usize, -c);
@@ -268,7 +267,9 @@ pub fn two_point_nnz<const D: usize>(d: &Discretisation<'_, D>) -> usize {
         .par_iter()
         .map(|r| {
             let i = r.particle;
-            let g = ops.flux_gradient_row(i, &d.problem.mobility[i].apply(&r.normal));
+            let g = d
+                .ctx
+                .flux_gradient_row(i, &d.problem.mobility[i].apply(&r.normal));
             1 + g
                 .columns
                 .iter()

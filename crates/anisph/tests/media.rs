@@ -602,3 +602,122 @@ fn equal_per_particle_smoothing_lengths_give_the_uniform_cloud_bit_for_bit() {
         assert_eq!(bits(&a.pressure), bits(&b.pressure), "{scheme:?}");
     }
 }
+
+// Layers thinner than the domain, with a deviatoric part: three layers 0.1 thick
+// (k = 1, 10, 0.5) with M = diag(k, k/10) (2D) or diag(k, k, k/10) (3D) and the flow across
+// them, whose exact p is piecewise linear with a continuous normal flux. Before the one-sided
+// gradients next to the jumps (docs/method.md §8.3), the deviatoric part's gradient straddled
+// the kinks: e_p 0.66, 0.28, 0.12 at n = 20, 40, 80 in 2D, 9.3 and 0.37 at n = 20, 40 in 3D.
+
+/// The three-layer slab across the last axis, as a case file.
+fn three_layers(dimension: usize, scheme: &str, gradient: &str, cloud: &str) -> Case {
+    let z = if dimension == 2 { "y" } else { "z" };
+    let k = format!("(1 + 9*step({z} - 0.1) - 9.5*step({z} - 0.2))");
+    let exact =
+        format!("(10*{z} - 9*step({z} - 0.1)*({z} - 0.1) + 19*step({z} - 0.2)*({z} - 0.2))/3.1");
+    let (domain, tensor, sides) = if dimension == 2 {
+        (
+            "min = [0.0, 0.0]\nmax = [1.0, 0.3]",
+            format!(r#"[["{k}", "0"], ["0", "0.1*{k}"]]"#),
+            "left = { neumann = \"0\" }\nright = { neumann = \"0\" }",
+        )
+    } else {
+        (
+            "min = [0.0, 0.0, 0.0]\nmax = [1.0, 1.0, 0.3]",
+            format!(r#"[["{k}", "0", "0"], ["0", "{k}", "0"], ["0", "0", "0.1*{k}"]]"#),
+            "left = { neumann = \"0\" }\nbottom = { neumann = \"0\" }",
+        )
+    };
+    let toml = format!(
+        "dimension = {dimension}\n[domain]\n{domain}\n[particles]\n{cloud}\n[problem]\nexact = \"{exact}\"\ntensor = {tensor}\n[boundary]\n{sides}\n[scheme]\nname = \"{scheme}\"\ngradient = \"{gradient}\"\n"
+    );
+    Case::from_toml(&toml, "layers.toml").unwrap()
+}
+
+/// Measured: e_p and e_u at most 1.6e-13 in 2D (n = 20, 40; the jittered n = 20, whose middle
+/// layer is two spacings thick, 7.0e-2: one flux row's one-sided fits all fail there), 3.3e-10
+/// in 3D (the solver's tolerance).
+#[test]
+fn flow_across_thin_anisotropic_layers_is_exact_with_one_sided_gradients() {
+    for (scheme, gradient) in [("lv-tensor", "quadratic"), ("lukyanov-vuik", "corrected")] {
+        for cloud in [
+            "n = 40",
+            "n = 40\ndistribution = \"jitter\"\namplitude = 0.3",
+        ] {
+            let setup = three_layers(2, scheme, gradient, cloud)
+                .setup::<2>()
+                .unwrap();
+            let (r, _) = anisph::analysis::run_level(&setup, 40).unwrap();
+            assert!(r.err_p < 1e-9 && r.err_u < 1e-8, "{scheme}, {cloud}: {r:?}");
+            let j = r.interfaces.expect("a layered medium reports its jumps");
+            assert!(
+                j.one_sided && j.near > 0 && j.median_side_share >= 0.5,
+                "{j:?}"
+            );
+        }
+    }
+    let setup = three_layers(3, "lv-tensor", "quadratic", "n = 20")
+        .setup::<3>()
+        .unwrap();
+    let (r, _) = anisph::analysis::run_level(&setup, 20).unwrap();
+    assert!(r.err_p < 1e-8 && r.err_u < 1e-7, "3D: {r:?}");
+}
+
+/// Dipping layers (normal at 20° from the vertical, jumps at 0.35 and 0.65 along it) whose
+/// tensors differ in shape as well as size (eigenvalue ratios 0.1, 0.3, 0.05, turned by 30°,
+/// -20°, 60°): only the sum of the spherical and deviatoric fluxes is continuous, and the
+/// two-point flux across a jump is first order. Measured, lv-tensor + quadratic, n = 20, 40,
+/// 80: e_p 2.63e-2, 1.22e-2, 5.76e-3, e_u 0.116, 0.084, 0.060 (before: 0.28, 0.28, 0.053 and
+/// e_u 3.8, 7.3, 2.1).
+#[test]
+fn dipping_layers_of_different_tensors_converge() {
+    let n = [20f64.to_radians().sin(), 20f64.to_radians().cos()];
+    let tensor = |k: f64, angle: f64, ratio: f64| {
+        let (c, s) = (angle.to_radians().cos(), angle.to_radians().sin());
+        let (a, b) = (k, k * ratio);
+        [
+            [a * c * c + b * s * s, (a - b) * c * s],
+            [(a - b) * c * s, a * s * s + b * c * c],
+        ]
+    };
+    let layers = [
+        tensor(1.0, 30.0, 0.1),
+        tensor(10.0, -20.0, 0.3),
+        tensor(0.5, 60.0, 0.05),
+    ];
+    let xi = format!("({:.17}*x + {:.17}*y)", n[0], n[1]);
+    let (s1, s2) = (format!("step({xi} - 0.35)"), format!("step({xi} - 0.65)"));
+    let entry = |r: usize, c: usize| {
+        let [a, b, d] = layers.map(|m| m[r][c]);
+        format!("({a:.17} + {:.17}*{s1} + {:.17}*{s2})", b - a, d - b)
+    };
+    // the slope along the normal is 1/(n.M n) in each layer: the normal flux is 1 throughout
+    let slope = layers.map(|m| {
+        1.0 / (0..2)
+            .map(|r| (0..2).map(|c| n[r] * m[r][c] * n[c]).sum::<f64>())
+            .sum::<f64>()
+    });
+    let exact = format!(
+        "({:.17}*{xi} + {:.17}*{s1}*({xi} - 0.35) + {:.17}*{s2}*({xi} - 0.65))",
+        slope[0],
+        slope[1] - slope[0],
+        slope[2] - slope[1]
+    );
+    let toml = format!(
+        "dimension = 2\n[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[particles]\nn = 20\n[problem]\nexact = \"{exact}\"\ntensor = [[\"{}\", \"{}\"], [\"{}\", \"{}\"]]\n[scheme]\nname = \"lv-tensor\"\ngradient = \"quadratic\"\n",
+        entry(0, 0),
+        entry(0, 1),
+        entry(1, 0),
+        entry(1, 1)
+    );
+    let setup = Case::from_toml(&toml, "dip.toml")
+        .unwrap()
+        .setup::<2>()
+        .unwrap();
+    let (ap, au, r) = orders(&setup, &[20, 40, 80]);
+    let e: Vec<f64> = r.levels.iter().map(|l| l.err_p).collect();
+    assert!(
+        ap >= 0.9 && au >= 0.4 && e[2] < 1e-2,
+        "alpha_p {ap}, alpha_u {au}, e_p {e:?}"
+    );
+}

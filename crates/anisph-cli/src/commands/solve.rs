@@ -321,6 +321,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
             m.log10_mean, m.log10_std, m.log10_min, m.log10_max, m.anisotropy_max
         );
     }
+    if let Some(j) = &r.interfaces {
+        print_interfaces(j);
+    }
     println!(
         "  {} particles, {} unknowns, {:.1} neighbours per particle, {} non-zeros{}",
         r.particles,
@@ -416,3 +419,18 @@ fn print_flow(r: &anisph::analysis::LevelResult) {
 /// The mass balance above which `solve` warns (anisph's choice: the shipped cases' balances
 /// at their default levels are at most 0.2, an under-resolved well's 0.5–0.95).
 const BALANCE_WARNING: f64 = 0.25;
+
+/// The summary's line on the particles next to a jump of the medium.
+fn print_interfaces(j: &anisph::scheme::InterfaceReport) {
+    if j.one_sided {
+        println!(
+            "  jumps of the medium: {} particles next to one, gradients fitted on their own side (median share of the support there {:.2}; {} kept the full row)",
+            j.near, j.median_side_share, j.fallbacks
+        );
+    } else if j.near > 0 {
+        println!(
+            "  jumps of the medium: {} particles next to one; the medium jumps on the scale of the support (median share on a particle's side {:.2} < {}), so gradients straddle the jumps: resolve the medium's cells with more particles (about 5 spacings per cell) or sample the grid with `sample = \"linear\"`",
+            j.near, j.median_side_share, anisph::scheme::MIN_SIDE_SHARE
+        );
+    }
+}

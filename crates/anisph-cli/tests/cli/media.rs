@@ -316,7 +316,8 @@ fn a_well_pair_reports_its_pressures() {
 
 /// The quarter five-spot as shipped: the producer (a Dirichlet hole) takes what the injector
 /// injects, nothing leaves through the no-flow sides, and the mass balance falls as h falls
-/// over the case's three levels (measured 6.7e-2, 4.1e-2, 2.5e-2 at n = 80, 160, 320).
+/// over the case's three levels (measured 6.7e-2, 4.1e-2, 1.1e-2 at n = 80, 160, 320; only the
+/// last resolves the medium's cells, see docs/method.md §5.3).
 #[test]
 fn the_five_spot_reports_its_fluxes_and_a_balance_that_falls_with_h() {
     let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/five_spot_2d.toml");
@@ -358,11 +359,48 @@ fn the_five_spot_reports_its_fluxes_and_a_balance_that_falls_with_h() {
         );
         assert_eq!(level["wells"][0]["rate"].as_f64(), Some(1.0));
         balance.push(level["balance"]["relative"].as_f64().unwrap());
+        // cells of 1.25 and 2.5 spacings are not resolved (gradients straddle), of 5 they are
+        let one_sided = level["interfaces"]["one_sided"].as_bool().unwrap();
+        assert_eq!(one_sided, n == "320", "n = {n}: {}", level["interfaces"]);
     }
     assert!(
         balance[1] < balance[0] && balance[2] < balance[1],
         "balance {balance:?}"
     );
+}
+
+/// The 3D quarter five-spot in layered cell data as shipped: the particles next to the layers
+/// take one-sided gradients, nothing leaks through the no-flow faces and the producer takes
+/// what the injector injects to the balance measured (1.3e-1 at n = 40; injector 4.65).
+#[test]
+fn the_3d_five_spot_in_layered_cell_data_solves_with_one_sided_gradients() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/five_spot_3d.toml");
+    let d = scratch("five-spot-3d");
+    let json = d.join("n40.json");
+    let out = anisph(&[
+        "solve",
+        case,
+        "--no-output",
+        "--no-monotone",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("gradients fitted on their own side"),
+        "{text}"
+    );
+    let level = &read_json(&json)["level"];
+    let parts = level["boundary_flow"].as_array().unwrap();
+    let flux = |part: &str| {
+        let p = parts.iter().find(|p| p["name"] == part).unwrap();
+        p["outflow"].as_f64().unwrap()
+    };
+    assert!(flux("sides").abs() < 1e-8, "leak {}", flux("sides"));
+    assert!((flux("producer") - 1.0).abs() < 0.2, "{}", flux("producer"));
+    let injector = level["wells"][0]["pressure"].as_f64().unwrap();
+    assert!((4.0..6.0).contains(&injector), "injector {injector}");
 }
 
 /// The shipped graded case runs, says it is graded and writes graded particles (their spacing

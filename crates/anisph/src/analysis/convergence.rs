@@ -228,6 +228,10 @@ pub struct LevelResult {
     /// The medium as the particles sampled it (none for a constant tensor).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub medium: Option<MediumStats>,
+    /// For a medium that jumps: the particles next to a jump and whether their gradients are
+    /// one-sided ([`crate::scheme::InterfaceReport`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interfaces: Option<crate::scheme::InterfaceReport>,
     /// Wall time of the whole level, seconds.
     pub seconds: f64,
 }
@@ -378,8 +382,9 @@ pub fn solve_discretisation<const D: usize>(
                 }
                 None => pe.clone(),
             });
-        let velocity: Vec<Vector<D>> = ops
-            .gradient_of_kind(&pressure, d.ctx.gradient)
+        let velocity: Vec<Vector<D>> = d
+            .ctx
+            .gradient_of(&pressure)
             .iter()
             .zip(&sampled.mobility)
             .map(|(g, m)| {
@@ -419,6 +424,7 @@ pub fn solve_discretisation<const D: usize>(
             solve,
             neumann: compatibility,
             medium: MediumStats::of(&sampled.mobility),
+            interfaces: d.ctx.interface_gradient.as_ref().map(|g| g.report),
             wells: (sampled.wells.iter())
                 .map(|w| WellReport::of(w, &pressure, &cloud.volumes))
                 .collect(),

@@ -234,7 +234,7 @@ pub fn truncation<const D: usize>(setup: &Setup<D>, n: usize) -> Result<Truncati
 /// [`TruncationLevel::gradient`].
 fn gradient_error<const D: usize>(d: &Discretisation<'_, D>, pe: &[f64]) -> [Size; 3] {
     let ue = d.problem.exact_velocity.as_deref().expect("exact velocity");
-    let g = d.ctx.ops.gradient_of_kind(pe, d.ctx.gradient);
+    let g = d.ctx.gradient_of(pe);
     let (kinds, nl) = (&d.cloud.kinds, d.ctx.ops.neighbours);
     let error: Vec<f64> = (0..d.cloud.len())
         .map(|i| {

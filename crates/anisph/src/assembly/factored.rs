@@ -143,14 +143,13 @@ impl<const D: usize> Deviatoric<'_, D> {
 
     /// $q_K = M_D(r_K)\, G_K p$ at every particle (steps 1 and 2 of docs/method.md §7.1).
     fn fluxes(&self, p: &[f64], q: &mut [Vector<D>]) {
-        let ops = self.ctx.ops;
         let md = &self.ctx.deviatoric;
         q.par_chunks_mut(CHUNK).enumerate().for_each(|(c, qc)| {
             for (o, qk) in qc.iter_mut().enumerate() {
                 let k = c * CHUNK + o;
                 let pk = p[k];
                 let mut grad = [0.0; D];
-                let (columns, weights) = ops.gradient_row(self.ctx.gradient, k);
+                let (columns, weights) = self.ctx.gradient_row(k);
                 for (&l, w) in columns.iter().zip(weights) {
                     let d = p[l as usize] - pk;
                     for a in 0..D {

@@ -17,6 +17,7 @@ use crate::kernel::{Kernel, KernelKind};
 use crate::neighbours::NeighbourList;
 use rayon::prelude::*;
 
+mod one_sided;
 mod quadratic;
 mod support;
 pub use quadratic::{GradientRow, QuadraticGradient, FLUX_DIAGONAL_RATIO, LEBESGUE_LIMIT};

@@ -149,17 +149,8 @@ impl<const D: usize> SphOperators<'_, D> {
     /// $\rho$ within the Lebesgue limit, else the one of smallest Lebesgue constant. Rows where
     /// no fit is well posed take the corrected gradient.
     pub fn flux_gradient_row(&self, i: usize, direction: &Vector<D>) -> GradientRow<D> {
-        let ratio = |r: &GradientRow<D>| {
-            let c = r.weights.iter().map(|w| dot(direction, w));
-            let (sum, abs) = c.fold((0.0, 0.0), |(s, a), v| (s + v, a + v.abs()));
-            if abs > 0.0 {
-                -sum / abs
-            } else {
-                f64::NEG_INFINITY
-            }
-        };
-        let passes =
-            |r: &GradientRow<D>| ratio(r) >= FLUX_DIAGONAL_RATIO && r.lebesgue <= LEBESGUE_LIMIT;
+        let ratio = |r: &GradientRow<D>| flux_diagonal_ratio(r, direction);
+        let passes = |r: &GradientRow<D>| is_acceptable_flux_row(r, direction);
         let candidates: Vec<GradientRow<D>> = std::iter::once(self.support_fit(i))
             .chain(WIDENING.iter().map(|&s| self.widened_fit(i, s)))
             .flatten()
@@ -192,7 +183,7 @@ impl<const D: usize> SphOperators<'_, D> {
     }
 
     /// A row from its columns and weights, with its Lebesgue constant.
-    fn gradient_row_of(
+    pub(super) fn gradient_row_of(
         &self,
         i: usize,
         columns: Vec<u32>,
@@ -269,11 +260,35 @@ impl<const D: usize> SphOperators<'_, D> {
     }
 }
 
+/// The diagonal ratio $\rho$ of a flux row's gradient in `direction` (see
+/// [`SphOperators::flux_gradient_row`]).
+pub(super) fn flux_diagonal_ratio<const D: usize>(
+    row: &GradientRow<D>,
+    direction: &Vector<D>,
+) -> f64 {
+    let c = row.weights.iter().map(|w| dot(direction, w));
+    let (sum, abs) = c.fold((0.0, 0.0), |(s, a), v| (s + v, a + v.abs()));
+    if abs > 0.0 {
+        -sum / abs
+    } else {
+        f64::NEG_INFINITY
+    }
+}
+
+/// True if a flux row's gradient reaches [`FLUX_DIAGONAL_RATIO`] and its Lebesgue constant
+/// [`LEBESGUE_LIMIT`].
+pub(super) fn is_acceptable_flux_row<const D: usize>(
+    row: &GradientRow<D>,
+    direction: &Vector<D>,
+) -> bool {
+    flux_diagonal_ratio(row, direction) >= FLUX_DIAGONAL_RATIO && row.lebesgue <= LEBESGUE_LIMIT
+}
+
 /// The weighted least-squares gradient weights of particle `i` over `columns`, the weight of
 /// column `k` at distance `r` being `weight(k, r)`: row `k` of $(P^TWP)^{-1}P^TW$ for the basis
 /// $x/h$, $x_kx_l/h^2$ ($\tfrac12 x_k^2$ on the diagonal), scaled back by $1/h$. `None` if the
 /// normal equations are singular or a weight is not finite.
-fn fit<const D: usize>(
+pub(super) fn fit<const D: usize>(
     ops: &SphOperators<'_, D>,
     i: usize,
     columns: &[u32],

@@ -3,7 +3,7 @@
 use super::SchemeContext;
 use crate::error::{Error, Result};
 use crate::geometry::{Matrix, SymTensor, Vector};
-use crate::operators::SphOperators;
+use crate::operators::{GradientKind, GradientRow, SphOperators};
 use rayon::prelude::*;
 
 impl<'a, const D: usize> SchemeContext<'a, D> {
@@ -44,8 +44,56 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             tensor_normalisation: None,
             gradient: crate::operators::GradientKind::default(),
             pair_spherical: None,
+            interface_gradient: None,
             anisotropic,
         })
+    }
+
+    /// Row `k` of the gradient the schemes and the velocity use: the one-sided row where `k`
+    /// is next to a jump (see [`SchemeContext::with_line_harmonic_mobility`]), else row `k` of
+    /// the operators' gradient of kind [`SchemeContext::gradient`].
+    #[inline]
+    pub fn gradient_row(&self, k: usize) -> (&[u32], &[Vector<D>]) {
+        if let Some(g) = &self.interface_gradient {
+            if let Some(&r) = g.of.get(k).filter(|&&r| r != u32::MAX) {
+                let row = &g.rows[r as usize];
+                return (&row.columns, &row.weights);
+            }
+        }
+        self.ops.gradient_row(self.gradient, k)
+    }
+
+    /// The gradient of the flux row at boundary particle `i` in `direction` ($M n$): fitted on
+    /// its side where `i` is next to a jump ([`SphOperators::one_sided_flux_gradient_row`]),
+    /// else [`SphOperators::flux_gradient_row`].
+    pub fn flux_gradient_row(&self, i: usize, direction: &Vector<D>) -> GradientRow<D> {
+        let keep = self.interface_gradient.as_ref().and_then(|g| {
+            let k = g.flux.binary_search_by_key(&(i as u32), |f| f.0).ok()?;
+            Some(&g.flux[k].1)
+        });
+        match keep {
+            Some(keep) => self.ops.one_sided_flux_gradient_row(i, direction, keep),
+            None => self.ops.flux_gradient_row(i, direction),
+        }
+    }
+
+    /// [`SchemeContext::gradient_row`] applied to `f` at every particle.
+    pub fn gradient_of(&self, f: &[f64]) -> Vec<Vector<D>> {
+        assert_eq!(f.len(), self.ops.len(), "gradient: field length");
+        (0..self.ops.len())
+            .into_par_iter()
+            .map(|i| {
+                let (columns, weights) = self.gradient_row(i);
+                let mut g = [0.0; D];
+                for (&j, w) in columns.iter().zip(weights) {
+                    let df = f[j as usize] - f[i];
+                    for k in 0..D {
+                        g[k] += w[k] * df;
+                    }
+                }
+                g
+            })
+            .collect()
     }
 
     /// True if $M_D \ne 0$ somewhere.
@@ -88,12 +136,18 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     /// each pair whose end values differ by more than 1 % with half the harmonic mean along the
     /// segment, $\tfrac12\big(\int_0^1 ds / m_S(r_I + s\,r_{JI})\big)^{-1}$, the series
     /// resistance of the layers the segment crosses. Each jump is located by bisection on
-    /// `spherical_at` (8 sub-intervals, 50 halvings) and the smooth pieces are integrated by
+    /// `spherical_at` (8 sub-intervals, 40 halvings) and the smooth pieces are integrated by
     /// 3-point Gauss–Legendre. For smooth fields it agrees with the two-point mean to $O(h^2)$,
     /// and where the interface sits at the midpoint of the pair it equals it. The same pairs get
     /// the flux-consistent first-moment mobility of [`SchemeContext::pair_mobilities`]; without
     /// it the corrected schemes do not converge across a jump on jittered clouds (measured:
     /// errors that stall or grow from n = 60 to 140).
+    ///
+    /// A pair crosses a jump where the bisection ends on a step of more than 1 %. Each particle
+    /// with such a pair gets a one-sided gradient row (of kind [`SchemeContext::gradient`]:
+    /// set it first), fitted on the neighbours no jump separates it from (see
+    /// [`SphOperators::one_sided_gradient_row`]), for the deviatoric part and the velocity;
+    /// where that fit is not well posed the particle keeps its full row and is counted.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming `problem.tensor` where $m_S$ is not positive (or not
@@ -107,7 +161,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
         let x = &ops.cloud.positions;
         // where m_S is not positive: the first pair (i, j) in order, whatever the threads did
         let bad = std::sync::Mutex::new(None::<((usize, usize), [f64; D], f64)>);
-        let per_row: Vec<Vec<(f64, f64)>> = (0..ops.len())
+        let per_row: Vec<Vec<((f64, f64), bool)>> = (0..ops.len())
             .into_par_iter()
             .map(|i| {
                 ops.neighbours
@@ -117,7 +171,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                         let j = j as usize;
                         let (a, b) = (self.spherical[i], self.spherical[j]);
                         if (a - b).abs() <= 0.01 * a.max(b) {
-                            return two_point_mobilities(a, b);
+                            return (two_point_mobilities(a, b), false);
                         }
                         let at = |s: f64| -> f64 {
                             let p: [f64; D] =
@@ -131,8 +185,12 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                             }
                             m
                         };
-                        let harmonic = 1.0 / line_resistance(&at);
-                        (0.5 * harmonic, harmonic)
+                        let (resistance, inside) = line_resistance(&at);
+                        // a jump at an end (a particle on the interface) is one too
+                        let differ = |u: f64, v: f64| (u - v).abs() > 0.01 * u.max(v);
+                        let jump = inside || differ(a, at(1e-12)) || differ(at(1.0 - 1e-12), b);
+                        let harmonic = 1.0 / resistance;
+                        ((0.5 * harmonic, harmonic), jump)
                     })
                     .collect()
             })
@@ -146,8 +204,105 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                 ),
             ));
         }
-        self.pair_spherical = Some(per_row.into_iter().flatten().collect());
+        self.interface_gradient = Some(InterfaceGradient::new(ops, self.gradient, &per_row));
+        self.pair_spherical = Some(per_row.into_iter().flatten().map(|(m, _)| m).collect());
         Ok(self)
+    }
+}
+
+/// The least median share of a near-jump row's support on the particle's side (see
+/// [`SphOperators::kept_share`]) for which one-sided gradients are used. Next to a plane
+/// interface every row keeps at least half; below it the medium jumps on the scale of the
+/// support (measured: median 0.80–0.96 in resolved layers, 0.13 and 0.41 for cells of 1.25 and
+/// 2.5 spacings, 0.63 at 5), where one-sided fits on a few particles are worse than the
+/// straddling ones.
+pub const MIN_SIDE_SHARE: f64 = 0.5;
+
+/// One-sided gradient rows at the particles next to a jump (see
+/// [`SchemeContext::with_line_harmonic_mobility`]).
+#[derive(Clone, Debug)]
+pub struct InterfaceGradient<const D: usize> {
+    /// Per particle, its index in `rows`, or `u32::MAX`.
+    of: Vec<u32>,
+    rows: Vec<GradientRow<D>>,
+    /// The flux particles next to a jump, ascending, with the neighbours no jump separates
+    /// them from (their rows are fitted when the flux direction is known).
+    flux: Vec<(u32, Vec<bool>)>,
+    /// What was done, for the summary.
+    pub report: InterfaceReport,
+}
+
+/// The one-sided gradients next to jumps, as the summary reports them.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct InterfaceReport {
+    /// Particles with a neighbour across a jump.
+    pub near: usize,
+    /// The median over them of the support's share on the particle's side.
+    pub median_side_share: f64,
+    /// True if the share reached [`MIN_SIDE_SHARE`] and one-sided rows are used.
+    pub one_sided: bool,
+    /// Near particles whose one-sided fit was not well posed (they keep their full row).
+    pub fallbacks: usize,
+}
+
+impl<const D: usize> InterfaceGradient<D> {
+    /// The rows of `kind` for the particles with a pair flagged in `pairs` (per row, per
+    /// neighbour: whether the pair crosses a jump), if the median side share reaches
+    /// [`MIN_SIDE_SHARE`].
+    fn new(
+        ops: &SphOperators<'_, D>,
+        kind: GradientKind,
+        pairs: &[Vec<((f64, f64), bool)>],
+    ) -> Self {
+        let keeps: Vec<Option<Vec<bool>>> = pairs
+            .par_iter()
+            .map(|row| {
+                let keep: Vec<bool> = row.iter().map(|&(_, jump)| !jump).collect();
+                (!keep.iter().all(|&k| k)).then_some(keep)
+            })
+            .collect();
+        let mut shares: Vec<f64> = (keeps.par_iter().enumerate())
+            .filter_map(|(i, k)| k.as_ref().map(|k| ops.kept_share(i, k)))
+            .collect();
+        shares.sort_by(f64::total_cmp);
+        let median = shares.get(shares.len() / 2).copied().unwrap_or(1.0);
+        let mut g = Self {
+            of: vec![u32::MAX; ops.len()],
+            rows: Vec::new(),
+            flux: Vec::new(),
+            report: InterfaceReport {
+                near: shares.len(),
+                median_side_share: median,
+                one_sided: median >= MIN_SIDE_SHARE,
+                fallbacks: 0,
+            },
+        };
+        if !g.report.one_sided {
+            return g;
+        }
+        // a layer too thin for the quadratic fit may still hold a linear one
+        let fitted: Vec<Option<GradientRow<D>>> = (keeps.par_iter().enumerate())
+            .map(|(i, keep)| {
+                let keep = keep.as_ref()?;
+                ops.one_sided_gradient_row(kind, i, keep)
+                    .or_else(|| ops.one_sided_gradient_row(GradientKind::Corrected, i, keep))
+            })
+            .collect();
+        for (i, (row, keep)) in fitted.into_iter().zip(keeps).enumerate() {
+            let Some(keep) = keep else { continue };
+            match row {
+                Some(row) => {
+                    g.of[i] = g.rows.len() as u32;
+                    g.rows.push(row);
+                }
+                None => g.report.fallbacks += 1,
+            }
+            // a flux particle's flux row is fitted when its direction is known
+            if ops.cloud.kinds[i] == crate::cloud::ParticleKind::Flux {
+                g.flux.push((i as u32, keep));
+            }
+        }
+        g
     }
 }
 
@@ -158,8 +313,9 @@ fn two_point_mobilities(a: f64, b: f64) -> (f64, f64) {
     (a * b / (a + b), a)
 }
 
-/// $\int_0^1 ds / m(s)$ for a piecewise smooth $m > 0$ with jumps.
-fn line_resistance(m: &impl Fn(f64) -> f64) -> f64 {
+/// $\int_0^1 ds / m(s)$ for a piecewise smooth $m > 0$ with jumps, and whether a jump was
+/// found (a bisection that ends on a step of more than 1 %).
+fn line_resistance(m: &impl Fn(f64) -> f64) -> (f64, bool) {
     const GAUSS: [(f64, f64); 3] = [
         (-0.774_596_669_241_483_4, 5.0 / 9.0),
         (0.0, 8.0 / 9.0),
@@ -170,18 +326,23 @@ fn line_resistance(m: &impl Fn(f64) -> f64) -> f64 {
         GAUSS.iter().map(|(t, w)| w * r / m(c + r * t)).sum()
     };
     let pieces = 8;
-    let mut total = 0.0;
+    let (mut total, mut jump) = (0.0, false);
+    let differ = |a: f64, b: f64| (a - b).abs() > 0.01 * a.max(b);
+    let mut previous_end = None;
     for k in 0..pieces {
         let (lo, hi) = (k as f64 / pieces as f64, (k + 1) as f64 / pieces as f64);
-        // sample just inside the ends so a jump exactly at an end is not split
+        // sample just inside the ends so a jump exactly at an end is not split (and is seen
+        // as the step between this piece's start and the previous piece's end)
         let (ml, mh) = (m(lo + 1e-12), m(hi - 1e-12));
+        jump |= previous_end.is_some_and(|e| differ(e, ml));
+        previous_end = Some(mh);
         if (ml - mh).abs() <= 0.01 * ml.max(mh) {
             total += smooth(lo, hi);
             continue;
         }
         // bisect for the jump (harmless on a steep smooth stretch: the pieces still cover it)
         let (mut a, mut b) = (lo, hi);
-        for _ in 0..50 {
+        for _ in 0..40 {
             let c = 0.5 * (a + b);
             if (m(c) - ml).abs() < (m(c) - mh).abs() {
                 a = c;
@@ -189,7 +350,8 @@ fn line_resistance(m: &impl Fn(f64) -> f64) -> f64 {
                 b = c;
             }
         }
+        jump |= differ(m(a), m(b));
         total += smooth(lo, a) + smooth(b, hi);
     }
-    total
+    (total, jump)
 }

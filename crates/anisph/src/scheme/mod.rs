@@ -10,6 +10,7 @@
 //! deviatoric part $\mathrm{Div}\cdot M_D\cdot\mathrm{Grad}$ when $M$ is anisotropic.
 
 mod context;
+pub use context::{InterfaceGradient, InterfaceReport, MIN_SIDE_SHARE};
 pub mod mfd;
 pub mod sph;
 
@@ -42,6 +43,9 @@ pub struct SchemeContext<'a, const D: usize> {
     /// mobility and the mobility of the first-moment term (see
     /// [`SchemeContext::with_line_harmonic_mobility`]).
     pub pair_spherical: Option<Vec<(f64, f64)>>,
+    /// For media that jump: the one-sided gradient rows next to the jumps (see
+    /// [`SchemeContext::with_line_harmonic_mobility`]).
+    pub interface_gradient: Option<InterfaceGradient<D>>,
     anisotropic: bool,
 }
 

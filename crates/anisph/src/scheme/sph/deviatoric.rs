@@ -28,7 +28,7 @@ impl TwoStepDeviatoric {
         c: &[f64; D],
         row: &mut StencilRow,
     ) {
-        let (columns, weights) = ctx.ops.gradient_row(ctx.gradient, k);
+        let (columns, weights) = ctx.gradient_row(k);
         let diag = row.add_dots(columns, weights, c);
         row.add(k, -diag);
     }
