@@ -314,6 +314,13 @@ fn a_well_pair_reports_its_pressures() {
     );
 }
 
+/// The outflow through boundary part `name` in a solve's JSON level.
+fn outflow(level: &serde_json::Value, name: &str) -> f64 {
+    let parts = level["boundary_flow"].as_array().unwrap();
+    let p = parts.iter().find(|p| p["name"] == name).unwrap();
+    p["outflow"].as_f64().unwrap()
+}
+
 /// The quarter five-spot as shipped: the producer (a Dirichlet hole) takes what the injector
 /// injects, nothing leaves through the no-flow sides, and the mass balance falls as h falls
 /// over the case's three levels (measured 6.7e-2, 4.1e-2, 1.1e-2 at n = 80, 160, 320; only the
@@ -346,11 +353,7 @@ fn the_five_spot_reports_its_fluxes_and_a_balance_that_falls_with_h() {
             assert!(text.contains(needle), "{needle}: {text}");
         }
         let level = &read_json(&json)["level"];
-        let flux = |part: &str| {
-            let parts = level["boundary_flow"].as_array().unwrap();
-            let p = parts.iter().find(|p| p["name"] == part).unwrap();
-            p["outflow"].as_f64().unwrap()
-        };
+        let flux = |part: &str| outflow(level, part);
         assert!(flux("sides").abs() < 1e-8, "leak {}", flux("sides"));
         assert!(
             (flux("producer") - 1.0).abs() < 0.1,
@@ -392,11 +395,7 @@ fn the_3d_five_spot_in_layered_cell_data_solves_with_one_sided_gradients() {
         "{text}"
     );
     let level = &read_json(&json)["level"];
-    let parts = level["boundary_flow"].as_array().unwrap();
-    let flux = |part: &str| {
-        let p = parts.iter().find(|p| p["name"] == part).unwrap();
-        p["outflow"].as_f64().unwrap()
-    };
+    let flux = |part: &str| outflow(level, part);
     assert!(flux("sides").abs() < 1e-8, "leak {}", flux("sides"));
     assert!((flux("producer") - 1.0).abs() < 0.2, "{}", flux("producer"));
     let injector = level["wells"][0]["pressure"].as_f64().unwrap();

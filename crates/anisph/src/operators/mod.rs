@@ -196,12 +196,22 @@ impl<'a, const D: usize> SphOperators<'a, D> {
 
     /// The gradient of `kind` at every particle.
     pub fn gradient_of_kind(&self, f: &[f64], kind: GradientKind) -> Vec<Vector<D>> {
+        self.gradient_by_rows(f, |i| self.gradient_row(kind, i))
+    }
+
+    /// The gradient of `f` at every particle from the rows `row(i)` (columns and weights,
+    /// $G_i f = \sum_L w_L (f_L - f_i)$).
+    pub fn gradient_by_rows<'r>(
+        &self,
+        f: &[f64],
+        row: impl Fn(usize) -> (&'r [u32], &'r [Vector<D>]) + Sync,
+    ) -> Vec<Vector<D>> {
         assert_eq!(f.len(), self.len(), "gradient: field length");
         (0..self.len())
             .into_par_iter()
             .map(|i| {
                 let mut g = [0.0; D];
-                let (columns, weights) = self.gradient_row(kind, i);
+                let (columns, weights) = row(i);
                 for (&j, wj) in columns.iter().zip(weights) {
                     let df = f[j as usize] - f[i];
                     for k in 0..D {

@@ -79,21 +79,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
 
     /// [`SchemeContext::gradient_row`] applied to `f` at every particle.
     pub fn gradient_of(&self, f: &[f64]) -> Vec<Vector<D>> {
-        assert_eq!(f.len(), self.ops.len(), "gradient: field length");
-        (0..self.ops.len())
-            .into_par_iter()
-            .map(|i| {
-                let (columns, weights) = self.gradient_row(i);
-                let mut g = [0.0; D];
-                for (&j, w) in columns.iter().zip(weights) {
-                    let df = f[j as usize] - f[i];
-                    for k in 0..D {
-                        g[k] += w[k] * df;
-                    }
-                }
-                g
-            })
-            .collect()
+        self.ops.gradient_by_rows(f, |i| self.gradient_row(i))
     }
 
     /// True if $M_D \ne 0$ somewhere.
@@ -143,11 +129,14 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     /// it the corrected schemes do not converge across a jump on jittered clouds (measured:
     /// errors that stall or grow from n = 60 to 140).
     ///
-    /// A pair crosses a jump where the bisection ends on a step of more than 1 %. Each particle
-    /// with such a pair gets a one-sided gradient row (of kind [`SchemeContext::gradient`]:
-    /// set it first), fitted on the neighbours no jump separates it from (see
-    /// [`SphOperators::one_sided_gradient_row`]), for the deviatoric part and the velocity;
-    /// where that fit is not well posed the particle keeps its full row and is counted.
+    /// A pair crosses a jump where the bisection ends on a step of more than 1 %, or the step
+    /// sits at an end of the segment (a particle on the interface). If the median side share
+    /// of the particles with such a pair reaches [`MIN_SIDE_SHARE`], each gets a one-sided
+    /// gradient row (of kind [`SchemeContext::gradient`]: set it first), fitted on the
+    /// neighbours no jump separates it from (see [`SphOperators::one_sided_gradient_row`]),
+    /// for the deviatoric part and the velocity, and flux particles a one-sided flux row
+    /// ([`SchemeContext::flux_gradient_row`]); where no fit is well posed the particle keeps
+    /// its full row and is counted (docs/method.md §5.3).
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming `problem.tensor` where $m_S$ is not positive (or not
@@ -170,7 +159,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                     .map(|&j| {
                         let j = j as usize;
                         let (a, b) = (self.spherical[i], self.spherical[j]);
-                        if (a - b).abs() <= 0.01 * a.max(b) {
+                        if within_one_percent(a, b) {
                             return (two_point_mobilities(a, b), false);
                         }
                         let at = |s: f64| -> f64 {
@@ -187,7 +176,6 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                         };
                         let (resistance, inside) = line_resistance(&at);
                         // a jump at an end (a particle on the interface) is one too
-                        let differ = |u: f64, v: f64| (u - v).abs() > 0.01 * u.max(v);
                         let jump = inside || differ(a, at(1e-12)) || differ(at(1.0 - 1e-12), b);
                         let harmonic = 1.0 / resistance;
                         ((0.5 * harmonic, harmonic), jump)
@@ -313,6 +301,18 @@ fn two_point_mobilities(a: f64, b: f64) -> (f64, f64) {
     (a * b / (a + b), a)
 }
 
+/// True if two mobilities differ by more than 1 %: a pair that may cross a jump, and a
+/// bisection that ended on a step.
+fn differ(a: f64, b: f64) -> bool {
+    (a - b).abs() > 0.01 * a.max(b)
+}
+
+/// True if two mobilities are within 1 % of each other (false for NaN, so that a value that
+/// is not a number goes on to the segment's checks).
+fn within_one_percent(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 0.01 * a.max(b)
+}
+
 /// $\int_0^1 ds / m(s)$ for a piecewise smooth $m > 0$ with jumps, and whether a jump was
 /// found (a bisection that ends on a step of more than 1 %).
 fn line_resistance(m: &impl Fn(f64) -> f64) -> (f64, bool) {
@@ -327,7 +327,6 @@ fn line_resistance(m: &impl Fn(f64) -> f64) -> (f64, bool) {
     };
     let pieces = 8;
     let (mut total, mut jump) = (0.0, false);
-    let differ = |a: f64, b: f64| (a - b).abs() > 0.01 * a.max(b);
     let mut previous_end = None;
     for k in 0..pieces {
         let (lo, hi) = (k as f64 / pieces as f64, (k + 1) as f64 / pieces as f64);
@@ -336,7 +335,7 @@ fn line_resistance(m: &impl Fn(f64) -> f64) -> (f64, bool) {
         let (ml, mh) = (m(lo + 1e-12), m(hi - 1e-12));
         jump |= previous_end.is_some_and(|e| differ(e, ml));
         previous_end = Some(mh);
-        if (ml - mh).abs() <= 0.01 * ml.max(mh) {
+        if within_one_percent(ml, mh) {
             total += smooth(lo, hi);
             continue;
         }
