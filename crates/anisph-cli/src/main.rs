@@ -19,6 +19,18 @@ struct Cli {
     /// Do not refuse a run whose estimated memory exceeds what the machine has available.
     #[arg(long, global = true)]
     no_memory_check: bool,
+    /// The memory in GB a run may count on (default: what the system has available); the
+    /// memory checks of the run and of a sparse LU refuse what would not fit in it.
+    #[arg(long, global = true, value_name = "GB", value_parser = positive_gigabytes)]
+    memory: Option<f64>,
+}
+
+/// A `--memory` value: a positive, finite number of GB.
+fn positive_gigabytes(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of GB")),
+    }
 }
 
 #[derive(Subcommand)]
@@ -44,6 +56,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     remove_outputs_on_interrupt();
     anisph::set_memory_check(!cli.no_memory_check);
+    anisph::set_memory_limit(cli.memory.map(|gb| (gb * 1e9) as u64));
     let result = anisph::neighbours::check_environment()
         .map_err(anyhow::Error::from)
         .and_then(|()| run(cli.command));

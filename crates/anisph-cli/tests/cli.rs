@@ -742,6 +742,82 @@ fn hostile_inputs_are_refused_with_the_cause() {
     assert!(err.contains("warning: kappa = 4 is outside"), "{err}");
 }
 
+/// A sparse LU too large for the memory (the five-spot at n = 640 was killed by the system at
+/// 24 GB with no message, in the monotonicity analysis's LU fallback) is refused before it is
+/// allocated: `--solver direct` fails naming the LU and both sizes; a solve whose analysis
+/// needs the LU writes its solution and says the analysis was not made. `--memory` lowers
+/// what the checks count as available, so a small case shows it.
+#[test]
+fn an_lu_that_would_not_fit_is_refused_before_it_is_allocated() {
+    let d = scratch("lu_memory");
+    let case = d.join("case.toml");
+    std::fs::write(&case, GOOD).unwrap();
+    let case = case.to_str().unwrap();
+    let out = anisph(&[
+        "--memory",
+        "0.003",
+        "solve",
+        case,
+        "--n",
+        "20",
+        "--no-output",
+        "--solver",
+        "direct",
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    for part in [
+        "the LU of 361 unknowns",
+        "would need about 4 MB",
+        "3 MB are available",
+        "--no-memory-check",
+    ] {
+        assert!(err.contains(part), "{part}: {err}");
+    }
+    // the main solve iterative, the analysis of a small system by LU: not analysed, exit 0
+    let dir = d.join("out");
+    let out = anisph(&[
+        "--memory",
+        "0.003",
+        "solve",
+        case,
+        "--n",
+        "20",
+        "--solver",
+        "gmres+amg",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains(
+            "monotonicity: not analysed: linear solver `direct` failed: the LU of 361 unknowns"
+        ),
+        "{text}"
+    );
+    assert!(
+        dir.join("case.vtu").is_file() && dir.join("case.csv").is_file(),
+        "{text}"
+    );
+    // the same with room for the LU: analysed
+    let out = anisph(&[
+        "solve",
+        case,
+        "--n",
+        "20",
+        "--solver",
+        "gmres+amg",
+        "--no-output",
+    ]);
+    assert_ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("monotonicity: not a Z-matrix"), "{text}");
+    // and --memory must be a positive number of GB
+    let out = anisph(&["--memory", "-1", "solve", case]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+}
+
 #[test]
 fn failed_outputs_leave_no_partial_files() {
     let d = scratch("partial");

@@ -90,4 +90,4 @@ pub mod scheme;
 pub mod solve;
 
 pub use error::{check_interrupt, clear_interrupt, request_interrupt, Error, Result};
-pub use memory::set_memory_check;
+pub use memory::{set_memory_check, set_memory_limit};

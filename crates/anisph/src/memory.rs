@@ -18,9 +18,11 @@
 #![allow(unsafe_code)]
 
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 static CHECK_MEMORY: AtomicBool = AtomicBool::new(true);
+/// The limit of [`set_memory_limit`] in bytes; 0 for none.
+static MEMORY_LIMIT: AtomicU64 = AtomicU64::new(0);
 
 /// Turns the check of a run's estimated memory against the machine's off (`anisph
 /// --no-memory-check`) or on (the default).
@@ -28,12 +30,36 @@ pub fn set_memory_check(on: bool) {
     CHECK_MEMORY.store(on, Ordering::Relaxed);
 }
 
+/// Caps the memory the checks count as available at `bytes` (`anisph --memory GB`: a job's
+/// share of a node, or a test of the checks), or lifts the cap (`None`, the default).
+pub fn set_memory_limit(bytes: Option<u64>) {
+    MEMORY_LIMIT.store(bytes.unwrap_or(0), Ordering::Relaxed);
+}
+
 /// The memory the system can give a new process without swapping (`MemAvailable` of
-/// `/proc/meminfo`), if it can be known and the check is on.
+/// `/proc/meminfo`), capped by [`set_memory_limit`], if it can be known and the check is on.
 pub(crate) fn available_bytes() -> Option<u64> {
     if !CHECK_MEMORY.load(Ordering::Relaxed) {
         return None;
     }
+    let limit = Some(MEMORY_LIMIT.load(Ordering::Relaxed)).filter(|&l| l > 0);
+    let system = system_available_bytes();
+    match (system, limit) {
+        (Some(s), Some(l)) => Some(s.min(l)),
+        (s, l) => s.or(l),
+    }
+}
+
+/// `bytes` for a message: `3.2 GB`, or `41 MB` below 1 GB.
+pub(crate) fn describe_bytes(bytes: f64) -> String {
+    if bytes >= 1e9 {
+        format!("{:.1} GB", bytes / 1e9)
+    } else {
+        format!("{:.0} MB", (bytes / 1e6).max(1.0))
+    }
+}
+
+fn system_available_bytes() -> Option<u64> {
     let info = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;

@@ -508,7 +508,8 @@ impl<'a> Prepared<'a> {
                 let lu = match self.lu.get() {
                     Some(lu) => lu,
                     None => {
-                        let lu = LuFactors::new(a)?;
+                        let lu =
+                            LuFactors::new(a).map_err(|lu_error| both_failed(&e, &lu_error))?;
                         self.lu.get_or_init(|| lu)
                     }
                 };

@@ -92,6 +92,11 @@ struct Written {
     csv_skipped: Option<usize>,
 }
 
+/// The monotonicity analysis of a solve: not run (`None`: `--no-monotone`, pure Neumann), its
+/// report, or why it could not be made (the solution stands; its outputs are written).
+type Analysis =
+    Option<std::result::Result<anisph::analysis::monotone::MonotoneReport, anisph::Error>>;
+
 fn parse_deviatoric(s: &str) -> anisph::Result<anisph::solve::DeviatoricForm> {
     s.parse::<anisph::solve::DeviatoricForm>()
 }
@@ -110,11 +115,7 @@ fn solve<const D: usize>(
     opts: &OutputOptions,
     name: &str,
     phases: &mut Phases,
-) -> Result<(
-    anisph::analysis::LevelResult,
-    Option<anisph::analysis::monotone::MonotoneReport>,
-    Written,
-)> {
+) -> Result<(anisph::analysis::LevelResult, Analysis, Written)> {
     phases.phase("cloud, neighbours, operators");
     let t0 = Instant::now();
     Ok(with_discretisation(setup, n, |d| {
@@ -129,19 +130,21 @@ fn solve<const D: usize>(
             None
         } else {
             phases.phase("monotonicity analysis");
-            let mut m = analyse(d, &MonotoneParams::default())?;
-            if let Some(order) = &setup.input_order {
-                // the particle as numbered in the point file
-                m.worst_positive_particle = m.worst_positive_particle.map(|k| order[k] as usize);
-            }
-            Some(m)
+            Some(analyse(d, &MonotoneParams::default()).map(|mut m| {
+                if let Some(order) = &setup.input_order {
+                    // the particle as numbered in the point file
+                    m.worst_positive_particle =
+                        m.worst_positive_particle.map(|k| order[k] as usize);
+                }
+                m
+            }))
         };
         let mut written = Vec::new();
         let mut csv_skipped = None;
         if let Some(dir) = out {
             phases.phase("writing outputs");
             std::fs::create_dir_all(dir).map_err(|cause| anisph::Error::io(dir, cause))?;
-            let mut data = output::solution_fields(d, &sol, report.as_ref().map(|m| &m.flags));
+            let mut data = output::solution_fields(d, &sol, analysed(&report).map(|m| &m.flags));
             if let Some(order) = &setup.input_order {
                 data.restore_order(order);
             }
@@ -218,11 +221,7 @@ struct SolveTask<'a> {
 }
 
 impl anisph::io::InDimension for SolveTask<'_> {
-    type Output = Result<(
-        anisph::analysis::LevelResult,
-        Option<anisph::analysis::monotone::MonotoneReport>,
-        Written,
-    )>;
+    type Output = Result<(anisph::analysis::LevelResult, Analysis, Written)>;
     fn run<const D: usize>(self, setup: Setup<D>) -> Self::Output {
         let t = self;
         solve(&setup, t.n, t.args, t.out, t.opts, t.name, t.phases)
@@ -278,6 +277,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         anisph::io::write_atomic(path, text.as_bytes())?;
     }
     if args.quiet {
+        if let Some(Err(e)) = &mono {
+            eprintln!("warning: {}", not_analysed(e));
+        }
         return Ok(());
     }
     println!("anisph solve {}", case.source);
@@ -359,11 +361,15 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     if r.neumann.is_some() && !args.no_monotone {
         println!("  monotonicity: not analysed (pure Neumann: singular without the zero-mean constraint)");
     }
-    if let Some(m) = &mono {
-        println!("  {}", m.summary());
-        if args.verbose {
-            crate::commands::monotone::print_report(m);
+    match &mono {
+        Some(Ok(m)) => {
+            println!("  {}", m.summary());
+            if args.verbose {
+                crate::commands::monotone::print_report(m);
+            }
         }
+        Some(Err(e)) => println!("  {}", not_analysed(e)),
+        None => {}
     }
     if written.files.is_empty() {
         if args.no_output {
@@ -386,6 +392,19 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The report of an analysis that was made.
+fn analysed(a: &Analysis) -> Option<&anisph::analysis::monotone::MonotoneReport> {
+    a.as_ref().and_then(|r| r.as_ref().ok())
+}
+
+/// The line saying why the monotonicity analysis is missing.
+fn not_analysed(e: &anisph::Error) -> String {
+    format!(
+        "monotonicity: not analysed: {e} (the solution is not affected; --no-monotone \
+         skips the analysis, `anisph monotone` runs it alone)"
+    )
 }
 
 /// The outflow through each boundary part and the mass balance.

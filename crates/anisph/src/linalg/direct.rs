@@ -17,6 +17,36 @@ impl LinearSolver for DirectLu {
     }
 }
 
+/// The memory the LU factors of `a` are estimated to take, in bytes:
+/// $200 \cdot \mathrm{nnz}(A) \cdot (n/1000)^{1/3}$. Fitted to the peak memory of `anisph solve
+/// --solver direct --no-monotone` (which holds the factors and the run around them):
+/// 170–187 bytes per non-zero times $(n/1000)^{1/3}$ for the 2D five-spot and deck cases at
+/// 6.5·10³–1.0·10⁵ unknowns and 129–154 for `cases/cube_3d.toml` at 1.3·10³–2.0·10⁴
+/// (docs/performance.md); the fill of a fill-reducing ordering grows faster than the matrix.
+/// An estimate, not a bound.
+pub fn estimated_lu_bytes(a: &CsrMatrix) -> f64 {
+    200.0 * a.nnz() as f64 * (a.nrows() as f64 / 1000.0).max(1.0).cbrt()
+}
+
+/// Refuses a factorisation whose [`estimated_lu_bytes`] exceed the memory available (the
+/// check `anisph --no-memory-check` turns off), before anything is allocated: without it,
+/// an LU too large for the machine is killed by the system with no message.
+fn check_lu_memory(a: &CsrMatrix) -> Result<()> {
+    let needed = estimated_lu_bytes(a);
+    match crate::memory::available_bytes() {
+        Some(available) if needed > available as f64 => Err(fail(format!(
+            "the LU of {} unknowns ({} non-zeros) would need about {} for its factors \
+             (estimated from measured factorisations), but {} are available: use an \
+             iterative solver, or pass --no-memory-check to try anyway",
+            a.nrows(),
+            a.nnz(),
+            crate::memory::describe_bytes(needed),
+            crate::memory::describe_bytes(available as f64)
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// The LU factors of one matrix, for any number of right-hand sides.
 #[derive(Debug)]
 pub struct LuFactors {
@@ -35,7 +65,8 @@ impl LuFactors {
     /// Factorises `a`.
     ///
     /// # Errors
-    /// [`Error::Solver`] if `a` is not square or the factorisation fails.
+    /// [`Error::Solver`] if `a` is not square, its factors would not fit in the memory
+    /// available ([`estimated_lu_bytes`]) or the factorisation fails.
     pub fn new(a: &CsrMatrix) -> Result<Self> {
         if a.nrows() != a.ncols() {
             return Err(fail(format!(
@@ -44,6 +75,7 @@ impl LuFactors {
                 a.ncols()
             )));
         }
+        check_lu_memory(a)?;
         let t0 = Instant::now();
         let triplets: Vec<Triplet<usize, usize, f64>> = a
             .triplets()

@@ -21,7 +21,7 @@ pub use base::{
 };
 pub use csr::CsrMatrix;
 pub(crate) use dense::{dense_inverse, solve_small};
-pub use direct::{DirectLu, LuFactors};
+pub use direct::{estimated_lu_bytes, DirectLu, LuFactors};
 pub use hypre::{HypreMethod, AVAILABLE as HYPRE_AVAILABLE};
 pub use krylov::{solve as krylov_solve, KrylovMethod};
 pub use precond::{Ilu0, Jacobi, PrecondKind};
