@@ -92,18 +92,23 @@ variants = [("binary-true", solve / "rotated_aniso_2d.vtu", solve / "rotated_ani
 variants += [(d.name, d / "case.vtu", d / "case.csv") for d in sorted((out / "enc").iterdir())]
 for name, vtu, table in variants:
     want = csv_columns(table)
+    if name.endswith("float32"):
+        # every column as the nearest float32 (the integer ones are exact in float32 too)
+        want = {k: v.astype(np.float32).astype(np.float64) for k, v in want.items()}
     m = meshio.read(vtu)
     got_meshio = as_columns(m.points, m.point_data)
     pts, data, code = vtk_read(vtu)
     got_vtk = as_columns(pts, data)
     for reader, got in [("meshio", got_meshio), ("VTK", got_vtk)]:
         bad = [k for k in want if k not in got or not np.array_equal(got[k], want[k])]
-        check(f"{name} vtu read by {reader}: points and {len(want) - 2} field columns equal the csv bit for bit",
+        check(f"{name} vtu read by {reader}: points and {len(want) - 2} field columns equal the csv bit for bit (float32: the nearest float32)",
               not bad and len(want) >= 15 and len(got) == len(want), f"(differ: {bad[:5]})" if bad else "")
     check(f"{name} vtu: VTK's reader reports no error", code == 0)
 sizes = {name: vtu.stat().st_size for name, vtu, _ in variants}
 check("binary compressed < binary < base64 < ascii in size",
       sizes["binary-true"] < sizes["binary-false"] < sizes["base64-false"] < sizes["ascii-false"], f"{sizes}")
+check("Float32 binary compressed at most 0.65 of the Float64 one",
+      sizes["binary-true-float32"] <= 0.65 * sizes["binary-true"], f"{sizes}")
 
 # point files written by meshio (ASCII, binary, zlib-compressed) read back and solve to the
 # same answer (with a smooth source: the case's step source switches whole rows of particles on

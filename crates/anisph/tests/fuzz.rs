@@ -235,7 +235,16 @@ fn binary_vtu_seeds(ascii: &str) -> Vec<Vec<u8>> {
         (Encoding::Binary, true),
         (Encoding::Base64, true),
     ]
-    .map(|(encoding, compress)| to_vtu(&d, VtuFormat { encoding, compress }))
+    .map(|(encoding, compress)| {
+        to_vtu(
+            &d,
+            VtuFormat {
+                encoding,
+                compress,
+                float32: false,
+            },
+        )
+    })
     .to_vec()
 }
 

@@ -634,6 +634,36 @@ fn three_layers(dimension: usize, scheme: &str, gradient: &str, cloud: &str) -> 
     Case::from_toml(&toml, "layers.toml").unwrap()
 }
 
+/// A layer whose mobility rises tenfold along a tanh of width `w` at y = 0.1 across the box
+/// [0, 1] x [0, 0.3], M = k(y) diag(1, 0.1), flow across it (k p' = 1: the exact p in closed
+/// form), no flow through the sides.
+fn tanh_layer(w: f64) -> Case {
+    let u = format!("((y-0.1)/{w})");
+    let k = format!("(5.5 + 4.5*tanh{u})");
+    let exact = format!("{w}*(5.5*{u} - 4.5*log(5.5*cosh{u} + 4.5*sinh{u}))/(5.5^2-4.5^2)");
+    let toml = format!(
+        "dimension = 2\n[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 0.3]\n[particles]\nn = 80\n[problem]\nexact = \"{exact}\"\ntensor = [[\"{k}\", \"0\"], [\"0\", \"0.1*{k}\"]]\n[boundary]\nleft = {{ neumann = \"0\" }}\nright = {{ neumann = \"0\" }}\n[scheme]\nname = \"lv-tensor\"\ngradient = \"quadratic\"\n"
+    );
+    Case::from_toml(&toml, "tanh.toml").unwrap()
+}
+
+/// A smooth formula that changes faster than the cloud resolves is examined as a medium with
+/// jumps and reported steep (`solve` and `study` warn that its error is not controlled):
+/// measured at n = 80 (spacing 0.0125), a tanh of width 0.003 flags 405 particles (e_p 1.34;
+/// 7.0 before it was examined); one of width 0.03 flags none and converges (e_p 3.0e-2).
+#[test]
+fn a_steep_smooth_layer_is_flagged_where_the_cloud_does_not_resolve_it() {
+    for (w, steep) in [(0.003, true), (0.03, false)] {
+        let setup = tanh_layer(w).setup::<2>().unwrap();
+        let (r, _) = anisph::analysis::run_level(&setup, 80).unwrap();
+        let flagged = r.interfaces.is_some_and(|j| j.steep && j.near > 0);
+        assert_eq!(flagged, steep, "width {w}: {:?}", r.interfaces);
+        if !steep {
+            assert!(r.err_p < 0.05, "width {w}: e_p {}", r.err_p);
+        }
+    }
+}
+
 /// Measured: e_p and e_u at most 1.6e-13 in 2D (n = 20, 40; the jittered n = 20, whose middle
 /// layer is two spacings thick, 7.0e-2: one flux row's one-sided fits all fail there), 3.3e-10
 /// in 3D (the solver's tolerance).

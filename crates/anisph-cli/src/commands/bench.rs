@@ -864,7 +864,11 @@ fn output_row<const D: usize>(
     }
     let dir = std::env::temp_dir().join(format!("anisph-bench-output-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|cause| anisph::Error::io(&dir, cause))?;
-    let vtu = |encoding, compress| vtk::VtuFormat { encoding, compress };
+    let vtu = |encoding, compress| vtk::VtuFormat {
+        encoding,
+        compress,
+        float32: false,
+    };
     let formats = [
         (
             "vtu binary, compressed",

@@ -276,6 +276,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         let text = serde_json::to_string_pretty(&report).context("serialising the results")?;
         anisph::io::write_atomic(path, text.as_bytes())?;
     }
+    if let Some(j) = r.interfaces.as_ref().filter(|j| j.steep && j.near > 0) {
+        eprintln!("warning: {}", steep_warning(j));
+    }
     if args.quiet {
         if let Some(Err(e)) = &mono {
             eprintln!("warning: {}", not_analysed(e));
@@ -392,6 +395,15 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// What a smooth medium's unresolved steep stretches mean for the answer.
+pub fn steep_warning(j: &anisph::scheme::InterfaceReport) -> String {
+    format!(
+        "the tensor, a smooth formula, changes by more than {:.0} % within a tenth of a smoothing length next to {} particles: the cloud does not resolve it, so it is treated as a jump there (line-harmonic means, one-sided gradients), but the error is not controlled (measured: a tanh layer of width 0.003 across an anisotropic box, e_p 1.3 at spacing 0.0125); refine until the change spans several spacings, or write it as a jump with step()",
+        100.0 * anisph::scheme::STEEP_CHANGE,
+        j.near
+    )
 }
 
 /// The report of an analysis that was made.

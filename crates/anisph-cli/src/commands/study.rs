@@ -187,6 +187,14 @@ fn run_rows<const D: usize>(
                 r.n, r.err_p, r.seconds
             ));
         })?;
+        let steep = results.iter().find_map(|r| {
+            (r.interfaces.as_ref())
+                .filter(|j| j.steep && j.near > 0)
+                .map(|j| (r.n, super::solve::steep_warning(j)))
+        });
+        if let Some((n, w)) = steep {
+            pb.suspend(|| eprintln!("warning: {tensor} {distribution}, n = {n}: {w}"));
+        }
         if monotone && summaries.cloud.is_none() {
             let title = format!("{distribution}, n = {}", levels[0]);
             summaries.cloud = Some(anisph::analysis::with_discretisation(

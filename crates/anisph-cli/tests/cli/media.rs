@@ -535,3 +535,25 @@ fn line_wells_on_a_graded_cloud_settle_and_an_unresolved_well_is_refused() {
         "{err}"
     );
 }
+
+/// A smooth tensor steeper than the cloud resolves (a tanh layer of width 0.003, spacing
+/// 0.0125) is warned about on stderr, with -q too; one the cloud resolves (width 0.03) is not.
+#[test]
+fn a_steep_smooth_tensor_is_warned_about() {
+    let case = |w: f64| {
+        let u = format!("((y-0.1)/{w})");
+        let k = format!("(5.5 + 4.5*tanh{u})");
+        format!(
+            "dimension = 2\n[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 0.3]\n[particles]\nn = 80\n[problem]\nsource = \"0\"\ndirichlet = \"y\"\ntensor = [[\"{k}\", \"0\"], [\"0\", \"0.1*{k}\"]]\n"
+        )
+    };
+    for (w, warned) in [(0.003, true), (0.03, false)] {
+        let (code, err) = solve_case(&format!("steep_{w}"), &case(w), None, &[]);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(
+            err.contains("warning: the tensor, a smooth formula, changes by more than 25 %"),
+            warned,
+            "width {w}: {err}"
+        );
+    }
+}

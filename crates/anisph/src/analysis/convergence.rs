@@ -12,7 +12,7 @@ use crate::linalg::{SolveInfo, SolverKind};
 use crate::operators::{GradientKind, SphOperators};
 use crate::problem::{Problem, SampledProblem};
 use crate::scheme::mfd::SeiboldParams;
-use crate::scheme::{SchemeContext, SchemeKind};
+use crate::scheme::{PairScreen, SchemeContext, SchemeKind};
 use crate::solve::{SolveOptions, Solved};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -163,9 +163,15 @@ fn discretise<const D: usize, T>(
     }
     let mut ctx = SchemeContext::new(&ops, &sampled.mobility)?;
     ctx.gradient = setup.gradient;
-    if setup.problem.mobility.is_discontinuous() {
+    let screen = if setup.problem.mobility.is_discontinuous() {
+        Some(PairScreen::Jumps)
+    } else {
+        ctx.has_steep_pairs().then_some(PairScreen::Steep)
+    };
+    if let Some(screen) = screen {
         let field = &setup.problem.mobility;
-        ctx = ctx.with_line_harmonic_mobility(|r| field.spherical_at(r).unwrap_or(f64::NAN))?;
+        ctx =
+            ctx.with_line_harmonic_mobility(|r| field.spherical_at(r).unwrap_or(f64::NAN), screen)?;
     }
     // Seibold needs the divergence of M; prepare ignores it for the other schemes
     let divergence = if setup.scheme == SchemeKind::Seibold {

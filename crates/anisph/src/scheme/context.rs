@@ -118,6 +118,19 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
             })
     }
 
+    /// True if the spherical mobility of some pair's ends differ by more than
+    /// [`STEEP_CHANGE`]: a smooth medium that may change faster than the particles resolve
+    /// (its pairs are then examined as a medium with jumps is, [`PairScreen::Steep`]).
+    pub fn has_steep_pairs(&self) -> bool {
+        let m = &self.spherical;
+        (0..self.ops.len()).into_par_iter().any(|i| {
+            self.ops.neighbours.row(i).iter().any(|&j| {
+                let (a, b) = (m[i], m[j as usize]);
+                (a - b).abs() > STEEP_CHANGE * a.max(b)
+            })
+        })
+    }
+
     /// For a medium whose mobility jumps (layers): replaces the two-point harmonic mean of
     /// each pair whose end values differ by more than 1 % with half the harmonic mean along the
     /// segment, $\tfrac12\big(\int_0^1 ds / m_S(r_I + s\,r_{JI})\big)^{-1}$, the series
@@ -145,7 +158,9 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
     pub fn with_line_harmonic_mobility(
         mut self,
         spherical_at: impl Fn(&[f64; D]) -> f64 + Sync,
+        screen: PairScreen,
     ) -> Result<Self> {
+        let examined = screen.relative_difference();
         let ops = self.ops;
         let x = &ops.cloud.positions;
         // where m_S is not positive: the first pair (i, j) in order, whatever the threads did
@@ -159,7 +174,7 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                     .map(|&j| {
                         let j = j as usize;
                         let (a, b) = (self.spherical[i], self.spherical[j]);
-                        if within_one_percent(a, b) {
+                        if (a - b).abs() <= examined * a.max(b) {
                             return (two_point_mobilities(a, b), false);
                         }
                         let at = |s: f64| -> f64 {
@@ -174,7 +189,9 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                             }
                             m
                         };
-                        let (resistance, inside) = line_resistance(&at);
+                        let length = crate::geometry::norm(&crate::geometry::sub(&x[j], &x[i]));
+                        let resolution = 0.1 * ops.cloud.pair_smoothing_length(i, j) / length;
+                        let (resistance, inside) = line_resistance(&at, resolution);
                         // a jump at an end (a particle on the interface) is one too
                         let jump = inside || differ(a, at(1e-12)) || differ(at(1.0 - 1e-12), b);
                         let harmonic = 1.0 / resistance;
@@ -192,7 +209,12 @@ impl<'a, const D: usize> SchemeContext<'a, D> {
                 ),
             ));
         }
-        self.interface_gradient = Some(InterfaceGradient::new(ops, self.gradient, &per_row));
+        self.interface_gradient = Some(InterfaceGradient::new(
+            ops,
+            self.gradient,
+            &per_row,
+            screen == PairScreen::Steep,
+        ));
         self.pair_spherical = Some(per_row.into_iter().flatten().map(|(m, _)| m).collect());
         Ok(self)
     }
@@ -231,6 +253,9 @@ pub struct InterfaceReport {
     pub one_sided: bool,
     /// Near particles whose one-sided fit was not well posed (they keep their full row).
     pub fallbacks: usize,
+    /// True for a smooth medium examined for steep stretches ([`PairScreen::Steep`]): its
+    /// "jumps" are changes of more than [`STEEP_CHANGE`] the cloud does not resolve.
+    pub steep: bool,
 }
 
 impl<const D: usize> InterfaceGradient<D> {
@@ -241,6 +266,7 @@ impl<const D: usize> InterfaceGradient<D> {
         ops: &SphOperators<'_, D>,
         kind: GradientKind,
         pairs: &[Vec<((f64, f64), bool)>],
+        steep: bool,
     ) -> Self {
         let keeps: Vec<Option<Vec<bool>>> = pairs
             .par_iter()
@@ -263,6 +289,7 @@ impl<const D: usize> InterfaceGradient<D> {
                 median_side_share: median,
                 one_sided: median >= MIN_SIDE_SHARE,
                 fallbacks: 0,
+                steep,
             },
         };
         if !g.report.one_sided {
@@ -294,6 +321,26 @@ impl<const D: usize> InterfaceGradient<D> {
     }
 }
 
+/// Which pairs [`SchemeContext::with_line_harmonic_mobility`] examines along their segment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PairScreen {
+    /// A medium with jumps (`step`, `sign`, regions, cell data): the pairs whose end values
+    /// differ by more than 1 %.
+    Jumps,
+    /// A smooth medium that changes by more than [`STEEP_CHANGE`] between neighbours
+    /// ([`SchemeContext::has_steep_pairs`]): the pairs whose end values differ by that much.
+    Steep,
+}
+
+impl PairScreen {
+    fn relative_difference(self) -> f64 {
+        match self {
+            PairScreen::Jumps => 0.01,
+            PairScreen::Steep => STEEP_CHANGE,
+        }
+    }
+}
+
 /// The deck's harmonic mean $m_I m_J / (m_I + m_J)$ of a pair and its first-moment mobility
 /// $m_I$ (see [`SchemeContext::pair_mobilities`]).
 #[inline]
@@ -313,18 +360,40 @@ fn within_one_percent(a: f64, b: f64) -> bool {
     (a - b).abs() <= 0.01 * a.max(b)
 }
 
-/// $\int_0^1 ds / m(s)$ for a piecewise smooth $m > 0$ with jumps, and whether a jump was
-/// found (a bisection that ends on a step of more than 1 %).
-fn line_resistance(m: &impl Fn(f64) -> f64) -> (f64, bool) {
+/// The relative change of the mobility across a stretch of a segment shorter than the
+/// resolution (a tenth of the pair's smoothing length, see [`line_resistance`]) beyond which
+/// a smooth but steep change counts as a jump: the particles cannot resolve the kink of p it
+/// makes (measured: a tanh from 1 to 10 of width 0.003 across a layered box, e_p 7.0 at
+/// Δx = 0.0125 straddled, docs/method.md §5.3).
+pub const STEEP_CHANGE: f64 = 0.25;
+
+/// Three-point Gauss–Legendre of $\int_{lo}^{hi} ds / m(s)$.
+fn gauss_resistance(m: &impl Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     const GAUSS: [(f64, f64); 3] = [
         (-0.774_596_669_241_483_4, 5.0 / 9.0),
         (0.0, 8.0 / 9.0),
         (0.774_596_669_241_483_4, 5.0 / 9.0),
     ];
-    let smooth = |lo: f64, hi: f64| -> f64 {
-        let (c, r) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-        GAUSS.iter().map(|(t, w)| w * r / m(c + r * t)).sum()
-    };
+    let (c, r) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+    GAUSS.iter().map(|(t, w)| w * r / m(c + r * t)).sum()
+}
+
+/// $\int_{lo}^{hi} ds / m(s)$ on intervals that halve towards `at` (from both sides), for a
+/// smooth $m$ whose steepest stretch is at `at`.
+fn graded_resistance(m: &impl Fn(f64) -> f64, lo: f64, hi: f64, at: f64) -> f64 {
+    let (mut total, mut left, mut right) = (0.0, lo, hi);
+    for _ in 0..24 {
+        let (l, r) = (0.5 * (left + at), 0.5 * (right + at));
+        total += gauss_resistance(m, left, l) + gauss_resistance(m, r, right);
+        (left, right) = (l, r);
+    }
+    total + gauss_resistance(m, left, right)
+}
+
+/// $\int_0^1 ds / m(s)$ for a piecewise smooth $m > 0$ with jumps, and whether a jump was
+/// found: a bisection that ends on a step of more than 1 %, or a change of more than
+/// [`STEEP_CHANGE`] across a stretch of `resolution` (a fraction of the segment) or less.
+fn line_resistance(m: &impl Fn(f64) -> f64, resolution: f64) -> (f64, bool) {
     let pieces = 8;
     let (mut total, mut jump) = (0.0, false);
     let mut previous_end = None;
@@ -336,21 +405,72 @@ fn line_resistance(m: &impl Fn(f64) -> f64) -> (f64, bool) {
         jump |= previous_end.is_some_and(|e| differ(e, ml));
         previous_end = Some(mh);
         if within_one_percent(ml, mh) {
-            total += smooth(lo, hi);
+            total += gauss_resistance(m, lo, hi);
             continue;
         }
-        // bisect for the jump (harmless on a steep smooth stretch: the pieces still cover it)
+        // bisect for the jump, or on a smooth stretch for where m is half-way
         let (mut a, mut b) = (lo, hi);
+        let mut steep = None;
         for _ in 0..40 {
+            if steep.is_none() && b - a <= resolution {
+                let (ma, mb) = (m(a), m(b));
+                steep = Some((ma - mb).abs() > STEEP_CHANGE * ma.max(mb));
+            }
             let c = 0.5 * (a + b);
-            if (m(c) - ml).abs() < (m(c) - mh).abs() {
+            let mc = m(c);
+            if (mc - ml).abs() < (mc - mh).abs() {
                 a = c;
             } else {
                 b = c;
             }
         }
-        jump |= differ(m(a), m(b));
-        total += smooth(lo, a) + smooth(b, hi);
+        let steep = steep == Some(true);
+        if differ(m(a), m(b)) {
+            jump = true;
+            total += gauss_resistance(m, lo, a) + gauss_resistance(m, b, hi);
+        } else {
+            jump |= steep;
+            total += graded_resistance(m, lo, hi, 0.5 * (a + b));
+        }
     }
     (total, jump)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::line_resistance;
+
+    /// $\int_0^1 ds / (A + B\tanh((s - c)/w))$ in closed form.
+    fn tanh_resistance(a: f64, b: f64, c: f64, w: f64) -> f64 {
+        let f = |s: f64| {
+            let u = (s - c) / w;
+            w * (a * u - b * (a * u.cosh() + b * u.sinh()).ln()) / (a * a - b * b)
+        };
+        f(1.0) - f(0.0)
+    }
+
+    #[test]
+    fn a_step_is_a_jump_and_its_series_resistance_is_exact() {
+        let m = |s: f64| if s < 0.3 { 1.0 } else { 10.0 };
+        let (r, jump) = line_resistance(&m, 0.1);
+        assert!(jump);
+        assert!((r - (0.3 + 0.07)).abs() < 1e-12, "{r}");
+        let (r, jump) = line_resistance(&|s: f64| 1.0 + s, 0.1);
+        assert!(!jump);
+        assert!((r - 2f64.ln()).abs() < 1e-6, "{r}");
+    }
+
+    /// A tanh from 1 to 10 of width 1e-3 (in units of the segment): a jump where the
+    /// resolution is coarser than it, smooth where finer, and integrated to 1e-6 either way.
+    #[test]
+    fn a_steep_smooth_stretch_is_a_jump_only_below_the_resolution() {
+        let (a, b, c, w) = (5.5, 4.5, 0.37, 1e-3);
+        let m = |s: f64| a + b * ((s - c) / w).tanh();
+        let exact = tanh_resistance(a, b, c, w);
+        for (resolution, steep) in [(0.1, true), (1e-2, true), (1e-4, false)] {
+            let (r, jump) = line_resistance(&m, resolution);
+            assert_eq!(jump, steep, "resolution {resolution}");
+            assert!((r - exact).abs() < 1e-6 * exact, "{r} vs {exact}");
+        }
+    }
 }

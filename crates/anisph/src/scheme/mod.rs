@@ -10,7 +10,7 @@
 //! deviatoric part $\mathrm{Div}\cdot M_D\cdot\mathrm{Grad}$ when $M$ is anisotropic.
 
 mod context;
-pub use context::{InterfaceGradient, InterfaceReport, MIN_SIDE_SHARE};
+pub use context::{InterfaceGradient, InterfaceReport, PairScreen, MIN_SIDE_SHARE, STEEP_CHANGE};
 pub mod mfd;
 pub mod sph;
 

@@ -44,10 +44,18 @@ impl Parsing<'_> {
     }
 }
 
-/// `[output] vtu` and `compress`: the `.vtu`'s format, or none.
+/// `[output] vtu`, `compress` and `float`: the `.vtu`'s format, or none.
 pub(super) fn vtu_format(at: &Parsing, o: &OutputSpec) -> Result<Option<VtuFormat>> {
     let encoding = match &o.vtu {
-        VtuSpec::Written(false) => return Ok(None),
+        VtuSpec::Written(false) => {
+            return match (o.compress, &o.float) {
+                (Some(_), _) => {
+                    Err(at.error("output.compress", "no .vtu is written (vtu = false)"))
+                }
+                (_, Some(_)) => Err(at.error("output.float", "no .vtu is written (vtu = false)")),
+                _ => Ok(None),
+            };
+        }
         VtuSpec::Written(true) => Encoding::default(),
         VtuSpec::Encoding(name) => Encoding::from_name(name).ok_or_else(|| {
             let names = Encoding::NAMES.join("\", \"");
@@ -63,9 +71,20 @@ pub(super) fn vtu_format(at: &Parsing, o: &OutputSpec) -> Result<Option<VtuForma
             "ASCII is not compressed: give vtu = \"binary\" or \"base64\"",
         ));
     }
+    let float32 = match o.float.as_deref() {
+        None | Some("float64") => false,
+        Some("float32") => true,
+        Some(other) => {
+            return Err(at.error(
+                "output.float",
+                format!("`{other}` is not a real type of the .vtu: \"float64\" or \"float32\""),
+            ))
+        }
+    };
     Ok(Some(VtuFormat {
         encoding,
         compress: o.compress.unwrap_or(encoding != Encoding::Ascii),
+        float32,
     }))
 }
 

@@ -242,6 +242,7 @@ pub(super) struct OutputSpec {
     #[serde(default)]
     pub(super) vtu: VtuSpec,
     pub(super) compress: Option<bool>,
+    pub(super) float: Option<String>,
     pub(super) csv: Option<bool>,
     #[serde(default)]
     pub(super) matrix: bool,

@@ -3,7 +3,8 @@
 //! Written ([`write_vtu_to`]) in one of three encodings ([`Encoding`]): appended raw binary
 //! (the default: the arrays' bytes after the XML, `header_type="UInt64"`), base64 inline, or
 //! ASCII; binary arrays zlib-compressed by default in VTK's blocked layout (blocks compressed
-//! in parallel, or stored where they do not compress). Points and real fields are `Float64`;
+//! in parallel, or stored where they do not compress). Points and real fields are `Float64`,
+//! or `Float32` on request ([`VtuFormat::float32`]);
 //! integer fields take the narrowest of `UInt8`, `Int32`, `Int64` that holds their values.
 //! Opens in ParaView and VisIt; read back by meshio and VTK's own reader in CI, and by [`Vtu`]
 //! (what anisph writes and what meshio and VTK write) for point files.
@@ -52,6 +53,9 @@ pub struct VtuFormat {
     pub encoding: Encoding,
     /// zlib-compress the arrays (binary and base64 only; ASCII is never compressed).
     pub compress: bool,
+    /// Points and real fields as `Float32` (rounded to nearest), not `Float64`: about half the
+    /// file, seven significant digits.
+    pub float32: bool,
 }
 
 impl Default for VtuFormat {
@@ -59,6 +63,7 @@ impl Default for VtuFormat {
         Self {
             encoding: Encoding::Binary,
             compress: true,
+            float32: false,
         }
     }
 }
@@ -73,6 +78,7 @@ enum Ty {
     U8,
     I32,
     I64,
+    F32,
     F64,
 }
 
@@ -82,6 +88,7 @@ impl Ty {
             Ty::U8 => "UInt8",
             Ty::I32 => "Int32",
             Ty::I64 => "Int64",
+            Ty::F32 => "Float32",
             Ty::F64 => "Float64",
         }
     }
@@ -89,7 +96,7 @@ impl Ty {
     fn size(self) -> usize {
         match self {
             Ty::U8 => 1,
-            Ty::I32 => 4,
+            Ty::I32 | Ty::F32 => 4,
             Ty::I64 | Ty::F64 => 8,
         }
     }
@@ -112,6 +119,7 @@ impl Ty {
             Ty::U8 => out[0] = v as u8,
             Ty::I32 => out.copy_from_slice(&(v as i32).to_le_bytes()),
             Ty::I64 => out.copy_from_slice(&(v as i64).to_le_bytes()),
+            Ty::F32 => out.copy_from_slice(&(v as f32).to_le_bytes()),
             Ty::F64 => out.copy_from_slice(&v.to_le_bytes()),
         }
     }
@@ -256,8 +264,9 @@ fn deflate(bytes: &[u8], level: flate2::Compression) -> Vec<u8> {
     e.finish().expect("writing to a Vec does not fail")
 }
 
-/// The arrays of `data`, in the order they are written: point data, points, cells.
-fn arrays(data: &PointData) -> (Vec<Array<'_>>, Array<'_>, [Array<'_>; 3]) {
+/// The arrays of `data`, in the order they are written: point data, points, cells; reals as
+/// `real` (`Float64` or `Float32`).
+fn arrays(data: &PointData, real: Ty) -> (Vec<Array<'_>>, Array<'_>, [Array<'_>; 3]) {
     let n = data.points.len();
     let fields = data
         .fields
@@ -268,7 +277,7 @@ fn arrays(data: &PointData) -> (Vec<Array<'_>>, Array<'_>, [Array<'_>; 3]) {
             ty: if f.integer {
                 Ty::integer_for(f.values.iter().map(|&v| v as i64))
             } else {
-                Ty::F64
+                real
             },
             values: Values::Field(&f.values),
         })
@@ -276,7 +285,7 @@ fn arrays(data: &PointData) -> (Vec<Array<'_>>, Array<'_>, [Array<'_>; 3]) {
     let points = Array {
         name: String::new(),
         components: 3,
-        ty: Ty::F64,
+        ty: real,
         values: Values::Points(&data.points),
     };
     let index = if n < i32::MAX as usize {
@@ -305,7 +314,8 @@ fn arrays(data: &PointData) -> (Vec<Array<'_>>, Array<'_>, [Array<'_>; 3]) {
 /// What `w` returns.
 pub fn write_vtu_to(w: &mut dyn Write, data: &PointData, format: VtuFormat) -> std::io::Result<()> {
     let n = data.points.len();
-    let (fields, points, cells) = arrays(data);
+    let real = if format.float32 { Ty::F32 } else { Ty::F64 };
+    let (fields, points, cells) = arrays(data, real);
     let compress = format.compress && format.encoding != Encoding::Ascii;
     let all: Vec<&Array> = fields.iter().chain([&points]).chain(&cells).collect();
     // binary blocks first: the appended layout needs their sizes for the offsets
@@ -434,6 +444,8 @@ fn write_ascii(w: &mut dyn Write, a: &Array, indent: &str) -> std::io::Result<()
             let v = a.values.get(i);
             if a.ty == Ty::F64 {
                 write!(w, "{v:e} ")?;
+            } else if a.ty == Ty::F32 {
+                write!(w, "{:e} ", v as f32)?;
             } else {
                 write!(w, "{} ", v as i64)?;
             }

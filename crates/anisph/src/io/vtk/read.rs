@@ -515,7 +515,7 @@ impl<'a> Vtu<'a> {
             message: m,
         };
         let values = match &d.storage {
-            Storage::Ascii(text) => ascii(text).map_err(at)?,
+            Storage::Ascii(text) => ascii(text, d.scalar).map_err(at)?,
             Storage::Base64(text) => {
                 let bytes = base64_segments(text.as_bytes()).map_err(at)?;
                 self.binary(&bytes, d.scalar, expected).map_err(at)?
@@ -794,13 +794,15 @@ fn rfind(hay: &[u8], needle: &[u8]) -> Option<usize> {
     hay.windows(needle.len()).rposition(|w| w == needle)
 }
 
-/// Whitespace-separated numbers.
-fn ascii(text: &str) -> std::result::Result<Vec<f64>, String> {
+/// Whitespace-separated numbers; a `Float32` array's as the `f32` they denote (as VTK reads
+/// them), so that its text and binary forms read the same.
+fn ascii(text: &str, scalar: Scalar) -> std::result::Result<Vec<f64>, String> {
+    let number = |t: &str| match scalar {
+        Scalar::F32 => t.parse::<f32>().map(f64::from).ok(),
+        _ => t.parse::<f64>().ok(),
+    };
     text.split_ascii_whitespace()
-        .map(|t| {
-            t.parse::<f64>()
-                .map_err(|_| format!("`{t}` is not a number"))
-        })
+        .map(|t| number(t).ok_or_else(|| format!("`{t}` is not a number")))
         .collect()
 }
 

@@ -5,7 +5,11 @@ fn formats() -> Vec<VtuFormat> {
     let mut v = Vec::new();
     for encoding in [Encoding::Binary, Encoding::Base64, Encoding::Ascii] {
         for compress in [false, true] {
-            v.push(VtuFormat { encoding, compress });
+            v.push(VtuFormat {
+                encoding,
+                compress,
+                float32: false,
+            });
         }
     }
     v
@@ -54,6 +58,43 @@ fn every_encoding_reads_back_to_the_last_bit() {
     }
 }
 
+/// `float32`: points and real fields read back as the `f32` nearest each value (every
+/// encoding), integers exact; the binary file holds about half the bytes of the `Float64` one.
+#[test]
+fn float32_reads_back_as_the_nearest_f32() {
+    let d = sample(5000);
+    let single = |v: &[f64]| -> Vec<f64> { v.iter().map(|&x| f64::from(x as f32)).collect() };
+    for format in formats() {
+        let format = VtuFormat {
+            float32: true,
+            ..format
+        };
+        let bytes = to_vtu(&d, format);
+        let vtu = Vtu::parse(&bytes, "a.vtu").unwrap();
+        let flat: Vec<f64> = d.points.iter().flatten().copied().collect();
+        assert_eq!(vtu.points().unwrap(), single(&flat), "{format:?}");
+        for f in &d.fields {
+            let a = vtu.point_data(&f.name).unwrap().unwrap();
+            let expected = if f.integer {
+                f.values.clone()
+            } else {
+                single(&f.values)
+            };
+            assert_eq!(a.values, expected, "{format:?} {}", f.name);
+        }
+    }
+    let size = |float32| {
+        let format = VtuFormat {
+            compress: false,
+            float32,
+            ..VtuFormat::default()
+        };
+        to_vtu(&d, format).len() as f64
+    };
+    let ratio = size(true) / size(false);
+    assert!(ratio < 0.65, "Float32 file {ratio} of the Float64 one");
+}
+
 #[test]
 fn integers_take_the_narrowest_type_and_binary_is_smaller() {
     let d = sample(1000);
@@ -70,6 +111,7 @@ fn integers_take_the_narrowest_type_and_binary_is_smaller() {
         VtuFormat {
             encoding: Encoding::Ascii,
             compress: false,
+            float32: false,
         },
     )
     .len();
@@ -78,6 +120,7 @@ fn integers_take_the_narrowest_type_and_binary_is_smaller() {
         VtuFormat {
             encoding: Encoding::Binary,
             compress: false,
+            float32: false,
         },
     )
     .len();
@@ -170,6 +213,7 @@ fn truncated_and_corrupt_binary_files_are_errors_naming_the_array() {
         VtuFormat {
             encoding: Encoding::Binary,
             compress: true,
+            float32: false,
         },
     );
     let middle = bytes.len() / 2;
@@ -191,6 +235,7 @@ fn refusals_name_what_is_wrong() {
         VtuFormat {
             encoding: Encoding::Ascii,
             compress: false,
+            float32: false,
         },
     ))
     .unwrap();
