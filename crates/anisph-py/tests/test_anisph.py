@@ -237,3 +237,39 @@ def test_the_tutorial_runs_as_written(tmp_path, monkeypatch):
     scope: dict = {}
     for block in blocks:
         exec(compile(block, "docs/python.md", "exec"), scope)
+
+
+def test_wells_and_grid_media_equal_the_cli(tmp_path):
+    """The quarter five-spot from its case file, and a well in the shipped grid medium given
+    as keywords: the well pressure, the outflow per part and the balance equal the CLI's."""
+    out = tmp_path / "five_spot.json"
+    cli("solve", "cases/five_spot_2d.toml", "--n", "80", "--no-output", "--no-monotone", "--json", str(out), "-q")
+    level = json.loads(out.read_text())["level"]
+    r = anisph.Case.from_toml(ROOT / "cases" / "five_spot_2d.toml").solve(n=80)
+    assert [w["name"] for w in r.wells] == ["injector"]
+    assert r.wells[0]["pressure"] == pytest.approx(level["wells"][0]["pressure"], rel=1e-12)
+    assert set(r.boundary_flow) == {"sides", "producer"}
+    flow = {part["name"]: part["outflow"] for part in level["boundary_flow"]}
+    assert r.boundary_flow["producer"] == pytest.approx(flow["producer"], rel=1e-9)
+    assert r.balance == pytest.approx(level["balance"]["relative"], rel=1e-9)
+    assert 0 < r.balance < 0.1
+
+    grid = ROOT / "cases" / "media" / "five_spot_perm.npy"
+    well = {"name": "w", "at": [0.5, 0.5], "rate": 1.0, "radius": 0.05}
+    problem = anisph.Problem(tensor={"grid": grid}, dirichlet=0, wells=[well])
+    r = anisph.discretise(anisph.lattice(40), problem).solve()
+    case = tmp_path / "well.toml"
+    case.write_text(
+        "dimension = 2\n[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[particles]\nn = 40\n"
+        f'[problem]\nsource = "0"\ndirichlet = "0"\ntensor = {{ grid = {json.dumps(str(grid))} }}\n'
+        '[[problem.well]]\nname = "w"\nat = [0.5, 0.5]\nrate = 1.0\nradius = 0.05\n'
+    )
+    out = tmp_path / "well.json"
+    cli("solve", str(case), "--no-output", "--no-monotone", "--json", str(out), "-q")
+    level = json.loads(out.read_text())["level"]
+    assert r.wells[0]["pressure"] == pytest.approx(level["wells"][0]["pressure"], rel=1e-12)
+    assert r.wells[0]["pressure"] > 0 and r.wells[0]["particles"] == level["wells"][0]["particles"]
+    with pytest.raises(anisph.InputError, match="wells"):
+        anisph.Problem(tensor=1.0, wells=well)._tables(2, lambda: np.zeros((1, 2)))
+    with pytest.raises(anisph.InputError, match="radius|well"):
+        anisph.discretise(anisph.lattice(20), anisph.Problem(tensor=1.0, wells=[{"at": [0.5, 0.5], "rate": 1.0}])).solve()

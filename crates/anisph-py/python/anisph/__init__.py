@@ -373,10 +373,15 @@ class Problem:
     tensor: M as a number or formula (M = m I), a D x D list of numbers or formulas in x, y,
     z, a table ``{"eigenvalues": [...], "angle": degrees}``, a callable of the (N, D) points
     returning (N, D, D) tensors or (N,) scalars (called once, vectorised), or such an array.
-    exact: the exact solution as a formula (the source, the Dirichlet data and the errors
-    follow; needs the tensor as formulas). source, dirichlet: a number, a formula, a callable
-    of the points or an (N,) array (defaults 0). boundary: the case file's ``[boundary]``
-    table, e.g. ``{"right": "neumann", "hole": {"robin": {"alpha": 1, "beta": 1}}}``.
+    A tensor read from cell data is the case file's table, e.g. ``{"grid": "perm.npy"}`` or
+    ``{"grid": path, "sample": "linear"}`` (a relative path is taken from the working
+    directory). exact: the exact solution as a formula (the source, the Dirichlet data and the
+    errors follow; needs the tensor as formulas). source, dirichlet: a number, a formula, a
+    callable of the points or an (N,) array (defaults 0). boundary: the case file's
+    ``[boundary]`` table, e.g. ``{"right": "neumann", "hole": {"robin": {"alpha": 1, "beta":
+    1}}}``. wells: the case file's ``[[problem.well]]`` tables, e.g. ``[{"name": "injector",
+    "at": [0, 0], "rate": 1.0, "radius": 0.05}]`` (``from``/``to`` for a line well in 3D);
+    ``Result.wells`` reports their pressures.
     """
 
     tensor: Any
@@ -384,6 +389,7 @@ class Problem:
     source: Field | None = None
     dirichlet: Field | None = None
     boundary: Mapping[str, Any] = field(default_factory=dict)
+    wells: Sequence[Mapping[str, Any]] = ()
 
     def _tables(self, dim: int, points: Callable[[], np.ndarray]) -> tuple[dict, dict]:
         """The `[problem]` and `[boundary]` tables and the per-particle values."""
@@ -399,6 +405,11 @@ class Problem:
             problem["tensor"] = [[tensor if r == c else 0 for c in range(dim)] for r in range(dim)]
         elif isinstance(tensor, np.ndarray):
             problem["tensor"] = _float_array(tensor, "tensor", (dim, dim)).tolist()
+        elif isinstance(tensor, Mapping) and "grid" in tensor:
+            grid = tensor["grid"]
+            if not isinstance(grid, (str, os.PathLike)):
+                raise InputError(f"`tensor`: grid must be a path, not {type(grid).__name__}")
+            problem["tensor"] = {**tensor, "grid": os.path.abspath(os.fspath(grid))}
         else:
             problem["tensor"] = tensor
         if self.exact is not None:
@@ -416,6 +427,10 @@ class Problem:
                 problem[name] = "0"  # the values replace it
         if self.exact is None and "source" not in problem:
             problem["source"] = "0"
+        if isinstance(self.wells, Mapping) or not all(isinstance(w, Mapping) for w in self.wells):
+            raise InputError("`wells`: expected a list of tables, e.g. [{\"at\": [0, 0], \"rate\": 1, \"radius\": 0.05}]")
+        if self.wells:
+            problem["well"] = [dict(w) for w in self.wells]
         return {"problem": problem, "boundary": dict(self.boundary)}, values
 
 
@@ -543,6 +558,22 @@ class Result:
     def errors(self) -> dict[str, float]:
         """Relative L2 and max errors of p and u (NaN without an exact solution)."""
         return {k: _number(self.level[f"err_{k}"]) for k in ("p", "u", "p_max", "u_max")}
+
+    @property
+    def wells(self) -> list[dict[str, Any]]:
+        """Each well's ``name``, ``rate``, ``pressure`` (weighted mean over its particles) and
+        ``particles``, as ``anisph solve`` prints them."""
+        return [dict(w) for w in self.level["wells"]]
+
+    @property
+    def boundary_flow(self) -> dict[str, float]:
+        """The outflow (the integral of u.n) through each named boundary part."""
+        return {p["name"]: p["outflow"] for p in self.level["boundary_flow"]}
+
+    @property
+    def balance(self) -> float:
+        """|sources - outflow| / the flow's size: the discrete mass balance."""
+        return self.level["balance"]["relative"]
 
     @property
     def timings(self) -> dict[str, float]:

@@ -162,6 +162,16 @@ impl<const D: usize> TensorField<D> {
         }
     }
 
+    /// True if the field is known between particles ([`TensorField::spherical_at`] is
+    /// `Some`): everything but per-particle values.
+    pub fn is_defined_everywhere(&self) -> bool {
+        match self {
+            TensorField::Values(_) => false,
+            TensorField::Lognormal { base, .. } => base.is_defined_everywhere(),
+            _ => true,
+        }
+    }
+
     /// The spherical part $\operatorname{tr} M(r)/D$ at any point, where the field can be
     /// evaluated off the particles (`None` for per-particle values).
     pub fn spherical_at(&self, r: &Point<D>) -> Option<f64> {
