@@ -166,8 +166,7 @@ fn discretise<const D: usize, T>(
     let screen = if setup.problem.mobility.is_discontinuous() {
         Some(PairScreen::Jumps)
     } else {
-        // per-particle values are not known between the particles: nothing to examine
-        let examinable = setup.problem.mobility.is_defined_everywhere();
+        let examinable = setup.problem.mobility.is_formula();
         (examinable && ctx.has_steep_pairs()).then_some(PairScreen::Steep)
     };
     if let Some(screen) = screen {

@@ -162,14 +162,12 @@ impl<const D: usize> TensorField<D> {
         }
     }
 
-    /// True if the field is known between particles ([`TensorField::spherical_at`] is
-    /// `Some`): everything but per-particle values.
-    pub fn is_defined_everywhere(&self) -> bool {
-        match self {
-            TensorField::Values(_) => false,
-            TensorField::Lognormal { base, .. } => base.is_defined_everywhere(),
-            _ => true,
-        }
+    /// True for entry formulas: the smooth fields examined for steep stretches between the
+    /// particles. Per-particle values are not known there, and a lognormal field costs its
+    /// modes at every evaluation (examining `cases/lognormal_2d.toml` took minutes where the
+    /// solve takes 0.7 s) and varies on its correlation length, which its case sets.
+    pub fn is_formula(&self) -> bool {
+        matches!(self, TensorField::Formula(_))
     }
 
     /// The spherical part $\operatorname{tr} M(r)/D$ at any point, where the field can be
