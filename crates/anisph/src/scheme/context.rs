@@ -361,7 +361,7 @@ fn within_one_percent(a: f64, b: f64) -> bool {
 }
 
 /// The relative change of the mobility across a stretch of a segment shorter than the
-/// resolution (a tenth of the pair's smoothing length, see [`line_resistance`]) beyond which
+/// resolution (a tenth of the pair's smoothing length) beyond which
 /// a smooth but steep change counts as a jump: the particles cannot resolve the kink of p it
 /// makes (measured: a tanh from 1 to 10 of width 0.003 across a layered box, e_p 7.0 at
 /// Δx = 0.0125 straddled, docs/method.md §5.3).
