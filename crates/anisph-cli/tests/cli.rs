@@ -753,17 +753,13 @@ fn an_lu_that_would_not_fit_is_refused_before_it_is_allocated() {
     let case = d.join("case.toml");
     std::fs::write(&case, GOOD).unwrap();
     let case = case.to_str().unwrap();
-    let out = anisph(&[
-        "--memory",
-        "0.003",
-        "solve",
-        case,
-        "--n",
-        "20",
-        "--no-output",
-        "--solver",
-        "direct",
-    ]);
+    // the case at n = 20 with 3 MB counted as available
+    let capped = |extra: &[&str]| {
+        let mut args = vec!["--memory", "0.003", "solve", case, "--n", "20"];
+        args.extend_from_slice(extra);
+        anisph(&args)
+    };
+    let out = capped(&["--no-output", "--solver", "direct"]);
     assert_eq!(out.status.code(), Some(1), "{out:?}");
     let err = String::from_utf8_lossy(&out.stderr);
     for part in [
@@ -776,18 +772,7 @@ fn an_lu_that_would_not_fit_is_refused_before_it_is_allocated() {
     }
     // the main solve iterative, the analysis of a small system by LU: not analysed, exit 0
     let dir = d.join("out");
-    let out = anisph(&[
-        "--memory",
-        "0.003",
-        "solve",
-        case,
-        "--n",
-        "20",
-        "--solver",
-        "gmres+amg",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let out = capped(&["--solver", "gmres+amg", "--out", dir.to_str().unwrap()]);
     assert_ok(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(

@@ -50,6 +50,12 @@ pub(crate) fn available_bytes() -> Option<u64> {
     }
 }
 
+/// The bytes available ([`available_bytes`]) where `needed` exceeds them: the one test of the
+/// run's and a sparse LU's memory checks.
+pub(crate) fn short_of(needed: f64) -> Option<u64> {
+    available_bytes().filter(|&available| needed > available as f64)
+}
+
 /// `bytes` for a message: `3.2 GB`, or `41 MB` below 1 GB.
 pub(crate) fn describe_bytes(bytes: f64) -> String {
     if bytes >= 1e9 {

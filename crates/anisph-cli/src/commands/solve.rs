@@ -276,7 +276,7 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         let text = serde_json::to_string_pretty(&report).context("serialising the results")?;
         anisph::io::write_atomic(path, text.as_bytes())?;
     }
-    if let Some(j) = r.interfaces.as_ref().filter(|j| j.steep && j.near > 0) {
+    if let Some(j) = (r.interfaces.as_ref()).filter(|j| j.has_unresolved_steep_stretches()) {
         eprintln!("warning: {}", steep_warning(j));
     }
     if args.quiet {

@@ -189,7 +189,7 @@ fn run_rows<const D: usize>(
         })?;
         let steep = results.iter().find_map(|r| {
             (r.interfaces.as_ref())
-                .filter(|j| j.steep && j.near > 0)
+                .filter(|j| j.has_unresolved_steep_stretches())
                 .map(|j| (r.n, super::solve::steep_warning(j)))
         });
         if let Some((n, w)) = steep {

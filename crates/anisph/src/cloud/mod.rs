@@ -30,13 +30,13 @@ pub fn estimated_bytes<const D: usize>(particles: usize, kappa: f64) -> f64 {
 /// [`crate::Error::InsufficientMemory`] with both numbers.
 pub fn check_memory<const D: usize>(particles: usize, kappa: f64) -> crate::Result<()> {
     let needed = estimated_bytes::<D>(particles, kappa);
-    match crate::memory::available_bytes() {
-        Some(available) if needed > available as f64 => Err(crate::Error::InsufficientMemory {
+    match crate::memory::short_of(needed) {
+        Some(available) => Err(crate::Error::InsufficientMemory {
             particles,
             needed: needed / 1e9,
             available: available as f64 / 1e9,
         }),
-        _ => Ok(()),
+        None => Ok(()),
     }
 }
 

@@ -33,8 +33,8 @@ pub fn estimated_lu_bytes(a: &CsrMatrix) -> f64 {
 /// an LU too large for the machine is killed by the system with no message.
 fn check_lu_memory(a: &CsrMatrix) -> Result<()> {
     let needed = estimated_lu_bytes(a);
-    match crate::memory::available_bytes() {
-        Some(available) if needed > available as f64 => Err(fail(format!(
+    match crate::memory::short_of(needed) {
+        Some(available) => Err(fail(format!(
             "the LU of {} unknowns ({} non-zeros) would need about {} for its factors \
              (estimated from measured factorisations), but {} are available: use an \
              iterative solver, or pass --no-memory-check to try anyway",
@@ -43,7 +43,7 @@ fn check_lu_memory(a: &CsrMatrix) -> Result<()> {
             crate::memory::describe_bytes(needed),
             crate::memory::describe_bytes(available as f64)
         ))),
-        _ => Ok(()),
+        None => Ok(()),
     }
 }
 

@@ -164,8 +164,8 @@ impl<const D: usize> TensorField<D> {
 
     /// True for entry formulas: the smooth fields examined for steep stretches between the
     /// particles. Per-particle values are not known there, and a lognormal field costs its
-    /// modes at every evaluation (examining `cases/lognormal_2d.toml` took minutes where the
-    /// solve takes 0.7 s) and varies on its correlation length, which its case sets.
+    /// modes at every evaluation (`cases/lognormal_2d.toml` examined was still running after 2
+    /// minutes; its solve takes 0.2–0.7 s) and varies on its correlation length, which its case sets.
     pub fn is_formula(&self) -> bool {
         matches!(self, TensorField::Formula(_))
     }

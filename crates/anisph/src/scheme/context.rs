@@ -258,6 +258,14 @@ pub struct InterfaceReport {
     pub steep: bool,
 }
 
+impl InterfaceReport {
+    /// True if a smooth medium has stretches steeper than the cloud resolves: its answer's
+    /// error is not controlled there (the CLI warns).
+    pub fn has_unresolved_steep_stretches(&self) -> bool {
+        self.steep && self.near > 0
+    }
+}
+
 impl<const D: usize> InterfaceGradient<D> {
     /// The rows of `kind` for the particles with a pair flagged in `pairs` (per row, per
     /// neighbour: whether the pair crosses a jump), if the median side share reaches
@@ -335,11 +343,15 @@ pub enum PairScreen {
 impl PairScreen {
     fn relative_difference(self) -> f64 {
         match self {
-            PairScreen::Jumps => 0.01,
+            PairScreen::Jumps => JUMP_STEP,
             PairScreen::Steep => STEEP_CHANGE,
         }
     }
 }
+
+/// The relative step of the mobility that a pair's ends or a bisection's last interval must
+/// exceed to count as a (possible) jump.
+const JUMP_STEP: f64 = 0.01;
 
 /// The deck's harmonic mean $m_I m_J / (m_I + m_J)$ of a pair and its first-moment mobility
 /// $m_I$ (see [`SchemeContext::pair_mobilities`]).
@@ -351,13 +363,13 @@ fn two_point_mobilities(a: f64, b: f64) -> (f64, f64) {
 /// True if two mobilities differ by more than 1 %: a pair that may cross a jump, and a
 /// bisection that ended on a step.
 fn differ(a: f64, b: f64) -> bool {
-    (a - b).abs() > 0.01 * a.max(b)
+    (a - b).abs() > JUMP_STEP * a.max(b)
 }
 
 /// True if two mobilities are within 1 % of each other (false for NaN, so that a value that
 /// is not a number goes on to the segment's checks).
 fn within_one_percent(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 0.01 * a.max(b)
+    (a - b).abs() <= JUMP_STEP * a.max(b)
 }
 
 /// The relative change of the mobility across a stretch of a segment shorter than the
@@ -424,12 +436,12 @@ fn line_resistance(m: &impl Fn(f64) -> f64, resolution: f64) -> (f64, bool) {
                 b = c;
             }
         }
-        let steep = steep == Some(true);
         if differ(m(a), m(b)) {
             jump = true;
             total += gauss_resistance(m, lo, a) + gauss_resistance(m, b, hi);
         } else {
-            jump |= steep;
+            // a smooth stretch: Gauss on its two halves would miss a steep one's shape
+            jump |= steep == Some(true);
             total += graded_resistance(m, lo, hi, 0.5 * (a + b));
         }
     }
