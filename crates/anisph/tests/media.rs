@@ -530,6 +530,21 @@ const REFINED: &str = "1 - 0.75*exp(-((x-0.3)^2 + (y-0.3)^2)/0.04)";
 /// A bump of width 0.1 at the refined spot on a bilinear background.
 const BUMP: &str = "exp(-((x-0.3)^2 + (y-0.3)^2)/0.01) + x*y";
 
+/// The study's finest graded level has at most the error of `uniform` at n = 160 with at most
+/// half its particles.
+fn beats_with_half_the_particles(graded: &StudyRow, uniform: &Setup<2>) {
+    let (fine, _) = run_level(uniform, 160).unwrap();
+    let g = graded.levels.last().unwrap();
+    assert!(
+        g.err_p <= fine.err_p && 2 * g.particles <= fine.particles,
+        "graded {} particles e_p {:.3e}, uniform {} particles e_p {:.3e}",
+        g.particles,
+        g.err_p,
+        fine.particles,
+        fine.err_p
+    );
+}
+
 fn graded(setup: Setup<2>) -> Setup<2> {
     let expr = anisph::problem::expr::Expr::parse(REFINED)
         .unwrap()
@@ -555,16 +570,33 @@ fn a_graded_cloud_is_second_order_and_reaches_the_uniform_error_with_half_the_pa
     ));
     let (ap, au, r) = orders(&refined, &[24, 48, 96]);
     assert!(ap >= 1.7 && au >= 1.5, "graded alpha_p {ap}, alpha_u {au}");
-    let (fine, _) = run_level(&uniform, 160).unwrap();
-    let g = &r.levels[2];
-    assert!(
-        g.err_p <= fine.err_p && 2 * g.particles <= fine.particles,
-        "graded {} particles e_p {:.3e}, uniform {} particles e_p {:.3e}",
-        g.particles,
-        g.err_p,
-        fine.particles,
-        fine.err_p
+    beats_with_half_the_particles(&r, &uniform);
+}
+
+/// The same in a shaped domain (`cases/graded_plate_2d.toml`: the square less a hole with a
+/// Neumann face, refined 4:1 at the bump beside the hole). Measured: alpha_p 1.73, alpha_u
+/// 1.87; at n = 96, 11 580 particles, e_p 1.02e-3, against 2.38e-3 on the uniform cloud at
+/// n = 160 (24 187 particles) and 1.70e-3 at n = 192 (34 721).
+#[test]
+fn a_graded_cloud_in_a_shaped_domain_is_second_order_beside_a_curved_flux_face() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../cases/graded_plate_2d.toml"
     );
+    let text = std::fs::read_to_string(path).unwrap();
+    let refined = Case::from_toml(&text, path).unwrap().setup::<2>().unwrap();
+    let (ap, au, r) = orders(&refined, &[24, 48, 96]);
+    assert!(ap >= 1.7 && au >= 1.5, "graded alpha_p {ap}, alpha_u {au}");
+    let uniform_text: String = text
+        .lines()
+        .filter(|l| !l.starts_with("spacing") && !l.starts_with("seed"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let uniform = Case::from_toml(&uniform_text, path)
+        .unwrap()
+        .setup::<2>()
+        .unwrap();
+    beats_with_half_the_particles(&r, &uniform);
 }
 
 /// The pair rule reduces to today's scheme: a lattice given per-particle smoothing lengths that

@@ -43,6 +43,13 @@ gradient = "quadratic"
     )
 }
 
+/// The largest |a_i - b_i|.
+fn max_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
+}
+
 /// The pressure column of a solve's CSV.
 fn pressure(csv: &std::path::Path) -> Vec<f64> {
     xyp(&std::fs::read_to_string(csv).unwrap())
@@ -102,10 +109,7 @@ fn a_grid_written_from_a_formula_solves_as_the_formula_and_npy_equals_vti() {
     let p = |name: &str| pressure(&d.join("out").join(format!("{name}.csv")));
     let (formula, npy, vti) = (p("formula"), p("perm_npy"), p("perm_vti"));
     let scale = formula.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-    let diff = formula
-        .iter()
-        .zip(&npy)
-        .fold(0.0_f64, |a, (x, y)| a.max((x - y).abs()));
+    let diff = max_difference(&formula, &npy);
     assert!(
         diff <= 1e-12 * scale,
         "grid against formula: {diff:e} of {scale:e}"
@@ -126,6 +130,85 @@ fn a_grid_written_from_a_formula_solves_as_the_formula_and_npy_equals_vti() {
         .iter()
         .zip(&npy)
         .any(|(x, y)| (x - y).abs() > 1e-3 * scale));
+}
+
+/// A 4 x 4 grid of diagonal cells (k, k/10) with an orientation grid turning the left half
+/// by 30° and the right half by -45° solves as the formula of the same turned tensors (to
+/// 1e-12), and the summary says so; without the orientation the answer differs.
+#[test]
+fn an_orientation_grid_turns_each_cell_as_the_formula_does() {
+    let d = scratch("grid-orientation");
+    let angle = |ix: usize| if ix < 2 { 30.0f64 } else { -45.0 };
+    let factor = |ix: usize, iy: usize| 1.0 + 9.0 * f64::from(ix >= 2) + 3.0 * f64::from(iy >= 1);
+    let (mut perm, mut turn) = (Vec::new(), Vec::new());
+    // a .npy's axes are x, y (C order: y fastest), then the values of a cell
+    for ix in 0..4 {
+        for iy in 0..4 {
+            perm.extend([factor(ix, iy), 0.1 * factor(ix, iy)]);
+            turn.push(angle(ix));
+        }
+    }
+    std::fs::write(d.join("k.npy"), npy(&[4, 4, 2], &perm)).unwrap();
+    std::fs::write(d.join("turn.npy"), npy(&[4, 4], &turn)).unwrap();
+    // the turned tensor R diag(1, 0.1) R^T of each half, entry by entry
+    let entry = |theta: f64, (r, c): (usize, usize)| {
+        let (s, co) = theta.to_radians().sin_cos();
+        let (e, l) = ([co, s], [-s, co]);
+        e[r] * e[c] + 0.1 * l[r] * l[c]
+    };
+    let f = "(1 + 9*step(x - 0.5) + 3*step(y - 0.25))";
+    let m = |rc: (usize, usize)| {
+        let (a, b) = (entry(30.0, rc), entry(-45.0, rc));
+        format!("{f}*({a:.17e} + ({:.17e})*step(x - 0.5))", b - a)
+    };
+    let cases = [
+        (
+            "formula",
+            format!(
+                "[[\"{}\", \"{}\"], [\"{}\", \"{}\"]]",
+                m((0, 0)),
+                m((0, 1)),
+                m((1, 0)),
+                m((1, 1))
+            ),
+        ),
+        (
+            "oriented",
+            "{ grid = \"k.npy\", orientation = \"turn.npy\" }".to_string(),
+        ),
+        ("unturned", "{ grid = \"k.npy\" }".to_string()),
+    ];
+    let case = |name: &str| d.join(name).to_str().unwrap().to_string();
+    for (name, tensor) in &cases {
+        std::fs::write(d.join(format!("{name}.toml")), medium_case(tensor)).unwrap();
+        let out = anisph(&[
+            "solve",
+            &case(&format!("{name}.toml")),
+            "--no-monotone",
+            "--out",
+            &case("out"),
+        ]);
+        assert_ok(&out);
+        if *name == "oriented" {
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(
+                text.contains("diagonal, cell values, oriented per cell"),
+                "{text}"
+            );
+        }
+    }
+    let p = |name: &str| pressure(&d.join("out").join(format!("{name}.csv")));
+    let (formula, oriented, unturned) = (p("formula"), p("oriented"), p("unturned"));
+    let scale = formula.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    assert!(
+        max_difference(&formula, &oriented) <= 1e-12 * scale,
+        "oriented grid against formula: {:e} of {scale:e}",
+        max_difference(&formula, &oriented)
+    );
+    assert!(
+        max_difference(&unturned, &oriented) > 1e-3 * scale,
+        "the orientation turns the cells"
+    );
 }
 
 #[test]
@@ -162,7 +245,33 @@ fn bad_grid_data_is_refused_naming_the_file_and_the_cell() {
          vec!["k.npy: `array` names a .vti cell array"]),
         ("grid-sample", case("{ grid = \"k.npy\", sample = \"cubic\" }"), None, vec![], 2,
          vec!["sample", "cubic"]),
+        ("grid-orient-scalar", case("{ grid = \"k.npy\", orientation = \"k.npy\" }"), None, vec![], 2,
+         vec!["problem.tensor.orientation", "a scalar permeability is the same in every direction"]),
+        ("grid-orient-angle", case("{ grid = \"kd.npy\", orientation = \"o.npy\", angle = 30 }"), None, vec![], 2,
+         vec!["give one of them"]),
+        ("grid-orient-cells", case("{ grid = \"kd.npy\", orientation = \"o3.npy\" }"), None, vec![], 2,
+         vec!["o3.npy: [3, 2] cells, the tensor grid", "kd.npy has [2, 2]"]),
+        ("grid-orient-values", case("{ grid = \"kd.npy\", orientation = \"kd.npy\" }"), None, vec![], 2,
+         vec!["kd.npy: 2 values per cell: a 2D orientation holds 1 (the angle in degrees)"]),
+        ("grid-orient-nan", case("{ grid = \"kd.npy\", orientation = \"o.npy\" }"), None, vec![], 2,
+         vec!["o.npy: cell [0, 1]", "NaN"]),
     ];
+    for name in [
+        "grid-orient-scalar",
+        "grid-orient-angle",
+        "grid-orient-cells",
+        "grid-orient-values",
+        "grid-orient-nan",
+    ] {
+        grid(name, "k.npy", &scalar(&[1.0; 4]));
+        grid(
+            name,
+            "kd.npy",
+            &npy(&[2, 2, 2], &[1.0, 0.5, 1.0, 0.5, 1.0, 0.5, 1.0, 0.5]),
+        );
+        grid(name, "o3.npy", &npy(&[3, 2], &[0.0; 6]));
+        grid(name, "o.npy", &scalar(&[0.0, f64::NAN, 10.0, 20.0]));
+    }
     assert_refused(cases);
     // a .vti over a smaller box than the domain
     let d = scratch("grid-vti-small");
@@ -460,7 +569,7 @@ fn a_graded_case_solves_on_a_graded_cloud_and_refuses_what_it_cannot_take() {
         ),
         (
             text.replace("spacing = \"1 - 0.75", "spacing = \"0.5 - 0.75"),
-            "must be positive and finite over the whole box",
+            "must be positive and finite over the whole domain",
         ),
         (
             text.replace("seed = 7", "file = \"points.csv\"")
@@ -477,8 +586,8 @@ fn a_graded_case_solves_on_a_graded_cloud_and_refuses_what_it_cannot_take() {
     }
 }
 
-/// The 3D line wells on their graded cloud: the injector's pressure settles (measured 7.89 at
-/// n = 30, 7.65 at n = 40, 7.57 at n = 60), and on the uniform lattice at n = 30, where each
+/// The 3D line wells on their graded cloud: the injector's pressure settles (measured 7.35 at
+/// n = 30, 7.34 at n = 40, 7.36 at n = 60), and on the uniform lattice at n = 30, where each
 /// well lies on the no-flow faces' particles, the solve is refused instead of giving
 /// pressures 150 times too small.
 #[test]

@@ -373,9 +373,9 @@ class Problem:
     tensor: M as a number or formula (M = m I), a D x D list of numbers or formulas in x, y,
     z, a table ``{"eigenvalues": [...], "angle": degrees}``, a callable of the (N, D) points
     returning (N, D, D) tensors or (N,) scalars (called once, vectorised), or such an array.
-    A tensor read from cell data is the case file's table, e.g. ``{"grid": "perm.npy"}`` or
-    ``{"grid": path, "sample": "linear"}`` (a relative path is taken from the working
-    directory). exact: the exact solution as a formula (the source, the Dirichlet data and the
+    A tensor read from cell data is the case file's table, e.g. ``{"grid": "perm.npy"}``,
+    ``{"grid": path, "sample": "linear"}`` or ``{"grid": path, "orientation": path}`` (relative
+    paths are taken from the working directory). exact: the exact solution as a formula (the source, the Dirichlet data and the
     errors follow; needs the tensor as formulas). source, dirichlet: a number, a formula, a
     callable of the points or an (N,) array (defaults 0). boundary: the case file's
     ``[boundary]`` table, e.g. ``{"right": "neumann", "hole": {"robin": {"alpha": 1, "beta":
@@ -406,10 +406,14 @@ class Problem:
         elif isinstance(tensor, np.ndarray):
             problem["tensor"] = _float_array(tensor, "tensor", (dim, dim)).tolist()
         elif isinstance(tensor, Mapping) and "grid" in tensor:
-            grid = tensor["grid"]
-            if not isinstance(grid, (str, os.PathLike)):
-                raise InputError(f"`tensor`: grid must be a path, not {type(grid).__name__}")
-            problem["tensor"] = {**tensor, "grid": os.path.abspath(os.fspath(grid))}
+            files = {}
+            for key in ("grid", "orientation"):
+                if key not in tensor:
+                    continue
+                if not isinstance(tensor[key], (str, os.PathLike)):
+                    raise InputError(f"`tensor`: {key} must be a path, not {type(tensor[key]).__name__}")
+                files[key] = os.path.abspath(os.fspath(tensor[key]))
+            problem["tensor"] = {**tensor, **files}
         else:
             problem["tensor"] = tensor
         if self.exact is not None:

@@ -47,8 +47,9 @@ pub struct Setup<const D: usize> {
     /// A domain that is not a box: clouds come from [`crate::cloud::shaped_lattice`] (`domain`
     /// is its bounding box).
     pub geometry: Option<std::sync::Arc<crate::domain::Geometry<D>>>,
-    /// A spacing that varies over the box: clouds come from [`crate::cloud::graded_fill`]
-    /// (`distribution` is then uniform, the fill being irregular itself).
+    /// A spacing that varies over the domain: clouds come from [`crate::cloud::graded_fill`]
+    /// on a box, [`crate::cloud::graded_shaped_fill`] in a `geometry` (`distribution` is then
+    /// uniform, the fill being irregular itself).
     pub grading: Option<std::sync::Arc<crate::cloud::Grading>>,
     /// `cloud`'s kinds are the user's (a point file with a `kind` column): the boundary
     /// conditions check them ([`crate::problem::BoundaryConditions::check_kinds`]) instead of
@@ -121,15 +122,8 @@ pub fn particles<const D: usize>(setup: &Setup<D>, n: usize) -> Result<ParticleC
             c
         }
         None => match (&setup.geometry, &setup.grading) {
-            (Some(_), Some(_)) => {
-                return Err(crate::Error::parameter(
-                    "particles.spacing",
-                    "graded clouds are generated on boxes only: a shaped domain takes a uniform spacing",
-                ))
-            }
-            (Some(g), None) => {
-                crate::cloud::shaped_lattice(g, n, setup.kappa, setup.distribution)?
-            }
+            (Some(shape), Some(g)) => crate::cloud::graded_shaped_fill(shape, n, setup.kappa, g)?,
+            (Some(g), None) => crate::cloud::shaped_lattice(g, n, setup.kappa, setup.distribution)?,
             (None, Some(g)) => crate::cloud::graded_fill(&setup.domain, n, setup.kappa, g)?,
             (None, None) => lattice(&setup.domain, n, setup.kappa, setup.distribution)?,
         },

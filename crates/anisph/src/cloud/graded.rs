@@ -76,7 +76,7 @@ impl std::fmt::Display for Grading {
 const CANDIDATES: [usize; 3] = [2, 16, 48];
 /// A candidate closer to a face than this fraction of its spacing is dropped (the face's own
 /// particles stand there).
-const FACE_MARGIN: f64 = 0.7;
+pub(super) const FACE_MARGIN: f64 = 0.7;
 
 /// A graded cloud on `domain` at level `n`: spacing $\Delta x(r) = (L/n)\,s(r)$, boundary
 /// particles on every face (all Dirichlet), $h_I = \kappa\,\Delta x(r_I)$, numbered along a
@@ -96,28 +96,10 @@ pub fn graded_fill<const D: usize>(
 ) -> Result<ParticleCloud<D>> {
     super::generate::check_resolution(n, kappa)?;
     let base = domain.lengths().iter().cloned().fold(0.0, f64::max) / n as f64;
-    let spacing = |x: &Point<D>| -> Result<f64> {
-        let s = base * grading.relative_spacing(x);
-        match s.is_finite() && s > 0.0 {
-            true => Ok(s),
-            false => Err(Error::parameter(
-                "particles.spacing",
-                format!(
-                    "`{}` is {} at {x:?}: the relative spacing must be positive and finite over the whole box",
-                    grading.formula,
-                    s / base
-                ),
-            )),
-        }
-    };
-    let (smallest, estimate) = survey(domain, base, &spacing)?;
-    if estimate >= (u32::MAX / 2) as f64 {
-        return Err(Error::parameter(
-            "particles.spacing",
-            format!("about {estimate:.2e} particles: more than one run can index"),
-        ));
-    }
-    super::check_memory::<D>(estimate as usize, kappa)?;
+    let spacing = |x: &Point<D>| absolute_spacing(grading, base, x);
+    let survey = survey(domain, base, &spacing)?;
+    check_estimate::<D>(survey.estimate, kappa)?;
+    let smallest = survey.smallest;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(grading.seed);
     let mut nodes = corners(domain);
     for (axis, fixed) in edges::<D>() {
@@ -134,51 +116,121 @@ pub fn graded_fill<const D: usize>(
             };
             let first_new = seeds.nodes.len();
             let axes: Vec<usize> = (0..D).filter(|&k| k != face / 2).collect();
-            let filled = fill(domain, seeds, &axes, smallest, estimate, &spacing, &mut rng)?;
+            let admit = in_box(domain, &axes, &spacing);
+            let filled = fill(domain, seeds, &axes, &survey, admit, &mut rng)?;
             placed.nodes.extend_from_slice(&filled.nodes[first_new..]);
             placed.own.extend_from_slice(&filled.own[first_new..]);
         }
     }
     let axes: Vec<usize> = (0..D).collect();
-    let placed = fill(
-        domain, placed, &axes, smallest, estimate, &spacing, &mut rng,
-    )?;
+    let admit = in_box(domain, &axes, &spacing);
+    let placed = fill(domain, placed, &axes, &survey, admit, &mut rng)?;
     Ok(assemble(domain, placed, kappa))
 }
 
+/// $\Delta x(x) = $ `base` $\cdot s(x)$.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] at `particles.spacing` where it is not positive and finite,
+/// naming the point.
+pub(super) fn absolute_spacing<const D: usize>(
+    grading: &Grading,
+    base: f64,
+    x: &Point<D>,
+) -> Result<f64> {
+    let s = base * grading.relative_spacing(x);
+    match s.is_finite() && s > 0.0 {
+        true => Ok(s),
+        false => Err(Error::parameter(
+            "particles.spacing",
+            format!(
+                "`{}` is {} at {x:?}: the relative spacing must be positive and finite over the whole domain",
+                grading.formula,
+                s / base
+            ),
+        )),
+    }
+}
+
+/// Refuses a cloud of about `estimate` particles that one run cannot index or that would not
+/// fit in memory.
+pub(super) fn check_estimate<const D: usize>(estimate: f64, kappa: f64) -> Result<()> {
+    if estimate >= (u32::MAX / 2) as f64 {
+        return Err(Error::parameter(
+            "particles.spacing",
+            format!("about {estimate:.2e} particles: more than one run can index"),
+        ));
+    }
+    super::check_memory::<D>(estimate as usize, kappa)
+}
+
 /// Particles placed so far and the spacing at each.
-struct Placed<const D: usize> {
-    nodes: Vec<Point<D>>,
-    own: Vec<f64>,
+pub(super) struct Placed<const D: usize> {
+    pub(super) nodes: Vec<Point<D>>,
+    pub(super) own: Vec<f64>,
+}
+
+/// A survey of the spacing over a region: its smallest value and the expected number of
+/// particles $\int \mathrm dV / \Delta x^D$ (a packing factor aside).
+pub(super) struct Survey {
+    pub(super) smallest: f64,
+    pub(super) estimate: f64,
 }
 
 /// The smallest spacing on a lattice of step `base`/2 over the box, and the expected number of
-/// particles $\int \mathrm dV / \Delta x^D$ (a packing factor aside).
+/// particles.
 fn survey<const D: usize>(
     domain: &Aabb<D>,
     base: f64,
     spacing: &impl Fn(&Point<D>) -> Result<f64>,
-) -> Result<(f64, f64)> {
-    let lengths = domain.lengths();
-    let cells: [usize; D] =
-        std::array::from_fn(|k| ((2.0 * lengths[k] / base).ceil() as usize).max(1));
+) -> Result<Survey> {
+    let (survey, _) = survey_where(domain, base, spacing, |_, _| 1.0)?;
+    // each of the (c + 1)^D nodes stood for a whole cell: scale the sum to the c^D cells
+    let cells = survey_cells(domain, base);
     let total: usize = cells.iter().map(|c| c + 1).product();
-    let cell_volume: f64 = (0..D).map(|k| lengths[k] / cells[k] as f64).product();
-    let (mut smallest, mut count) = (f64::INFINITY, 0.0);
+    Ok(Survey {
+        estimate: survey.estimate * cells.iter().product::<usize>() as f64 / total as f64,
+        ..survey
+    })
+}
+
+fn survey_cells<const D: usize>(domain: &Aabb<D>, base: f64) -> [usize; D] {
+    std::array::from_fn(|k| ((2.0 * domain.lengths()[k] / base).ceil() as usize).max(1))
+}
+
+/// [`survey`] of the part of the box where `fraction(x, step)` (the share of the node's cell,
+/// of side `step`, that belongs to the region) is positive; the spacing is evaluated there
+/// only. Also returns the region's volume, $\sum$ fraction × cell volume.
+pub(super) fn survey_where<const D: usize>(
+    domain: &Aabb<D>,
+    base: f64,
+    spacing: &impl Fn(&Point<D>) -> Result<f64>,
+    fraction: impl Fn(&Point<D>, f64) -> f64,
+) -> Result<(Survey, f64)> {
+    let lengths = domain.lengths();
+    let cells = survey_cells(domain, base);
     let counts: [usize; D] = std::array::from_fn(|k| cells[k] + 1);
-    for idx in 0..total {
+    let steps: [f64; D] = std::array::from_fn(|k| lengths[k] / cells[k] as f64);
+    let step = steps.iter().cloned().fold(f64::INFINITY, f64::min);
+    let cell_volume: f64 = steps.iter().product();
+    let (mut smallest, mut count, mut volume) = (f64::INFINITY, 0.0, 0.0);
+    for idx in 0..counts.iter().product() {
         let at = crate::geometry::lattice_index(idx, &counts);
-        let x: Point<D> =
-            std::array::from_fn(|k| domain.min[k] + lengths[k] * at[k] as f64 / cells[k] as f64);
+        let x: Point<D> = std::array::from_fn(|k| domain.min[k] + steps[k] * at[k] as f64);
+        let share = fraction(&x, step);
+        if share <= 0.0 {
+            continue;
+        }
         let s = spacing(&x)?;
         smallest = smallest.min(s);
-        count += cell_volume / s.powi(D as i32);
+        count += share * cell_volume / s.powi(D as i32);
+        volume += share * cell_volume;
     }
-    // each of the (c + 1)^D nodes stood for a whole cell: scale the sum to the c^D cells
-    Ok((
+    let survey = Survey {
         smallest,
-        count * cells.iter().product::<usize>() as f64 / total as f64,
-    ))
+        estimate: count,
+    };
+    Ok((survey, volume))
 }
 
 fn corners<const D: usize>(domain: &Aabb<D>) -> Vec<Point<D>> {
@@ -330,20 +382,43 @@ fn random_rotation(rng: &mut impl Rng) -> [[f64; 3]; 3] {
     ]
 }
 
-/// Grows `nodes` from every node in turn (the advancing front) in the space of `axes`, keeping
-/// candidates inside the box, at least [`FACE_MARGIN`] of their spacing from its faces along
-/// `axes` and farther than their own spacing from every node.
-fn fill<const D: usize>(
-    domain: &Aabb<D>,
+/// Where a candidate may stand in a box, growing in the space of `axes`: strictly inside the
+/// box and at least [`FACE_MARGIN`] of its spacing from its faces along `axes`. Returns its
+/// spacing if it may.
+fn in_box<'a, const D: usize>(
+    domain: &'a Aabb<D>,
+    axes: &'a [usize],
+    spacing: &'a impl Fn(&Point<D>) -> Result<f64>,
+) -> impl Fn(&Point<D>) -> Result<Option<f64>> + 'a {
+    move |c| {
+        let inside = axes
+            .iter()
+            .all(|&k| c[k] > domain.min[k] && c[k] < domain.max[k]);
+        if !inside {
+            return Ok(None);
+        }
+        let sc = spacing(c)?;
+        let clear = axes
+            .iter()
+            .all(|&k| (c[k] - domain.min[k]).min(domain.max[k] - c[k]) >= FACE_MARGIN * sc);
+        Ok(clear.then_some(sc))
+    }
+}
+
+/// Grows `nodes` from every node in turn (the advancing front) in the space of `axes` within
+/// `bounds`: each node proposes candidates at its own spacing in [`CANDIDATES`] directions,
+/// or, where the spacing there is larger, at that spacing; a candidate is kept if `admit` gives
+/// it a spacing (see [`in_box`]) and no node lies closer than that spacing.
+pub(super) fn fill<const D: usize>(
+    bounds: &Aabb<D>,
     placed: Placed<D>,
     axes: &[usize],
-    smallest: f64,
-    estimate: f64,
-    spacing: &impl Fn(&Point<D>) -> Result<f64>,
+    survey: &Survey,
+    admit: impl Fn(&Point<D>) -> Result<Option<f64>>,
     rng: &mut impl Rng,
 ) -> Result<Placed<D>> {
     let Placed { mut nodes, mut own } = placed;
-    let mut index = Index::new(domain, smallest, estimate);
+    let mut index = Index::new(bounds, survey.smallest, survey.estimate);
     for (i, p) in nodes.iter().enumerate() {
         index.insert(p, i as u32);
     }
@@ -352,18 +427,21 @@ fn fill<const D: usize>(
         let p = nodes[next];
         let s = own[next];
         for d in directions::<D>(axes, rng) {
-            let c: Point<D> = std::array::from_fn(|k| p[k] + s * d[k]);
-            let inside = axes
-                .iter()
-                .all(|&k| c[k] > domain.min[k] && c[k] < domain.max[k]);
-            if !inside {
+            let at = |r: f64| -> Point<D> { std::array::from_fn(|k| p[k] + r * d[k]) };
+            let Some(first) = admit(&at(s))? else {
                 continue;
-            }
-            let sc = spacing(&c)?;
-            let clear = axes
-                .iter()
-                .all(|&k| (c[k] - domain.min[k]).min(domain.max[k] - c[k]) >= FACE_MARGIN * sc);
-            if clear && !index.any_within(&nodes, &c, (1.0 - 1e-10) * sc) {
+            };
+            // towards a coarser spacing the candidate steps out to the spacing it finds (at
+            // distance s, p itself would be too close to it, and the front would never reach a
+            // place where the spacing is largest)
+            let (c, sc, clear) = match first <= s {
+                true => (at(s), first, first),
+                false => match admit(&at(first))? {
+                    Some(sc) => (at(first), sc, sc.min(first)),
+                    None => continue,
+                },
+            };
+            if !index.any_within(&nodes, &c, (1.0 - 1e-10) * clear) {
                 index.insert(&c, nodes.len() as u32);
                 nodes.push(c);
                 own.push(sc);
@@ -378,7 +456,7 @@ fn fill<const D: usize>(
 }
 
 /// A uniform grid of cells over the box, each a linked list of the nodes inside.
-struct Index<const D: usize> {
+pub(super) struct Index<const D: usize> {
     origin: Point<D>,
     cell: f64,
     counts: [usize; D],
@@ -389,7 +467,7 @@ struct Index<const D: usize> {
 impl<const D: usize> Index<D> {
     /// Cells of the smallest spacing, or larger so that there are at most about 8 per expected
     /// particle.
-    fn new(domain: &Aabb<D>, smallest: f64, estimate: f64) -> Self {
+    pub(super) fn new(domain: &Aabb<D>, smallest: f64, estimate: f64) -> Self {
         let volume: f64 = domain.lengths().iter().product();
         let cell = smallest.max((volume / (8.0 * estimate.max(1.0))).powf(1.0 / D as f64));
         let counts = std::array::from_fn(|k| ((domain.lengths()[k] / cell).ceil() as usize).max(1));
@@ -412,7 +490,7 @@ impl<const D: usize> Index<D> {
         (0..D).rev().fold(0, |a, k| a * self.counts[k] + c[k])
     }
 
-    fn insert(&mut self, p: &Point<D>, id: u32) {
+    pub(super) fn insert(&mut self, p: &Point<D>, id: u32) {
         let slot = self.flat(&self.cell_of(p));
         if self.next.len() <= id as usize {
             self.next.resize(id as usize + 1, u32::MAX);
@@ -422,7 +500,19 @@ impl<const D: usize> Index<D> {
     }
 
     /// True if a node lies closer to `p` than `r`.
-    fn any_within(&self, nodes: &[Point<D>], p: &Point<D>, r: f64) -> bool {
+    pub(super) fn any_within(&self, nodes: &[Point<D>], p: &Point<D>, r: f64) -> bool {
+        self.find_within(nodes, p, r, |_, _| true)
+    }
+
+    /// Calls `visit(id, squared distance)` for the nodes closer to `p` than `r` until it
+    /// returns true; true if it did.
+    pub(super) fn find_within(
+        &self,
+        nodes: &[Point<D>],
+        p: &Point<D>,
+        r: f64,
+        mut visit: impl FnMut(u32, f64) -> bool,
+    ) -> bool {
         let reach = (r / self.cell).ceil() as usize;
         let centre = self.cell_of(p);
         let lo: [usize; D] = std::array::from_fn(|k| centre[k].saturating_sub(reach));
@@ -435,7 +525,8 @@ impl<const D: usize> Index<D> {
             let mut id = self.head[self.flat(&c)];
             while id != u32::MAX {
                 let q = &nodes[id as usize];
-                if (0..D).map(|k| (q[k] - p[k]).powi(2)).sum::<f64>() < r * r {
+                let d2 = (0..D).map(|k| (q[k] - p[k]).powi(2)).sum::<f64>();
+                if d2 < r * r && visit(id, d2) {
                     return true;
                 }
                 id = self.next[id as usize];
@@ -534,8 +625,8 @@ mod tests {
         ([min, mean, max], empty)
     }
 
-    /// Measured: nearest neighbours 0.94 to 1.08 of the local spacing (mean 1.00) in 2D, 0.80
-    /// to 1.15 (mean 0.99) in 3D; no point of the box farther than 0.97 (0.95) spacings from a
+    /// Measured: nearest neighbours 0.93 to 1.08 of the local spacing (mean 1.00) in 2D, 0.81
+    /// to 1.24 (mean 0.99) in 3D; no point of the box farther than 0.97 (0.96) spacings from a
     /// particle.
     #[test]
     fn a_graded_fill_follows_its_spacing_in_2d_and_3d() {

@@ -2,11 +2,13 @@
 
 mod generate;
 mod graded;
+mod graded_shaped;
 pub mod order;
 mod shaped;
 
 pub use generate::{lattice, Distribution};
 pub use graded::{graded_fill, Grading};
+pub use graded_shaped::graded_shaped_fill;
 pub use order::{morton_order, ParticleOrder};
 pub use shaped::shaped_lattice;
 
@@ -105,6 +107,27 @@ pub struct Surface<const D: usize> {
     pub normals: Vec<crate::geometry::Vector<D>>,
     /// Length (2D) or area (3D) each boundary particle stands for.
     pub areas: Vec<f64>,
+}
+
+impl<const D: usize> Surface<D> {
+    /// The surface of a cloud of `total` particles whose first are the `boundary` samples
+    /// of `geometry` (the others interior: zero normals and measures).
+    pub(crate) fn of_boundary(
+        geometry: &crate::domain::Geometry<D>,
+        boundary: &[crate::domain::BoundarySample<D>],
+        total: usize,
+    ) -> Self {
+        let nb = boundary.len();
+        Self {
+            names: geometry.names().to_vec(),
+            normals: (0..total)
+                .map(|i| if i < nb { boundary[i].normal } else { [0.0; D] })
+                .collect(),
+            areas: (0..total)
+                .map(|i| if i < nb { boundary[i].area } else { 0.0 })
+                .collect(),
+        }
+    }
 }
 
 impl<const D: usize> ParticleCloud<D> {

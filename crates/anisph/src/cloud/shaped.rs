@@ -93,15 +93,7 @@ pub fn shaped_lattice<const D: usize>(
         spacing,
         smoothing_length: kappa * spacing,
         smoothing_lengths: None,
-        surface: Some(Surface {
-            names: geometry.names().to_vec(),
-            normals: (0..total)
-                .map(|i| if i < nb { boundary[i].normal } else { [0.0; D] })
-                .collect(),
-            areas: (0..total)
-                .map(|i| if i < nb { boundary[i].area } else { 0.0 })
-                .collect(),
-        }),
+        surface: Some(Surface::of_boundary(geometry, &boundary, total)),
     };
     Ok(cloud.permuted(&super::morton_order(&cloud.positions)))
 }

@@ -146,6 +146,70 @@ pub struct CellValues<const D: usize> {
     pub values: Vec<f64>,
 }
 
+/// How the cells' tensors are turned: $M = R\,M_{\text{cell}}\,R^T$.
+#[derive(Clone, Debug)]
+pub enum CellRotation<const D: usize> {
+    /// The same $R$ for every cell (`angle` / `angles`).
+    Uniform(Matrix<D>),
+    /// One $R$ per cell, in cell order (an orientation grid, see [`orientation`]).
+    PerCell(Vec<Matrix<D>>),
+}
+
+/// The rotation of a cell from its orientation values: in 2D one angle (degrees,
+/// counterclockwise from $x$: the cell's first axis turned by it, as `angle`); in 3D the dip
+/// and the azimuth (degrees) of the bedding: $R = [\,s \mid v \mid n\,]$ with the strike
+/// $s = (\cos a, -\sin a, 0)$, the down-dip direction $v = (\sin a\cos d, \cos a\cos d,
+/// -\sin d)$ and the normal $n = (\sin a \sin d, \cos a \sin d, \cos d)$, the azimuth $a$
+/// being the direction the layer descends towards, clockwise from $+y$ (north) to $+x$ (east),
+/// and the dip $d$ in $[0°, 90°]$ from the horizontal. So a cell's $(k_x, k_y, k_z)$ are
+/// along the strike, down the dip and across the layer; dip 0 is no rotation.
+///
+/// # Errors
+/// A message for the wrong number of values, a value that is not finite or a dip outside
+/// $[0°, 90°]$.
+pub fn orientation<const D: usize>(values: &[f64]) -> std::result::Result<Matrix<D>, String> {
+    if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+        return Err(format!(
+            "the orientation {values:?} holds {v}: every value must be a finite number"
+        ));
+    }
+    let mut r = [[0.0; D]; D];
+    match (D, values) {
+        (2, [angle]) => {
+            let (s, c) = angle.to_radians().sin_cos();
+            r[0] = std::array::from_fn(|j| [c, -s][j]);
+            r[1] = std::array::from_fn(|j| [s, c][j]);
+        }
+        (3, [dip, azimuth]) => {
+            if !(0.0..=90.0).contains(dip) {
+                return Err(format!("the dip {dip} is outside [0, 90] degrees"));
+            }
+            let (sd, cd) = dip.to_radians().sin_cos();
+            let (sa, ca) = azimuth.to_radians().sin_cos();
+            let columns = [
+                [ca, -sa, 0.0],
+                [sa * cd, ca * cd, -sd],
+                [sa * sd, ca * sd, cd],
+            ];
+            for (i, row) in r.iter_mut().enumerate() {
+                *row = std::array::from_fn(|j| columns[j][i]);
+            }
+        }
+        _ => {
+            return Err(format!(
+                "{} orientation value(s) per cell: {}",
+                values.len(),
+                match D {
+                    2 => "a 2D cell takes 1 (its angle in degrees)",
+                    3 => "a 3D cell takes 2 (dip and azimuth in degrees)",
+                    _ => "a 1D medium has no orientation",
+                }
+            ))
+        }
+    }
+    Ok(r)
+}
+
 /// A tensor field on a grid of cells.
 #[derive(Clone, Debug)]
 pub struct GridTensor<const D: usize> {
@@ -167,7 +231,7 @@ impl<const D: usize> GridTensor<D> {
     pub fn new(
         data: CellValues<D>,
         sampling: GridSampling,
-        rotation: Option<Matrix<D>>,
+        rotation: Option<CellRotation<D>>,
     ) -> Result<Self> {
         let bad = |m: String| Error::Config {
             location: data.name.clone(),
@@ -181,6 +245,14 @@ impl<const D: usize> GridTensor<D> {
                 data.values.len()
             )));
         }
+        if let Some(CellRotation::PerCell(r)) = &rotation {
+            if r.len() != count {
+                return Err(bad(format!(
+                    "{} cell orientations for {count} cells",
+                    r.len()
+                )));
+            }
+        }
         let mut tensors = Vec::with_capacity(count);
         for (c, v) in data.values.chunks_exact(per).enumerate() {
             let index = cell_index(c, &data.cells);
@@ -191,8 +263,10 @@ impl<const D: usize> GridTensor<D> {
                 )));
             }
             let mut m = data.layout.matrix::<D>(v);
-            if let Some(r) = rotation {
-                m = rotated(&r, &m);
+            match &rotation {
+                Some(CellRotation::Uniform(r)) => m = rotated(r, &m),
+                Some(CellRotation::PerCell(r)) => m = rotated(&r[c], &m),
+                None => {}
             }
             SymTensor::new(m, c, &[0.0; D]).map_err(|e| {
                 let e = e.to_string();
@@ -353,6 +427,47 @@ mod tests {
         // constant beyond the outermost centres
         assert!((g.at(&[0.0, 0.0])[0][0] - k(0.5, 0.25)).abs() < 1e-14);
         assert!(g.contains(&[2.0, 1.0]) && !g.contains(&[2.01, 0.5]));
+    }
+
+    /// Dip 0 is no rotation; a layer dipping 30° towards the east (azimuth 90°) has its normal
+    /// turned 30° from the vertical towards +x and its strike along -y; a cell's
+    /// $(k_x, k_y, k_z)$ end up along the strike, down the dip and across the layer.
+    #[test]
+    fn dip_and_azimuth_turn_a_cell_into_its_bedding() {
+        let flat = orientation::<3>(&[0.0, 123.0]).unwrap();
+        let (s, c) = 123f64.to_radians().sin_cos();
+        // dip 0 with an azimuth only turns the horizontal axes: k_z stays vertical
+        assert!((flat[2][2] - 1.0).abs() < 1e-15 && flat[0][2] == 0.0 && flat[2][0] == 0.0);
+        assert!((flat[0][0] - c).abs() < 1e-15 && (flat[0][1] - s).abs() < 1e-15);
+        let r = orientation::<3>(&[30.0, 90.0]).unwrap();
+        let column = |j: usize| [r[0][j], r[1][j], r[2][j]];
+        let close = |a: [f64; 3], b: [f64; 3]| (0..3).all(|k| (a[k] - b[k]).abs() < 1e-15);
+        let (s30, c30) = 30f64.to_radians().sin_cos();
+        assert!(close(column(0), [0.0, -1.0, 0.0]), "strike {:?}", column(0));
+        assert!(
+            close(column(1), [c30, 0.0, -s30]),
+            "down-dip {:?}",
+            column(1)
+        );
+        assert!(close(column(2), [s30, 0.0, c30]), "normal {:?}", column(2));
+        // orthonormal and right-handed
+        let m = rotated(&r, &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        assert!(close(m[0], [1.0, 0.0, 0.0]) && close(m[1], [0.0, 1.0, 0.0]));
+        let (a, b, n) = (column(0), column(1), column(2));
+        let det = n[0] * (a[1] * b[2] - a[2] * b[1])
+            + n[1] * (a[2] * b[0] - a[0] * b[2])
+            + n[2] * (a[0] * b[1] - a[1] * b[0]);
+        assert!((det - 1.0).abs() < 1e-14, "det {det}");
+        // k_z = 0.1 across the layer: the smallest eigenvector is the normal
+        let k = rotated(&r, &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.1]]);
+        let (values, vectors) = crate::geometry::symmetric_eigen(&k);
+        assert!((values[0] - 0.1).abs() < 1e-14);
+        let n = vectors[0];
+        assert!((n[0] * s30 + n[2] * c30).abs() > 1.0 - 1e-12, "{n:?}");
+        for bad in [&[95.0, 0.0][..], &[-1.0, 0.0], &[f64::NAN, 0.0], &[10.0]] {
+            assert!(orientation::<3>(bad).is_err(), "{bad:?}");
+        }
+        assert!(orientation::<2>(&[30.0, 0.0]).is_err());
     }
 
     #[test]

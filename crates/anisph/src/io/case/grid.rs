@@ -5,7 +5,7 @@ use super::sections::{rotation, Parsing};
 use super::spec::GridSpec;
 use crate::error::Result;
 use crate::io::grid::CellGrid;
-use crate::problem::grid::{CellLayout, CellValues, GridSampling, GridTensor};
+use crate::problem::grid::{CellLayout, CellRotation, CellValues, GridSampling, GridTensor};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -16,6 +16,8 @@ pub(super) struct GridInput {
     layout: CellLayout,
     sampling: GridSampling,
     rotation: Option<Vec<Vec<f64>>>,
+    /// A grid of per-cell orientations (same cells).
+    orientation: Option<Arc<CellGrid>>,
     min: Vec<f64>,
     max: Vec<f64>,
 }
@@ -92,14 +94,90 @@ pub(super) fn read(
         .then(|| rotation(d, spec.angle, spec.angles.as_deref()))
         .transpose()
         .map_err(|m| at.error(key, m))?;
+    let orientation = match &spec.orientation {
+        None => None,
+        Some(file) => Some(Arc::new(read_orientation(
+            at, spec, &data, layout, base, file,
+        )?)),
+    };
     Ok(GridInput {
         data: Arc::new(data),
         layout,
         sampling,
         rotation,
+        orientation,
         min,
         max,
     })
+}
+
+/// Reads `spec.orientation` (relative to `base`) for the tensor grid `data`.
+///
+/// # Errors
+/// [`crate::Error::Config`]: `angle(s)` given too, a scalar or 1D medium (an orientation
+/// changes neither), a file that cannot be read, another number of cells or another box than
+/// the tensor grid's, or the wrong number of values per cell (1 in 2D, 2 in 3D).
+fn read_orientation(
+    at: &Parsing,
+    spec: &GridSpec,
+    data: &CellGrid,
+    layout: CellLayout,
+    base: &Path,
+    file: &str,
+) -> Result<CellGrid> {
+    let (d, key) = (at.d, "problem.tensor.orientation");
+    if spec.angle.is_some() || spec.angles.is_some() {
+        return Err(at.error(
+            key,
+            "`orientation` turns each cell and `angle(s)` every cell: give one of them",
+        ));
+    }
+    if d == 1 || layout == CellLayout::Scalar {
+        return Err(at.error(key, format!("{}: a scalar permeability is the same in every direction, an orientation does not change it; give the diagonal (k_x, k_y[, k_z]) or a tensor per cell", data.name)));
+    }
+    let grid = crate::io::grid::read_grid(&base.join(file), d, spec.orientation_array.as_deref())?;
+    let wanted = d - 1;
+    if grid.components != wanted {
+        return Err(at.error(
+            key,
+            format!(
+                "{}: {} values per cell: a {d}D orientation holds {}",
+                grid.name,
+                grid.components,
+                if d == 2 {
+                    "1 (the angle in degrees)"
+                } else {
+                    "2 (dip and azimuth in degrees)"
+                }
+            ),
+        ));
+    }
+    if grid.cells != data.cells {
+        return Err(at.error(
+            key,
+            format!(
+            "{}: {:?} cells, the tensor grid {} has {:?}: an orientation needs the tensor's cells",
+            grid.name, grid.cells, data.name, data.cells
+        ),
+        ));
+    }
+    if let (Some(b), Some(t)) = (&grid.bounds, &data.bounds) {
+        let off = |u: &[f64], v: &[f64]| {
+            u.iter()
+                .zip(v)
+                .any(|(a, b)| (a - b).abs() > 1e-9 * (1.0 + a.abs()))
+        };
+        if off(&b.0, &t.0) || off(&b.1, &t.1) {
+            return Err(at.error(
+                key,
+                format!(
+                    "{}: the grid's box {:?} to {:?} is not the tensor grid's {:?} to {:?}",
+                    grid.name, b.0, b.1, t.0, t.1
+                ),
+            ));
+        }
+    }
+    Ok(grid)
 }
 
 impl GridInput {
@@ -117,11 +195,33 @@ impl GridInput {
             layout: self.layout,
             values: self.data.values.clone(),
         };
-        let rotation = self
-            .rotation
-            .as_ref()
-            .map(|r| std::array::from_fn(|i| std::array::from_fn(|j| r[i][j])));
+        let rotation = match (&self.rotation, &self.orientation) {
+            (Some(r), _) => Some(CellRotation::Uniform(std::array::from_fn(|i| {
+                std::array::from_fn(|j| r[i][j])
+            }))),
+            (None, Some(o)) => Some(CellRotation::PerCell(self.orientations(o)?)),
+            (None, None) => None,
+        };
         GridTensor::new(data, self.sampling, rotation)
+    }
+
+    /// Each cell's rotation from the orientation grid `o`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] naming the file and the cell whose values are no orientation.
+    fn orientations<const D: usize>(&self, o: &CellGrid) -> Result<Vec<[[f64; D]; D]>> {
+        let cells: [usize; D] = std::array::from_fn(|k| o.cells[k]);
+        (o.values.chunks_exact(o.components).enumerate())
+            .map(|(c, v)| {
+                crate::problem::grid::orientation::<D>(v).map_err(|m| crate::Error::Config {
+                    location: o.name.clone(),
+                    message: format!(
+                        "cell {:?}: {m}",
+                        crate::problem::grid::cell_index(c, &cells)
+                    ),
+                })
+            })
+            .collect()
     }
 
     /// E.g. `grid perm.npy (60 x 220 cells, diagonal, cell)`.
@@ -136,7 +236,9 @@ impl GridInput {
                 GridSampling::Cell => "cell values",
                 GridSampling::Linear => "linear interpolation",
             },
-            if self.rotation.is_some() {
+            if self.orientation.is_some() {
+                ", oriented per cell"
+            } else if self.rotation.is_some() {
                 ", rotated"
             } else {
                 ""

@@ -292,12 +292,6 @@ impl Case {
         let (levels, distribution) = sections::particles(&at, p)?;
         let allow_incomplete_support = sections::incomplete_support(&at, p)?;
         let grading = sections::grading(&at, p)?.map(std::sync::Arc::new);
-        if grading.is_some() && shaped.is_some() {
-            return Err(at.error(
-                "particles.spacing",
-                "graded clouds are generated on boxes only: a shaped domain ([[domain.part]]) takes a uniform spacing",
-            ));
-        }
         let data = sections::scalar_data(&at, &raw.problem)?;
         let base = Path::new(source).parent().unwrap_or(Path::new(""));
         let points = p.file.as_ref().map(|f| base.join(f));

@@ -268,7 +268,7 @@ impl Default for VtuSpec {
 #[derive(Debug, Deserialize)]
 #[serde(
     untagged,
-    expecting = "a DxD array of numbers or formulas, a table { eigenvalues = [...], angle = degrees } (2D) / { eigenvalues = [...], angles = [z, y, x] } (3D), \"file\" (columns of the point file), or { grid = \"perm.npy\" | \"perm.vti\", sample = \"cell\" | \"linear\", array, min, max, angle(s) }"
+    expecting = "a DxD array of numbers or formulas, a table { eigenvalues = [...], angle = degrees } (2D) / { eigenvalues = [...], angles = [z, y, x] } (3D), \"file\" (columns of the point file), or { grid = \"perm.npy\" | \"perm.vti\", sample = \"cell\" | \"linear\", array, min, max, angle(s) or orientation, orientation_array }"
 )]
 pub(super) enum TensorSpec {
     Matrix(Vec<Vec<Entry>>),
@@ -292,6 +292,11 @@ pub(super) struct GridSpec {
     /// Every cell's tensor turned, as for `{ eigenvalues, angle(s) }`.
     pub(super) angle: Option<f64>,
     pub(super) angles: Option<Vec<f64>>,
+    /// Each cell's tensor turned by its own orientation: a grid of the same cells holding an
+    /// angle (2D) or a dip and an azimuth (3D) per cell, in degrees.
+    pub(super) orientation: Option<String>,
+    /// The `.vti` cell array of `orientation` (default: its only one).
+    pub(super) orientation_array: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
