@@ -15,10 +15,10 @@ use rand::SeedableRng;
 /// by dimension (in 3D the samples grow with its square).
 const BOUNDARY_REFINEMENT: [usize; 3] = [1, 4, 2];
 
-/// A fine boundary sample is a corner (2D, 3D) or on an edge (3D) where the normals of its
-/// neighbourhood (itself and the samples within 1.2 fine steps) span two (2D) or three (3D)
-/// directions, or two in 3D: where the smallest (corner) or the middle (edge) eigenvalue of
-/// $\sum n n^T$ exceeds this (1 at a square's corner, 0.38 beside it; 0.5 at a cube's corner,
+/// A fine boundary sample is a corner where the normals of its neighbourhood (itself and the
+/// samples within 1.2 fine steps) span the whole space, and on an edge (3D) where they span a
+/// plane: where the smallest (corner) or the middle (edge) eigenvalue of $\sum n n^T$ exceeds
+/// this (1 at a square's corner, 0.38 beside it; 0.5 at a cube's corner,
 /// at most 1/3 beside it; 1 on a cube's edge, 0.44 beside it; of the order of (step/radius)²
 /// on a curved surface). Corners are kept first, then edges, each the most turned first, so
 /// that the thinned boundary keeps them.
