@@ -211,6 +211,95 @@ fn an_orientation_grid_turns_each_cell_as_the_formula_does() {
     );
 }
 
+/// The same in 3D with dips and azimuths: a 2 x 2 x 2 grid of diagonal cells (k, k, k/10)
+/// dipping 30° towards azimuth 60° for x < 1/2 and 10° towards 200° beyond solves as the
+/// formula of the turned tensors R diag R^T (R = [strike | down-dip | normal]) to 1e-12.
+#[test]
+fn a_dip_and_azimuth_grid_turns_each_3d_cell_as_the_formula_does() {
+    let d = scratch("grid-dip-azimuth");
+    let bedding = |ix: usize| {
+        if ix == 0 {
+            (30.0f64, 60.0f64)
+        } else {
+            (10.0, 200.0)
+        }
+    };
+    let (mut perm, mut turn) = (Vec::new(), Vec::new());
+    for ix in 0..2 {
+        for _iy in 0..2 {
+            for _iz in 0..2 {
+                perm.extend([1.0, 1.0, 0.1]);
+                let (dip, azimuth) = bedding(ix);
+                turn.extend([dip, azimuth]);
+            }
+        }
+    }
+    std::fs::write(d.join("k.npy"), npy(&[2, 2, 2, 3], &perm)).unwrap();
+    std::fs::write(d.join("bedding.npy"), npy(&[2, 2, 2, 2], &turn)).unwrap();
+    let entry = |(dip, azimuth): (f64, f64), (r, c): (usize, usize)| {
+        let (sd, cd) = dip.to_radians().sin_cos();
+        let (sa, ca) = azimuth.to_radians().sin_cos();
+        let axes = [
+            [ca, -sa, 0.0],
+            [sa * cd, ca * cd, -sd],
+            [sa * sd, ca * sd, cd],
+        ];
+        let k = [1.0, 1.0, 0.1];
+        (0..3).map(|a| axes[a][r] * k[a] * axes[a][c]).sum::<f64>()
+    };
+    let m = |rc: (usize, usize)| {
+        let (a, b) = (entry(bedding(0), rc), entry(bedding(1), rc));
+        format!("\"{a:.17e} + ({:.17e})*step(x - 0.5)\"", b - a)
+    };
+    let rows: Vec<String> = (0..3)
+        .map(|r| {
+            format!(
+                "[{}]",
+                (0..3).map(|c| m((r, c))).collect::<Vec<_>>().join(", ")
+            )
+        })
+        .collect();
+    let case = |tensor: &str| {
+        format!(
+            "dimension = 3\n[domain]\nmin = [0.0, 0.0, 0.0]\nmax = [1.0, 1.0, 1.0]\n[particles]\nn = 13\n[problem]\nsource = \"1\"\ndirichlet = \"x*y + z\"\ntensor = {tensor}\n[scheme]\nname = \"lv-tensor\"\ngradient = \"quadratic\"\n"
+        )
+    };
+    let path = |name: &str| d.join(name).to_str().unwrap().to_string();
+    for (name, tensor) in [
+        ("formula", format!("[{}]", rows.join(", "))),
+        (
+            "oriented",
+            "{ grid = \"k.npy\", orientation = \"bedding.npy\" }".to_string(),
+        ),
+    ] {
+        std::fs::write(d.join(format!("{name}.toml")), case(&tensor)).unwrap();
+        let out = anisph(&[
+            "solve",
+            &path(&format!("{name}.toml")),
+            "--no-monotone",
+            "--out",
+            &path("out"),
+        ]);
+        assert_ok(&out);
+    }
+    let p = |name: &str| -> Vec<f64> {
+        let text = std::fs::read_to_string(d.join("out").join(format!("{name}.csv"))).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let col = header.iter().position(|h| *h == "p").unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+            .collect()
+    };
+    let (formula, oriented) = (p("formula"), p("oriented"));
+    let scale = formula.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let diff = max_difference(&formula, &oriented);
+    assert!(
+        diff <= 1e-12 * scale,
+        "oriented 3D grid against formula: {diff:e} of {scale:e}"
+    );
+}
+
 #[test]
 fn bad_grid_data_is_refused_naming_the_file_and_the_cell() {
     let grid = |name: &str, file: &str, bytes: &[u8]| {

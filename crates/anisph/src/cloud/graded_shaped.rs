@@ -27,16 +27,17 @@ const FEATURE: f64 = 0.2;
 /// A graded cloud in `geometry` at level `n`: spacing $\Delta x(r) = (L/n)\,s(r)$, $L$ the
 /// longest side of the geometry's bounding box, $h_I = \kappa\,\Delta x(r_I)$.
 ///
-/// The boundary is sampled at a fraction of the smallest spacing ([`BOUNDARY_REFINEMENT`]) by
-/// [`Geometry::boundary`], and thinned greedily, corners and edges first
-/// ([`FEATURE`]), then from the finest spacing up: a sample is kept if no kept one is within its
+/// The boundary is sampled at a quarter (2D; half in 3D) of the smallest spacing by
+/// [`Geometry::boundary`], and thinned greedily, corners and edges first (where the normals of
+/// a sample's nearest neighbours span the space or, in 3D, a plane), then from the finest
+/// spacing up: a sample is kept if no kept one is within its
 /// spacing less half the fine step. Each kept sample stands for the surface measure of the fine
 /// samples of its part nearest to it (so the measures sum to the boundary's, part by part) and
 /// keeps its normal; all are Dirichlet until the boundary conditions say otherwise. The inside
 /// is filled from them by the advancing front of [`super::graded_fill`], candidates at least
 /// 0.7 of their spacing inside the boundary. Volumes are $V_I \propto \Delta x(r_I)^D$, halved
 /// on the boundary, scaled to the domain's volume (measured on the survey lattice of step
-/// $L/2n$, [`inside_share`]).
+/// $L/2n$, sub-sampled where the boundary crosses it).
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for `n < 2`, $\kappa \le 0$, a relative spacing that is not

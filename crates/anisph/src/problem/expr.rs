@@ -4,7 +4,8 @@
 //! Grammar: `+ - * / ^` (power binds tightest and is right-associative; `-x^2 = -(x^2)`),
 //! parentheses, numbers (`2`, `0.5`, `1e-3`), constants `pi` and `e`, and the functions
 //! `sin cos tan exp log sqrt sinh cosh tanh abs step` (`log` is the natural logarithm;
-//! `step` is the Heaviside function, 1/2 at 0, with derivative 0).
+//! `step` is the Heaviside function, 1/2 at 0, with derivative 0), and `min(a, b)`,
+//! `max(a, b)` (written as $(a + b \mp |a - b|)/2$, so they differentiate as `abs` does).
 //!
 //! Derivatives are symbolic (a new [`Expr`] whose operands are shared with the formula, not
 //! copied), so the manufactured source $g = -\nabla\cdot(M \nabla p)$ is exact to rounding;
@@ -637,6 +638,7 @@ impl Parser<'_> {
                     "z" => return Ok(Expr::Var(2)),
                     "pi" => return Ok(Expr::Num(std::f64::consts::PI)),
                     "e" => return Ok(Expr::Num(std::f64::consts::E)),
+                    "min" | "max" => return self.extremum(name == "max"),
                     _ => {}
                 }
                 let Some(&(_, f)) = Func::NAMED.iter().find(|(n, _)| *n == name) else {
@@ -644,7 +646,7 @@ impl Parser<'_> {
                         formula: self.src.to_string(),
                         position: start,
                         message: format!(
-                            "unknown name `{name}` (variables x y z; constants pi e; functions sin cos tan exp log sqrt sinh cosh tanh abs step)"
+                            "unknown name `{name}` (variables x y z; constants pi e; functions sin cos tan exp log sqrt sinh cosh tanh abs step min max)"
                         ),
                     });
                 };
@@ -660,10 +662,62 @@ impl Parser<'_> {
             Some(_) => Err(self.error(format!("unexpected `{}`", self.peek_char()))),
         }
     }
+
+    /// The arguments `(a, b)` of `min` or `max` (the name just read), as
+    /// $(a + b \mp |a - b|)/2$: continuous, with the derivative of the larger (smaller)
+    /// argument away from ties.
+    fn extremum(&mut self, larger: bool) -> Result<Expr> {
+        let name = if larger { "max" } else { "min" };
+        if !self.eat(b'(') {
+            return Err(self.error(format!("function `{name}` needs `(`")));
+        }
+        let a = self.expr()?;
+        if !self.eat(b',') {
+            return Err(self.error(format!("`{name}` takes two arguments: `{name}(a, b)`")));
+        }
+        let b = self.expr()?;
+        if !self.eat(b')') {
+            return Err(self.error("missing `)`"));
+        }
+        let spread = call(Func::Abs, sub(a.clone(), b.clone()));
+        let sum = add(a, b);
+        let twice = if larger {
+            add(sum, spread)
+        } else {
+            sub(sum, spread)
+        };
+        Ok(mul(num(0.5), twice))
+    }
 }
 
 #[cfg(test)]
 mod tests {
+    /// `min` and `max` of two arguments: values, their derivatives away from the tie, and the
+    /// errors of a call with one argument.
+    #[test]
+    fn min_and_max_take_two_arguments_and_differentiate_piecewise() {
+        let e = Expr::parse("min(x^2, 1 - y) + 2*max(x, y)").unwrap();
+        for p in [[0.3, 0.9], [0.8, 0.1], [-0.5, 0.25]] {
+            let (x, y) = (p[0], p[1]);
+            let want = f64::min(x * x, 1.0 - y) + 2.0 * f64::max(x, y);
+            assert!((e.eval(&p) - want).abs() < 1e-15, "{p:?}");
+            let dx = if x * x < 1.0 - y { 2.0 * x } else { 0.0 } + if x > y { 2.0 } else { 0.0 };
+            assert!((e.derivative(0).eval(&p) - dx).abs() < 1e-14, "{p:?}");
+        }
+        assert!(!e.is_discontinuous());
+        for bad in ["min(x)", "max(x, y", "min x"] {
+            let err = Expr::parse(bad).unwrap_err().to_string();
+            assert!(
+                err.contains("min") || err.contains("max") || err.contains(")"),
+                "{bad}: {err}"
+            );
+        }
+        assert!(Expr::parse("min(x)")
+            .unwrap_err()
+            .to_string()
+            .contains("`min` takes two arguments"));
+    }
+
     #[test]
     fn deep_formulas_are_errors_not_stack_overflows() {
         let parens = format!("{}x{}", "(".repeat(10_000), ")".repeat(10_000));
