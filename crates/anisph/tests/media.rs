@@ -576,7 +576,8 @@ fn a_graded_cloud_is_second_order_and_reaches_the_uniform_error_with_half_the_pa
 /// The same in a shaped domain (`cases/graded_plate_2d.toml`: the square less a hole with a
 /// Neumann face, refined 4:1 at the bump beside the hole). Measured: alpha_p 1.73, alpha_u
 /// 1.87; at n = 96, 11 580 particles, e_p 1.02e-3, against 2.38e-3 on the uniform cloud at
-/// n = 160 (24 187 particles) and 1.70e-3 at n = 192 (34 721).
+/// n = 160 (24 187 particles) and 1.70e-3 at n = 192 (34 721). The fill's seed matters: seeds
+/// 8, 9, 10 give alpha_p 1.68, 1.90, 1.84 (README).
 #[test]
 fn a_graded_cloud_in_a_shaped_domain_is_second_order_beside_a_curved_flux_face() {
     let path = concat!(

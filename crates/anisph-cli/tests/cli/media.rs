@@ -50,6 +50,13 @@ fn max_difference(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
 }
 
+/// `anisph solve CASE --no-monotone --out OUT`, which must succeed; its standard output.
+fn solve_into(case: &str, out: &str) -> String {
+    let run = anisph(&["solve", case, "--no-monotone", "--out", out]);
+    assert_ok(&run);
+    String::from_utf8_lossy(&run.stdout).into_owned()
+}
+
 /// The pressure column of a solve's CSV.
 fn pressure(csv: &std::path::Path) -> Vec<f64> {
     xyp(&std::fs::read_to_string(csv).unwrap())
@@ -86,16 +93,8 @@ fn a_grid_written_from_a_formula_solves_as_the_formula_and_npy_equals_vti() {
         .unwrap();
     }
     for name in ["formula", "perm_npy", "perm_vti"] {
-        let out = anisph(&[
-            "solve",
-            &case(&format!("{name}.toml")),
-            "--no-monotone",
-            "--out",
-            &case("out"),
-        ]);
-        assert_ok(&out);
+        let text = solve_into(&case(&format!("{name}.toml")), &case("out"));
         if name == "perm_npy" {
-            let text = String::from_utf8_lossy(&out.stdout);
             assert!(
                 text.contains("4 x 4 cells, symmetric, cell values"),
                 "{text}"
@@ -118,13 +117,7 @@ fn a_grid_written_from_a_formula_solves_as_the_formula_and_npy_equals_vti() {
     // the field really varies: a constant tensor would give another answer
     let constant = medium_case("[[\"0.9\", \"0.3\"], [\"0.3\", \"0.2\"]]");
     std::fs::write(d.join("constant.toml"), constant).unwrap();
-    assert_ok(&anisph(&[
-        "solve",
-        &case("constant.toml"),
-        "--no-monotone",
-        "--out",
-        &case("out"),
-    ]));
+    solve_into(&case("constant.toml"), &case("out"));
     let c = p("constant");
     assert!(c
         .iter()
@@ -181,16 +174,8 @@ fn an_orientation_grid_turns_each_cell_as_the_formula_does() {
     let case = |name: &str| d.join(name).to_str().unwrap().to_string();
     for (name, tensor) in &cases {
         std::fs::write(d.join(format!("{name}.toml")), medium_case(tensor)).unwrap();
-        let out = anisph(&[
-            "solve",
-            &case(&format!("{name}.toml")),
-            "--no-monotone",
-            "--out",
-            &case("out"),
-        ]);
-        assert_ok(&out);
+        let text = solve_into(&case(&format!("{name}.toml")), &case("out"));
         if *name == "oriented" {
-            let text = String::from_utf8_lossy(&out.stdout);
             assert!(
                 text.contains("diagonal, cell values, oriented per cell"),
                 "{text}"
@@ -273,24 +258,9 @@ fn a_dip_and_azimuth_grid_turns_each_3d_cell_as_the_formula_does() {
         ),
     ] {
         std::fs::write(d.join(format!("{name}.toml")), case(&tensor)).unwrap();
-        let out = anisph(&[
-            "solve",
-            &path(&format!("{name}.toml")),
-            "--no-monotone",
-            "--out",
-            &path("out"),
-        ]);
-        assert_ok(&out);
+        solve_into(&path(&format!("{name}.toml")), &path("out"));
     }
-    let p = |name: &str| -> Vec<f64> {
-        let text = std::fs::read_to_string(d.join("out").join(format!("{name}.csv"))).unwrap();
-        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-        let col = header.iter().position(|h| *h == "p").unwrap();
-        text.lines()
-            .skip(1)
-            .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
-            .collect()
-    };
+    let p = |name: &str| pressure(&d.join("out").join(format!("{name}.csv")));
     let (formula, oriented) = (p("formula"), p("oriented"));
     let scale = formula.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
     let diff = max_difference(&formula, &oriented);

@@ -303,8 +303,20 @@ fn cuboid_surface<const D: usize>(b: &Aabb<D>, dx: f64) -> Vec<(Point<D>, Vector
     let cells: [usize; D] = std::array::from_fn(|k| ((lengths[k] / dx).round() as usize).max(1));
     let h: [f64; D] = std::array::from_fn(|k| lengths[k] / cells[k] as f64);
     let nodes: [usize; D] = cells.map(|c| c + 1);
+    // the face nodes in lattice order (axis 0 fastest) without visiting the inside: a row along
+    // axis 0 lies on a face whole if another axis is at its end, else only its two ends do
+    let face_nodes = (0..nodes[1..].iter().product::<usize>()).flat_map(|row| {
+        let start = row * nodes[0];
+        let at = lattice_index(start, &nodes);
+        let whole = (1..D).any(|k| at[k] == 0 || at[k] == cells[k]);
+        let ends = [0, cells[0]].into_iter().filter(move |_| !whole);
+        (0..nodes[0])
+            .filter(move |_| whole)
+            .chain(ends)
+            .map(move |i0| start + i0)
+    });
     let mut out = Vec::new();
-    for idx in 0..nodes.iter().product() {
+    for idx in face_nodes {
         let i = lattice_index(idx, &nodes);
         let side: [f64; D] = std::array::from_fn(|k| match i[k] {
             0 => -1.0,
