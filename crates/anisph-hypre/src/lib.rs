@@ -1,4 +1,5 @@
-//! hypre's BoomerAMG for anisph, on one MPI rank.
+//! hypre's BoomerAMG for anisph: on one MPI rank, or (feature `mpi`) over the ranks of an
+//! rsmpi communicator ([`solve_distributed`], used by `anisph-mpi`).
 //!
 //! The yardstick anisph's own AMG is measured against (`anisph bench` with the `hypre` feature),
 //! and a solver in its own right (`--solver hypre-gmres`, `--solver gmres+boomeramg`). The
@@ -8,7 +9,8 @@
 //!
 //! hypre keeps global state and is not thread-safe: every call here holds one process-wide lock,
 //! and MPI is started once, on first use, with `MPI_THREAD_SERIALIZED` (calls may come from any
-//! thread, one at a time). MPI is never finalised; a single-rank run without `mpirun` needs no
+//! thread, one at a time), unless the caller started it (rsmpi in `anisph-mpi`, which also
+//! finalises it). Otherwise MPI is never finalised; a single-rank run without `mpirun` needs no
 //! finalisation.
 
 use std::ffi::c_void;
@@ -57,6 +59,30 @@ pub struct CsrRef<'a> {
     pub cols: &'a [u32],
     /// Values.
     pub vals: &'a [f64],
+}
+
+/// Where a rank's rows sit: the communicator and the global id of its first row (rows
+/// `first..first + n`; columns are global ids). One rank: `MPI_COMM_WORLD` and 0.
+#[derive(Clone, Copy)]
+struct Layout {
+    comm: sys::MPI_Comm,
+    first: usize,
+}
+
+impl Layout {
+    fn world() -> Self {
+        Layout {
+            comm: comm(),
+            first: 0,
+        }
+    }
+
+    /// The first and last global ids of `n` local rows, as hypre's inclusive range.
+    fn range(self, n: usize, what: &str) -> Result<(sys::HYPRE_BigInt, sys::HYPRE_BigInt)> {
+        let lo = to_int(self.first, what)?;
+        let hi = to_int(self.first + n, what)? - 1;
+        Ok((lo, hi))
+    }
 }
 
 /// BoomerAMG settings; `None` keeps hypre's default (2.26: HMIS coarsening, extended+i
@@ -195,7 +221,8 @@ struct Matrix {
 }
 
 impl Matrix {
-    fn new(a: CsrRef<'_>) -> Result<Self> {
+    /// The rows `a` (`a.n` of them, columns by global id) at `at`.
+    fn new(a: CsrRef<'_>, at: Layout) -> Result<Self> {
         if a.row_ptr.len() != a.n + 1
             || a.cols.len() != a.vals.len()
             || a.row_ptr[a.n] != a.cols.len()
@@ -204,11 +231,11 @@ impl Matrix {
                 message: "inconsistent CSR arrays".into(),
             });
         }
-        let last = to_int(a.n.saturating_sub(1), "matrix size")?;
+        let (lo, hi) = at.range(a.n, "matrix rows")?;
         let mut ij: sys::HYPRE_IJMatrix = ptr::null_mut();
         // SAFETY: valid communicator and out-pointer; the handle is destroyed in Drop.
         check(
-            unsafe { sys::HYPRE_IJMatrixCreate(comm(), 0, last, 0, last, &mut ij) },
+            unsafe { sys::HYPRE_IJMatrixCreate(at.comm, lo, hi, lo, hi, &mut ij) },
             "HYPRE_IJMatrixCreate",
         )?;
         let mut m = Matrix {
@@ -220,7 +247,20 @@ impl Matrix {
             .windows(2)
             .map(|w| to_int(w[1] - w[0], "row length"))
             .collect::<Result<_>>()?;
-        let offd = vec![0 as sys::HYPRE_Int; a.n];
+        // entries in the rank's own columns (diag) and in the others' (offd)
+        let own = at.first..at.first + a.n;
+        let offd: Vec<sys::HYPRE_Int> = a
+            .row_ptr
+            .windows(2)
+            .map(|w| {
+                a.cols[w[0]..w[1]]
+                    .iter()
+                    .filter(|&&c| !own.contains(&(c as usize)))
+                    .count()
+            })
+            .map(|k| to_int(k, "row length"))
+            .collect::<Result<_>>()?;
+        let diag: Vec<sys::HYPRE_Int> = sizes.iter().zip(&offd).map(|(s, o)| s - o).collect();
         // SAFETY: `m.ij` is a live handle; `sizes` and `offd` have one entry per local row.
         unsafe {
             check(
@@ -228,7 +268,7 @@ impl Matrix {
                 "HYPRE_IJMatrixSetObjectType",
             )?;
             check(
-                sys::HYPRE_IJMatrixSetDiagOffdSizes(m.ij, sizes.as_ptr(), offd.as_ptr()),
+                sys::HYPRE_IJMatrixSetDiagOffdSizes(m.ij, diag.as_ptr(), offd.as_ptr()),
                 "HYPRE_IJMatrixSetDiagOffdSizes",
             )?;
             check(
@@ -242,7 +282,9 @@ impl Matrix {
         for start in (0..a.n).step_by(CHUNK) {
             let end = (start + CHUNK).min(a.n);
             row_ids.clear();
-            row_ids.extend((start..end).map(|r| r as sys::HYPRE_BigInt));
+            for r in start..end {
+                row_ids.push(to_int(at.first + r, "row index")?);
+            }
             let (s, e) = (a.row_ptr[start], a.row_ptr[end]);
             cols.clear();
             for &c in &a.cols[s..e] {
@@ -295,19 +337,20 @@ struct Vector {
 }
 
 impl Vector {
-    fn new(values: &[f64]) -> Result<Self> {
+    /// The rank's entries `values` at `at`.
+    fn new(values: &[f64], at: Layout) -> Result<Self> {
         let n = values.len();
-        let last = to_int(n.saturating_sub(1), "vector size")?;
+        let (lo, hi) = at.range(n, "vector entries")?;
         let mut ij: sys::HYPRE_IJVector = ptr::null_mut();
         // SAFETY: valid communicator and out-pointer; destroyed in Drop.
         check(
-            unsafe { sys::HYPRE_IJVectorCreate(comm(), 0, last, &mut ij) },
+            unsafe { sys::HYPRE_IJVectorCreate(at.comm, lo, hi, &mut ij) },
             "HYPRE_IJVectorCreate",
         )?;
         let mut v = Vector {
             ij,
             par: ptr::null_mut(),
-            indices: (0..n as sys::HYPRE_BigInt).collect(),
+            indices: (lo..=hi).collect(),
         };
         let mut obj: *mut c_void = ptr::null_mut();
         // SAFETY: live handle; `indices` and `values` both have n entries.
@@ -321,7 +364,12 @@ impl Vector {
                 "HYPRE_IJVectorInitialize",
             )?;
             check(
-                sys::HYPRE_IJVectorSetValues(v.ij, last + 1, v.indices.as_ptr(), values.as_ptr()),
+                sys::HYPRE_IJVectorSetValues(
+                    v.ij,
+                    to_int(n, "vector entries")?,
+                    v.indices.as_ptr(),
+                    values.as_ptr(),
+                ),
                 "HYPRE_IJVectorSetValues",
             )?;
             check(sys::HYPRE_IJVectorAssemble(v.ij), "HYPRE_IJVectorAssemble")?;
@@ -440,6 +488,19 @@ pub fn solve(
     tol: f64,
     max_iter: usize,
 ) -> Result<(Vec<f64>, Report)> {
+    solve_at(a, b, method, params, tol, max_iter, Layout::world())
+}
+
+/// [`solve`] of the rows at `at` (on every rank of its communicator at once), under the lock.
+fn solve_at(
+    a: CsrRef<'_>,
+    b: &[f64],
+    method: Method,
+    params: &BoomerAmgParams,
+    tol: f64,
+    max_iter: usize,
+    at: Layout,
+) -> Result<(Vec<f64>, Report)> {
     if b.len() != a.n {
         return Err(HypreError {
             message: format!(
@@ -451,16 +512,16 @@ pub fn solve(
     }
     let _guard = lock()?;
     let t0 = Instant::now();
-    let m = Matrix::new(a)?;
-    let bv = Vector::new(b)?;
+    let m = Matrix::new(a, at)?;
+    let bv = Vector::new(b, at)?;
     let mut x = vec![0.0; a.n];
-    let xv = Vector::new(&x)?;
+    let xv = Vector::new(&x, at)?;
     let copy_seconds = t0.elapsed().as_secs_f64();
     let run = match method {
         Method::Amg => amg_solve(&m, &bv, &xv, params, tol, max_iter)?,
         Method::Gmres { .. } | Method::Bicgstab => {
             let amg = Amg::new(params, 1, 0.0)?;
-            let krylov = Krylov::new(method, tol, max_iter, &amg)?;
+            let krylov = Krylov::new(method, tol, max_iter, &amg, at.comm)?;
             krylov.run(&m, &bv, &xv)?
         }
     };
@@ -483,6 +544,41 @@ pub fn solve(
             copy_seconds,
         },
     ))
+}
+
+/// One rank's rows of a matrix distributed over a communicator: global ids
+/// `first..first + rows.n`, contiguous and in rank order, columns by global id.
+#[cfg(feature = "mpi")]
+#[derive(Clone, Copy, Debug)]
+pub struct RankRows<'a> {
+    /// The global id of the first row.
+    pub first: usize,
+    /// The rows (`n` of them; columns are global ids, any of the matrix's).
+    pub rows: CsrRef<'a>,
+}
+
+/// [`solve`] over an MPI communicator (feature `mpi`): every rank passes its own rows and its
+/// entries of $b$, and gets its entries of $x$. A collective call: every rank of `comm` must
+/// make it, with the same `method`, `params`, `tol` and `max_iter`.
+///
+/// # Errors
+/// As [`solve`].
+#[cfg(feature = "mpi")]
+pub fn solve_distributed<C: mpi::topology::Communicator>(
+    comm: &C,
+    a: RankRows<'_>,
+    b: &[f64],
+    method: Method,
+    params: &BoomerAmgParams,
+    tol: f64,
+    max_iter: usize,
+) -> Result<(Vec<f64>, Report)> {
+    // the same C handle under two bindgen names (rsmpi's and ours, both from Open MPI's mpi.h)
+    let at = Layout {
+        comm: comm.as_raw().0 as *mut c_void as sys::MPI_Comm,
+        first: a.first,
+    };
+    solve_at(a.rows, b, method, params, tol, max_iter, at)
 }
 
 /// What a hypre solver returned, before the solution is copied back.
@@ -554,16 +650,22 @@ impl Drop for Krylov<'_> {
 
 impl<'a> Krylov<'a> {
     /// Creates and configures the solver (`method` is GMRES or BiCGSTAB).
-    fn new(method: Method, tol: f64, max_iter: usize, amg: &'a Amg) -> Result<Self> {
+    fn new(
+        method: Method,
+        tol: f64,
+        max_iter: usize,
+        amg: &'a Amg,
+        comm: sys::MPI_Comm,
+    ) -> Result<Self> {
         let mut k: sys::HYPRE_Solver = ptr::null_mut();
         let gmres = matches!(method, Method::Gmres { .. });
         // SAFETY: valid communicator and out-pointer; destroyed by Drop on every path.
         check(
             unsafe {
                 if gmres {
-                    sys::HYPRE_ParCSRGMRESCreate(comm(), &mut k)
+                    sys::HYPRE_ParCSRGMRESCreate(comm, &mut k)
                 } else {
-                    sys::HYPRE_ParCSRBiCGSTABCreate(comm(), &mut k)
+                    sys::HYPRE_ParCSRBiCGSTABCreate(comm, &mut k)
                 }
             },
             "Krylov create",
@@ -680,10 +782,10 @@ impl BoomerAmg {
     pub fn new(a: CsrRef<'_>, params: &BoomerAmgParams) -> Result<Self> {
         let _guard = lock()?;
         let t0 = Instant::now();
-        let m = Matrix::new(a)?;
+        let m = Matrix::new(a, Layout::world())?;
         let zero = vec![0.0; a.n];
-        let b = Vector::new(&zero)?;
-        let x = Vector::new(&zero)?;
+        let b = Vector::new(&zero, Layout::world())?;
+        let x = Vector::new(&zero, Layout::world())?;
         let amg = Amg::new(params, 1, 0.0)?;
         // SAFETY: live handles of matching sizes.
         check(

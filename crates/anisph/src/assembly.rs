@@ -387,23 +387,64 @@ pub fn restricted_rows<const D: usize, S: Scheme<D>>(
 ) -> LinearSystem {
     let fill = system_row_filler(scheme, ctx, cloud, mobility, flux);
     let (unknowns, index) = unknown_index(cloud);
-    let n = cloud.len();
-    let (matrix, rhs) =
-        CsrMatrix::par_build_with(unknowns.len(), unknowns.len(), |k, cols, vals| {
-            StencilRow::with_thread_buffer(n, |acc| {
-                let i = unknowns[k];
-                fill(i, acc);
-                let mut b = base[i];
-                acc.drain_into(|c, v| push_restricted(c, v, &index, dirichlet, &mut b, cols, vals));
-                b
-            })
-        });
+    let (matrix, rhs) = restricted_rows_at(cloud.len(), &unknowns, &index, fill, base, dirichlet);
     LinearSystem {
         matrix,
         rhs,
         unknowns,
         neumann: None,
     }
+}
+
+/// The rows of $Ap = b$ at the unknown particles `rows` only, in that order: the same rows,
+/// bit for bit, as [`assemble`] builds for them (columns numbered among all the unknowns of
+/// `cloud`, ascending). What one rank of a distributed solve assembles on its owned and
+/// ghost particles (`analysis::distributed`).
+///
+/// # Panics
+/// If a particle of `rows` is a Dirichlet particle, or as [`system_rows`].
+pub fn assemble_rows<const D: usize, S: Scheme<D>>(
+    scheme: &S,
+    ctx: &SchemeContext<'_, D>,
+    cloud: &ParticleCloud<D>,
+    problem: &SampledProblem<D>,
+    rows: &[usize],
+) -> (CsrMatrix, Vec<f64>) {
+    assert!(
+        rows.iter().all(|&i| cloud.is_unknown(i)),
+        "assemble_rows: a Dirichlet particle has no row"
+    );
+    let fill = system_row_filler(
+        scheme,
+        ctx,
+        cloud,
+        &problem.mobility,
+        &problem.boundary.rows,
+    );
+    let (_, index) = unknown_index(cloud);
+    let base = base_rhs(cloud, problem);
+    restricted_rows_at(cloud.len(), rows, &index, fill, &base, &problem.dirichlet)
+}
+
+/// The restricted rows of the particles `rows` (see [`push_restricted`]), built in parallel.
+fn restricted_rows_at(
+    particles: usize,
+    rows: &[usize],
+    index: &[u32],
+    fill: impl Fn(usize, &mut StencilRow) + Sync,
+    base: &[f64],
+    dirichlet: &[f64],
+) -> (CsrMatrix, Vec<f64>) {
+    let unknowns = index.iter().filter(|&&k| k != u32::MAX).count();
+    CsrMatrix::par_build_with(rows.len(), unknowns, |k, cols, vals| {
+        StencilRow::with_thread_buffer(particles, |acc| {
+            let i = rows[k];
+            fill(i, acc);
+            let mut b = base[i];
+            acc.drain_into(|c, v| push_restricted(c, v, index, dirichlet, &mut b, cols, vals));
+            b
+        })
+    })
 }
 
 /// Appends row `(c, v)` of $\mathcal{L}$ (particle columns, increasing) restricted to the

@@ -1,6 +1,8 @@
 //! Parallel results equal serial results bit for bit; direct solve residuals.
 
 mod common;
+#[path = "support/distributed_case.rs"]
+mod distributed_case;
 
 use anisph::assembly::assemble;
 use anisph::cloud::Distribution;
@@ -154,5 +156,63 @@ fn shaped_clouds_are_bitwise_independent_of_thread_count() {
             .unwrap()
             .install(|| shaped_cloud(name, 160));
         assert_eq!(par, serial(|| shaped_cloud(name, 160)), "{name}");
+    }
+}
+
+// ---- distributed ≡ serial: the rows of P ranks, gathered, are the serial system ----
+
+/// The largest difference between the gathered rows of `ranks` ranks and the serial system,
+/// relative to each row's largest entry; panics on a different pattern.
+fn distributed_difference<const D: usize>(text: &str, ranks: usize) -> f64 {
+    use anisph::analysis::distributed::{gather_serial, owned_rows, Partition};
+    let case = anisph::io::Case::from_toml(text, "distributed test").unwrap();
+    let setup = case.setup::<D>().unwrap();
+    let cloud = anisph::analysis::particles(&setup, case.n).unwrap();
+    let serial = anisph::analysis::with_discretisation(&setup, case.n, |d| {
+        assemble(&d.scheme, d.ctx, d.cloud, d.problem, 0.0)
+    })
+    .unwrap();
+    let partition = Partition::new(&cloud, ranks).unwrap();
+    let parts: Vec<_> = (0..ranks)
+        .map(|r| owned_rows(&setup, &cloud, &partition, r).unwrap())
+        .collect();
+    assert!(parts.iter().all(|p| p.ghosts > 0 && p.owned < cloud.len()));
+    let (gathered, rhs) = gather_serial(&parts, &partition, cloud.len());
+    let a = &serial.matrix;
+    assert_eq!(gathered.nrows(), a.nrows());
+    let mut worst = 0.0_f64;
+    for r in 0..a.nrows() {
+        let ((c0, v0), (c1, v1)) = (a.row(r), gathered.row(r));
+        assert_eq!(c0, c1, "row {r}: pattern");
+        let scale = v0.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (x, y) in v0.iter().zip(v1) {
+            worst = worst.max((x - y).abs() / scale);
+        }
+        let b = serial.rhs[r].abs().max(1e-300);
+        worst = worst.max((serial.rhs[r] - rhs[r]).abs() / b.max(scale * 1e-3));
+    }
+    worst
+}
+
+#[test]
+fn rows_gathered_from_ranks_equal_the_serial_system() {
+    for scheme in ["lukyanov-vuik", "lv-tensor"] {
+        for jitter in [false, true] {
+            for mixed in [false, true] {
+                let what = format!("{scheme}, jitter {jitter}, mixed faces {mixed}");
+                for ranks in [2, 3, 4] {
+                    let e2 = distributed_difference::<2>(
+                        &distributed_case::text(2, scheme, jitter, mixed),
+                        ranks,
+                    );
+                    assert!(e2 <= 1e-14, "2D {what}, P = {ranks}: {e2:e}");
+                }
+                let e3 = distributed_difference::<3>(
+                    &distributed_case::text(3, scheme, jitter, mixed),
+                    3,
+                );
+                assert!(e3 <= 1e-14, "3D {what}, P = 3: {e3:e}");
+            }
+        }
     }
 }

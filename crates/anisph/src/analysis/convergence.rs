@@ -141,17 +141,61 @@ fn discretise<const D: usize, T>(
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
     let cloud = particles(setup, n)?;
+    discretise_cloud(setup, &cloud, SupportCheck::Whole, f)
+}
+
+/// Which particles the kernel-support check looks at.
+#[derive(Clone, Copy, Debug)]
+pub enum SupportCheck<'a> {
+    /// Every interior particle, and the cloud's connectedness ([`crate::operators::check_support`]).
+    Whole,
+    /// The interior particles among these only ([`crate::operators::check_support_of`]): a
+    /// distributed solve's owned particles, whose ghosts are cut at the halo's edge.
+    Among(&'a [usize]),
+}
+
+/// [`with_discretisation`] on a cloud built elsewhere (its kinds already set): one rank's
+/// owned and ghost particles in a distributed solve ([`crate::analysis::distributed`]).
+///
+/// # Errors
+/// As [`with_discretisation`]; particles are numbered as in `cloud`.
+pub fn with_cloud_discretisation<const D: usize, T>(
+    setup: &Setup<D>,
+    cloud: &ParticleCloud<D>,
+    support: SupportCheck<'_>,
+    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
+) -> Result<T> {
+    discretise_cloud(setup, cloud, support, f)
+}
+
+fn discretise_cloud<const D: usize, T>(
+    setup: &Setup<D>,
+    cloud: &ParticleCloud<D>,
+    support: SupportCheck<'_>,
+    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
+) -> Result<T> {
     if setup.scheme == SchemeKind::Seibold && setup.problem.mobility.is_discontinuous() {
         return Err(crate::Error::InvalidParameter {
             name: "scheme".into(),
             message: "seibold discretises the non-conservative form M:grad grad p + (div M).grad p, which is undefined where M jumps (the tensor uses step/sign or regions); use lukyanov-vuik or lv-tensor".into(),
         });
     }
-    let sampled = setup.problem.sample(&cloud)?;
+    let sampled = setup.problem.sample(cloud)?;
     let nl = cloud.neighbours(setup.kernel.support());
-    crate::operators::check_support(&cloud, &nl, &setup.kernel, setup.allow_incomplete_support)?;
+    match support {
+        SupportCheck::Whole => crate::operators::check_support(
+            cloud,
+            &nl,
+            &setup.kernel,
+            setup.allow_incomplete_support,
+        )?,
+        SupportCheck::Among(_) if setup.allow_incomplete_support => {}
+        SupportCheck::Among(owned) => {
+            crate::operators::check_support_of(cloud, &nl, &setup.kernel, owned)?
+        }
+    }
     crate::error::check_interrupt()?;
-    let mut ops = SphOperators::new(&cloud, &nl, &setup.kernel)?;
+    let mut ops = SphOperators::new(cloud, &nl, &setup.kernel)?;
     if setup.gradient == GradientKind::Quadratic {
         ops = ops.with_quadratic_gradient();
     }
@@ -170,14 +214,14 @@ fn discretise<const D: usize, T>(
     }
     // Seibold needs the divergence of M; prepare ignores it for the other schemes
     let divergence = if setup.scheme == SchemeKind::Seibold {
-        mobility_divergence(&setup.problem, &cloud, &sampled, &ops)
+        mobility_divergence(&setup.problem, cloud, &sampled, &ops)
     } else {
         Vec::new()
     };
     ctx.prepare(setup.scheme, &sampled.mobility, &divergence, setup.seibold)?;
     crate::error::check_interrupt()?;
     f(&Discretisation {
-        cloud: &cloud,
+        cloud,
         problem: &sampled,
         ctx: &ctx,
         scheme: setup.scheme,
@@ -343,6 +387,20 @@ pub fn run_level<const D: usize>(setup: &Setup<D>, n: usize) -> Result<(LevelRes
     })
 }
 
+/// The velocity $u_h = -M\langle\nabla p_h\rangle$ at every particle of `d` from the pressure
+/// at every particle (the gradient of the scheme's context: `gradient`, one-sided at jumps).
+pub fn velocity_of<const D: usize>(d: &Discretisation<'_, D>, pressure: &[f64]) -> Vec<Vector<D>> {
+    d.ctx
+        .gradient_of(pressure)
+        .iter()
+        .zip(&d.problem.mobility)
+        .map(|(g, m)| {
+            let u = m.apply(g);
+            std::array::from_fn(|k| -u[k])
+        })
+        .collect()
+}
+
 /// Assembles and solves a discretisation, computes the velocity and the errors; `t0` is when
 /// the level started (for its wall time).
 ///
@@ -383,16 +441,7 @@ pub fn solve_discretisation<const D: usize>(
                 }
                 None => pe.clone(),
             });
-        let velocity: Vec<Vector<D>> = d
-            .ctx
-            .gradient_of(&pressure)
-            .iter()
-            .zip(&sampled.mobility)
-            .map(|(g, m)| {
-                let u = m.apply(g);
-                std::array::from_fn(|k| -u[k])
-            })
-            .collect();
+        let velocity = velocity_of(d, &pressure);
         let (boundary_flow, balance) = boundary_flow(sampled, &cloud.volumes, &velocity);
         let interior = &system.unknowns;
         let (err_p, err_p_max, err_u, err_u_max) = match (&exact_pressure, &sampled.exact_velocity)

@@ -21,7 +21,7 @@ mod one_sided;
 mod quadratic;
 mod support;
 pub use quadratic::{GradientRow, QuadraticGradient, FLUX_DIAGONAL_RATIO, LEBESGUE_LIMIT};
-pub use support::{check_support, shepard_sums, INCOMPLETE_SUPPORT};
+pub use support::{check_support, check_support_of, shepard_sums, INCOMPLETE_SUPPORT};
 
 /// Per-pair kernel weights and corrected gradient weights of a cloud.
 #[derive(Clone, Debug)]

@@ -85,11 +85,33 @@ pub fn check_support<const D: usize>(
     if allow_incomplete {
         return Ok(());
     }
+    let all: Vec<usize> = (0..cloud.len()).collect();
+    check_support_of(cloud, neighbours, kernel, &all)
+}
+
+/// The incomplete-support half of [`check_support`] for the particles `among` only (a
+/// distributed solve's owned particles: its ghosts at the halo's edge have cut supports by
+/// construction, and its cloud need not be connected). The full support's sum is taken over
+/// `among`.
+///
+/// # Errors
+/// [`Error::IncompleteSupport`] as [`check_support`].
+pub fn check_support_of<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    neighbours: &NeighbourList,
+    kernel: &KernelKind,
+    among: &[usize],
+) -> Result<()> {
+    if among.is_empty() {
+        return Ok(());
+    }
     let moments = zeroth_and_first_moments(cloud, neighbours, kernel);
     let sums: Vec<f64> = moments.iter().map(|m| m.0).collect();
-    let full = full_support_sum(&sums);
-    let incomplete: Vec<usize> = (0..cloud.len())
-        .into_par_iter()
+    let own: Vec<f64> = among.iter().map(|&i| sums[i]).collect();
+    let full = full_support_sum(&own);
+    let incomplete: Vec<usize> = among
+        .par_iter()
+        .copied()
         .filter(|&i| cloud.kinds[i] == ParticleKind::Interior)
         .filter(|&i| sums[i] < INCOMPLETE_SUPPORT * full)
         .filter(|&i| has_an_empty_side(cloud, neighbours, i, &moments[i].1))

@@ -470,5 +470,41 @@ pub fn write_vtu(path: &Path, data: &PointData, format: VtuFormat) -> Result<()>
     super::write_atomic_with(path, |w| write_vtu_to(w, data, format))
 }
 
+/// The `.pvtu` document (VTK's parallel unstructured grid) that joins the `.vtu` pieces
+/// `pieces` (paths relative to the `.pvtu`), each written from data with the fields of `data`
+/// in `format`. The array types are `data`'s: an integer field's type follows its range
+/// (`UInt8` up to 255), so every piece's integer fields must share their type.
+pub fn to_pvtu(data: &PointData, pieces: &[String], format: VtuFormat) -> String {
+    let real = if format.float32 { Ty::F32 } else { Ty::F64 };
+    let (fields, points, cells) = arrays(data, real);
+    let declare = |arrays: &[&Array]| -> String {
+        arrays
+            .iter()
+            .map(|a| format!("      <PDataArray {}/>\n", a.attributes()))
+            .collect()
+    };
+    let sources: String = pieces
+        .iter()
+        .map(|p| {
+            format!(
+                "    <Piece Source=\"{}\"/>\n",
+                quick_xml::escape::escape(p.as_str())
+            )
+        })
+        .collect();
+    format!(
+        "<?xml version=\"1.0\"?>\n\
+         <VTKFile type=\"PUnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
+         \x20 <PUnstructuredGrid GhostLevel=\"0\">\n\
+         \x20   <PPointData>\n{}    </PPointData>\n\
+         \x20   <PPoints>\n{}    </PPoints>\n\
+         \x20   <PCells>\n{}    </PCells>\n\
+         {sources}  </PUnstructuredGrid>\n</VTKFile>\n",
+        declare(&fields.iter().collect::<Vec<_>>()),
+        declare(&[&points]),
+        declare(&cells.iter().collect::<Vec<_>>()),
+    )
+}
+
 #[cfg(test)]
 mod tests;

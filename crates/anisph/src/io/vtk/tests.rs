@@ -305,3 +305,28 @@ fn vtu_round_trips_points_volume_and_kind() {
         assert_eq!(f.cloud.interior(), vec![4]);
     }
 }
+
+#[test]
+fn the_pvtu_declares_each_array_of_the_pieces_and_lists_them() {
+    let mut data = PointData::new(&[[0.0, 1.0], [2.0, 3.0]]);
+    data.scalar("pressure", vec![1.0, 2.0]);
+    data.vector("velocity", &[[1.0, 0.0], [0.0, 1.0]]);
+    data.integer("rank", [0, 1]);
+    let pieces = ["a_0000.vtu".to_string(), "a&b.vtu".to_string()];
+    let text = to_pvtu(&data, &pieces, VtuFormat::default());
+    for needle in [
+        "type=\"PUnstructuredGrid\"",
+        "<PDataArray type=\"Float64\" Name=\"pressure\"/>",
+        "<PDataArray type=\"Float64\" Name=\"velocity\" NumberOfComponents=\"3\"/>",
+        "<PDataArray type=\"UInt8\" Name=\"rank\"/>",
+        "<PPoints>\n      <PDataArray type=\"Float64\" NumberOfComponents=\"3\"/>",
+        "Name=\"connectivity\"",
+        "<Piece Source=\"a_0000.vtu\"/>",
+        "<Piece Source=\"a&amp;b.vtu\"/>",
+    ] {
+        assert!(text.contains(needle), "{needle} missing from\n{text}");
+    }
+    // the declared types are those the piece itself is written with
+    let piece = String::from_utf8_lossy(&to_vtu(&data, VtuFormat::default())).into_owned();
+    assert!(piece.contains("type=\"UInt8\" Name=\"rank\""));
+}

@@ -1,0 +1,587 @@
+//! A cloud split among ranks: the partition (count-balanced ranges of the Morton curve), each
+//! rank's halo (the ghost particles within the reach of its rows), and the rows a rank
+//! assembles, their columns numbered by global unknown ids that are contiguous per rank (the
+//! layout of hypre's IJ interface).
+//!
+//! Nothing here passes messages: a rank's part is computed from the cloud, so the split can be
+//! tested against the serial assembly without MPI. The crate `anisph-mpi` does the
+//! communication and the solve.
+//!
+//! **The reach.** Let $r$ = support $\cdot\, h_{\max}$, the longest neighbour pair. An operator
+//! row at a particle $K$ (its gradient, a flux row's gradient, its spherical row) reads the
+//! particles within one *step* of $K$, a step being $2r$: the neighbours, or for a row refitted
+//! on a widened neighbourhood (`operators::quadratic`) the neighbours' neighbours within twice
+//! the support; its weights are computed from those particles' positions and volumes only. A
+//! row of a scheme without a deviatoric part is such a row: one step. The deviatoric part
+//! applies a gradient row at $I$ and then the gradient row at each of its columns: two steps.
+//! A rank holds every particle within `hops` steps of one of its own ([`local_cloud`]), so
+//! every particle its rows read is held, with every particle the weights at the intermediate
+//! particles are computed from: a missing ghost is impossible, not unlikely. The bound is
+//! asserted on the local operators ([`owned_rows_of`] measures the longest step).
+//!
+//! **Known difference.** Whether the deviatoric part is assembled is decided from the tensor at
+//! the particles a rank holds: on a rank whose particles all see an isotropic tensor while the
+//! medium is anisotropic elsewhere, the rows omit the deviatoric part's entries, which are zero
+//! there (same values, fewer stored zeros than the serial matrix).
+
+use crate::analysis::convergence::{with_cloud_discretisation, Setup, SupportCheck};
+use crate::analysis::norms::{l2_sums, max_parts, ErrorParts};
+use crate::assembly::{assemble_rows, Discretisation};
+use crate::cloud::{morton_order, ParticleCloud, ParticleKind, Surface};
+use crate::error::{Error, Result};
+use crate::geometry::Point;
+use crate::kernel::Kernel;
+use crate::linalg::CsrMatrix;
+use crate::scheme::SchemeKind;
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// The owner of each particle and the global unknown ids.
+#[derive(Clone, Debug)]
+pub struct Partition {
+    /// The particles in rank order: rank `r` owns `order[starts[r]..starts[r + 1]]`, in Morton
+    /// order.
+    pub order: Vec<u32>,
+    /// `ranks + 1` offsets into `order`.
+    pub starts: Vec<usize>,
+    /// Per particle, the rank that owns it.
+    pub owner: Vec<u32>,
+    /// Per particle, its unknown's global id (rank `r`'s are
+    /// `unknown_starts[r]..unknown_starts[r + 1]`, in `order`), `u32::MAX` for a Dirichlet
+    /// particle.
+    pub unknown_id: Vec<u32>,
+    /// `ranks + 1` offsets of the unknown ids.
+    pub unknown_starts: Vec<usize>,
+}
+
+impl Partition {
+    /// Splits `cloud` into `ranks` ranges of the Morton curve whose particle counts differ by at
+    /// most one.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for zero ranks or more ranks than particles.
+    pub fn new<const D: usize>(cloud: &ParticleCloud<D>, ranks: usize) -> Result<Self> {
+        let n = cloud.len();
+        if ranks == 0 || ranks > n {
+            return Err(Error::parameter(
+                "ranks",
+                format!("{ranks} ranks for {n} particles: need 1 to {n}"),
+            ));
+        }
+        let order = morton_order(&cloud.positions);
+        let starts: Vec<usize> = (0..=ranks).map(|r| r * n / ranks).collect();
+        let mut owner = vec![0u32; n];
+        let mut unknown_id = vec![u32::MAX; n];
+        let mut unknown_starts = vec![0usize; ranks + 1];
+        let mut next = 0u32;
+        for r in 0..ranks {
+            for &i in &order[starts[r]..starts[r + 1]] {
+                owner[i as usize] = r as u32;
+                if cloud.is_unknown(i as usize) {
+                    unknown_id[i as usize] = next;
+                    next += 1;
+                }
+            }
+            unknown_starts[r + 1] = next as usize;
+        }
+        Ok(Self {
+            order,
+            starts,
+            owner,
+            unknown_id,
+            unknown_starts,
+        })
+    }
+
+    /// The number of ranks.
+    pub fn ranks(&self) -> usize {
+        self.starts.len() - 1
+    }
+
+    /// The particles rank `rank` owns, in Morton order.
+    pub fn owned(&self, rank: usize) -> &[u32] {
+        &self.order[self.starts[rank]..self.starts[rank + 1]]
+    }
+
+    /// The global ids of rank `rank`'s unknowns.
+    pub fn unknowns(&self, rank: usize) -> Range<usize> {
+        self.unknown_starts[rank]..self.unknown_starts[rank + 1]
+    }
+
+    /// The number of unknowns.
+    pub fn total_unknowns(&self) -> usize {
+        self.unknown_starts[self.ranks()]
+    }
+}
+
+/// The operator steps a row of `scheme` reads (see the module's text).
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for `seibold`, whose stencils come from a widening search
+/// without a fixed bound.
+pub fn reach_hops(scheme: SchemeKind) -> Result<usize> {
+    match scheme {
+        SchemeKind::Seibold => Err(Error::parameter(
+            "scheme",
+            "seibold is not distributed: its stencil search widens without a fixed bound, so no halo is sure to hold its candidates; use lukyanov-vuik or lv-tensor",
+        )),
+        s if s.has_deviatoric() => Ok(2),
+        _ => Ok(1),
+    }
+}
+
+/// The longest operator step on `cloud` with a kernel of support `support` (in smoothing
+/// lengths): twice the largest pair radius (a widened fit reaches the neighbours' neighbours
+/// within twice the support).
+pub fn step_bound<const D: usize>(cloud: &ParticleCloud<D>, support: f64) -> f64 {
+    let h_max = match &cloud.smoothing_lengths {
+        Some(h) => h.iter().fold(0.0_f64, |a, &b| a.max(b)),
+        None => cloud.smoothing_length,
+    };
+    2.0 * support * h_max
+}
+
+/// One rank's particles: its own and the ghosts within the reach of its rows.
+#[derive(Clone, Debug)]
+pub struct LocalCloud<const D: usize> {
+    /// Owned and ghost particles, in ascending global index (so that every neighbour row is
+    /// in the serial run's order, and sums run in the same order).
+    pub cloud: ParticleCloud<D>,
+    /// The global index of each local particle.
+    pub global: Vec<u32>,
+    /// The local indices of the owned particles, in the partition's (Morton) order.
+    pub owned: Vec<usize>,
+    /// The distance it holds ghosts to.
+    pub reach: f64,
+    /// The rank.
+    pub rank: usize,
+}
+
+impl<const D: usize> LocalCloud<D> {
+    /// The number of ghost particles.
+    pub fn ghosts(&self) -> usize {
+        self.cloud.len() - self.owned.len()
+    }
+}
+
+/// Rank `rank`'s part of `cloud`: its particles and every other within `reach` of one of them.
+pub fn local_cloud<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    partition: &Partition,
+    rank: usize,
+    reach: f64,
+) -> LocalCloud<D> {
+    let owned = partition.owned(rank);
+    let mut keep = vec![false; cloud.len()];
+    for &i in owned {
+        keep[i as usize] = true;
+    }
+    for i in within_reach(&cloud.positions, owned, reach) {
+        keep[i] = true;
+    }
+    let global: Vec<u32> = (0..cloud.len() as u32)
+        .filter(|&i| keep[i as usize])
+        .collect();
+    let mut local_of = vec![u32::MAX; cloud.len()];
+    for (k, &g) in global.iter().enumerate() {
+        local_of[g as usize] = k as u32;
+    }
+    LocalCloud {
+        cloud: subset(cloud, &global),
+        owned: owned
+            .iter()
+            .map(|&g| local_of[g as usize] as usize)
+            .collect(),
+        global,
+        reach,
+        rank,
+    }
+}
+
+/// The particles not in `owned` within `reach` of one that is, by cells of side `reach`.
+fn within_reach<const D: usize>(positions: &[Point<D>], owned: &[u32], reach: f64) -> Vec<usize> {
+    use std::collections::HashMap;
+    let cell =
+        |p: &Point<D>| -> [i64; D] { std::array::from_fn(|k| (p[k] / reach).floor() as i64) };
+    let mut cells: HashMap<[i64; D], Vec<u32>> = HashMap::new();
+    for &i in owned {
+        cells
+            .entry(cell(&positions[i as usize]))
+            .or_default()
+            .push(i);
+    }
+    let mut is_owned = vec![false; positions.len()];
+    for &i in owned {
+        is_owned[i as usize] = true;
+    }
+    let r2 = reach * reach;
+    let offsets: Vec<[i64; D]> = (0..3usize.pow(D as u32))
+        .map(|m| std::array::from_fn(|k| ((m / 3usize.pow(k as u32)) % 3) as i64 - 1))
+        .collect();
+    let near = |q: &Point<D>| {
+        let c = cell(q);
+        offsets.iter().any(|o| {
+            let key: [i64; D] = std::array::from_fn(|k| c[k] + o[k]);
+            cells.get(&key).is_some_and(|list| {
+                list.iter().any(|&i| {
+                    let p = &positions[i as usize];
+                    (0..D).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>() <= r2
+                })
+            })
+        })
+    };
+    (0..positions.len())
+        .filter(|&i| !is_owned[i] && near(&positions[i]))
+        .collect()
+}
+
+/// The particles `keep` (ascending) of `cloud`, with all their per-particle data.
+fn subset<const D: usize>(cloud: &ParticleCloud<D>, keep: &[u32]) -> ParticleCloud<D> {
+    let pick = |i: &u32| *i as usize;
+    ParticleCloud {
+        positions: keep.iter().map(|i| cloud.positions[pick(i)]).collect(),
+        volumes: keep.iter().map(|i| cloud.volumes[pick(i)]).collect(),
+        kinds: keep.iter().map(|i| cloud.kinds[pick(i)]).collect(),
+        faces: keep.iter().map(|i| cloud.faces[pick(i)]).collect(),
+        domain: cloud.domain,
+        spacing: cloud.spacing,
+        smoothing_length: cloud.smoothing_length,
+        smoothing_lengths: cloud
+            .smoothing_lengths
+            .as_ref()
+            .map(|h| keep.iter().map(|i| h[pick(i)]).collect()),
+        surface: cloud.surface.as_ref().map(|s| Surface {
+            names: s.names.clone(),
+            normals: keep.iter().map(|i| s.normals[pick(i)]).collect(),
+            areas: keep.iter().map(|i| s.areas[pick(i)]).collect(),
+        }),
+    }
+}
+
+/// The rows one rank assembles.
+#[derive(Clone, Debug)]
+pub struct OwnedRows {
+    /// The global id of the first row (the rows are `first..first + matrix.nrows()`).
+    pub first: usize,
+    /// The owned unknowns' rows, columns by global id (ascending within a row).
+    pub matrix: CsrMatrix,
+    /// Their right-hand sides.
+    pub rhs: Vec<f64>,
+    /// The global particle index of each row.
+    pub particles: Vec<u32>,
+    /// The exact pressure at each row's particle, if the problem has one.
+    pub exact: Option<Vec<f64>>,
+    /// Owned and ghost particle counts.
+    pub owned: usize,
+    /// See `owned`.
+    pub ghosts: usize,
+}
+
+/// Checks that `setup` on `cloud` can be distributed: no point file, no wells, not pure
+/// Neumann, not `seibold` (see [`reach_hops`]).
+///
+/// # Errors
+/// [`Error::InvalidParameter`] naming what is not distributed.
+pub fn check_distributable<const D: usize>(
+    setup: &Setup<D>,
+    cloud: &ParticleCloud<D>,
+) -> Result<()> {
+    reach_hops(setup.scheme)?;
+    let refuse = |what: &str| Err(Error::parameter("distributed", what.to_string()));
+    if setup.cloud.is_some() {
+        return refuse("a point file is not distributed yet: every rank would need its own rows of it; generate the cloud from the case ([particles])");
+    }
+    if !setup.problem.wells.is_empty() {
+        return refuse("wells are not distributed yet: a well's spreading is normalised over every particle of its bump, which may span ranks");
+    }
+    if cloud.kinds.iter().all(|&k| k != ParticleKind::Dirichlet) {
+        return refuse("a problem without Dirichlet particles is not distributed: a pure-Neumann problem's zero-mean constraint couples every unknown");
+    }
+    Ok(())
+}
+
+/// The halo's reach for `setup` on `cloud` and the operator step it is built from.
+///
+/// # Errors
+/// As [`check_distributable`].
+pub fn reach<const D: usize>(setup: &Setup<D>, cloud: &ParticleCloud<D>) -> Result<(f64, f64)> {
+    check_distributable(setup, cloud)?;
+    let step = step_bound(cloud, setup.kernel.support());
+    Ok((
+        reach_hops(setup.scheme)? as f64 * step * (1.0 + 1e-12),
+        step,
+    ))
+}
+
+/// Rank `rank`'s rows of the system of `setup` on `cloud` (the whole cloud, kinds set, as
+/// [`crate::analysis::convergence::particles`] returns it): [`local_cloud`], its
+/// discretisation and [`owned_rows_of`].
+///
+/// # Errors
+/// As [`check_distributable`]; as the discretisation of the local cloud.
+pub fn owned_rows<const D: usize>(
+    setup: &Setup<D>,
+    cloud: &ParticleCloud<D>,
+    partition: &Partition,
+    rank: usize,
+) -> Result<OwnedRows> {
+    let (reach, step) = reach(setup, cloud)?;
+    let local = local_cloud(cloud, partition, rank, reach);
+    with_cloud_discretisation(
+        setup,
+        &local.cloud,
+        SupportCheck::Among(&local.owned),
+        |d| owned_rows_of(d, &local, partition, step),
+    )
+}
+
+/// The owned unknowns of `local` (local indices, in the partition's order).
+pub fn owned_unknowns<const D: usize>(local: &LocalCloud<D>) -> Vec<usize> {
+    local
+        .owned
+        .iter()
+        .copied()
+        .filter(|&i| local.cloud.is_unknown(i))
+        .collect()
+}
+
+/// The rows of `local`'s owned unknowns, from the discretisation `d` of `local.cloud`, built
+/// with operator steps at most `step` long.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] if a local operator step is longer than `step` (the halo would
+/// not be sure to hold every particle the rows read).
+pub fn owned_rows_of<const D: usize>(
+    d: &Discretisation<'_, D>,
+    local: &LocalCloud<D>,
+    partition: &Partition,
+    step: f64,
+) -> Result<OwnedRows> {
+    let owned = owned_unknowns(local);
+    check_steps(d, &owned, step)?;
+    let (rows, rhs) = assemble_rows(&d.scheme, d.ctx, d.cloud, d.problem, &owned);
+    let unknowns = d.cloud.unknowns();
+    let id_of = |c: u32| partition.unknown_id[local.global[unknowns[c as usize]] as usize];
+    // columns by global id, sorted within each row (the ids run in the partition's order)
+    let (matrix, _) =
+        CsrMatrix::par_build_with(rows.nrows(), partition.total_unknowns(), |r, cols, vals| {
+            let (c, v) = rows.row(r);
+            let start = cols.len();
+            cols.extend(c.iter().map(|&c| id_of(c)));
+            let mut order: Vec<usize> = (0..c.len()).collect();
+            order.sort_unstable_by_key(|&k| cols[start + k]);
+            let sorted: Vec<u32> = order.iter().map(|&k| cols[start + k]).collect();
+            cols.truncate(start);
+            cols.extend(sorted);
+            vals.extend(order.iter().map(|&k| v[k]));
+        });
+    Ok(OwnedRows {
+        first: partition.unknown_starts[local.rank],
+        matrix,
+        rhs,
+        exact: d
+            .problem
+            .exact_pressure
+            .as_ref()
+            .map(|p| owned.iter().map(|&i| p[i]).collect()),
+        particles: owned.iter().map(|&i| local.global[i]).collect(),
+        owned: local.owned.len(),
+        ghosts: local.ghosts(),
+    })
+}
+
+/// The ghost unknowns of `local`: local index and global id of each, ascending local index.
+pub fn ghost_unknowns<const D: usize>(
+    local: &LocalCloud<D>,
+    partition: &Partition,
+) -> Vec<(usize, u32)> {
+    let mut is_owned = vec![false; local.cloud.len()];
+    for &i in &local.owned {
+        is_owned[i] = true;
+    }
+    (0..local.cloud.len())
+        .filter(|&i| !is_owned[i] && local.cloud.is_unknown(i))
+        .map(|i| (i, partition.unknown_id[local.global[i] as usize]))
+        .collect()
+}
+
+/// The pressure at every particle of `local`: the Dirichlet data, `owned_values` at its owned
+/// unknowns ([`owned_unknowns`]' order) and `ghost_values` at [`ghost_unknowns`].
+pub fn local_pressure<const D: usize>(
+    d: &Discretisation<'_, D>,
+    local: &LocalCloud<D>,
+    owned_values: &[f64],
+    ghosts: &[(usize, u32)],
+    ghost_values: &[f64],
+) -> Vec<f64> {
+    let mut p = d.problem.dirichlet.clone();
+    for (&i, &v) in owned_unknowns(local).iter().zip(owned_values) {
+        p[i] = v;
+    }
+    for (&(i, _), &v) in ghosts.iter().zip(ghost_values) {
+        p[i] = v;
+    }
+    p
+}
+
+/// The parts of the pressure and velocity errors over `local`'s owned unknowns (`pressure`
+/// and `velocity` at every local particle, the latter from
+/// [`crate::analysis::convergence::velocity_of`]): the
+/// errors of [`crate::analysis::run_level`] once the parts of every rank are combined.
+/// `None` without an exact solution.
+pub fn owned_errors<const D: usize>(
+    d: &Discretisation<'_, D>,
+    local: &LocalCloud<D>,
+    pressure: &[f64],
+    velocity: &[crate::geometry::Vector<D>],
+) -> Option<OwnedErrors> {
+    let (pe, ue) = (
+        d.problem.exact_pressure.as_ref()?,
+        d.problem.exact_velocity.as_ref()?,
+    );
+    let owned = owned_unknowns(local);
+    let uh: Vec<f64> = velocity.iter().flatten().copied().collect();
+    let ux: Vec<f64> = ue.iter().flatten().copied().collect();
+    let v = &d.cloud.volumes;
+    Some(OwnedErrors {
+        p_l2: l2_sums(pressure, pe, v, &owned, 1),
+        p_max: max_parts(pressure, pe, &owned, 1),
+        u_l2: l2_sums(&uh, &ux, v, &owned, D),
+        u_max: max_parts(&uh, &ux, &owned, D),
+    })
+}
+
+/// One rank's parts of the errors (see [`owned_errors`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct OwnedErrors {
+    /// Pressure, $L^2$.
+    pub p_l2: ErrorParts,
+    /// Pressure, max.
+    pub p_max: ErrorParts,
+    /// Velocity, $L^2$.
+    pub u_l2: ErrorParts,
+    /// Velocity, max.
+    pub u_max: ErrorParts,
+}
+
+impl OwnedErrors {
+    /// The parts over two ranks' particles.
+    pub fn combine(self, o: Self) -> Self {
+        Self {
+            p_l2: self.p_l2.sum(o.p_l2),
+            p_max: self.p_max.max(o.p_max),
+            u_l2: self.u_l2.sum(o.u_l2),
+            u_max: self.u_max.max(o.u_max),
+        }
+    }
+
+    /// $(e_p, e_{p,\max}, e_u, e_{u,\max})$.
+    pub fn errors(self) -> [f64; 4] {
+        [
+            self.p_l2.ratio_l2(),
+            self.p_max.ratio_max(),
+            self.u_l2.ratio_l2(),
+            self.u_max.ratio_max(),
+        ]
+    }
+
+    /// As eight numbers (for a reduction over ranks), and back with [`OwnedErrors::from_array`].
+    pub fn to_array(self) -> [f64; 8] {
+        let p = |e: ErrorParts| [e.num, e.den];
+        let [a, b, c, d] = [p(self.p_l2), p(self.p_max), p(self.u_l2), p(self.u_max)];
+        [a[0], a[1], b[0], b[1], c[0], c[1], d[0], d[1]]
+    }
+
+    /// See [`OwnedErrors::to_array`].
+    pub fn from_array(a: [f64; 8]) -> Self {
+        let e = |k: usize| ErrorParts {
+            num: a[k],
+            den: a[k + 1],
+        };
+        Self {
+            p_l2: e(0),
+            p_max: e(2),
+            u_l2: e(4),
+            u_max: e(6),
+        }
+    }
+}
+
+/// The measured operator steps at the owned unknowns and their neighbours against `bound`.
+fn check_steps<const D: usize>(
+    d: &Discretisation<'_, D>,
+    owned: &[usize],
+    bound: f64,
+) -> Result<()> {
+    let nl = d.ctx.ops.neighbours;
+    let x = &d.cloud.positions;
+    let dist = |a: usize, b: usize| {
+        (0..D)
+            .map(|k| (x[a][k] - x[b][k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let step_from = |k: usize| {
+        let (cols, _) = d.ctx.gradient_row(k);
+        cols.iter()
+            .chain(nl.row(k))
+            .fold(0.0_f64, |m, &c| m.max(dist(k, c as usize)))
+    };
+    // the owned unknowns and the particles their first step reaches, each once
+    let mut reached = vec![false; d.cloud.len()];
+    for &i in owned {
+        reached[i] = true;
+        let (cols, _) = d.ctx.gradient_row(i);
+        for &j in cols.iter().chain(nl.row(i)) {
+            reached[j as usize] = true;
+        }
+    }
+    let longest = (0..d.cloud.len())
+        .into_par_iter()
+        .filter(|&k| reached[k])
+        .map(step_from)
+        .reduce(|| 0.0, f64::max);
+    if longest > bound {
+        return Err(Error::parameter(
+            "distributed",
+            format!("an operator step of {longest:.3e} exceeds the halo's bound {bound:.3e}: the halo would miss particles (a bug; please report it)"),
+        ));
+    }
+    Ok(())
+}
+
+/// The rows of every rank put back in the serial numbering (unknowns by ascending particle
+/// index): what a gathered distributed assembly is compared with.
+pub fn gather_serial(
+    parts: &[OwnedRows],
+    partition: &Partition,
+    particles: usize,
+) -> (CsrMatrix, Vec<f64>) {
+    let mut serial_of_id = vec![u32::MAX; partition.total_unknowns()];
+    let mut next = 0u32;
+    for i in 0..particles {
+        let id = partition.unknown_id[i];
+        if id != u32::MAX {
+            serial_of_id[id as usize] = next;
+            next += 1;
+        }
+    }
+    let n = partition.total_unknowns();
+    let mut rows: Vec<(Vec<u32>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); n];
+    let mut rhs = vec![0.0; n];
+    for part in parts {
+        for r in 0..part.matrix.nrows() {
+            let s = serial_of_id[part.first + r] as usize;
+            let (c, v) = part.matrix.row(r);
+            let mut e: Vec<(u32, f64)> = c
+                .iter()
+                .map(|&c| serial_of_id[c as usize])
+                .zip(v.iter().copied())
+                .collect();
+            e.sort_unstable_by_key(|e| e.0);
+            rows[s] = e.into_iter().unzip();
+            rhs[s] = part.rhs[r];
+        }
+    }
+    (CsrMatrix::from_rows(rows, n), rhs)
+}
