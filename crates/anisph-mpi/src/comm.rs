@@ -59,43 +59,51 @@ fn reduce<C: Communicator, const N: usize>(
     out
 }
 
-/// The values of the unknowns `wanted` (global ids) from the ranks that own them: rank `r`
-/// owns ids `starts[r]..starts[r + 1]` and holds them in `mine` (from `starts[rank]`). Two
-/// all-to-all exchanges: the ids each rank wants from each other, then the values back.
-pub fn fetch<C: Communicator>(
+/// Every rank's `value`, in rank order, on every rank.
+pub fn all_gather<C: Communicator, T: Equivalence + Clone + Default>(
     world: &C,
-    starts: &[usize],
-    mine: &[f64],
+    value: T,
+) -> Vec<T> {
+    let mut all = vec![T::default(); world.size() as usize];
+    world.all_gather_into(&value, &mut all[..]);
+    all
+}
+
+/// What other ranks answer for the keys `wanted`: `owner(key)` is the rank that knows, and
+/// `answer(key)` its answer there. Two all-to-all exchanges: the keys each rank wants from
+/// each other, then the answers back, in `wanted`'s order.
+pub fn fetch<C: Communicator, T: Equivalence + Clone + Default>(
+    world: &C,
     wanted: &[u32],
-) -> Vec<f64> {
+    owner: impl Fn(u32) -> usize,
+    answer: impl Fn(u32) -> T,
+) -> Vec<T> {
     let ranks = world.size() as usize;
-    let owner = |id: u32| starts.partition_point(|&s| s <= id as usize) - 1;
     // the requests grouped by owner, remembering where each answer goes
     let mut by_owner: Vec<Vec<(u32, usize)>> = vec![Vec::new(); ranks];
-    for (k, &id) in wanted.iter().enumerate() {
-        by_owner[owner(id)].push((id, k));
+    for (k, &key) in wanted.iter().enumerate() {
+        by_owner[owner(key)].push((key, k));
     }
     let send_counts: Vec<i32> = by_owner.iter().map(|v| v.len() as i32).collect();
-    let ids: Vec<u32> = by_owner.iter().flatten().map(|e| e.0).collect();
+    let keys: Vec<u32> = by_owner.iter().flatten().map(|e| e.0).collect();
     let mut recv_counts = vec![0i32; ranks];
     world.all_to_all_into(&send_counts[..], &mut recv_counts[..]);
     let (sd, rd) = (layout(&send_counts), layout(&recv_counts));
     let asked_total = recv_counts.iter().map(|&c| c as usize).sum();
     let mut asked = vec![0u32; asked_total];
     world.all_to_all_varcount_into(
-        &Partition::new(&ids[..], &send_counts[..], &sd[..]),
+        &Partition::new(&keys[..], &send_counts[..], &sd[..]),
         &mut PartitionMut::new(&mut asked[..], &recv_counts[..], &rd[..]),
     );
-    let first = starts[world.rank() as usize];
-    let answers: Vec<f64> = asked.iter().map(|&id| mine[id as usize - first]).collect();
-    let mut got = vec![0.0; ids.len()];
+    let answers: Vec<T> = asked.iter().map(|&key| answer(key)).collect();
+    let mut got = vec![T::default(); keys.len()];
     world.all_to_all_varcount_into(
         &Partition::new(&answers[..], &recv_counts[..], &rd[..]),
         &mut PartitionMut::new(&mut got[..], &send_counts[..], &sd[..]),
     );
-    let mut out = vec![0.0; wanted.len()];
-    for (value, &(_, k)) in got.iter().zip(by_owner.iter().flatten()) {
-        out[k] = *value;
+    let mut out = vec![T::default(); wanted.len()];
+    for (value, &(_, k)) in got.into_iter().zip(by_owner.iter().flatten()) {
+        out[k] = value;
     }
     out
 }

@@ -1,8 +1,9 @@
 //! `anisph-mpi`: anisph's solve over MPI ranks.
 //!
 //! `mpirun -n P anisph-mpi solve CASE.toml [--n N] [--out DIR] [--check-serial]`: every rank
-//! generates the case's cloud, keeps its range of the Morton curve and the ghost particles
-//! within the reach of its rows (`anisph::analysis::distributed`), assembles its rows, and
+//! holds its range of the Morton curve and the ghost particles within the reach of its rows
+//! (`anisph::analysis::distributed`): on a box lattice it generates only those; on a shaped or
+//! graded cloud it generates the whole cloud and keeps them. It assembles its rows, and
 //! the ranks solve together with hypre's GMRES + BoomerAMG over `MPI_COMM_WORLD`. Rank 0
 //! prints the summary (global errors, iterations, halo and memory per rank, load imbalance)
 //! and, with `--out`, each rank writes its `.vtu` piece and rank 0 the `.pvtu` that joins
@@ -120,8 +121,8 @@ fn solve<C: Communicator>(world: &C, command: Command) -> Result<()> {
 
 fn print_summary(s: &run::Summary) {
     println!(
-        "anisph-mpi: {} ({}D, n = {}, {}), {} particles, {} unknowns on {} ranks; halo reach {:.1} h",
-        s.case, s.dimension, s.n, s.scheme, s.particles, s.unknowns, s.ranks, s.reach_over_h
+        "anisph-mpi: {} ({}D, n = {}, {}), {} particles, {} unknowns on {} ranks; generated {}; halo reach {:.1} h",
+        s.case, s.dimension, s.n, s.scheme, s.particles, s.unknowns, s.ranks, s.generation, s.reach_over_h
     );
     println!("  rank     owned    ghosts  unknowns   peak MB   seconds: generate halo discretise assemble solve exchange output");
     for (r, k) in s.rank.iter().enumerate() {

@@ -4,10 +4,12 @@
 use crate::comm;
 use anisph::analysis::convergence::{with_cloud_discretisation, SupportCheck};
 use anisph::analysis::distributed::{
-    ghost_unknowns, local_cloud, local_pressure, owned_errors, owned_rows_of, reach, LocalCloud,
-    OwnedErrors, OwnedRows, Partition,
+    face_probe, generated_local_cloud, generates_in_parts, ghost_unknowns, local_cloud,
+    local_pressure, owned_errors, owned_rows_of, reach, LatticePartition, LocalCloud, OwnedErrors,
+    OwnedRows, Partition,
 };
 use anisph::analysis::{particles, velocity_of, with_discretisation, Setup};
+use anisph::cloud::LatticeNodes;
 use anisph::io::fields::PointData;
 use anisph::io::vtk::{to_pvtu, write_vtu, VtuFormat};
 use anisph::io::InDimension;
@@ -82,6 +84,10 @@ pub struct Summary {
     pub particles: usize,
     /// Unknowns.
     pub unknowns: usize,
+    /// How the ranks got their particles: `per rank` (each generates its part of a box
+    /// lattice) or `replicated` (each generates the whole cloud and keeps its part: shaped and
+    /// graded clouds).
+    pub generation: String,
     /// The halo's reach in units of the smoothing length.
     pub reach_over_h: f64,
     /// hypre GMRES iterations.
@@ -124,15 +130,19 @@ impl<C: Communicator> InDimension for Task<'_, C> {
             seconds[k] = clock.elapsed().as_secs_f64();
             clock = Instant::now();
         };
-        // every rank generates the whole cloud (the same one: generation is deterministic)
-        let cloud = particles(&setup, o.n)?;
+        let held = hold(world, &setup, o.n)?;
         lap(0);
-        let partition = Partition::new(&cloud, size)?;
-        let (reach, step) = reach(&setup, &cloud)?;
-        let local = local_cloud(&cloud, &partition, rank, reach);
-        let whole = (o.check_serial && rank == 0).then(|| cloud.clone());
-        let particles = cloud.len();
-        drop(cloud);
+        let Held {
+            local,
+            step,
+            particles,
+            generation,
+        } = held;
+        let starts: Vec<usize> = comm::all_gather(world, local.first_id as u64)
+            .into_iter()
+            .map(|f| f as usize)
+            .chain([local.total_unknowns])
+            .collect();
         lap(1);
         let solved = with_cloud_discretisation(
             &setup,
@@ -140,16 +150,17 @@ impl<C: Communicator> InDimension for Task<'_, C> {
             SupportCheck::Among(&local.owned),
             |d| {
                 lap(2);
-                let rows = owned_rows_of(d, &local, &partition, step)?;
+                let rows = owned_rows_of(d, &local, step)?;
                 lap(3);
                 let (x, report) = solve(world, &rows, o).map_err(|e| anisph::Error::Solver {
                     solver: "hypre GMRES + BoomerAMG (distributed)".into(),
                     message: e.message,
                 })?;
                 lap(4);
-                let ghosts = ghost_unknowns(&local, &partition);
+                let ghosts = ghost_unknowns(&local);
                 let ids: Vec<u32> = ghosts.iter().map(|g| g.1).collect();
-                let values = comm::fetch(world, &partition.unknown_starts, &x, &ids);
+                let owner = |id: u32| starts.partition_point(|&s| s <= id as usize) - 1;
+                let values = comm::fetch(world, &ids, owner, |id| x[id as usize - local.first_id]);
                 let pressure = local_pressure(d, &local, &x, &ghosts, &values);
                 let velocity = velocity_of(d, &pressure);
                 let errors = owned_errors(d, &local, &pressure, &velocity);
@@ -169,7 +180,7 @@ impl<C: Communicator> InDimension for Task<'_, C> {
             seconds,
         };
         let errors = combine_errors(world, errors);
-        let serial = check_serial(world, &setup, o, &rows, &x, whole.as_ref(), &partition)?;
+        let serial = check_serial(world, &setup, o, &rows, &x)?;
         let reports = gather_reports(world, &mine);
         let Some(reports) = reports else {
             return Ok(None);
@@ -183,8 +194,9 @@ impl<C: Communicator> InDimension for Task<'_, C> {
             scheme: setup.scheme.to_string(),
             ranks: size,
             particles,
-            unknowns: partition.total_unknowns(),
-            reach_over_h: reach / local.cloud.smoothing_length,
+            unknowns: local.total_unknowns,
+            generation: generation.into(),
+            reach_over_h: local.reach / local.cloud.smoothing_length,
             iterations: report.iterations,
             relative_residual: report.relative_residual,
             converged: report.converged,
@@ -200,6 +212,61 @@ impl<C: Communicator> InDimension for Task<'_, C> {
         }
         Ok(Some(summary))
     }
+}
+
+/// A rank's particles, before the discretisation.
+struct Held<const D: usize> {
+    local: LocalCloud<D>,
+    /// The operator step the reach was built from.
+    step: f64,
+    /// Particles over all ranks.
+    particles: usize,
+    generation: &'static str,
+}
+
+/// This rank's particles and their ids: generated alone on a box lattice, else cut from the
+/// whole cloud.
+fn hold<C: Communicator, const D: usize>(world: &C, setup: &Setup<D>, n: usize) -> Result<Held<D>> {
+    let (rank, size) = (world.rank() as usize, world.size() as usize);
+    if !generates_in_parts(setup) {
+        // every rank generates the whole cloud (the same one: generation is deterministic)
+        let cloud = particles(setup, n)?;
+        let partition = Partition::new(&cloud, size)?;
+        let (reach, step) = reach(setup, &cloud)?;
+        return Ok(Held {
+            local: local_cloud(&cloud, &partition, rank, reach),
+            step,
+            particles: cloud.len(),
+            generation: "replicated",
+        });
+    }
+    let nodes = LatticeNodes::new(&setup.domain, n)?;
+    let (reach, step) = reach(setup, &face_probe(setup, &nodes, n)?)?;
+    let partition = LatticePartition::new(nodes, size)?;
+    let mut local = generated_local_cloud(setup, n, &partition, rank, reach)?;
+    // the ids: a prefix sum of the owned unknowns, then each ghost's from its owner
+    let counts = comm::all_gather(world, local.owned_unknown_count() as u64);
+    let first = counts[..rank].iter().sum::<u64>() as usize;
+    let total = counts.iter().sum::<u64>() as usize;
+    local.assign_ids(first, total, |_| u32::MAX);
+    let wanted: Vec<u32> = ghost_unknowns(&local)
+        .iter()
+        .map(|&(i, _)| local.global[i])
+        .collect();
+    let ids = comm::fetch(
+        world,
+        &wanted,
+        |g| partition.owner(g as usize),
+        |g| local.owned_id_of(g),
+    );
+    let of: std::collections::HashMap<u32, u32> = wanted.into_iter().zip(ids).collect();
+    local.assign_ids(first, total, |g| of[&g]);
+    Ok(Held {
+        local,
+        step,
+        particles: nodes.total,
+        generation: "per rank",
+    })
 }
 
 /// hypre GMRES + BoomerAMG on the ranks' rows together.
@@ -312,15 +379,13 @@ fn gather_reports<C: Communicator>(world: &C, mine: &RankReport) -> Option<Vec<R
 }
 
 /// The serial comparison (`--check-serial`): the rows and the solution gathered on rank 0
-/// against the serial assembly and a sparse LU solve of it.
+/// against the serial assembly and a sparse LU solve of it (rank 0 generates the whole cloud).
 fn check_serial<C: Communicator, const D: usize>(
     world: &C,
     setup: &Setup<D>,
     o: &Options,
     rows: &OwnedRows,
     x: &[f64],
-    whole: Option<&anisph::cloud::ParticleCloud<D>>,
-    partition: &Partition,
 ) -> Result<Option<SerialCheck>> {
     if !o.check_serial {
         return Ok(None);
@@ -333,31 +398,28 @@ fn check_serial<C: Communicator, const D: usize>(
         comm::gather(world, vals),
         comm::gather(world, &rows.rhs),
         comm::gather(world, x),
+        comm::gather(world, &rows.particles),
     );
-    let (Some(lengths), Some(cols), Some(vals), Some(rhs), Some(x)) = gathered else {
+    let (Some(lengths), Some(cols), Some(vals), Some(rhs), Some(x), Some(particles)) = gathered
+    else {
         return Ok(None);
     };
-    let cloud = whole.expect("rank 0 keeps the cloud for the serial check");
     let mut row_ptr = vec![0usize];
     for l in &lengths {
         row_ptr.push(row_ptr.last().unwrap() + *l as usize);
     }
+    let n = lengths.len();
+    // the ranks' rows in rank order are the ids 0..n
     let all = OwnedRows {
         first: 0,
-        matrix: CsrMatrix::from_parts(
-            lengths.len(),
-            partition.total_unknowns(),
-            row_ptr,
-            cols,
-            vals,
-        ),
+        matrix: CsrMatrix::from_parts(n, n, row_ptr, cols, vals),
         rhs,
-        particles: Vec::new(),
+        particles: particles.clone(),
         exact: None,
         owned: 0,
         ghosts: 0,
     };
-    let (a, b) = anisph::analysis::distributed::gather_serial(&[all], partition, cloud.len());
+    let (a, b) = anisph::analysis::distributed::gather_serial(&[all]);
     let serial = with_discretisation(setup, o.n, |d| {
         anisph::assembly::assemble(
             &d.scheme,
@@ -373,17 +435,11 @@ fn check_serial<C: Communicator, const D: usize>(
         ..setup.clone()
     };
     let (level, solution) = anisph::analysis::run_level(&lu, o.n)?;
-    // the distributed solution by particle
-    let mut by_particle = vec![f64::NAN; cloud.len()];
-    for (i, &id) in partition.unknown_id.iter().enumerate() {
-        if id != u32::MAX {
-            by_particle[i] = x[id as usize];
-        }
-    }
     let (mut diff, mut scale) = (0.0_f64, 0.0_f64);
-    for i in cloud.unknowns() {
-        diff = diff.max((by_particle[i] - solution.pressure[i]).abs());
-        scale = scale.max(solution.pressure[i].abs());
+    for (&g, &xi) in particles.iter().zip(&x) {
+        let p = solution.pressure[g as usize];
+        diff = diff.max((xi - p).abs());
+        scale = scale.max(p.abs());
     }
     Ok(Some(SerialCheck {
         matrix_difference,

@@ -54,6 +54,25 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
 
+/// The summary's serial check: the same pattern, the matrix to 1e-14, the solution to 1e-9
+/// and the four errors to three digits.
+fn matches_serial(s: &Value, what: &str) {
+    let serial = &s["serial"];
+    assert_eq!(serial["same_pattern"], Value::Bool(true), "{what}");
+    assert!(f(&serial["matrix_difference"]) <= 1e-14, "{what}: {serial}");
+    assert!(
+        f(&serial["solution_difference"]) <= 1e-9,
+        "{what}: {serial}"
+    );
+    for k in 0..4 {
+        let (e, es) = (f(&s["errors"][k]), f(&serial["serial_errors"][k]));
+        assert!(
+            (e - es).abs() <= 1e-3 * es,
+            "{what}: error {k} {e} vs serial {es}"
+        );
+    }
+}
+
 #[test]
 fn every_rank_count_gives_the_serial_matrix_solution_and_errors() {
     let dir = std::env::temp_dir().join(format!("anisph-mpi-test-{}", std::process::id()));
@@ -73,20 +92,7 @@ fn every_rank_count_gives_the_serial_matrix_solution_and_errors() {
                             return;
                         };
                         let what = format!("{name}, P = {ranks}");
-                        let serial = &s["serial"];
-                        assert_eq!(serial["same_pattern"], Value::Bool(true), "{what}");
-                        assert!(f(&serial["matrix_difference"]) <= 1e-14, "{what}: {serial}");
-                        assert!(
-                            f(&serial["solution_difference"]) <= 1e-9,
-                            "{what}: {serial}"
-                        );
-                        for k in 0..4 {
-                            let (e, es) = (f(&s["errors"][k]), f(&serial["serial_errors"][k]));
-                            assert!(
-                                (e - es).abs() <= 1e-3 * es,
-                                "{what}: error {k} {e} vs serial {es}"
-                            );
-                        }
+                        matches_serial(&s, &what);
                         assert_eq!(s["converged"], Value::Bool(true), "{what}");
                         let owned: u64 = (0..ranks)
                             .map(|r| s["rank"][r]["owned"].as_u64().unwrap())
@@ -109,6 +115,7 @@ fn every_rank_count_gives_the_serial_matrix_solution_and_errors() {
                             );
                         }
                         assert!(out.join("solution.pvtu").exists(), "{what}");
+                        assert_eq!(s["generation"], "per rank", "{what}");
                         iterations.push(s["iterations"].as_u64().unwrap() as f64);
                     }
                     println!(
@@ -149,4 +156,34 @@ fn what_is_not_distributed_is_refused_with_exit_code_2() {
         };
         assert!(err.contains(expected), "{err}");
     }
+}
+
+#[test]
+fn shaped_and_graded_clouds_are_cut_from_the_whole_cloud_and_agree_with_the_serial_run() {
+    let dir = std::env::temp_dir().join(format!("anisph-mpi-shaped-{}", std::process::id()));
+    for (case, n) in [("annulus_heterogeneous_2d", 40), ("graded_2d", 48)] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../cases/{case}.toml"));
+        for ranks in [2, 3] {
+            let out = dir.join(format!("{case}-{ranks}"));
+            let Some(mut c) = mpirun(ranks) else { return };
+            let o = c
+                .args(["solve", path.to_str().unwrap(), "--n", &n.to_string()])
+                .args(["--tol", "1e-12", "--check-serial", "--out"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(
+                o.status.success(),
+                "{case}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let s: Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                    .unwrap();
+            let what = format!("{case}, P = {ranks}");
+            assert_eq!(s["generation"], "replicated", "{what}");
+            matches_serial(&s, &what);
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }

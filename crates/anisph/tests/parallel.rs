@@ -177,7 +177,17 @@ fn distributed_difference<const D: usize>(text: &str, ranks: usize) -> f64 {
         .map(|r| owned_rows(&setup, &cloud, &partition, r).unwrap())
         .collect();
     assert!(parts.iter().all(|p| p.ghosts > 0 && p.owned < cloud.len()));
-    let (gathered, rhs) = gather_serial(&parts, &partition, cloud.len());
+    let (gathered, rhs) = gather_serial(&parts);
+    matrix_difference(&serial, &gathered, &rhs)
+}
+
+/// The largest difference of `(gathered, rhs)` from the serial system, relative to each row's
+/// largest entry; panics on a different pattern.
+fn matrix_difference(
+    serial: &anisph::assembly::LinearSystem,
+    gathered: &anisph::linalg::CsrMatrix,
+    rhs: &[f64],
+) -> f64 {
     let a = &serial.matrix;
     assert_eq!(gathered.nrows(), a.nrows());
     let mut worst = 0.0_f64;
@@ -214,5 +224,115 @@ fn rows_gathered_from_ranks_equal_the_serial_system() {
                 assert!(e3 <= 1e-14, "3D {what}, P = 3: {e3:e}");
             }
         }
+    }
+}
+
+/// Ranks that generate their own part of the lattice: each holds exactly its particles and
+/// those within the reach of them (counted against the whole cloud), with the whole cloud's
+/// positions bit for bit, and their rows, gathered, are the serial system.
+fn generated_parts_check<const D: usize>(text: &str, ranks: usize) -> f64 {
+    use anisph::analysis::convergence::{with_cloud_discretisation, SupportCheck};
+    use anisph::analysis::distributed::{
+        face_probe, gather_serial, generated_local_cloud, owned_rows_of, reach, LatticePartition,
+    };
+    let case = anisph::io::Case::from_toml(text, "distributed test").unwrap();
+    let setup = case.setup::<D>().unwrap();
+    let nodes = anisph::cloud::LatticeNodes::new(&setup.domain, case.n).unwrap();
+    let probe = face_probe(&setup, &nodes, case.n).unwrap();
+    let (reach, step) = reach(&setup, &probe).unwrap();
+    let partition = LatticePartition::new(nodes, ranks).unwrap();
+    let mut locals: Vec<_> = (0..ranks)
+        .map(|r| generated_local_cloud(&setup, case.n, &partition, r, reach).unwrap())
+        .collect();
+    // the ids, as the ranks agree on them: a prefix sum of the owned unknowns, then each
+    // ghost's id from its owner
+    let counts: Vec<usize> = locals.iter().map(|l| l.owned_unknown_count()).collect();
+    let total: usize = counts.iter().sum();
+    let firsts: Vec<usize> = counts
+        .iter()
+        .scan(0, |a, &c| {
+            let f = *a;
+            *a += c;
+            Some(f)
+        })
+        .collect();
+    for (r, l) in locals.iter_mut().enumerate() {
+        l.assign_ids(firsts[r], total, |_| u32::MAX);
+    }
+    let answers: Vec<_> = locals.clone();
+    for l in locals.iter_mut() {
+        let first = l.first_id;
+        l.assign_ids(first, total, |g| {
+            answers[partition.owner(g as usize)].owned_id_of(g)
+        });
+    }
+    let whole = anisph::analysis::particles(&setup, case.n).unwrap();
+    let mut seen = vec![0usize; whole.len()];
+    let mut parts = Vec::new();
+    for (r, l) in locals.iter().enumerate() {
+        // exactly the owned particles and those within the reach of one of them
+        let owned: Vec<usize> = l.owned.iter().map(|&i| l.global[i] as usize).collect();
+        for &g in &owned {
+            seen[g] += 1;
+        }
+        let near = |j: usize| {
+            owned.iter().any(|&i| {
+                let (a, b) = (whole.positions[i], whole.positions[j]);
+                (0..D).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>() <= reach * reach
+            })
+        };
+        let expected = (0..whole.len()).filter(|&j| near(j)).count();
+        assert_eq!(
+            l.cloud.len(),
+            expected,
+            "rank {r}: holds its range and its halo, nothing else"
+        );
+        for (k, &g) in l.global.iter().enumerate() {
+            assert_eq!(l.cloud.positions[k], whole.positions[g as usize]);
+            assert_eq!(l.cloud.kinds[k], whole.kinds[g as usize]);
+        }
+        assert!(l
+            .ids
+            .iter()
+            .zip(&l.global)
+            .all(|(&id, &g)| (id == u32::MAX) != whole.is_unknown(g as usize)));
+        parts.push(
+            with_cloud_discretisation(&setup, &l.cloud, SupportCheck::Among(&l.owned), |d| {
+                owned_rows_of(d, l, step)
+            })
+            .unwrap(),
+        );
+    }
+    assert!(seen.iter().all(|&s| s == 1), "every particle owned once");
+    let serial = anisph::analysis::with_discretisation(&setup, case.n, |d| {
+        assemble(&d.scheme, d.ctx, d.cloud, d.problem, 0.0)
+    })
+    .unwrap();
+    let (gathered, rhs) = gather_serial(&parts);
+    matrix_difference(&serial, &gathered, &rhs)
+}
+
+#[test]
+fn ranks_that_generate_their_own_part_hold_only_it_and_its_halo() {
+    for (scheme, jitter, mixed) in [
+        ("lukyanov-vuik", true, true),
+        ("lv-tensor", false, true),
+        ("lv-tensor", true, false),
+    ] {
+        for ranks in [2, 3] {
+            let e2 = generated_parts_check::<2>(
+                &distributed_case::text(2, scheme, jitter, mixed),
+                ranks,
+            );
+            assert!(
+                e2 <= 1e-14,
+                "2D {scheme} jitter {jitter} mixed {mixed} P = {ranks}: {e2:e}"
+            );
+        }
+        let e3 = generated_parts_check::<3>(&distributed_case::text(3, scheme, jitter, mixed), 2);
+        assert!(
+            e3 <= 1e-14,
+            "3D {scheme} jitter {jitter} mixed {mixed}: {e3:e}"
+        );
     }
 }

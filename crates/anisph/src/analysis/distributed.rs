@@ -3,9 +3,11 @@
 //! assembles, their columns numbered by global unknown ids that are contiguous per rank (the
 //! layout of hypre's IJ interface).
 //!
-//! Nothing here passes messages: a rank's part is computed from the cloud, so the split can be
-//! tested against the serial assembly without MPI. The crate `anisph-mpi` does the
-//! communication and the solve.
+//! Two ways to a rank's part: [`Partition`] and [`local_cloud`] cut it from the whole cloud
+//! (any cloud: shaped, graded); [`LatticePartition`] and [`generated_local_cloud`] generate
+//! it alone on a box lattice, so that no rank holds the whole cloud. Nothing here passes
+//! messages, so the split can be tested against the serial assembly without MPI; the crate
+//! `anisph-mpi` does the communication (the ids of a generated part's ghosts, the solve).
 //!
 //! **The reach.** Let $r$ = support $\cdot\, h_{\max}$, the longest neighbour pair. An operator
 //! row at a particle $K$ (its gradient, a flux row's gradient, its spherical row) reads the
@@ -27,7 +29,9 @@
 use crate::analysis::convergence::{with_cloud_discretisation, Setup, SupportCheck};
 use crate::analysis::norms::{l2_sums, max_parts, ErrorParts};
 use crate::assembly::{assemble_rows, Discretisation};
-use crate::cloud::{morton_order, ParticleCloud, ParticleKind, Surface};
+use crate::cloud::{
+    lattice_subset, morton_order, Distribution, LatticeNodes, ParticleCloud, ParticleKind, Surface,
+};
 use crate::error::{Error, Result};
 use crate::geometry::Point;
 use crate::kernel::Kernel;
@@ -155,6 +159,15 @@ pub struct LocalCloud<const D: usize> {
     pub reach: f64,
     /// The rank.
     pub rank: usize,
+    /// Per local particle, its unknown's global id (`u32::MAX` for a Dirichlet particle, and
+    /// until assigned: [`LocalCloud::assign_ids`]).
+    pub ids: Vec<u32>,
+    /// The global id of this rank's first unknown (its ids are `first_id..` in `owned`'s order).
+    pub first_id: usize,
+    /// One past the global id of this rank's last unknown.
+    pub end_id: usize,
+    /// The number of unknowns over all ranks.
+    pub total_unknowns: usize,
 }
 
 impl<const D: usize> LocalCloud<D> {
@@ -162,16 +175,69 @@ impl<const D: usize> LocalCloud<D> {
     pub fn ghosts(&self) -> usize {
         self.cloud.len() - self.owned.len()
     }
+
+    /// The number of owned unknowns.
+    pub fn owned_unknown_count(&self) -> usize {
+        self.owned
+            .iter()
+            .filter(|&&i| self.cloud.is_unknown(i))
+            .count()
+    }
+
+    /// Numbers the owned unknowns `first..` in `owned`'s order, and the ghosts' unknowns by
+    /// `ghost_id` (given the ghost's global particle index), out of `total` unknowns.
+    pub fn assign_ids(&mut self, first: usize, total: usize, ghost_id: impl Fn(u32) -> u32) {
+        let mut ids = vec![u32::MAX; self.cloud.len()];
+        let mut next = first as u32;
+        for &i in &self.owned {
+            if self.cloud.is_unknown(i) {
+                ids[i] = next;
+                next += 1;
+            }
+        }
+        for i in 0..self.cloud.len() {
+            if ids[i] == u32::MAX && self.cloud.is_unknown(i) {
+                ids[i] = ghost_id(self.global[i]);
+            }
+        }
+        (self.ids, self.first_id, self.end_id) = (ids, first, next as usize);
+        self.total_unknowns = total;
+    }
+
+    /// The global id of the owned unknown at global particle `g`, `u32::MAX` if `g` is not
+    /// an owned unknown (what a rank answers to another's request for a ghost's id).
+    pub fn owned_id_of(&self, g: u32) -> u32 {
+        let own = self.first_id..self.end_id;
+        match self.global.binary_search(&g) {
+            Ok(i) if own.contains(&(self.ids[i] as usize)) => self.ids[i],
+            _ => u32::MAX,
+        }
+    }
 }
 
-/// Rank `rank`'s part of `cloud`: its particles and every other within `reach` of one of them.
+/// Rank `rank`'s part of `cloud`: its particles and every other within `reach` of one of them,
+/// numbered by `partition`.
 pub fn local_cloud<const D: usize>(
     cloud: &ParticleCloud<D>,
     partition: &Partition,
     rank: usize,
     reach: f64,
 ) -> LocalCloud<D> {
-    let owned = partition.owned(rank);
+    let mut local = hold(cloud, |i| i as u32, partition.owned(rank), reach, rank);
+    let (first, total) = (partition.unknown_starts[rank], partition.total_unknowns());
+    local.assign_ids(first, total, |g| partition.unknown_id[g as usize]);
+    local
+}
+
+/// The particles `owned` of `cloud` (in the partition's order) and every other within `reach`
+/// of one of them, ascending in the global index `global_of` gives (ids not yet assigned).
+fn hold<const D: usize>(
+    cloud: &ParticleCloud<D>,
+    global_of: impl Fn(usize) -> u32,
+    owned: &[u32],
+    reach: f64,
+    rank: usize,
+) -> LocalCloud<D> {
     let mut keep = vec![false; cloud.len()];
     for &i in owned {
         keep[i as usize] = true;
@@ -179,22 +245,26 @@ pub fn local_cloud<const D: usize>(
     for i in within_reach(&cloud.positions, owned, reach) {
         keep[i] = true;
     }
-    let global: Vec<u32> = (0..cloud.len() as u32)
+    let kept: Vec<u32> = (0..cloud.len() as u32)
         .filter(|&i| keep[i as usize])
         .collect();
     let mut local_of = vec![u32::MAX; cloud.len()];
-    for (k, &g) in global.iter().enumerate() {
-        local_of[g as usize] = k as u32;
+    for (k, &i) in kept.iter().enumerate() {
+        local_of[i as usize] = k as u32;
     }
     LocalCloud {
-        cloud: subset(cloud, &global),
+        cloud: subset(cloud, &kept),
         owned: owned
             .iter()
-            .map(|&g| local_of[g as usize] as usize)
+            .map(|&i| local_of[i as usize] as usize)
             .collect(),
-        global,
+        global: kept.iter().map(|&i| global_of(i as usize)).collect(),
         reach,
         rank,
+        ids: Vec::new(),
+        first_id: 0,
+        end_id: 0,
+        total_unknowns: 0,
     }
 }
 
@@ -331,7 +401,7 @@ pub fn owned_rows<const D: usize>(
         setup,
         &local.cloud,
         SupportCheck::Among(&local.owned),
-        |d| owned_rows_of(d, &local, partition, step),
+        |d| owned_rows_of(d, &local, step),
     )
 }
 
@@ -346,7 +416,7 @@ pub fn owned_unknowns<const D: usize>(local: &LocalCloud<D>) -> Vec<usize> {
 }
 
 /// The rows of `local`'s owned unknowns, from the discretisation `d` of `local.cloud`, built
-/// with operator steps at most `step` long.
+/// with operator steps at most `step` long; columns by the global ids of `local.ids`.
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] if a local operator step is longer than `step` (the halo would
@@ -354,29 +424,24 @@ pub fn owned_unknowns<const D: usize>(local: &LocalCloud<D>) -> Vec<usize> {
 pub fn owned_rows_of<const D: usize>(
     d: &Discretisation<'_, D>,
     local: &LocalCloud<D>,
-    partition: &Partition,
     step: f64,
 ) -> Result<OwnedRows> {
     let owned = owned_unknowns(local);
     check_steps(d, &owned, step)?;
     let (rows, rhs) = assemble_rows(&d.scheme, d.ctx, d.cloud, d.problem, &owned);
     let unknowns = d.cloud.unknowns();
-    let id_of = |c: u32| partition.unknown_id[local.global[unknowns[c as usize]] as usize];
+    let id_of = |c: u32| local.ids[unknowns[c as usize]];
     // columns by global id, sorted within each row (the ids run in the partition's order)
     let (matrix, _) =
-        CsrMatrix::par_build_with(rows.nrows(), partition.total_unknowns(), |r, cols, vals| {
+        CsrMatrix::par_build_with(rows.nrows(), local.total_unknowns, |r, cols, vals| {
             let (c, v) = rows.row(r);
-            let start = cols.len();
-            cols.extend(c.iter().map(|&c| id_of(c)));
             let mut order: Vec<usize> = (0..c.len()).collect();
-            order.sort_unstable_by_key(|&k| cols[start + k]);
-            let sorted: Vec<u32> = order.iter().map(|&k| cols[start + k]).collect();
-            cols.truncate(start);
-            cols.extend(sorted);
+            order.sort_unstable_by_key(|&k| id_of(c[k]));
+            cols.extend(order.iter().map(|&k| id_of(c[k])));
             vals.extend(order.iter().map(|&k| v[k]));
         });
     Ok(OwnedRows {
-        first: partition.unknown_starts[local.rank],
+        first: local.first_id,
         matrix,
         rhs,
         exact: d
@@ -391,17 +456,11 @@ pub fn owned_rows_of<const D: usize>(
 }
 
 /// The ghost unknowns of `local`: local index and global id of each, ascending local index.
-pub fn ghost_unknowns<const D: usize>(
-    local: &LocalCloud<D>,
-    partition: &Partition,
-) -> Vec<(usize, u32)> {
-    let mut is_owned = vec![false; local.cloud.len()];
-    for &i in &local.owned {
-        is_owned[i] = true;
-    }
+pub fn ghost_unknowns<const D: usize>(local: &LocalCloud<D>) -> Vec<(usize, u32)> {
+    let own = local.first_id..local.end_id;
     (0..local.cloud.len())
-        .filter(|&i| !is_owned[i] && local.cloud.is_unknown(i))
-        .map(|i| (i, partition.unknown_id[local.global[i] as usize]))
+        .filter(|&i| local.cloud.is_unknown(i) && !own.contains(&(local.ids[i] as usize)))
+        .map(|i| (i, local.ids[i]))
         .collect()
 }
 
@@ -551,22 +610,25 @@ fn check_steps<const D: usize>(
 }
 
 /// The rows of every rank put back in the serial numbering (unknowns by ascending particle
-/// index): what a gathered distributed assembly is compared with.
-pub fn gather_serial(
-    parts: &[OwnedRows],
-    partition: &Partition,
-    particles: usize,
-) -> (CsrMatrix, Vec<f64>) {
-    let mut serial_of_id = vec![u32::MAX; partition.total_unknowns()];
-    let mut next = 0u32;
-    for i in 0..particles {
-        let id = partition.unknown_id[i];
-        if id != u32::MAX {
-            serial_of_id[id as usize] = next;
-            next += 1;
-        }
+/// index): what a gathered distributed assembly is compared with. `parts` must hold every
+/// unknown's row once (their `particles` say whose).
+pub fn gather_serial(parts: &[OwnedRows]) -> (CsrMatrix, Vec<f64>) {
+    let n: usize = parts.iter().map(|p| p.matrix.nrows()).sum();
+    // (particle, id) of every row, by particle: the serial index is the place in that order
+    let mut by_particle: Vec<(u32, usize)> = parts
+        .iter()
+        .flat_map(|p| {
+            p.particles
+                .iter()
+                .enumerate()
+                .map(move |(r, &g)| (g, p.first + r))
+        })
+        .collect();
+    by_particle.sort_unstable();
+    let mut serial_of_id = vec![u32::MAX; n];
+    for (s, &(_, id)) in by_particle.iter().enumerate() {
+        serial_of_id[id] = s as u32;
     }
-    let n = partition.total_unknowns();
     let mut rows: Vec<(Vec<u32>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); n];
     let mut rhs = vec![0.0; n];
     for part in parts {
@@ -584,4 +646,250 @@ pub fn gather_serial(
         }
     }
     (CsrMatrix::from_rows(rows, n), rhs)
+}
+
+/// A box lattice split among ranks without generating it: count-balanced ranges of the Morton
+/// curve of the node coordinates (not of the positions, which a jitter moves), so that a rank
+/// finds its particles, and the owner of any particle, from the lattice alone. What each rank
+/// of a distributed run on a generated box uses ([`generated_local_cloud`]): no rank ever
+/// holds the whole cloud, or an array over it.
+#[derive(Clone, Debug)]
+pub struct LatticePartition<const D: usize> {
+    /// The lattice.
+    pub nodes: LatticeNodes<D>,
+    /// Bits per axis of the keys.
+    bits: u32,
+    /// `ranks + 1` keys: rank `r` owns the nodes whose keys lie in `bounds[r]..bounds[r + 1]`.
+    pub bounds: Vec<u128>,
+}
+
+impl<const D: usize> LatticePartition<D> {
+    /// `nodes` split into `ranks` ranges whose counts differ by at most one.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for zero ranks or more ranks than nodes.
+    pub fn new(nodes: LatticeNodes<D>, ranks: usize) -> Result<Self> {
+        let n = nodes.total;
+        if ranks == 0 || ranks > n {
+            return Err(Error::parameter(
+                "ranks",
+                format!("{ranks} ranks for {n} particles: need 1 to {n}"),
+            ));
+        }
+        let widest = nodes.cells.iter().map(|&c| c + 1).max().unwrap_or(1);
+        let bits = widest.next_power_of_two().trailing_zeros();
+        let mut p = Self {
+            nodes,
+            bits,
+            bounds: Vec::new(),
+        };
+        let end = 1u128 << (bits as usize * D);
+        p.bounds = (0..=ranks)
+            .map(|r| {
+                let target = (r * n / ranks) as u64;
+                // the least key with `target` nodes below it
+                let (mut lo, mut hi) = (0u128, end);
+                while lo < hi {
+                    let mid = lo + (hi - lo) / 2;
+                    match p.count_below(mid) < target {
+                        true => lo = mid + 1,
+                        false => hi = mid,
+                    }
+                }
+                lo
+            })
+            .collect();
+        Ok(p)
+    }
+
+    fn key(&self, c: [usize; D]) -> u128 {
+        crate::cloud::order::interleave(c.map(|v| v as u64), self.bits) as u128
+    }
+
+    /// The nodes in the box of side $2^\ell$ at `o` (aligned), and its keys.
+    fn block(&self, level: u32, o: [usize; D]) -> (u64, std::ops::Range<u128>) {
+        let side = 1usize << level;
+        let inside = (0..D)
+            .map(|k| (self.nodes.cells[k] + 1).saturating_sub(o[k]).min(side) as u64)
+            .product();
+        let lo = self.key(o);
+        (inside, lo..lo + (1u128 << (level as usize * D)))
+    }
+
+    fn children(level: u32, o: [usize; D]) -> impl Iterator<Item = [usize; D]> {
+        let half = 1usize << (level - 1);
+        // child c has bit k of c on axis k: ascending c is the Morton order
+        (0..1usize << D).map(move |c| std::array::from_fn(|k| o[k] + ((c >> k) & 1) * half))
+    }
+
+    /// The number of nodes with keys below `limit`.
+    fn count_below(&self, limit: u128) -> u64 {
+        fn go<const D: usize>(
+            p: &LatticePartition<D>,
+            level: u32,
+            o: [usize; D],
+            limit: u128,
+        ) -> u64 {
+            let (inside, keys) = p.block(level, o);
+            if inside == 0 || keys.start >= limit {
+                0
+            } else if keys.end <= limit {
+                inside
+            } else {
+                LatticePartition::<D>::children(level, o)
+                    .map(|c| go(p, level - 1, c, limit))
+                    .sum()
+            }
+        }
+        go(self, self.bits, [0; D], limit)
+    }
+
+    /// The particle indices rank `rank` owns, in Morton order.
+    pub fn owned(&self, rank: usize) -> Vec<usize> {
+        fn go<const D: usize>(
+            p: &LatticePartition<D>,
+            level: u32,
+            o: [usize; D],
+            range: &std::ops::Range<u128>,
+            out: &mut Vec<usize>,
+        ) {
+            let (inside, keys) = p.block(level, o);
+            if inside == 0 || keys.start >= range.end || keys.end <= range.start {
+                return;
+            }
+            if level == 0 {
+                out.push(p.nodes.index(o));
+                return;
+            }
+            for c in LatticePartition::<D>::children(level, o) {
+                go(p, level - 1, c, range, out);
+            }
+        }
+        let mut out = Vec::new();
+        go(
+            self,
+            self.bits,
+            [0; D],
+            &(self.bounds[rank]..self.bounds[rank + 1]),
+            &mut out,
+        );
+        out
+    }
+
+    /// The rank that owns particle `idx`.
+    pub fn owner(&self, idx: usize) -> usize {
+        let key = self.key(self.nodes.coords(idx));
+        self.bounds.partition_point(|&b| b <= key) - 1
+    }
+
+    /// The particles of other ranks that can lie within `reach` of one of `owned` once moved by
+    /// at most `moved` from their nodes: those in the blocks (of `reach + 2 moved` nodes'
+    /// spacing) next to a block that holds an owned node. Ascending.
+    fn candidates(&self, owned: &[usize], rank: usize, reach: f64, moved: f64) -> Vec<usize> {
+        use std::collections::HashSet;
+        let dx = self.nodes.dxk.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+        let side = ((reach + 2.0 * moved) / dx).ceil().max(1.0) as usize;
+        let blocks: HashSet<[usize; D]> = owned
+            .iter()
+            .map(|&i| self.nodes.coords(i).map(|c| c / side))
+            .collect();
+        let mut near: HashSet<[usize; D]> = HashSet::new();
+        for b in &blocks {
+            for m in 0..3usize.pow(D as u32) {
+                let o: [i64; D] =
+                    std::array::from_fn(|k| ((m / 3usize.pow(k as u32)) % 3) as i64 - 1);
+                if (0..D).all(|k| b[k] as i64 + o[k] >= 0) {
+                    near.insert(std::array::from_fn(|k| (b[k] as i64 + o[k]) as usize));
+                }
+            }
+        }
+        let mut out = Vec::new();
+        for b in near {
+            let lo: [usize; D] = std::array::from_fn(|k| b[k] * side);
+            let count: [usize; D] =
+                std::array::from_fn(|k| (self.nodes.cells[k] + 1).saturating_sub(lo[k]).min(side));
+            let total: usize = count.iter().product();
+            for m in 0..total {
+                let mut rest = m;
+                let c: [usize; D] = std::array::from_fn(|k| {
+                    let v = lo[k] + rest % count[k];
+                    rest /= count[k];
+                    v
+                });
+                let idx = self.nodes.index(c);
+                if self.owner(idx) != rank {
+                    out.push(idx);
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+}
+
+/// The most a particle of `distribution` moves from its node (Euclidean).
+fn displacement_bound<const D: usize>(nodes: &LatticeNodes<D>, distribution: Distribution) -> f64 {
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    match distribution {
+        Distribution::Uniform => 0.0,
+        Distribution::Jitter { amplitude, .. } => amplitude * norm(&nodes.dxk),
+        Distribution::Smooth { amplitude } => amplitude.abs() * norm(&nodes.domain.lengths()),
+    }
+}
+
+/// True if `setup`'s cloud is a box lattice that ranks can generate in parts
+/// ([`generated_local_cloud`]): no shaped domain, no grading, no point file.
+pub fn generates_in_parts<const D: usize>(setup: &Setup<D>) -> bool {
+    setup.cloud.is_none() && setup.geometry.is_none() && setup.grading.is_none()
+}
+
+/// The particle on the middle of each face of the box lattice, kinds set: enough to check a
+/// set-up ([`reach`]) without the cloud.
+pub fn face_probe<const D: usize>(
+    setup: &Setup<D>,
+    nodes: &LatticeNodes<D>,
+    n: usize,
+) -> Result<ParticleCloud<D>> {
+    let mut indices: Vec<usize> = (0..2 * D)
+        .map(|f| {
+            let c: [usize; D] = std::array::from_fn(|k| match k == f / 2 {
+                true => (f % 2) * nodes.cells[k],
+                false => nodes.cells[k] / 2,
+            });
+            nodes.index(c)
+        })
+        .collect();
+    indices.sort_unstable();
+    indices.dedup();
+    let mut probe = lattice_subset(&setup.domain, n, setup.kappa, setup.distribution, &indices)?;
+    setup.problem.boundary.apply(&mut probe);
+    Ok(probe)
+}
+
+/// Rank `rank`'s part of the box lattice of `setup` at `n`, generated alone: its particles
+/// (`partition`), and the others within `reach` of one of them, found among the nodes near its
+/// own and generated (never the whole cloud). Ids are not assigned: the ranks agree on them by
+/// messages ([`LocalCloud::assign_ids`]).
+///
+/// # Errors
+/// As [`lattice_subset`].
+pub fn generated_local_cloud<const D: usize>(
+    setup: &Setup<D>,
+    n: usize,
+    partition: &LatticePartition<D>,
+    rank: usize,
+    reach: f64,
+) -> Result<LocalCloud<D>> {
+    let owned = partition.owned(rank);
+    let moved = displacement_bound(&partition.nodes, setup.distribution);
+    let candidates = partition.candidates(&owned, rank, reach, moved);
+    let mut all: Vec<usize> = owned.iter().copied().chain(candidates).collect();
+    all.sort_unstable();
+    let mut cloud = lattice_subset(&setup.domain, n, setup.kappa, setup.distribution, &all)?;
+    setup.problem.boundary.apply(&mut cloud);
+    let owned_local: Vec<u32> = owned
+        .iter()
+        .map(|i| all.binary_search(i).expect("owned is among all") as u32)
+        .collect();
+    Ok(hold(&cloud, |k| all[k] as u32, &owned_local, reach, rank))
 }

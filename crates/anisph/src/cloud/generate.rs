@@ -117,104 +117,228 @@ pub fn lattice<const D: usize>(
     distribution: Distribution,
 ) -> Result<ParticleCloud<D>> {
     check_resolution(n, kappa)?;
-    let lengths = domain.lengths();
-    let longest = lengths.iter().cloned().fold(0.0, f64::max);
-    let spacing = longest / n as f64;
-    let cells: [usize; D] =
-        std::array::from_fn(|k| ((lengths[k] / spacing).round() as usize).max(1));
-    let dxk: [f64; D] = std::array::from_fn(|k| lengths[k] / cells[k] as f64);
-    let total = particle_count(&cells)?;
-    super::check_memory::<D>(total, kappa)?;
+    let nodes = LatticeNodes::new(domain, n)?;
+    super::check_memory::<D>(nodes.total, kappa)?;
+    let mut cloud = nodes.cloud(0..nodes.total, kappa);
+    match distribution {
+        Distribution::Jitter { amplitude, seed } => {
+            check_jitter(amplitude)?;
+            // one stream, drawn in particle order (lattice_subset draws the same numbers by
+            // their place in it)
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            for (p, &tag) in cloud.positions.iter_mut().zip(&cloud.faces) {
+                if tag == 0 {
+                    for k in 0..D {
+                        let xi: f64 = rng.random_range(-1.0..=1.0);
+                        p[k] += amplitude * nodes.dxk[k] * xi;
+                    }
+                }
+            }
+        }
+        d => nodes.distort(&mut cloud, d, |i| i)?,
+    }
+    Ok(cloud)
+}
 
-    let mut positions = Vec::with_capacity(total);
-    let mut volumes = Vec::with_capacity(total);
-    let mut kinds = Vec::with_capacity(total);
-    let mut faces = Vec::with_capacity(total);
-    for idx in 0..total {
+/// The particles `indices` (ascending) of [`lattice`]`(domain, n, kappa, distribution)`, and
+/// no other: the same positions, volumes and tags bit for bit, without generating the rest
+/// (the jitter's random numbers are drawn at their place in the stream, ChaCha being
+/// seekable). What one rank of a distributed run generates.
+///
+/// # Errors
+/// As [`lattice`].
+pub fn lattice_subset<const D: usize>(
+    domain: &Aabb<D>,
+    n: usize,
+    kappa: f64,
+    distribution: Distribution,
+    indices: &[usize],
+) -> Result<ParticleCloud<D>> {
+    check_resolution(n, kappa)?;
+    let nodes = LatticeNodes::new(domain, n)?;
+    super::check_memory::<D>(indices.len(), kappa)?;
+    let mut cloud = nodes.cloud(indices.iter().copied(), kappa);
+    match distribution {
+        Distribution::Jitter { amplitude, seed } => {
+            check_jitter(amplitude)?;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut next = 0u128;
+            for ((p, &tag), &i) in cloud.positions.iter_mut().zip(&cloud.faces).zip(indices) {
+                if tag == 0 {
+                    // each draw is one u64, two 32-bit words of the stream; seek only where
+                    // the particles skip some (a seek refills the generator's buffer)
+                    let draw = D as u128 * nodes.interior_rank(nodes.coords(i)) as u128;
+                    if draw != next {
+                        rng.set_word_pos(2 * draw);
+                    }
+                    next = draw + D as u128;
+                    for k in 0..D {
+                        let xi: f64 = rng.random_range(-1.0..=1.0);
+                        p[k] += amplitude * nodes.dxk[k] * xi;
+                    }
+                }
+            }
+        }
+        d => nodes.distort(&mut cloud, d, |k| indices[k])?,
+    }
+    Ok(cloud)
+}
+
+/// The nodes of a box lattice, one at a time: what [`lattice`] places.
+#[derive(Clone, Copy, Debug)]
+pub struct LatticeNodes<const D: usize> {
+    /// The box.
+    pub domain: Aabb<D>,
+    /// Cells per axis (nodes per axis: one more).
+    pub cells: [usize; D],
+    /// The spacing along each axis.
+    pub dxk: [f64; D],
+    /// $\Delta x = L_{\max}/n$.
+    pub spacing: f64,
+    /// The number of nodes.
+    pub total: usize,
+}
+
+impl<const D: usize> LatticeNodes<D> {
+    /// The lattice of `domain` with `n` cells along its longest side.
+    ///
+    /// # Errors
+    /// Too many particles for one run's indices.
+    pub fn new(domain: &Aabb<D>, n: usize) -> Result<Self> {
+        let lengths = domain.lengths();
+        let longest = lengths.iter().cloned().fold(0.0, f64::max);
+        let spacing = longest / n as f64;
+        let cells: [usize; D] =
+            std::array::from_fn(|k| ((lengths[k] / spacing).round() as usize).max(1));
+        Ok(Self {
+            domain: *domain,
+            cells,
+            dxk: std::array::from_fn(|k| lengths[k] / cells[k] as f64),
+            spacing,
+            total: particle_count(&cells)?,
+        })
+    }
+
+    /// The node coordinates of particle `idx` (axis 0 fastest).
+    pub fn coords(&self, idx: usize) -> [usize; D] {
         let mut rest = idx;
-        let mut p = [0.0; D];
-        let mut v = 1.0;
-        let mut tag = 0u8;
+        std::array::from_fn(|k| {
+            let c = rest % (self.cells[k] + 1);
+            rest /= self.cells[k] + 1;
+            c
+        })
+    }
+
+    /// The particle index of the node at `c`.
+    pub fn index(&self, c: [usize; D]) -> usize {
+        (0..D)
+            .rev()
+            .fold(0, |idx, k| idx * (self.cells[k] + 1) + c[k])
+    }
+
+    /// The number of interior nodes before the interior node `c` in particle order.
+    fn interior_rank(&self, c: [usize; D]) -> u64 {
+        (0..D).rev().fold(0u64, |r, k| {
+            r * (self.cells[k] as u64 - 1) + (c[k] as u64 - 1)
+        })
+    }
+
+    /// Position, volume and face tag of the node at `c`.
+    fn node(&self, c: [usize; D]) -> (Point<D>, f64, u8) {
+        let (mut p, mut v, mut tag) = ([0.0; D], 1.0, 0u8);
         for k in 0..D {
-            let ik = rest % (cells[k] + 1);
-            rest /= cells[k] + 1;
-            p[k] = if ik == cells[k] {
-                domain.max[k]
+            let ik = c[k];
+            p[k] = if ik == self.cells[k] {
+                self.domain.max[k]
             } else {
-                domain.min[k] + ik as f64 * dxk[k]
+                self.domain.min[k] + ik as f64 * self.dxk[k]
             };
-            let mut f = dxk[k];
+            let mut f = self.dxk[k];
             if ik == 0 {
                 tag |= 1 << (2 * k);
                 f *= 0.5;
             }
-            if ik == cells[k] {
+            if ik == self.cells[k] {
                 tag |= 1 << (2 * k + 1);
                 f *= 0.5;
             }
             v *= f;
         }
-        positions.push(p);
-        volumes.push(v);
-        kinds.push(if tag == 0 {
-            ParticleKind::Interior
-        } else {
-            ParticleKind::Dirichlet
-        });
-        faces.push(tag);
+        (p, v, tag)
     }
 
-    match distribution {
-        Distribution::Uniform => {}
-        Distribution::Jitter { amplitude, seed } => {
-            check_jitter(amplitude)?;
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            for (p, &tag) in positions.iter_mut().zip(&faces) {
-                if tag == 0 {
-                    for k in 0..D {
-                        let xi: f64 = rng.random_range(-1.0..=1.0);
-                        p[k] += amplitude * dxk[k] * xi;
-                    }
-                }
-            }
+    /// The undistorted cloud of the particles `indices` (boundary particles Dirichlet).
+    fn cloud(&self, indices: impl ExactSizeIterator<Item = usize>, kappa: f64) -> ParticleCloud<D> {
+        let n = indices.len();
+        let mut positions = Vec::with_capacity(n);
+        let mut volumes = Vec::with_capacity(n);
+        let mut kinds = Vec::with_capacity(n);
+        let mut faces = Vec::with_capacity(n);
+        for idx in indices {
+            let (p, v, tag) = self.node(self.coords(idx));
+            positions.push(p);
+            volumes.push(v);
+            kinds.push(match tag {
+                0 => ParticleKind::Interior,
+                _ => ParticleKind::Dirichlet,
+            });
+            faces.push(tag);
         }
-        Distribution::Smooth { amplitude } => {
-            if !amplitude.is_finite() {
+        ParticleCloud {
+            positions,
+            volumes,
+            kinds,
+            faces,
+            domain: self.domain,
+            spacing: self.spacing,
+            smoothing_length: kappa * self.spacing,
+            smoothing_lengths: None,
+            surface: None,
+        }
+    }
+
+    /// Applies a uniform or smooth `distribution` (not jitter) to `cloud`, whose particle `k`
+    /// is the lattice's `index(k)` (named in errors).
+    fn distort(
+        &self,
+        cloud: &mut ParticleCloud<D>,
+        distribution: Distribution,
+        index: impl Fn(usize) -> usize,
+    ) -> Result<()> {
+        let Distribution::Smooth { amplitude } = distribution else {
+            return Ok(());
+        };
+        if !amplitude.is_finite() {
+            return Err(Error::parameter(
+                "amplitude",
+                "smooth amplitude must be finite",
+            ));
+        }
+        let (domain, lengths) = (&self.domain, self.domain.lengths());
+        for (k, (p, v)) in cloud
+            .positions
+            .iter_mut()
+            .zip(cloud.volumes.iter_mut())
+            .enumerate()
+        {
+            let s: Point<D> = std::array::from_fn(|k| (p[k] - domain.min[k]) / lengths[k]);
+            let (d, det) = smooth_displacement(&s, amplitude);
+            if det <= 0.0 {
+                let i = index(k);
                 return Err(Error::parameter(
                     "amplitude",
-                    "smooth amplitude must be finite",
+                    format!(
+                        "smooth map with delta = {amplitude} folds at particle {i} (det J = {det:.3}); use |delta| < 1/(2 pi D)"
+                    ),
                 ));
             }
-            for (i, (p, v)) in positions.iter_mut().zip(volumes.iter_mut()).enumerate() {
-                let s: Point<D> = std::array::from_fn(|k| (p[k] - domain.min[k]) / lengths[k]);
-                let (d, det) = smooth_displacement(&s, amplitude);
-                if det <= 0.0 {
-                    return Err(Error::parameter(
-                        "amplitude",
-                        format!(
-                            "smooth map with delta = {amplitude} folds at particle {i} (det J = {det:.3}); use |delta| < 1/(2 pi D)"
-                        ),
-                    ));
-                }
-                for k in 0..D {
-                    p[k] = domain.min[k] + lengths[k] * (s[k] + d);
-                }
-                *v *= det;
+            for k in 0..D {
+                p[k] = domain.min[k] + lengths[k] * (s[k] + d);
             }
+            *v *= det;
         }
+        Ok(())
     }
-
-    Ok(ParticleCloud {
-        positions,
-        volumes,
-        kinds,
-        faces,
-        domain: *domain,
-        spacing,
-        smoothing_length: kappa * spacing,
-        smoothing_lengths: None,
-        surface: None,
-    })
 }
 
 /// $d(s) = \delta \prod_l \sin(2\pi s_l)$ and $\det J = 1 + \sum_j \partial_j d$.
@@ -238,6 +362,44 @@ fn smooth_displacement<const D: usize>(s: &Point<D>, delta: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_subset_is_the_lattice_restricted_bit_for_bit() {
+        fn check<const D: usize>(n: usize, d: Distribution) {
+            let b = Aabb::<D> {
+                min: [0.0; D],
+                max: std::array::from_fn(|k| 1.0 + 0.5 * k as f64),
+            };
+            let full = lattice::<D>(&b, n, 1.3, d).unwrap();
+            let pick: Vec<usize> = (0..full.len())
+                .filter(|i| i % 7 == 3 || i % 11 == 0)
+                .collect();
+            let part = lattice_subset::<D>(&b, n, 1.3, d, &pick).unwrap();
+            assert_eq!(part.len(), pick.len());
+            for (k, &i) in pick.iter().enumerate() {
+                assert_eq!(part.positions[k], full.positions[i], "{d} particle {i}");
+                assert_eq!(part.volumes[k], full.volumes[i]);
+                assert_eq!(
+                    (part.kinds[k], part.faces[k]),
+                    (full.kinds[i], full.faces[i])
+                );
+            }
+            assert_eq!(part.smoothing_length, full.smoothing_length);
+        }
+        let jitter = Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 5,
+        };
+        for d in [
+            Distribution::Uniform,
+            jitter,
+            Distribution::Smooth { amplitude: 0.05 },
+        ] {
+            check::<1>(30, d);
+            check::<2>(17, d);
+            check::<3>(9, d);
+        }
+    }
 
     #[test]
     fn lattice_counts_tags_and_volumes() {

@@ -6,7 +6,7 @@ mod graded_shaped;
 pub mod order;
 mod shaped;
 
-pub use generate::{lattice, Distribution};
+pub use generate::{lattice, lattice_subset, Distribution, LatticeNodes};
 pub use graded::{graded_fill, Grading};
 pub use graded_shaped::graded_shaped_fill;
 pub use order::{morton_order, ParticleOrder};

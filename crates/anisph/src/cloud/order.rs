@@ -44,6 +44,11 @@ fn spread(v: u64, d: usize, bits: u32) -> u64 {
     out
 }
 
+/// The Morton key of integer coordinates `c` with `bits` bits each (axis 0 least significant).
+pub fn interleave<const D: usize>(c: [u64; D], bits: u32) -> u64 {
+    (0..D).fold(0, |key, k| key | spread(c[k], D, bits) << k)
+}
+
 /// The Morton key of every point: coordinates quantised to `64 / D` bits each over the bounding
 /// box, bits interleaved (axis 0 least significant).
 pub fn morton_keys<const D: usize>(positions: &[Point<D>]) -> Vec<u64> {
