@@ -4,9 +4,9 @@
 use crate::comm;
 use anisph::analysis::convergence::{with_cloud_discretisation, SupportCheck};
 use anisph::analysis::distributed::{
-    face_probe, generated_local_cloud, generates_in_parts, ghost_unknowns, local_cloud,
-    local_pressure, owned_errors, owned_rows_of, reach, LatticePartition, LocalCloud, OwnedErrors,
-    OwnedRows, Partition,
+    difference_from_serial, face_probe, generated_local_cloud, generates_in_parts, ghost_unknowns,
+    local_cloud, local_pressure, owned_errors, owned_rows_of, reach, LatticePartition, LocalCloud,
+    OwnedErrors, OwnedRows, Partition,
 };
 use anisph::analysis::{particles, velocity_of, with_discretisation, Setup};
 use anisph::cloud::LatticeNodes;
@@ -134,15 +134,11 @@ impl<C: Communicator> InDimension for Task<'_, C> {
         lap(0);
         let Held {
             local,
+            starts,
             step,
             particles,
             generation,
         } = held;
-        let starts: Vec<usize> = comm::all_gather(world, local.first_id as u64)
-            .into_iter()
-            .map(|f| f as usize)
-            .chain([local.total_unknowns])
-            .collect();
         lap(1);
         let solved = with_cloud_discretisation(
             &setup,
@@ -217,6 +213,8 @@ impl<C: Communicator> InDimension for Task<'_, C> {
 /// A rank's particles, before the discretisation.
 struct Held<const D: usize> {
     local: LocalCloud<D>,
+    /// `ranks + 1` offsets of the ranks' unknown ids.
+    starts: Vec<usize>,
     /// The operator step the reach was built from.
     step: f64,
     /// Particles over all ranks.
@@ -235,6 +233,7 @@ fn hold<C: Communicator, const D: usize>(world: &C, setup: &Setup<D>, n: usize) 
         let (reach, step) = reach(setup, &cloud)?;
         return Ok(Held {
             local: local_cloud(&cloud, &partition, rank, reach),
+            starts: partition.unknown_starts,
             step,
             particles: cloud.len(),
             generation: "replicated",
@@ -246,9 +245,13 @@ fn hold<C: Communicator, const D: usize>(world: &C, setup: &Setup<D>, n: usize) 
     let mut local = generated_local_cloud(setup, n, &partition, rank, reach)?;
     // the ids: a prefix sum of the owned unknowns, then each ghost's from its owner
     let counts = comm::all_gather(world, local.owned_unknown_count() as u64);
-    let first = counts[..rank].iter().sum::<u64>() as usize;
-    let total = counts.iter().sum::<u64>() as usize;
-    local.assign_ids(first, total, |_| u32::MAX);
+    let starts: Vec<usize> = std::iter::once(0)
+        .chain(counts.iter().scan(0, |at, &c| {
+            *at += c as usize;
+            Some(*at)
+        }))
+        .collect();
+    local.number_owned(starts[rank], starts[size]);
     let wanted: Vec<u32> = ghost_unknowns(&local)
         .iter()
         .map(|&(i, _)| local.global[i])
@@ -260,9 +263,10 @@ fn hold<C: Communicator, const D: usize>(world: &C, setup: &Setup<D>, n: usize) 
         |g| local.owned_id_of(g),
     );
     let of: std::collections::HashMap<u32, u32> = wanted.into_iter().zip(ids).collect();
-    local.assign_ids(first, total, |g| of[&g]);
+    local.number_ghosts(|g| of[&g]);
     Ok(Held {
         local,
+        starts,
         step,
         particles: nodes.total,
         generation: "per rank",
@@ -415,7 +419,6 @@ fn check_serial<C: Communicator, const D: usize>(
         matrix: CsrMatrix::from_parts(n, n, row_ptr, cols, vals),
         rhs,
         particles: particles.clone(),
-        exact: None,
         owned: 0,
         ghosts: 0,
     };
@@ -429,7 +432,8 @@ fn check_serial<C: Communicator, const D: usize>(
             d.compatibility_tolerance,
         )
     })?;
-    let (matrix_difference, same_pattern) = difference(&serial.matrix, &serial.rhs, &a, &b);
+    let (matrix_difference, same_pattern) =
+        difference_from_serial(&serial.matrix, &serial.rhs, &a, &b);
     let lu = Setup {
         solver: SolverKind::Direct,
         ..setup.clone()
@@ -447,28 +451,6 @@ fn check_serial<C: Communicator, const D: usize>(
         solution_difference: diff / scale,
         serial_errors: [level.err_p, level.err_p_max, level.err_u, level.err_u_max],
     }))
-}
-
-/// The largest row-relative difference of `(a, b)` from the serial `(s, sb)`, and whether the
-/// patterns agree.
-fn difference(s: &CsrMatrix, sb: &[f64], a: &CsrMatrix, b: &[f64]) -> (f64, bool) {
-    if s.nrows() != a.nrows() {
-        return (f64::INFINITY, false);
-    }
-    let (mut worst, mut same) = (0.0_f64, true);
-    for r in 0..s.nrows() {
-        let ((c0, v0), (c1, v1)) = (s.row(r), a.row(r));
-        if c0 != c1 {
-            same = false;
-            continue;
-        }
-        let scale = v0.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        for (x, y) in v0.iter().zip(v1) {
-            worst = worst.max((x - y).abs() / scale);
-        }
-        worst = worst.max((sb[r] - b[r]).abs() / sb[r].abs().max(scale * 1e-3));
-    }
-    (worst, same)
 }
 
 /// The process's peak resident memory in MB (`VmHWM` of /proc/self/status; 0 elsewhere).

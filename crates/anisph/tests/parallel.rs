@@ -188,19 +188,13 @@ fn matrix_difference(
     gathered: &anisph::linalg::CsrMatrix,
     rhs: &[f64],
 ) -> f64 {
-    let a = &serial.matrix;
-    assert_eq!(gathered.nrows(), a.nrows());
-    let mut worst = 0.0_f64;
-    for r in 0..a.nrows() {
-        let ((c0, v0), (c1, v1)) = (a.row(r), gathered.row(r));
-        assert_eq!(c0, c1, "row {r}: pattern");
-        let scale = v0.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        for (x, y) in v0.iter().zip(v1) {
-            worst = worst.max((x - y).abs() / scale);
-        }
-        let b = serial.rhs[r].abs().max(1e-300);
-        worst = worst.max((serial.rhs[r] - rhs[r]).abs() / b.max(scale * 1e-3));
-    }
+    let (worst, same) = anisph::analysis::distributed::difference_from_serial(
+        &serial.matrix,
+        &serial.rhs,
+        gathered,
+        rhs,
+    );
+    assert!(same, "a row's pattern differs from the serial one");
     worst
 }
 
@@ -257,14 +251,11 @@ fn generated_parts_check<const D: usize>(text: &str, ranks: usize) -> f64 {
         })
         .collect();
     for (r, l) in locals.iter_mut().enumerate() {
-        l.assign_ids(firsts[r], total, |_| u32::MAX);
+        l.number_owned(firsts[r], total);
     }
     let answers: Vec<_> = locals.clone();
     for l in locals.iter_mut() {
-        let first = l.first_id;
-        l.assign_ids(first, total, |g| {
-            answers[partition.owner(g as usize)].owned_id_of(g)
-        });
+        l.number_ghosts(|g| answers[partition.owner(g as usize)].owned_id_of(g));
     }
     let whole = anisph::analysis::particles(&setup, case.n).unwrap();
     let mut seen = vec![0usize; whole.len()];

@@ -141,7 +141,7 @@ fn discretise<const D: usize, T>(
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
     let cloud = particles(setup, n)?;
-    discretise_cloud(setup, &cloud, SupportCheck::Whole, f)
+    with_cloud_discretisation(setup, &cloud, SupportCheck::Whole, f)
 }
 
 /// Which particles the kernel-support check looks at.
@@ -160,15 +160,6 @@ pub enum SupportCheck<'a> {
 /// # Errors
 /// As [`with_discretisation`]; particles are numbered as in `cloud`.
 pub fn with_cloud_discretisation<const D: usize, T>(
-    setup: &Setup<D>,
-    cloud: &ParticleCloud<D>,
-    support: SupportCheck<'_>,
-    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
-) -> Result<T> {
-    discretise_cloud(setup, cloud, support, f)
-}
-
-fn discretise_cloud<const D: usize, T>(
     setup: &Setup<D>,
     cloud: &ParticleCloud<D>,
     support: SupportCheck<'_>,

@@ -38,7 +38,6 @@ use crate::kernel::Kernel;
 use crate::linalg::CsrMatrix;
 use crate::scheme::SchemeKind;
 use rayon::prelude::*;
-use std::ops::Range;
 
 /// The owner of each particle and the global unknown ids.
 #[derive(Clone, Debug)]
@@ -48,8 +47,6 @@ pub struct Partition {
     pub order: Vec<u32>,
     /// `ranks + 1` offsets into `order`.
     pub starts: Vec<usize>,
-    /// Per particle, the rank that owns it.
-    pub owner: Vec<u32>,
     /// Per particle, its unknown's global id (rank `r`'s are
     /// `unknown_starts[r]..unknown_starts[r + 1]`, in `order`), `u32::MAX` for a Dirichlet
     /// particle.
@@ -74,13 +71,11 @@ impl Partition {
         }
         let order = morton_order(&cloud.positions);
         let starts: Vec<usize> = (0..=ranks).map(|r| r * n / ranks).collect();
-        let mut owner = vec![0u32; n];
         let mut unknown_id = vec![u32::MAX; n];
         let mut unknown_starts = vec![0usize; ranks + 1];
         let mut next = 0u32;
         for r in 0..ranks {
             for &i in &order[starts[r]..starts[r + 1]] {
-                owner[i as usize] = r as u32;
                 if cloud.is_unknown(i as usize) {
                     unknown_id[i as usize] = next;
                     next += 1;
@@ -91,7 +86,6 @@ impl Partition {
         Ok(Self {
             order,
             starts,
-            owner,
             unknown_id,
             unknown_starts,
         })
@@ -105,11 +99,6 @@ impl Partition {
     /// The particles rank `rank` owns, in Morton order.
     pub fn owned(&self, rank: usize) -> &[u32] {
         &self.order[self.starts[rank]..self.starts[rank + 1]]
-    }
-
-    /// The global ids of rank `rank`'s unknowns.
-    pub fn unknowns(&self, rank: usize) -> Range<usize> {
-        self.unknown_starts[rank]..self.unknown_starts[rank + 1]
     }
 
     /// The number of unknowns.
@@ -160,7 +149,7 @@ pub struct LocalCloud<const D: usize> {
     /// The rank.
     pub rank: usize,
     /// Per local particle, its unknown's global id (`u32::MAX` for a Dirichlet particle, and
-    /// until assigned: [`LocalCloud::assign_ids`]).
+    /// until numbered: [`LocalCloud::number_owned`], [`LocalCloud::number_ghosts`]).
     pub ids: Vec<u32>,
     /// The global id of this rank's first unknown (its ids are `first_id..` in `owned`'s order).
     pub first_id: usize,
@@ -184,24 +173,25 @@ impl<const D: usize> LocalCloud<D> {
             .count()
     }
 
-    /// Numbers the owned unknowns `first..` in `owned`'s order, and the ghosts' unknowns by
-    /// `ghost_id` (given the ghost's global particle index), out of `total` unknowns.
-    pub fn assign_ids(&mut self, first: usize, total: usize, ghost_id: impl Fn(u32) -> u32) {
-        let mut ids = vec![u32::MAX; self.cloud.len()];
+    /// Numbers the owned unknowns `first..` in `owned`'s order, out of `total` unknowns (the
+    /// ghosts' ids stay unassigned until [`LocalCloud::number_ghosts`]).
+    pub fn number_owned(&mut self, first: usize, total: usize) {
+        self.ids = vec![u32::MAX; self.cloud.len()];
         let mut next = first as u32;
         for &i in &self.owned {
             if self.cloud.is_unknown(i) {
-                ids[i] = next;
+                self.ids[i] = next;
                 next += 1;
             }
         }
-        for i in 0..self.cloud.len() {
-            if ids[i] == u32::MAX && self.cloud.is_unknown(i) {
-                ids[i] = ghost_id(self.global[i]);
-            }
+        (self.first_id, self.end_id, self.total_unknowns) = (first, next as usize, total);
+    }
+
+    /// Gives each ghost unknown the id `ghost_id` returns for its global particle index.
+    pub fn number_ghosts(&mut self, ghost_id: impl Fn(u32) -> u32) {
+        for (i, _) in ghost_unknowns(self) {
+            self.ids[i] = ghost_id(self.global[i]);
         }
-        (self.ids, self.first_id, self.end_id) = (ids, first, next as usize);
-        self.total_unknowns = total;
     }
 
     /// The global id of the owned unknown at global particle `g`, `u32::MAX` if `g` is not
@@ -224,8 +214,8 @@ pub fn local_cloud<const D: usize>(
     reach: f64,
 ) -> LocalCloud<D> {
     let mut local = hold(cloud, |i| i as u32, partition.owned(rank), reach, rank);
-    let (first, total) = (partition.unknown_starts[rank], partition.total_unknowns());
-    local.assign_ids(first, total, |g| partition.unknown_id[g as usize]);
+    local.number_owned(partition.unknown_starts[rank], partition.total_unknowns());
+    local.number_ghosts(|g| partition.unknown_id[g as usize]);
     local
 }
 
@@ -268,6 +258,13 @@ fn hold<const D: usize>(
     }
 }
 
+/// The offsets of a cell's $3^D$ neighbours and itself, each coordinate −1, 0 or 1.
+fn neighbour_offsets<const D: usize>() -> Vec<[i64; D]> {
+    (0..3usize.pow(D as u32))
+        .map(|m| std::array::from_fn(|k| ((m / 3usize.pow(k as u32)) % 3) as i64 - 1))
+        .collect()
+}
+
 /// The particles not in `owned` within `reach` of one that is, by cells of side `reach`.
 fn within_reach<const D: usize>(positions: &[Point<D>], owned: &[u32], reach: f64) -> Vec<usize> {
     use std::collections::HashMap;
@@ -285,9 +282,7 @@ fn within_reach<const D: usize>(positions: &[Point<D>], owned: &[u32], reach: f6
         is_owned[i as usize] = true;
     }
     let r2 = reach * reach;
-    let offsets: Vec<[i64; D]> = (0..3usize.pow(D as u32))
-        .map(|m| std::array::from_fn(|k| ((m / 3usize.pow(k as u32)) % 3) as i64 - 1))
-        .collect();
+    let offsets = neighbour_offsets::<D>();
     let near = |q: &Point<D>| {
         let c = cell(q);
         offsets.iter().any(|o| {
@@ -339,8 +334,6 @@ pub struct OwnedRows {
     pub rhs: Vec<f64>,
     /// The global particle index of each row.
     pub particles: Vec<u32>,
-    /// The exact pressure at each row's particle, if the problem has one.
-    pub exact: Option<Vec<f64>>,
     /// Owned and ghost particle counts.
     pub owned: usize,
     /// See `owned`.
@@ -444,11 +437,6 @@ pub fn owned_rows_of<const D: usize>(
         first: local.first_id,
         matrix,
         rhs,
-        exact: d
-            .problem
-            .exact_pressure
-            .as_ref()
-            .map(|p| owned.iter().map(|&i| p[i]).collect()),
         particles: owned.iter().map(|&i| local.global[i]).collect(),
         owned: local.owned.len(),
         ghosts: local.ghosts(),
@@ -524,16 +512,6 @@ pub struct OwnedErrors {
 }
 
 impl OwnedErrors {
-    /// The parts over two ranks' particles.
-    pub fn combine(self, o: Self) -> Self {
-        Self {
-            p_l2: self.p_l2.sum(o.p_l2),
-            p_max: self.p_max.max(o.p_max),
-            u_l2: self.u_l2.sum(o.u_l2),
-            u_max: self.u_max.max(o.u_max),
-        }
-    }
-
     /// $(e_p, e_{p,\max}, e_u, e_{u,\max})$.
     pub fn errors(self) -> [f64; 4] {
         [
@@ -646,6 +624,30 @@ pub fn gather_serial(parts: &[OwnedRows]) -> (CsrMatrix, Vec<f64>) {
         }
     }
     (CsrMatrix::from_rows(rows, n), rhs)
+}
+
+/// How far gathered rows `(a, b)` are from the serial system `(s, sb)`: the largest difference
+/// relative to each serial row's largest entry (a right-hand side relative to itself, or to a
+/// thousandth of its row's scale where it is smaller), and whether every row has the serial
+/// pattern (rows of another pattern are left out of the difference).
+pub fn difference_from_serial(s: &CsrMatrix, sb: &[f64], a: &CsrMatrix, b: &[f64]) -> (f64, bool) {
+    if s.nrows() != a.nrows() {
+        return (f64::INFINITY, false);
+    }
+    let (mut worst, mut same) = (0.0_f64, true);
+    for r in 0..s.nrows() {
+        let ((c0, v0), (c1, v1)) = (s.row(r), a.row(r));
+        if c0 != c1 {
+            same = false;
+            continue;
+        }
+        let scale = v0.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (x, y) in v0.iter().zip(v1) {
+            worst = worst.max((x - y).abs() / scale);
+        }
+        worst = worst.max((sb[r] - b[r]).abs() / sb[r].abs().max(scale * 1e-3));
+    }
+    (worst, same)
 }
 
 /// A box lattice split among ranks without generating it: count-balanced ranges of the Morton
@@ -794,10 +796,9 @@ impl<const D: usize> LatticePartition<D> {
             .map(|&i| self.nodes.coords(i).map(|c| c / side))
             .collect();
         let mut near: HashSet<[usize; D]> = HashSet::new();
+        let offsets = neighbour_offsets::<D>();
         for b in &blocks {
-            for m in 0..3usize.pow(D as u32) {
-                let o: [i64; D] =
-                    std::array::from_fn(|k| ((m / 3usize.pow(k as u32)) % 3) as i64 - 1);
+            for o in &offsets {
                 if (0..D).all(|k| b[k] as i64 + o[k] >= 0) {
                     near.insert(std::array::from_fn(|k| (b[k] as i64 + o[k]) as usize));
                 }
@@ -869,7 +870,7 @@ pub fn face_probe<const D: usize>(
 /// Rank `rank`'s part of the box lattice of `setup` at `n`, generated alone: its particles
 /// (`partition`), and the others within `reach` of one of them, found among the nodes near its
 /// own and generated (never the whole cloud). Ids are not assigned: the ranks agree on them by
-/// messages ([`LocalCloud::assign_ids`]).
+/// messages ([`LocalCloud::number_owned`], [`LocalCloud::number_ghosts`]).
 ///
 /// # Errors
 /// As [`lattice_subset`].

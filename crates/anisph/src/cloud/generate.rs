@@ -120,23 +120,7 @@ pub fn lattice<const D: usize>(
     let nodes = LatticeNodes::new(domain, n)?;
     super::check_memory::<D>(nodes.total, kappa)?;
     let mut cloud = nodes.cloud(0..nodes.total, kappa);
-    match distribution {
-        Distribution::Jitter { amplitude, seed } => {
-            check_jitter(amplitude)?;
-            // one stream, drawn in particle order (lattice_subset draws the same numbers by
-            // their place in it)
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            for (p, &tag) in cloud.positions.iter_mut().zip(&cloud.faces) {
-                if tag == 0 {
-                    for k in 0..D {
-                        let xi: f64 = rng.random_range(-1.0..=1.0);
-                        p[k] += amplitude * nodes.dxk[k] * xi;
-                    }
-                }
-            }
-        }
-        d => nodes.distort(&mut cloud, d, |i| i)?,
-    }
+    nodes.distort(&mut cloud, distribution, |k| k)?;
     Ok(cloud)
 }
 
@@ -158,29 +142,7 @@ pub fn lattice_subset<const D: usize>(
     let nodes = LatticeNodes::new(domain, n)?;
     super::check_memory::<D>(indices.len(), kappa)?;
     let mut cloud = nodes.cloud(indices.iter().copied(), kappa);
-    match distribution {
-        Distribution::Jitter { amplitude, seed } => {
-            check_jitter(amplitude)?;
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let mut next = 0u128;
-            for ((p, &tag), &i) in cloud.positions.iter_mut().zip(&cloud.faces).zip(indices) {
-                if tag == 0 {
-                    // each draw is one u64, two 32-bit words of the stream; seek only where
-                    // the particles skip some (a seek refills the generator's buffer)
-                    let draw = D as u128 * nodes.interior_rank(nodes.coords(i)) as u128;
-                    if draw != next {
-                        rng.set_word_pos(2 * draw);
-                    }
-                    next = draw + D as u128;
-                    for k in 0..D {
-                        let xi: f64 = rng.random_range(-1.0..=1.0);
-                        p[k] += amplitude * nodes.dxk[k] * xi;
-                    }
-                }
-            }
-        }
-        d => nodes.distort(&mut cloud, d, |k| indices[k])?,
-    }
+    nodes.distort(&mut cloud, distribution, |k| indices[k])?;
     Ok(cloud)
 }
 
@@ -297,17 +259,65 @@ impl<const D: usize> LatticeNodes<D> {
         }
     }
 
-    /// Applies a uniform or smooth `distribution` (not jitter) to `cloud`, whose particle `k`
-    /// is the lattice's `index(k)` (named in errors).
+    /// Applies `distribution` to `cloud`, whose particle `k` is the lattice's `index(k)`
+    /// (ascending).
     fn distort(
         &self,
         cloud: &mut ParticleCloud<D>,
         distribution: Distribution,
         index: impl Fn(usize) -> usize,
     ) -> Result<()> {
-        let Distribution::Smooth { amplitude } = distribution else {
-            return Ok(());
-        };
+        match distribution {
+            Distribution::Uniform => Ok(()),
+            Distribution::Jitter { amplitude, seed } => {
+                check_jitter(amplitude)?;
+                self.jitter(cloud, amplitude, seed, index);
+                Ok(())
+            }
+            Distribution::Smooth { amplitude } => self.smooth(cloud, amplitude, index),
+        }
+    }
+
+    /// Moves each interior particle by $\varepsilon\,\Delta x_k\,\xi_k$, $\xi_k \sim U[-1, 1]$:
+    /// one seeded stream, $D$ draws per interior particle in particle order. A particle's draws
+    /// are found by their place in it (ChaCha is seekable), so any ascending subset of the
+    /// particles moves exactly as in the whole lattice; a run of consecutive interior particles
+    /// reads the stream without seeking.
+    fn jitter(
+        &self,
+        cloud: &mut ParticleCloud<D>,
+        amplitude: f64,
+        seed: u64,
+        index: impl Fn(usize) -> usize,
+    ) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut next = 0u128;
+        for (k, (p, &tag)) in cloud.positions.iter_mut().zip(&cloud.faces).enumerate() {
+            if tag != 0 {
+                continue;
+            }
+            // each draw is one u64, two 32-bit words of the stream; a seek refills the
+            // generator's buffer, so only where particles were skipped
+            let draw = D as u128 * self.interior_rank(self.coords(index(k))) as u128;
+            if draw != next {
+                rng.set_word_pos(2 * draw);
+            }
+            next = draw + D as u128;
+            for k in 0..D {
+                let xi: f64 = rng.random_range(-1.0..=1.0);
+                p[k] += amplitude * self.dxk[k] * xi;
+            }
+        }
+    }
+
+    /// The smooth map of the particles (see [`smooth_displacement`]), volumes scaled by
+    /// $\det J$; particle `k` is named in errors by `index(k)`.
+    fn smooth(
+        &self,
+        cloud: &mut ParticleCloud<D>,
+        amplitude: f64,
+        index: impl Fn(usize) -> usize,
+    ) -> Result<()> {
         if !amplitude.is_finite() {
             return Err(Error::parameter(
                 "amplitude",
