@@ -6,8 +6,8 @@
 //! graded cloud it generates the whole cloud and keeps them. It assembles its rows, and
 //! the ranks solve together with hypre's GMRES + BoomerAMG over `MPI_COMM_WORLD`. Rank 0
 //! prints the summary (global errors, iterations, halo and memory per rank, load imbalance)
-//! and, with `--out`, each rank writes its `.vtu` piece and rank 0 the `.pvtu` that joins
-//! them and `summary.json`.
+//! and, with `--out`, each rank writes its `.vtu` piece (and its `.csv`, by the case's
+//! `[output] csv` rule) and rank 0 the `.pvtu` that joins them and `summary.json`.
 //!
 //! An error on any rank is printed by that rank and ends every rank (`MPI_Abort`): exit code
 //! 2 for bad input, 1 otherwise.
@@ -55,7 +55,8 @@ enum Command {
         /// GMRES restart.
         #[arg(long, default_value_t = 50)]
         restart: usize,
-        /// Directory for the `.vtu` pieces, the `.pvtu` and `summary.json`.
+        /// Directory for the `.vtu` pieces, the `.pvtu`, `summary.json` and (by the case's
+        /// `[output] csv` rule) the `.csv` pieces.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Also assemble and solve serially on rank 0 (sparse LU) and report the differences.
@@ -107,6 +108,7 @@ fn solve<C: Communicator>(world: &C, command: Command) -> Result<()> {
         restart,
         out,
         check_serial,
+        case_output: case.output.clone(),
     };
     let task = run::Task {
         world,

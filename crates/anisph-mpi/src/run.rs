@@ -10,6 +10,7 @@ use anisph::analysis::distributed::{
 };
 use anisph::analysis::{particles, velocity_of, with_discretisation, Setup};
 use anisph::cloud::LatticeNodes;
+use anisph::io::csv::write_csv;
 use anisph::io::fields::PointData;
 use anisph::io::vtk::{to_pvtu, write_vtu, VtuFormat};
 use anisph::io::InDimension;
@@ -33,6 +34,9 @@ pub struct Options {
     pub restart: usize,
     /// Where the pieces, the `.pvtu` and `summary.json` go.
     pub out: Option<PathBuf>,
+    /// The case's `[output]`: whether each rank also writes its piece as CSV (the serial
+    /// rule, over all particles).
+    pub case_output: anisph::io::case::OutputOptions,
     /// Compare with the serial run on rank 0 (matrix, solution, errors).
     pub check_serial: bool,
 }
@@ -166,7 +170,7 @@ impl<C: Communicator> InDimension for Task<'_, C> {
             },
         )?;
         let (rows, x, report, errors, piece) = solved;
-        let files = write_outputs(world, o, &piece)?;
+        let files = write_outputs(world, o, &piece, D, particles)?;
         lap(6);
         let mine = RankReport {
             owned: local.owned.len(),
@@ -322,11 +326,14 @@ fn piece<const D: usize>(
     data
 }
 
-/// Each rank's piece, and rank 0's `.pvtu`; the file names (rank 0).
+/// Each rank's piece (`.vtu`, and `.csv` where the case's `[output] csv` rule says so for
+/// `particles`), and rank 0's `.pvtu`; the file names (rank 0).
 fn write_outputs<C: Communicator>(
     world: &C,
     o: &Options,
     piece: &PointData,
+    dimension: usize,
+    particles: usize,
 ) -> Result<Vec<String>> {
     let Some(dir) = &o.out else {
         return Ok(Vec::new());
@@ -336,17 +343,26 @@ fn write_outputs<C: Communicator>(
     }
     world.barrier();
     let format = VtuFormat::default();
-    let name = |r: usize| format!("solution_{r:04}.vtu");
-    write_vtu(&dir.join(name(world.rank() as usize)), piece, format)?;
+    let name = |r: usize, ext: &str| format!("solution_{r:04}.{ext}");
+    let rank = world.rank() as usize;
+    write_vtu(&dir.join(name(rank, "vtu")), piece, format)?;
+    let csv = o.case_output.writes_csv(particles);
+    if csv {
+        write_csv(&dir.join(name(rank, "csv")), piece, dimension)?;
+    }
     world.barrier();
-    if world.rank() != 0 {
+    if rank != 0 {
         return Ok(Vec::new());
     }
-    let pieces: Vec<String> = (0..world.size() as usize).map(name).collect();
+    let ranks = 0..world.size() as usize;
+    let pieces: Vec<String> = ranks.clone().map(|r| name(r, "vtu")).collect();
     let pvtu = dir.join("solution.pvtu");
     anisph::io::write_atomic(&pvtu, to_pvtu(piece, &pieces, format).as_bytes())?;
     let mut files = pieces;
     files.push("solution.pvtu".into());
+    if csv {
+        files.extend(ranks.map(|r| name(r, "csv")));
+    }
     Ok(files)
 }
 

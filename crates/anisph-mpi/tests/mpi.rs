@@ -56,6 +56,26 @@ fn f(v: &Value) -> f64 {
 
 /// The summary's serial check: the same pattern, the matrix to 1e-14, the solution to 1e-9
 /// and the four errors to three digits.
+/// The rows of a rank's CSV piece, each with a finite pressure.
+fn csv_particles(path: &Path) -> u64 {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let p = header.iter().position(|&c| c == "pressure");
+    let p = p.unwrap_or_else(|| panic!("{}: no pressure column in {header:?}", path.display()));
+    let mut rows = 0;
+    for line in lines {
+        let value: f64 = line
+            .split(',')
+            .nth(p)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(f64::NAN);
+        assert!(value.is_finite(), "{}: row {rows}: {line}", path.display());
+        rows += 1;
+    }
+    rows
+}
+
 fn matches_serial(s: &Value, what: &str) {
     let serial = &s["serial"];
     assert_eq!(serial["same_pattern"], Value::Bool(true), "{what}");
@@ -108,12 +128,19 @@ fn every_rank_count_gives_the_serial_matrix_solution_and_errors() {
                                 "{what}"
                             );
                         }
+                        let mut csv_rows = 0;
                         for r in 0..ranks {
                             assert!(
                                 out.join(format!("solution_{r:04}.vtu")).exists(),
                                 "{what}: piece {r}"
                             );
+                            csv_rows += csv_particles(&out.join(format!("solution_{r:04}.csv")));
                         }
+                        assert_eq!(
+                            csv_rows,
+                            s["particles"].as_u64().unwrap(),
+                            "{what}: the CSV pieces hold every particle once"
+                        );
                         assert!(out.join("solution.pvtu").exists(), "{what}");
                         assert_eq!(s["generation"], "per rank", "{what}");
                         iterations.push(s["iterations"].as_u64().unwrap() as f64);
