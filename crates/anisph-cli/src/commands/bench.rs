@@ -322,7 +322,7 @@ fn amg_row(
 }
 
 /// One V-cycle of an AMG as a product, for [`product_time`].
-struct Cycle<'a>(&'a Amg, usize);
+struct Cycle<'a>(&'a Amg<'a>, usize);
 
 impl LinearOperator for Cycle<'_> {
     fn nrows(&self) -> usize {

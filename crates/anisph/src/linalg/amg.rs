@@ -1,13 +1,18 @@
 //! Smoothed-aggregation algebraic multigrid (Vaněk, Mandel & Brezina 1996), as a preconditioner
 //! for the Krylov solvers; pure Rust.
 //!
-//! Set-up, per level: the strength graph $|a_{ij}| \ge \theta \max_{k\ne i}|a_{ik}|$
-//! (symmetrised, so it also suits the non-symmetric SPH operators), greedy aggregation (seeds
-//! whose strong neighbours are all free, then attach the rest), the piecewise-constant tentative
-//! prolongator (constants are the near-null space of every scheme), smoothed by one damped
-//! Jacobi step $P = (I - \omega D^{-1} A) P_0$ with $\omega = \tfrac43 / \rho(D^{-1}A)$ (power
-//! iteration) on the filtered matrix (weak entries lumped onto the diagonal), restriction $R = P^T$ and the Galerkin product $A_c = R A P$ (parallel sparse
-//! products). Coarsening stops at `max_coarse` unknowns, where a dense LU (inverse) solves.
+//! Set-up, per level: one pass over the matrix gives the filtered matrix, the diagonal and the
+//! strong entries $|a_{ij}| \ge \theta \max_{k\ne i}|a_{ik}|$ with the weak entries lumped
+//! onto the diagonal; its off-diagonal pattern is the strength graph, symmetrised (so it also
+//! suits the non-symmetric SPH operators) for greedy aggregation (seeds whose strong neighbours
+//! are all free, then attach the rest to their strongest neighbouring aggregate); the
+//! piecewise-constant tentative prolongator (constants are the near-null space of every
+//! scheme), smoothed by one damped Jacobi step $P = (I - \omega D^{-1} A_F) P_0$ on the
+//! filtered matrix $A_F$ with $\omega = \tfrac43 / \rho(D^{-1}A_F)$ (power iteration),
+//! restriction $R = P^T$ and the Galerkin product $A_c = R A P$ (parallel sparse products).
+//! The finest matrix is the caller's, borrowed ([`Amg::new`]) or taken over
+//! ([`Amg::from_matrix`]), never copied. Coarsening stops at `max_coarse` unknowns, where a
+//! dense LU (inverse) solves.
 //! Cycle: V(1,1) with forward Gauss–Seidel before and backward Gauss–Seidel after the coarse
 //! correction. On levels of at least `smoother_blocks` × 4096 rows the sweep is hybrid, as
 //! hypre's default smoother is across processes: the rows are cut into `smoother_blocks` fixed
@@ -19,6 +24,7 @@ use super::dense::dense_inverse;
 use super::CsrMatrix;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 /// Parameters of the AMG set-up.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -49,48 +55,47 @@ impl Default for AmgParams {
 }
 
 #[derive(Debug)]
-struct Level {
-    a: CsrMatrix,
+struct Level<'a> {
+    /// The finest level's matrix is the caller's (borrowed by [`Amg::new`], owned after
+    /// [`Amg::from_matrix`]); the coarser ones are built here.
+    a: Cow<'a, CsrMatrix>,
     p: CsrMatrix,
     r: CsrMatrix,
     diag: Vec<f64>,
 }
 
-/// A multigrid hierarchy.
+/// A multigrid hierarchy; `'a` is the lifetime of the finest matrix where it is borrowed.
 #[derive(Debug)]
-pub struct Amg {
-    levels: Vec<Level>,
+pub struct Amg<'a> {
+    levels: Vec<Level<'a>>,
     coarse: CsrMatrix,
     coarse_inverse: Vec<f64>,
     params: AmgParams,
 }
 
-impl Amg {
-    /// Builds the hierarchy of `a`.
+impl<'a> Amg<'a> {
+    /// Builds the hierarchy of `a`, which it borrows as its finest level (no copy).
     ///
     /// # Errors
     /// [`Error::Solver`] for a zero diagonal or a singular coarsest matrix.
-    pub fn new(a: &CsrMatrix, params: &AmgParams) -> Result<Self> {
-        Self::from_matrix(a.clone(), params)
+    pub fn new(a: &'a CsrMatrix, params: &AmgParams) -> Result<Self> {
+        Self::with_finest(Cow::Borrowed(a), params)
     }
 
-    /// As [`Amg::new`], keeping `a` itself as the finest level (no copy).
-    ///
-    /// # Errors
-    /// As [`Amg::new`].
-    pub fn from_matrix(a: CsrMatrix, params: &AmgParams) -> Result<Self> {
+    /// As [`Amg::new`] on a finest matrix borrowed or owned.
+    pub(crate) fn with_finest(a: Cow<'a, CsrMatrix>, params: &AmgParams) -> Result<Self> {
         let mut levels = Vec::new();
         let mut current = a;
         while current.nrows() > params.max_coarse && levels.len() + 1 < params.max_levels {
             let diag = super::precond::checked_diagonal(&current, "amg")?;
-            let strong = strong_graph(&current, params.strength);
-            let agg = aggregate(&current, &strong);
+            let filtered = filtered(&current, params.strength);
+            let agg = aggregate(&filtered);
             let nc = agg.iter().copied().max().map_or(0, |m| m as usize + 1);
             if nc == 0 || nc as f64 > 0.9 * current.nrows() as f64 {
                 break; // not coarsening any more
             }
             let p0 = tentative(&agg, nc);
-            let p = smooth_prolongator(&filtered(&current, &strong), &p0);
+            let p = smooth_prolongator(&filtered, &p0);
             let r = transpose(&p);
             let coarse = spgemm(&r, &spgemm(&current, &p));
             levels.push(Level {
@@ -99,8 +104,9 @@ impl Amg {
                 r,
                 diag,
             });
-            current = coarse;
+            current = Cow::Owned(coarse);
         }
+        let current = current.into_owned(); // a copy only where nothing coarsened
         let coarse_inverse = dense_inverse(&current).ok_or_else(|| Error::Solver {
             solver: "amg".into(),
             message: format!(
@@ -114,6 +120,14 @@ impl Amg {
             coarse_inverse,
             params: *params,
         })
+    }
+
+    /// As [`Amg::new`], taking `a` over as the finest level.
+    ///
+    /// # Errors
+    /// As [`Amg::new`].
+    pub fn from_matrix(a: CsrMatrix, params: &AmgParams) -> Result<Amg<'static>> {
+        Amg::with_finest(Cow::Owned(a), params)
     }
 
     /// Unknowns per level, finest first.
@@ -175,7 +189,7 @@ impl Amg {
     }
 }
 
-impl super::base::Preconditioner for Amg {
+impl super::base::Preconditioner for Amg<'_> {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
         self.cycle(0, r, z);
     }
@@ -231,11 +245,14 @@ fn gauss_seidel(
         .for_each(|(k, own)| sweep(k * len, own, &before));
 }
 
-/// Strong off-diagonal neighbours of every row: $|a_{ij}| \ge \theta \max_{k \ne i} |a_{ik}|$.
-/// Relative to the row's largest coupling rather than $\sqrt{a_{ii}a_{jj}}$: SPH rows spread
-/// their weight over dozens of neighbours (hundreds with the deviatoric part in 3D), so no
-/// single coupling is a fixed fraction of the diagonal.
-fn strong_graph(a: &CsrMatrix, theta: f64) -> CsrMatrix {
+/// The filtered matrix: the diagonal and the strong entries
+/// $|a_{ij}| \ge \theta \max_{k \ne i} |a_{ik}|$, weak entries lumped onto the diagonal (row
+/// sums kept), so the smoothed prolongator stays as sparse as the strength graph; its
+/// off-diagonal pattern is the strength graph. One pass over `a`. Strength is relative to the
+/// row's largest coupling rather than $\sqrt{a_{ii}a_{jj}}$: SPH rows spread their weight over
+/// dozens of neighbours (hundreds with the deviatoric part in 3D), so no single coupling is a
+/// fixed fraction of the diagonal.
+fn filtered(a: &CsrMatrix, theta: f64) -> CsrMatrix {
     CsrMatrix::par_build(a.nrows(), a.ncols(), |i, cols, vals| {
         let (c, v) = a.row(i);
         let big = c
@@ -243,29 +260,48 @@ fn strong_graph(a: &CsrMatrix, theta: f64) -> CsrMatrix {
             .zip(v)
             .filter(|(&j, _)| j as usize != i)
             .fold(0.0_f64, |m, (_, x)| m.max(x.abs()));
-        for (&j, &aij) in c.iter().zip(v) {
-            if j as usize != i && big > 0.0 && aij.abs() >= theta * big {
+        let mut lumped = 0.0;
+        let mut diag = None;
+        for (&j, &x) in c.iter().zip(v) {
+            if j as usize == i {
+                diag = Some(vals.len());
                 cols.push(j);
-                vals.push(aij);
+                vals.push(x);
+            } else if big > 0.0 && x.abs() >= theta * big {
+                cols.push(j);
+                vals.push(x);
+            } else {
+                lumped += x;
             }
+        }
+        if let Some(k) = diag {
+            vals[k] += lumped;
         }
     })
 }
 
-/// Aggregate index of every node (greedy, on the symmetrised strength graph).
-fn aggregate(a: &CsrMatrix, strong: &CsrMatrix) -> Vec<u32> {
-    let n = a.nrows();
-    // the symmetrised strength graph: the union of the rows of S and of S^T (both sorted)
-    let st = transpose(strong);
+/// Aggregate index of every node (greedy, on the symmetrised strength graph: the
+/// off-diagonal pattern of `filtered` and of its transpose).
+fn aggregate(filtered: &CsrMatrix) -> Vec<u32> {
+    let n = filtered.nrows();
+    // the union of the rows of S and of S^T (both sorted, diagonal skipped), each edge
+    // weighted by the larger of its two strengths |s_ij|, |s_ji| (zero where weak)
+    let st = transpose(filtered);
     let graph = CsrMatrix::par_build(n, n, |i, cols, vals| {
-        let (c1, c2) = (strong.row(i).0, st.row(i).0);
+        let ((c1, v1), (c2, v2)) = (filtered.row(i), st.row(i));
         let (mut x, mut y) = (0, 0);
         while x < c1.len() || y < c2.len() {
             let cx = c1.get(x).copied().unwrap_or(u32::MAX);
             let cy = c2.get(y).copied().unwrap_or(u32::MAX);
             let j = cx.min(cy);
-            cols.push(j);
-            vals.push(0.0);
+            let (sx, sy) = (
+                if cx == j { v1[x].abs() } else { 0.0 },
+                if cy == j { v2[y].abs() } else { 0.0 },
+            );
+            if j as usize != i {
+                cols.push(j);
+                vals.push(sx.max(sy));
+            }
             x += usize::from(cx == j);
             y += usize::from(cy == j);
         }
@@ -294,14 +330,12 @@ fn aggregate(a: &CsrMatrix, strong: &CsrMatrix) -> Vec<u32> {
         if agg[i] != FREE {
             continue;
         }
-        let (c, v) = a.row(i);
+        let (c, v) = graph.row(i);
         let best = c
             .iter()
             .zip(v)
-            .filter(|(&j, _)| {
-                snapshot[j as usize] != FREE && graph_row(i).binary_search(&j).is_ok()
-            })
-            .max_by(|x, y| x.1.abs().total_cmp(&y.1.abs()))
+            .filter(|(&j, _)| snapshot[j as usize] != FREE)
+            .max_by(|x, y| x.1.total_cmp(y.1))
             .map(|(&j, _)| snapshot[j as usize]);
         if let Some(g) = best {
             agg[i] = g;
@@ -336,34 +370,6 @@ fn tentative(agg: &[u32], nc: usize) -> CsrMatrix {
         .map(|&g| 1.0 / (size[g as usize] as f64).sqrt())
         .collect();
     CsrMatrix::from_parts(agg.len(), nc, row_ptr, cols, vals)
-}
-
-/// The filtered matrix: the diagonal and the strong entries, weak entries lumped onto the
-/// diagonal (row sums kept), so the smoothed prolongator stays as sparse as the strength graph.
-fn filtered(a: &CsrMatrix, strong: &CsrMatrix) -> CsrMatrix {
-    CsrMatrix::par_build(a.nrows(), a.ncols(), |i, cols, vals| {
-        let (c, v) = a.row(i);
-        let s = strong.row(i).0;
-        let start = cols.len();
-        let mut lumped = 0.0;
-        let mut diag = None;
-        for (&j, &x) in c.iter().zip(v) {
-            if j as usize == i {
-                diag = Some(cols.len());
-                cols.push(j);
-                vals.push(x);
-            } else if s.binary_search(&j).is_ok() {
-                cols.push(j);
-                vals.push(x);
-            } else {
-                lumped += x;
-            }
-        }
-        debug_assert!(cols[start..].windows(2).all(|w| w[0] < w[1]));
-        if let Some(k) = diag {
-            vals[k] += lumped;
-        }
-    })
 }
 
 /// $(I - \omega D^{-1} A) P_0$, $\omega = \tfrac43/\rho(D^{-1}A)$ ($A$ filtered).
@@ -410,21 +416,43 @@ fn smooth_prolongator(a: &CsrMatrix, p0: &CsrMatrix) -> CsrMatrix {
 }
 
 /// $\rho(D^{-1}A)$ by 15 power iterations from a fixed start (deterministic), times 1.05.
+/// Each iteration is one parallel pass, $y = D^{-1}Ax / \lVert x\rVert$ with the squares of
+/// $y$ summed in fixed blocks (so the result does not depend on the threads), into two
+/// buffers allocated once.
 fn spectral_radius(a: &CsrMatrix, diag: &[f64]) -> f64 {
+    const BLOCK: usize = 4096;
     let n = a.nrows();
     let mut x: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i * 7919) % 13) as f64 / 13.0)
         .collect();
+    let mut y = vec![0.0; n];
+    let mut nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
     let mut lambda = 1.0;
     for _ in 0..15 {
-        let y: Vec<f64> = a.mul_vec(&x).iter().zip(diag).map(|(v, d)| v / d).collect();
-        let ny = y.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if ny == 0.0 || nx == 0.0 {
+        if nx == 0.0 || !nx.is_finite() {
             break;
         }
-        lambda = ny / nx;
-        x = y.iter().map(|v| v / ny).collect();
+        let x_ = &x;
+        let squares: Vec<f64> = (y.par_chunks_mut(BLOCK).enumerate())
+            .map(|(b, yb)| {
+                let mut sum = 0.0;
+                for (k, yi) in yb.iter_mut().enumerate() {
+                    let i = b * BLOCK + k;
+                    let (c, v) = a.row(i);
+                    let ax: f64 = c.iter().zip(v).map(|(&j, &aij)| aij * x_[j as usize]).sum();
+                    *yi = ax / (diag[i] * nx);
+                    sum += *yi * *yi;
+                }
+                sum
+            })
+            .collect();
+        let ny = squares.iter().sum::<f64>().sqrt();
+        if ny == 0.0 {
+            break;
+        }
+        lambda = ny;
+        std::mem::swap(&mut x, &mut y);
+        nx = ny;
     }
     1.05 * lambda.max(1e-12)
 }

@@ -12,6 +12,7 @@ use super::krylov::{self, KrylovMethod};
 use super::precond::{Ilu0, Jacobi, PrecondKind};
 use super::CsrMatrix;
 use crate::error::{Error, Result};
+use std::borrow::Cow;
 
 /// Up to this many non-zeros `auto` uses the sparse LU, above it AMG-preconditioned GMRES.
 /// Measured on this project's 2-core machine (`cargo run --release -p anisph --example
@@ -269,31 +270,32 @@ impl SolverKind {
 }
 
 impl PrecondKind {
-    /// Builds the preconditioner of `a`.
+    /// Builds the preconditioner of `a` (anisph's AMG borrows it as its finest level).
     ///
     /// # Errors
     /// [`Error::Solver`] for a zero diagonal (Jacobi, ILU(0)) or a zero pivot (ILU(0)), or
     /// BoomerAMG without the `hypre` feature.
-    pub fn build(self, a: &CsrMatrix) -> Result<Box<dyn Preconditioner>> {
-        Ok(match self {
-            PrecondKind::None => Box::new(Identity),
-            PrecondKind::Jacobi => Box::new(Jacobi::new(a)?),
-            PrecondKind::Ilu0 => Box::new(Ilu0::new(a)?),
-            PrecondKind::Amg => Box::new(Amg::new(a, &Default::default())?),
-            PrecondKind::BoomerAmg => hypre::boomeramg(a)?,
-        })
+    pub fn build<'a>(self, a: &'a CsrMatrix) -> Result<Box<dyn Preconditioner + 'a>> {
+        self.build_on(Cow::Borrowed(a))
     }
 
     /// [`PrecondKind::build`] from a matrix handed over (anisph's AMG takes it as its finest
-    /// level instead of copying it).
+    /// level).
     ///
     /// # Errors
     /// As [`PrecondKind::build`].
     pub fn build_from(self, a: CsrMatrix) -> Result<Box<dyn Preconditioner>> {
-        match self {
-            PrecondKind::Amg => Ok(Box::new(Amg::from_matrix(a, &Default::default())?)),
-            other => other.build(&a),
-        }
+        self.build_on(Cow::Owned(a))
+    }
+
+    fn build_on<'a>(self, a: Cow<'a, CsrMatrix>) -> Result<Box<dyn Preconditioner + 'a>> {
+        Ok(match self {
+            PrecondKind::None => Box::new(Identity),
+            PrecondKind::Jacobi => Box::new(Jacobi::new(&a)?),
+            PrecondKind::Ilu0 => Box::new(Ilu0::new(&a)?),
+            PrecondKind::Amg => Box::new(Amg::with_finest(a, &Default::default())?),
+            PrecondKind::BoomerAmg => hypre::boomeramg(&a)?,
+        })
     }
 }
 
@@ -370,21 +372,21 @@ impl Method {
 pub struct PreparedSolver<'a> {
     a: &'a dyn LinearOperator,
     matrix: Option<&'a CsrMatrix>,
-    stage: Stage,
+    stage: Stage<'a>,
     label: String,
     setup_seconds: f64,
     /// A solve has reported the set-up time already.
     solved: std::sync::atomic::AtomicBool,
 }
 
-enum Stage {
+enum Stage<'a> {
     Direct {
         lu: Box<LuFactors>,
     },
     Krylov {
         method: KrylovMethod,
         params: KrylovParams,
-        m: Box<dyn Preconditioner>,
+        m: Box<dyn Preconditioner + 'a>,
     },
     /// hypre sets itself up per solve.
     Hypre {
