@@ -41,6 +41,21 @@ pub struct Discretisation<'a, const D: usize> {
     pub scheme: SchemeKind,
     /// See [`Problem::compatibility_tolerance`](crate::problem::Problem::compatibility_tolerance).
     pub compatibility_tolerance: f64,
+    /// Where the time building it went.
+    pub times: BuildTimes,
+}
+
+/// Seconds spent on the phases before assembly (`solve -v` prints them).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BuildTimes {
+    /// Generating (or reading in) the cloud; 0 where it was built elsewhere.
+    pub cloud: f64,
+    /// Evaluating the mobility, the source and the boundary data at the particles.
+    pub sampling: f64,
+    /// The neighbour search.
+    pub neighbours: f64,
+    /// The kernel-support check, the operators and the scheme's preparation.
+    pub operators: f64,
 }
 
 /// The assembled system over the unknowns.

@@ -73,6 +73,18 @@ impl Phases {
         self.lines.push((name.to_string(), t));
         self.bar.set_message(name.to_string());
     }
+    /// Splits the phase under way into the named parts that took the given seconds, from its
+    /// start; the last part takes whatever time is left until the next phase.
+    fn split_current(&mut self, parts: &[(&str, f64)], last: &str) {
+        let Some((_, mut t)) = self.lines.pop() else {
+            return;
+        };
+        for &(name, seconds) in parts {
+            self.lines.push((name.to_string(), t));
+            t += seconds;
+        }
+        self.lines.push((last.to_string(), t));
+    }
     /// `(name, seconds)` for every phase.
     fn finish(self) -> Vec<(String, f64)> {
         self.bar.finish_and_clear();
@@ -119,6 +131,13 @@ fn solve<const D: usize>(
     phases.phase("cloud, neighbours, operators");
     let t0 = Instant::now();
     Ok(with_discretisation(setup, n, |d| {
+        let t = d.times;
+        let parts = [
+            ("cloud", t.cloud),
+            ("sampling", t.sampling),
+            ("neighbours", t.neighbours),
+        ];
+        phases.split_current(&parts, "operators");
         phases.phase("assembly and solve");
         // the matrix written out must be the whole one
         let mut options = setup.solve_options;

@@ -88,7 +88,7 @@ impl<const D: usize> Setup<D> {
     }
 }
 
-pub use crate::assembly::Discretisation;
+pub use crate::assembly::{BuildTimes, Discretisation};
 
 /// Builds the cloud with `n` cells per side and everything the scheme needs, then calls `f`.
 ///
@@ -140,8 +140,10 @@ fn discretise<const D: usize, T>(
     n: usize,
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
+    let start = std::time::Instant::now();
     let cloud = particles(setup, n)?;
-    with_cloud_discretisation(setup, &cloud, SupportCheck::Whole, f)
+    let seconds = start.elapsed().as_secs_f64();
+    build_discretisation(setup, &cloud, SupportCheck::Whole, seconds, f)
 }
 
 /// Which particles the kernel-support check looks at.
@@ -165,6 +167,18 @@ pub fn with_cloud_discretisation<const D: usize, T>(
     support: SupportCheck<'_>,
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
+    build_discretisation(setup, cloud, support, 0.0, f)
+}
+
+/// [`with_cloud_discretisation`], with the seconds the cloud took for [`BuildTimes`].
+fn build_discretisation<const D: usize, T>(
+    setup: &Setup<D>,
+    cloud: &ParticleCloud<D>,
+    support: SupportCheck<'_>,
+    cloud_seconds: f64,
+    f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
+) -> Result<T> {
+    let mut lap = Lap(std::time::Instant::now());
     if setup.scheme == SchemeKind::Seibold && setup.problem.mobility.is_discontinuous() {
         return Err(crate::Error::InvalidParameter {
             name: "scheme".into(),
@@ -172,7 +186,9 @@ pub fn with_cloud_discretisation<const D: usize, T>(
         });
     }
     let sampled = setup.problem.sample(cloud)?;
+    let sampling = lap.seconds();
     let nl = cloud.neighbours(setup.kernel.support());
+    let neighbours = lap.seconds();
     match support {
         SupportCheck::Whole => crate::operators::check_support(
             cloud,
@@ -211,13 +227,32 @@ pub fn with_cloud_discretisation<const D: usize, T>(
     };
     ctx.prepare(setup.scheme, &sampled.mobility, &divergence, setup.seibold)?;
     crate::error::check_interrupt()?;
+    let times = BuildTimes {
+        cloud: cloud_seconds,
+        sampling,
+        neighbours,
+        operators: lap.seconds(),
+    };
     f(&Discretisation {
         cloud,
         problem: &sampled,
         ctx: &ctx,
         scheme: setup.scheme,
         compatibility_tolerance: setup.problem.compatibility_tolerance,
+        times,
     })
+}
+
+/// Seconds since the last call (or the start).
+struct Lap(std::time::Instant);
+
+impl Lap {
+    fn seconds(&mut self) -> f64 {
+        let now = std::time::Instant::now();
+        let s = now.duration_since(self.0).as_secs_f64();
+        self.0 = now;
+        s
+    }
 }
 
 /// Errors and sizes of one level.
