@@ -331,6 +331,32 @@ fn solve_prints_the_monotonicity_line() {
     );
 }
 
+/// `solve -v` names every phase before the solve, in the order they ran.
+#[test]
+fn verbose_solve_names_the_phases_before_the_solve() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/deck_2d.toml");
+    let out = anisph(&["solve", case, "-v", "--no-output", "--n", "10"]);
+    assert_ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = (text.lines())
+        .find(|l| l.trim_start().starts_with("time:"))
+        .unwrap_or_else(|| panic!("no time line: {text}"));
+    let phases = [
+        "cloud ",
+        "sampling ",
+        "neighbours ",
+        "operators ",
+        "assembly and solve ",
+    ];
+    let at: Vec<usize> = (phases.iter())
+        .map(|p| {
+            line.find(p)
+                .unwrap_or_else(|| panic!("{p:?} missing: {line}"))
+        })
+        .collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "{line}");
+}
+
 #[test]
 fn solve_keeps_the_deviatoric_part_factored_unless_told_or_writing_the_matrix() {
     let case = concat!(env!("CARGO_MANIFEST_DIR"), "/../../cases/deck_2d.toml");
@@ -2170,43 +2196,3 @@ fn a_shaped_solve_read_back_with_its_normals_and_parts_solves_the_same_problem()
 
 #[path = "cli/media.rs"]
 mod media;
-
-/// `solve -v` names every phase before the solve, in the order they ran.
-#[test]
-fn verbose_solve_names_the_phases_before_the_solve() {
-    let d = scratch("verbose_phases");
-    std::fs::write(d.join("case.toml"), GOOD).unwrap();
-    let case = d.join("case.toml");
-    let out = anisph(&[
-        "solve",
-        case.to_str().unwrap(),
-        "-v",
-        "--no-output",
-        "--n",
-        "10",
-    ]);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let line = (text.lines())
-        .find(|l| l.trim_start().starts_with("time:"))
-        .unwrap_or_else(|| panic!("no time line: {text}"));
-    let phases = [
-        "cloud ",
-        "sampling ",
-        "neighbours ",
-        "operators ",
-        "assembly and solve ",
-    ];
-    let at: Vec<usize> = (phases.iter())
-        .map(|p| {
-            line.find(p)
-                .unwrap_or_else(|| panic!("{p:?} missing: {line}"))
-        })
-        .collect();
-    assert!(at.windows(2).all(|w| w[0] < w[1]), "{line}");
-}

@@ -54,8 +54,6 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
 
-/// The summary's serial check: the same pattern, the matrix to 1e-14, the solution to 1e-9
-/// and the four errors to three digits.
 /// The rows of a rank's CSV piece, each with a finite pressure.
 fn csv_particles(path: &Path) -> u64 {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -76,6 +74,8 @@ fn csv_particles(path: &Path) -> u64 {
     rows
 }
 
+/// The summary's serial check: the same pattern, the matrix to 1e-14, the solution to 1e-9
+/// and the four errors to three digits.
 fn matches_serial(s: &Value, what: &str) {
     let serial = &s["serial"];
     assert_eq!(serial["same_pattern"], Value::Bool(true), "{what}");

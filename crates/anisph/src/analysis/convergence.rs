@@ -140,10 +140,9 @@ fn discretise<const D: usize, T>(
     n: usize,
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
-    let start = std::time::Instant::now();
+    let mut lap = Lap::start();
     let cloud = particles(setup, n)?;
-    let seconds = start.elapsed().as_secs_f64();
-    build_discretisation(setup, &cloud, SupportCheck::Whole, seconds, f)
+    build_discretisation(setup, &cloud, SupportCheck::Whole, lap.seconds(), f)
 }
 
 /// Which particles the kernel-support check looks at.
@@ -178,7 +177,7 @@ fn build_discretisation<const D: usize, T>(
     cloud_seconds: f64,
     f: impl FnOnce(&Discretisation<'_, D>) -> Result<T>,
 ) -> Result<T> {
-    let mut lap = Lap(std::time::Instant::now());
+    let mut lap = Lap::start();
     if setup.scheme == SchemeKind::Seibold && setup.problem.mobility.is_discontinuous() {
         return Err(crate::Error::InvalidParameter {
             name: "scheme".into(),
@@ -247,6 +246,10 @@ fn build_discretisation<const D: usize, T>(
 struct Lap(std::time::Instant);
 
 impl Lap {
+    fn start() -> Self {
+        Lap(std::time::Instant::now())
+    }
+
     fn seconds(&mut self) -> f64 {
         let now = std::time::Instant::now();
         let s = now.duration_since(self.0).as_secs_f64();

@@ -303,9 +303,9 @@ impl<const D: usize> LatticeNodes<D> {
                 rng.set_word_pos(2 * draw);
             }
             next = draw + D as u128;
-            for k in 0..D {
+            for axis in 0..D {
                 let xi: f64 = rng.random_range(-1.0..=1.0);
-                p[k] += amplitude * self.dxk[k] * xi;
+                p[axis] += amplitude * self.dxk[axis] * xi;
             }
         }
     }

@@ -68,9 +68,20 @@ struct Level<'a> {
 #[derive(Debug)]
 pub struct Amg<'a> {
     levels: Vec<Level<'a>>,
-    coarse: CsrMatrix,
+    /// The coarsest matrix (the caller's where nothing coarsened).
+    coarse: Cow<'a, CsrMatrix>,
     coarse_inverse: Vec<f64>,
     params: AmgParams,
+}
+
+impl Amg<'static> {
+    /// As [`Amg::new`], taking `a` over as the finest level.
+    ///
+    /// # Errors
+    /// As [`Amg::new`].
+    pub fn from_matrix(a: CsrMatrix, params: &AmgParams) -> Result<Self> {
+        Self::with_finest(Cow::Owned(a), params)
+    }
 }
 
 impl<'a> Amg<'a> {
@@ -106,7 +117,6 @@ impl<'a> Amg<'a> {
             });
             current = Cow::Owned(coarse);
         }
-        let current = current.into_owned(); // a copy only where nothing coarsened
         let coarse_inverse = dense_inverse(&current).ok_or_else(|| Error::Solver {
             solver: "amg".into(),
             message: format!(
@@ -120,14 +130,6 @@ impl<'a> Amg<'a> {
             coarse_inverse,
             params: *params,
         })
-    }
-
-    /// As [`Amg::new`], taking `a` over as the finest level.
-    ///
-    /// # Errors
-    /// As [`Amg::new`].
-    pub fn from_matrix(a: CsrMatrix, params: &AmgParams) -> Result<Amg<'static>> {
-        Amg::with_finest(Cow::Owned(a), params)
     }
 
     /// Unknowns per level, finest first.
@@ -418,7 +420,8 @@ fn smooth_prolongator(a: &CsrMatrix, p0: &CsrMatrix) -> CsrMatrix {
 /// $\rho(D^{-1}A)$ by 15 power iterations from a fixed start (deterministic), times 1.05.
 /// Each iteration is one parallel pass, $y = D^{-1}Ax / \lVert x\rVert$ with the squares of
 /// $y$ summed in fixed blocks (so the result does not depend on the threads), into two
-/// buffers allocated once.
+/// buffers allocated once: the product is fused with the scaling here rather than
+/// [`CsrMatrix::mul_vec_into`] and a second pass ($x$ starts positive, so $\lVert x\rVert > 0$).
 fn spectral_radius(a: &CsrMatrix, diag: &[f64]) -> f64 {
     const BLOCK: usize = 4096;
     let n = a.nrows();
@@ -429,9 +432,6 @@ fn spectral_radius(a: &CsrMatrix, diag: &[f64]) -> f64 {
     let mut nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
     let mut lambda = 1.0;
     for _ in 0..15 {
-        if nx == 0.0 || !nx.is_finite() {
-            break;
-        }
         let x_ = &x;
         let squares: Vec<f64> = (y.par_chunks_mut(BLOCK).enumerate())
             .map(|(b, yb)| {
