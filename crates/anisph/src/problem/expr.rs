@@ -9,7 +9,8 @@
 //!
 //! Derivatives are symbolic (a new [`Expr`] whose operands are shared with the formula, not
 //! copied), so the manufactured source $g = -\nabla\cdot(M \nabla p)$ is exact to rounding;
-//! [`Expr::compile`] evaluates each shared node once per point.
+//! [`Expr::compile`] evaluates each distinct subexpression once per point, and
+//! [`Compiled::joint`] does so for several formulas together.
 
 // The simplifying constructors use guards `z == 0.0`: clearer than float patterns.
 #![allow(clippy::redundant_guards)]
@@ -18,7 +19,7 @@ use crate::error::{Error, Result};
 use std::sync::Arc;
 
 /// A unary function.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[allow(missing_docs)]
 pub enum Func {
     Sin,
@@ -394,76 +395,232 @@ enum Op {
     Call(Func, u32),
 }
 
-/// An expression compiled for evaluation at many points: each distinct node once (a subtree
-/// that derivatives share is evaluated once, not once per use), operands before their uses.
-/// Gives the same bits as [`Expr::eval`].
+impl Op {
+    /// The step's value, given the values of the earlier steps.
+    fn apply(self, v: &[f64], x: &[f64]) -> f64 {
+        match self {
+            Op::Num(c) => c,
+            Op::Var(k) => x.get(k).copied().unwrap_or(0.0),
+            Op::Neg(a) => -v[a as usize],
+            Op::Add(a, b) => v[a as usize] + v[b as usize],
+            Op::Sub(a, b) => v[a as usize] - v[b as usize],
+            Op::Mul(a, b) => v[a as usize] * v[b as usize],
+            Op::Div(a, b) => v[a as usize] / v[b as usize],
+            Op::Powi(a, n) => v[a as usize].powi(n),
+            Op::Powf(a, b) => v[a as usize].powf(v[b as usize]),
+            Op::Call(f, a) => f.apply(v[a as usize]),
+        }
+    }
+
+    /// The earlier steps the step reads.
+    fn operands(self) -> [Option<u32>; 2] {
+        match self {
+            Op::Num(_) | Op::Var(_) => [None, None],
+            Op::Neg(a) | Op::Powi(a, _) | Op::Call(_, a) => [Some(a), None],
+            Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) | Op::Powf(a, b) => {
+                [Some(a), Some(b)]
+            }
+        }
+    }
+
+    /// The step with each operand `a` replaced by `f(a)`.
+    fn remapped(self, f: impl Fn(u32) -> u32) -> Op {
+        match self {
+            Op::Num(_) | Op::Var(_) => self,
+            Op::Neg(a) => Op::Neg(f(a)),
+            Op::Add(a, b) => Op::Add(f(a), f(b)),
+            Op::Sub(a, b) => Op::Sub(f(a), f(b)),
+            Op::Mul(a, b) => Op::Mul(f(a), f(b)),
+            Op::Div(a, b) => Op::Div(f(a), f(b)),
+            Op::Powi(a, n) => Op::Powi(f(a), n),
+            Op::Powf(a, b) => Op::Powf(f(a), f(b)),
+            Op::Call(g, a) => Op::Call(g, f(a)),
+        }
+    }
+
+    /// A key equal for two steps exactly when they compute the same value (numbers by their
+    /// bits), for merging equal steps.
+    fn key(self) -> (u8, u64, u64) {
+        match self {
+            Op::Num(c) => (0, c.to_bits(), 0),
+            Op::Var(k) => (1, k as u64, 0),
+            Op::Neg(a) => (2, a.into(), 0),
+            Op::Add(a, b) => (3, a.into(), b.into()),
+            Op::Sub(a, b) => (4, a.into(), b.into()),
+            Op::Mul(a, b) => (5, a.into(), b.into()),
+            Op::Div(a, b) => (6, a.into(), b.into()),
+            Op::Powi(a, n) => (7, a.into(), n as u64),
+            Op::Powf(a, b) => (8, a.into(), b.into()),
+            Op::Call(f, a) => (9 + f as u8, a.into(), 0),
+        }
+    }
+}
+
+/// An expression compiled for evaluation at many points: each distinct computation once (a
+/// subtree that derivatives share, or two equal subtrees such as the `sin(pi*x)` a derived
+/// source repeats, is evaluated once per point), operations on numbers only done at compile
+/// time, operands before their uses. Gives the same bits as [`Expr::eval`]: every step is
+/// the same floating-point operation on the same operands.
+///
+/// One program may compute several expressions ([`Compiled::joint`]): a manufactured
+/// solution's pressure, velocity and source share their `sin`, `cosh`, ... calls.
 #[derive(Clone, Debug)]
 pub struct Compiled {
     ops: Vec<Op>,
+    /// The step that gives each expression's value.
+    outputs: Vec<u32>,
+}
+
+/// The steps compiled so far, with the index of each distinct node and step.
+#[derive(Default)]
+struct Compiler {
+    ops: Vec<Op>,
+    /// Each step's value where it is a number (0 elsewhere, never read there).
+    numbers: Vec<f64>,
+    by_node: std::collections::HashMap<*const Expr, u32>,
+    by_key: std::collections::HashMap<(u8, u64, u64), u32>,
 }
 
 impl Expr {
     /// Compiles the expression ([`Compiled`]).
     pub fn compile(&self) -> Compiled {
-        let mut ops = Vec::new();
-        let mut seen = std::collections::HashMap::new();
-        compile_node(self, &mut ops, &mut seen);
-        Compiled { ops }
+        Compiled::joint(&[self])
     }
 }
 
-fn compile_node(
-    e: &Expr,
-    ops: &mut Vec<Op>,
-    seen: &mut std::collections::HashMap<*const Expr, u32>,
-) -> u32 {
-    if let Some(&k) = seen.get(&(e as *const Expr)) {
-        return k;
+impl Compiler {
+    fn node(&mut self, e: &Expr) -> u32 {
+        if let Some(&k) = self.by_node.get(&(e as *const Expr)) {
+            return k;
+        }
+        let op = match e {
+            Expr::Num(v) => Op::Num(*v),
+            Expr::Var(k) => Op::Var(*k),
+            Expr::Neg(a) => Op::Neg(self.node(a)),
+            Expr::Add(a, b) => Op::Add(self.node(a), self.node(b)),
+            Expr::Sub(a, b) => Op::Sub(self.node(a), self.node(b)),
+            Expr::Mul(a, b) => Op::Mul(self.node(a), self.node(b)),
+            Expr::Div(a, b) => Op::Div(self.node(a), self.node(b)),
+            Expr::Pow(a, b) => match **b {
+                Expr::Num(n) if n == n.trunc() && n.abs() < 64.0 => {
+                    Op::Powi(self.node(a), n as i32)
+                }
+                _ => Op::Powf(self.node(a), self.node(b)),
+            },
+            Expr::Call(f, a) => Op::Call(*f, self.node(a)),
+        };
+        let k = self.push(self.folded(op));
+        self.by_node.insert(e as *const Expr, k);
+        k
     }
-    let mut at = |a: &Expr, ops: &mut Vec<Op>| compile_node(a, ops, seen);
-    let op = match e {
-        Expr::Num(v) => Op::Num(*v),
-        Expr::Var(k) => Op::Var(*k),
-        Expr::Neg(a) => Op::Neg(at(a, ops)),
-        Expr::Add(a, b) => Op::Add(at(a, ops), at(b, ops)),
-        Expr::Sub(a, b) => Op::Sub(at(a, ops), at(b, ops)),
-        Expr::Mul(a, b) => Op::Mul(at(a, ops), at(b, ops)),
-        Expr::Div(a, b) => Op::Div(at(a, ops), at(b, ops)),
-        Expr::Pow(a, b) => match **b {
-            Expr::Num(n) if n == n.trunc() && n.abs() < 64.0 => Op::Powi(at(a, ops), n as i32),
-            _ => Op::Powf(at(a, ops), at(b, ops)),
-        },
-        Expr::Call(f, a) => Op::Call(*f, at(a, ops)),
-    };
-    ops.push(op);
-    let k = (ops.len() - 1) as u32;
-    seen.insert(e as *const Expr, k);
-    k
+
+    /// A step whose operands are all numbers, replaced by its value.
+    fn folded(&self, op: Op) -> Op {
+        let number = |a: Option<u32>| a.is_none_or(|a| matches!(self.ops[a as usize], Op::Num(_)));
+        match op {
+            Op::Num(_) | Op::Var(_) => op,
+            _ if op.operands().into_iter().all(number) => Op::Num(op.apply(&self.numbers, &[])),
+            _ => op,
+        }
+    }
+
+    /// The index of `op`: an equal earlier step's, or a new one's.
+    fn push(&mut self, op: Op) -> u32 {
+        *self.by_key.entry(op.key()).or_insert_with(|| {
+            self.ops.push(op);
+            self.numbers.push(if let Op::Num(c) = op { c } else { 0.0 });
+            (self.ops.len() - 1) as u32
+        })
+    }
 }
 
 impl Compiled {
-    /// Evaluates at a point (missing coordinates are 0), as [`Expr::eval`] does.
-    pub fn eval(&self, x: &[f64]) -> f64 {
-        let mut v: Vec<f64> = Vec::with_capacity(self.ops.len());
-        for op in &self.ops {
-            let r = match *op {
-                Op::Num(c) => c,
-                Op::Var(k) => x.get(k).copied().unwrap_or(0.0),
-                Op::Neg(a) => -v[a as usize],
-                Op::Add(a, b) => v[a as usize] + v[b as usize],
-                Op::Sub(a, b) => v[a as usize] - v[b as usize],
-                Op::Mul(a, b) => v[a as usize] * v[b as usize],
-                Op::Div(a, b) => v[a as usize] / v[b as usize],
-                Op::Powi(a, n) => v[a as usize].powi(n),
-                Op::Powf(a, b) => v[a as usize].powf(v[b as usize]),
-                Op::Call(f, a) => f.apply(v[a as usize]),
-            };
-            v.push(r);
+    /// One program for several expressions, each distinct step once among all of them.
+    pub fn joint(exprs: &[&Expr]) -> Compiled {
+        let mut c = Compiler::default();
+        let outputs = exprs.iter().map(|e| c.node(e)).collect();
+        Compiled {
+            ops: c.ops,
+            outputs,
         }
-        v.last().copied().unwrap_or(0.0)
+        .without_unused_steps()
     }
 
-    /// Steps of the evaluation (distinct nodes).
+    /// The program without the steps no output reads (the operands of folded numbers).
+    fn without_unused_steps(self) -> Compiled {
+        let mut used = vec![false; self.ops.len()];
+        for &o in &self.outputs {
+            used[o as usize] = true;
+        }
+        for k in (0..self.ops.len()).rev() {
+            if used[k] {
+                for a in self.ops[k].operands().into_iter().flatten() {
+                    used[a as usize] = true;
+                }
+            }
+        }
+        let mut index = vec![0u32; self.ops.len()];
+        let mut ops = Vec::new();
+        for (k, op) in self.ops.iter().enumerate().filter(|&(k, _)| used[k]) {
+            index[k] = ops.len() as u32;
+            ops.push(op.remapped(|a| index[a as usize]));
+        }
+        let outputs = self.outputs.iter().map(|&o| index[o as usize]).collect();
+        Compiled { ops, outputs }
+    }
+
+    /// Evaluates (the first expression) at a point (missing coordinates are 0), as
+    /// [`Expr::eval`] does.
+    pub fn eval(&self, x: &[f64]) -> f64 {
+        self.eval_in(x, &mut Vec::with_capacity(self.ops.len()))
+    }
+
+    /// [`Compiled::eval`] with the steps' values kept in `values` (no allocation once it has
+    /// grown).
+    pub fn eval_in(&self, x: &[f64], values: &mut Vec<f64>) -> f64 {
+        self.run(x, values);
+        values[self.outputs[0] as usize]
+    }
+
+    /// Every step's value at `x` into `values`.
+    fn run(&self, x: &[f64], values: &mut Vec<f64>) {
+        values.clear();
+        for op in &self.ops {
+            let r = op.apply(values, x);
+            values.push(r);
+        }
+    }
+
+    /// The values at every point, in parallel (the same bits as [`Compiled::eval`] at each).
+    pub fn eval_at<const D: usize>(&self, points: &[[f64; D]]) -> Vec<f64> {
+        use rayon::prelude::*;
+        points
+            .par_iter()
+            .map_init(Vec::new, |values, p| self.eval_in(p, values))
+            .collect()
+    }
+
+    /// Every expression's values at every point, one column per expression, in parallel
+    /// (the same bits as evaluating each expression alone).
+    pub fn columns_at<const D: usize>(&self, points: &[[f64; D]]) -> Vec<Vec<f64>> {
+        use rayon::prelude::*;
+        let k = self.outputs.len();
+        let mut rows = vec![0.0; points.len() * k];
+        rows.par_chunks_mut(k.max(1))
+            .zip(points)
+            .for_each_init(Vec::new, |values, (row, p)| {
+                self.run(p, values);
+                for (r, &o) in row.iter_mut().zip(&self.outputs) {
+                    *r = values[o as usize];
+                }
+            });
+        (0..k)
+            .into_par_iter()
+            .map(|j| rows.iter().skip(j).step_by(k).copied().collect())
+            .collect()
+    }
+
+    /// Steps of the evaluation (distinct computations, numbers folded).
     pub fn len(&self) -> usize {
         self.ops.len()
     }
@@ -766,6 +923,47 @@ mod tests {
                 assert_eq!(d.compile().eval(&p).to_bits(), d.eval(&p).to_bits());
             }
         }
+    }
+
+    #[test]
+    fn a_joint_program_computes_each_distinct_call_once_with_the_same_bits() {
+        // the deck's manufactured solution: p, u = -M grad p and g = div u share four calls,
+        // sin(pi x), cos(pi x), cosh(y), sinh(y); the tensor's numbers fold at compile time
+        let p = Expr::parse("sin(pi*x)*cosh(y) + x*y^2").unwrap();
+        let m = [["13/16", "3*sqrt(3)/16"], ["3*sqrt(3)/16", "7/16"]]
+            .map(|row| row.map(|s| Expr::parse(s).unwrap()));
+        let ex = crate::problem::ManufacturedSolution::<2>::new(p, &m);
+        let exprs = [&ex.pressure, &ex.velocity[0], &ex.velocity[1], &ex.source];
+        let program = Compiled::joint(&exprs);
+        let calls = program
+            .ops
+            .iter()
+            .filter(|op| matches!(op, Op::Call(..)))
+            .count();
+        assert_eq!(calls, 4, "{:?}", program.ops);
+        let alone: usize = exprs.iter().map(|e| e.compile().len()).sum();
+        assert!(
+            program.len() < alone,
+            "{} steps joint, {alone} apart",
+            program.len()
+        );
+        let points = [[0.1, 0.2], [0.73, 0.05], [0.5, 0.99]];
+        let columns = program.columns_at(&points);
+        for (e, column) in exprs.iter().zip(&columns) {
+            for (x, v) in points.iter().zip(column) {
+                assert_eq!(v.to_bits(), e.eval(x).to_bits());
+            }
+        }
+        assert_eq!(
+            program.eval(&points[1]).to_bits(),
+            ex.pressure.eval(&points[1]).to_bits()
+        );
+        let numbers = Expr::parse("3*sqrt(3)/16 + cos(pi)^2").unwrap().compile();
+        assert_eq!(numbers.len(), 1, "{:?}", numbers.ops);
+        assert_eq!(
+            numbers.eval(&[]).to_bits(),
+            (3.0 * 3f64.sqrt() / 16.0 + 1.0).to_bits()
+        );
     }
 
     use super::*;

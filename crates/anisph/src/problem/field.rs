@@ -1,8 +1,43 @@
 //! Scalar and tensor fields: constants, per-particle arrays, or formulas in `x, y, z`.
 
-use super::expr::Expr;
+use super::expr::{Compiled, Expr};
 use crate::error::{Error, Result};
 use crate::geometry::{Matrix, Point, SymTensor};
+use rayon::prelude::*;
+
+/// `tensor(i, points[i], scratch)` at every point, in parallel; the error is the one at the
+/// first failing point, as a serial loop would report it.
+fn tensors_at<const D: usize>(
+    points: &[Point<D>],
+    tensor: impl Fn(usize, &Point<D>, &mut Vec<f64>) -> Result<SymTensor<D>> + Sync,
+) -> Result<Vec<SymTensor<D>>> {
+    let all: Result<Vec<_>> = points
+        .par_iter()
+        .enumerate()
+        .map_init(Vec::new, |values, (i, p)| tensor(i, p, values))
+        .collect();
+    all.or_else(|_| {
+        let mut values = Vec::new();
+        points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| tensor(i, p, &mut values))
+            .collect()
+    })
+}
+
+/// The vector whose components are `components` at every point, in parallel.
+pub(crate) fn vectors_at<const D: usize>(
+    components: &[Compiled; D],
+    points: &[Point<D>],
+) -> Vec<[f64; D]> {
+    points
+        .par_iter()
+        .map_init(Vec::new, |values, p| {
+            std::array::from_fn(|k| components[k].eval_in(p, values))
+        })
+        .collect()
+}
 
 /// A scalar field.
 #[derive(Clone, Debug)]
@@ -22,31 +57,65 @@ impl ScalarField {
     /// [`Error::NotFinite`] naming `what` and the particle; [`Error::InvalidParameter`] if a
     /// per-particle array has the wrong length.
     pub fn sample<const D: usize>(&self, points: &[Point<D>], what: &str) -> Result<Vec<f64>> {
-        let values: Vec<f64> = match self {
-            ScalarField::Constant(c) => vec![*c; points.len()],
-            ScalarField::Formula(e) => {
-                let e = e.compile();
-                points.iter().map(|p| e.eval(p)).collect()
-            }
-            ScalarField::Values(v) => {
-                if v.len() != points.len() {
+        let mut all = sample_scalars(&[(self, Some(what))], points)?;
+        Ok(all.remove(0))
+    }
+}
+
+/// Several scalar fields at `points`, the formulas among them compiled into one program
+/// ([`Compiled::joint`]: a subexpression they share is evaluated once per point). A field
+/// named `Some(what)` is checked finite, one named `None` is not.
+///
+/// # Errors
+/// As [`ScalarField::sample`], for the first field in `fields` that fails.
+pub(crate) fn sample_scalars<const D: usize>(
+    fields: &[(&ScalarField, Option<&str>)],
+    points: &[Point<D>],
+) -> Result<Vec<Vec<f64>>> {
+    let formulas: Vec<&Expr> = fields
+        .iter()
+        .filter_map(|(f, _)| match f {
+            ScalarField::Formula(e) => Some(e),
+            _ => None,
+        })
+        .collect();
+    let mut columns = Compiled::joint(&formulas).columns_at(points).into_iter();
+    fields
+        .iter()
+        .map(|&(field, what)| {
+            let values = match field {
+                ScalarField::Constant(c) => vec![*c; points.len()],
+                ScalarField::Formula(_) => columns.next().expect("one column per formula"),
+                ScalarField::Values(v) if v.len() == points.len() => v.clone(),
+                ScalarField::Values(v) => {
                     return Err(Error::parameter(
-                        what,
+                        what.unwrap_or("values"),
                         format!("{} values for {} particles", v.len(), points.len()),
-                    ));
+                    ))
                 }
-                v.clone()
+            };
+            match what {
+                Some(what) => check_finite(values, points, what),
+                None => Ok(values),
             }
-        };
-        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NotFinite {
-                field: what.to_string(),
-                particle: i,
-                position: points[i].to_vec(),
-                value: values[i],
-            });
-        }
-        Ok(values)
+        })
+        .collect()
+}
+
+/// `values`, if every one is finite.
+fn check_finite<const D: usize>(
+    values: Vec<f64>,
+    points: &[Point<D>],
+    what: &str,
+) -> Result<Vec<f64>> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(values),
+        Some(i) => Err(Error::NotFinite {
+            field: what.to_string(),
+            particle: i,
+            position: points[i].to_vec(),
+            value: values[i],
+        }),
     }
 }
 
@@ -88,17 +157,14 @@ impl<const D: usize> TensorField<D> {
                 Ok(v.clone())
             }
             TensorField::Formula(e) => {
-                let e: [[crate::problem::expr::Compiled; D]; D] =
+                let e: [[Compiled; D]; D] =
                     std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].compile()));
-                points
-                    .iter()
-                    .enumerate()
-                    .map(|(i, p)| {
-                        let m: Matrix<D> =
-                            std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].eval(p)));
-                        SymTensor::new(m, i, p)
-                    })
-                    .collect()
+                tensors_at(points, |i, p, values| {
+                    let m: Matrix<D> = std::array::from_fn(|r| {
+                        std::array::from_fn(|c| e[r][c].eval_in(p, values))
+                    });
+                    SymTensor::new(m, i, p)
+                })
             }
             TensorField::Grid(g) => {
                 if let Some(i) = points.iter().position(|p| !g.contains(p)) {
@@ -110,24 +176,18 @@ impl<const D: usize> TensorField<D> {
                         ),
                     });
                 }
-                points
-                    .iter()
-                    .enumerate()
-                    .map(|(i, p)| SymTensor::new(g.at(p), i, p))
-                    .collect()
+                tensors_at(points, |i, p, _| SymTensor::new(g.at(p), i, p))
             }
-            TensorField::Lognormal { base, factor } => base
-                .sample(points)?
-                .iter()
-                .zip(points)
-                .enumerate()
-                .map(|(i, (t, p))| {
+            TensorField::Lognormal { base, factor } => {
+                let base = base.sample(points)?;
+                tensors_at(points, |i, p, _| {
                     let f = factor.value(p);
+                    let t = base[i].matrix();
                     let m: Matrix<D> =
-                        std::array::from_fn(|r| std::array::from_fn(|c| f * t.matrix()[r][c]));
+                        std::array::from_fn(|r| std::array::from_fn(|c| f * t[r][c]));
                     SymTensor::new(m, i, p)
                 })
-                .collect(),
+            }
         }
     }
 
@@ -138,15 +198,10 @@ impl<const D: usize> TensorField<D> {
             TensorField::Constant(_) => Some(vec![[0.0; D]; points.len()]),
             TensorField::Values(_) | TensorField::Grid(_) | TensorField::Lognormal { .. } => None,
             TensorField::Formula(e) => {
-                let div: Vec<crate::problem::expr::Compiled> = (0..D)
-                    .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))).compile())
-                    .collect();
-                Some(
-                    points
-                        .iter()
-                        .map(|p| std::array::from_fn(|j| div[j].eval(p)))
-                        .collect(),
-                )
+                let div: [Compiled; D] = std::array::from_fn(|j| {
+                    Expr::sum((0..D).map(|i| e[i][j].derivative(i))).compile()
+                });
+                Some(vectors_at(&div, points))
             }
         }
     }

@@ -108,7 +108,12 @@ impl<const D: usize> Problem<D> {
         let x = &cloud.positions;
         let mobility = self.mobility.sample(x)?;
         check_mobility_scale(&mobility)?;
-        let mut source = self.source.sample(x, "source")?;
+        let Scalars {
+            mut source,
+            mut dirichlet,
+            exact_pressure,
+            exact_velocity,
+        } = self.sample_scalars(x)?;
         let wells = self
             .wells
             .iter()
@@ -122,30 +127,56 @@ impl<const D: usize> Problem<D> {
                 w.spread(cloud, &mobility[nearest], &mut source)
             })
             .collect::<Result<Vec<_>>>()?;
-        let mut dirichlet = self.dirichlet.sample(x, "Dirichlet data")?;
         self.boundary.validate(self.exact.is_some())?;
         let boundary = self
             .boundary
             .sample(cloud, self.exact.as_ref(), &mut dirichlet)?;
-        let (exact_pressure, exact_velocity) = match &self.exact {
-            Some(ex) => {
-                let p = ScalarField::Formula(ex.pressure.clone()).sample(x, "exact pressure")?;
-                let velocity: [expr::Compiled; D] =
-                    std::array::from_fn(|k| ex.velocity[k].compile());
-                let u = x
-                    .iter()
-                    .map(|pt| std::array::from_fn(|k| velocity[k].eval(pt)))
-                    .collect();
-                (Some(p), Some(u))
-            }
-            None => (None, None),
-        };
         Ok(SampledProblem {
             mobility,
             source,
             wells,
             dirichlet,
             boundary,
+            exact_pressure,
+            exact_velocity,
+        })
+    }
+
+    /// The scalar fields at the particles, every formula among them (source, Dirichlet data,
+    /// the exact pressure and velocity) in one program ([`field::sample_scalars`]).
+    fn sample_scalars(&self, x: &[crate::geometry::Point<D>]) -> Result<Scalars<D>> {
+        let exact: Vec<ScalarField> = self
+            .exact
+            .iter()
+            .flat_map(|ex| {
+                std::iter::once(&ex.pressure)
+                    .chain(&ex.velocity)
+                    .map(|e| ScalarField::Formula(e.clone()))
+            })
+            .collect();
+        let mut fields = vec![
+            (&self.source, Some("source")),
+            (&self.dirichlet, Some("Dirichlet data")),
+        ];
+        let names = std::iter::once(Some("exact pressure")).chain(std::iter::repeat(None));
+        fields.extend(exact.iter().zip(names));
+        let mut columns = field::sample_scalars(&fields, x)?.into_iter();
+        let mut next = || columns.next().expect("one column per field");
+        let (source, dirichlet) = (next(), next());
+        let (exact_pressure, exact_velocity) = match self.exact {
+            None => (None, None),
+            Some(_) => {
+                let p = next();
+                let u: [Vec<f64>; D] = std::array::from_fn(|_| next());
+                let u = (0..x.len())
+                    .map(|i| std::array::from_fn(|k| u[k][i]))
+                    .collect();
+                (Some(p), Some(u))
+            }
+        };
+        Ok(Scalars {
+            source,
+            dirichlet,
             exact_pressure,
             exact_velocity,
         })
@@ -190,6 +221,14 @@ pub fn parse_in<const D: usize>(src: &str, what: &str) -> Result<Expr> {
         ));
     }
     Ok(e)
+}
+
+/// The scalar fields of a problem at the particles.
+struct Scalars<const D: usize> {
+    source: Vec<f64>,
+    dirichlet: Vec<f64>,
+    exact_pressure: Option<Vec<f64>>,
+    exact_velocity: Option<Vec<Vector<D>>>,
 }
 
 /// A problem's values at the particles of one cloud.
