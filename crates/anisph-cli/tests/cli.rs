@@ -2196,3 +2196,55 @@ fn a_shaped_solve_read_back_with_its_normals_and_parts_solves_the_same_problem()
 
 #[path = "cli/media.rs"]
 mod media;
+
+#[test]
+fn study_monotone_sweeps_the_ratios_angles_and_clouds_asked_for() {
+    let d = scratch("strong-sweep");
+    let json = d.join("sweep.json");
+    let out = anisph(&[
+        "study",
+        "monotone",
+        "--scheme",
+        "seibold",
+        "--ratios",
+        "1000",
+        "--angles",
+        "30",
+        "--jitter",
+        "--levels",
+        "8,16",
+        "--n-check",
+        "8",
+        "--n-rotated",
+        "8",
+        "-q",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("ratios 1000, angles 30"), "{stdout}");
+    let sweep = read_json(&json)["sweep"].as_array().unwrap().clone();
+    assert_eq!(sweep.len(), 2, "one row per cloud");
+    let clouds: Vec<&str> = sweep
+        .iter()
+        .map(|r| r["convergence"]["distribution"].as_str().unwrap())
+        .collect();
+    assert!(
+        clouds[0] == "uniform" && clouds[1].starts_with("jitter"),
+        "{clouds:?}"
+    );
+    for r in &sweep {
+        assert_eq!(r["report"]["infeasible_rows"], 0, "{r}");
+        assert_eq!(r["report"]["m_matrix_certificate"], true, "{r}");
+    }
+    for bad in [["--ratios", "0.5"], ["--angles", "nan"]] {
+        let out = anisph(&[
+            "study", "monotone", "--scheme", "seibold", bad[0], bad[1], "-q",
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}: {out:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let named = err.contains(&bad[0][2..]) && err.to_lowercase().contains(bad[1]);
+        assert!(named, "{err}");
+    }
+}

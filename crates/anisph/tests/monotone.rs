@@ -251,3 +251,42 @@ fn seibold_converges_at_second_order_up_to_ratio_4() {
     );
     assert!(r.alpha_p.unwrap() >= 1.8, "ratio 2 at 45: {:?}", r.alpha_p);
 }
+
+#[test]
+fn seibold_is_an_m_matrix_at_ratios_1e3_and_1e4_rotated_on_lattice_and_jitter() {
+    // the search in the tensor's metric with the boundary crossings finds a positive stencil
+    // for every row; the balls alone (metric_widenings = 0) do not
+    let jitter = Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 7,
+    };
+    for dist in [Distribution::Uniform, jitter] {
+        for (ratio, angle) in [(1e3, 22.5), (1e3, 30.0), (1e4, 22.5), (1e4, 45.0)] {
+            let s = setup(problem(rotated(ratio, angle)), SchemeKind::Seibold, dist);
+            let r =
+                with_discretisation(&s, 16, |d| analyse(d, &MonotoneParams::default())).unwrap();
+            let at = format!("ratio {ratio} at {angle} on {dist}");
+            assert_eq!(r.infeasible_rows, 0, "{at}");
+            assert!(r.z_matrix && r.m_matrix_certificate == Some(true), "{at}");
+            assert_eq!(r.inverse_negative_entries, Some(0), "{at}");
+            assert!(
+                r.dmp_max_violation <= 1e-12,
+                "{at}: {}",
+                r.dmp_max_violation
+            );
+            assert!(
+                r.source_undershoot <= 1e-12,
+                "{at}: {}",
+                r.source_undershoot
+            );
+        }
+    }
+    let mut s = setup(
+        problem(rotated(1e3, 30.0)),
+        SchemeKind::Seibold,
+        Distribution::Uniform,
+    );
+    s.seibold.metric_widenings = 0;
+    let r = with_discretisation(&s, 16, |d| analyse(d, &MonotoneParams::default())).unwrap();
+    assert!(r.infeasible_rows > 100, "{} rows", r.infeasible_rows);
+}

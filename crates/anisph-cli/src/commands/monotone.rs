@@ -186,6 +186,15 @@ pub struct StudyArgs {
     /// Cells per side of the rotated test.
     #[arg(long, default_value_t = 40)]
     n_rotated: usize,
+    /// Anisotropy ratios of the sweep, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,10,100,1000")]
+    ratios: Vec<f64>,
+    /// Rotation angles of the sweep in degrees, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0,30,45")]
+    angles: Vec<f64>,
+    /// Run the sweep on jittered particles (eps 0.3, seed 7) too, not only on the lattice.
+    #[arg(long)]
+    jitter: bool,
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -211,21 +220,42 @@ pub fn study(o: &StudyArgs) -> Result<()> {
     let schemes = o
         .scheme
         .map_or_else(|| SchemeKind::ALL.to_vec(), |s| vec![s]);
-    let ratios = [1.0, 2.0, 4.0, 10.0, 100.0, 1000.0];
-    let angles = [0.0, 30.0, 45.0];
+    check_sweep(o)?;
+    let (ratios, angles) = (&o.ratios, &o.angles);
     let jitter = Distribution::Jitter {
         amplitude: 0.3,
         seed: 7,
     };
+    let distributions: &[Distribution] = if o.jitter {
+        &[Distribution::Uniform, jitter]
+    } else {
+        &[Distribution::Uniform]
+    };
     let lv: Vec<String> = o.levels.iter().map(|n| n.to_string()).collect();
     println!("anisph study monotone");
     println!("  rotated test: unit square, M = R(30deg) diag(1, 1e-3) R^T, p = 0 on the boundary, g = 1 on |x-1/2|,|y-1/2| < 0.1; n = {}; uniform and jitter eps 0.3", o.n_rotated);
-    println!("  sweep: M = R(angle) diag(1, 1/ratio) R^T, ratios 1 2 4 10 100 1000, angles 0 30 45; monotonicity on n = {} (uniform);", o.n_check);
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let on = if o.jitter {
+        "uniform and jitter eps 0.3"
+    } else {
+        "uniform"
+    };
     println!(
-        "         convergence on the problem of docs/method.md §10, uniform, levels {}; kappa 1.3, cubic spline",
+        "  sweep: M = R(angle) diag(1, 1/ratio) R^T, ratios {}, angles {}; monotonicity on n = {} ({on});",
+        list(ratios),
+        list(angles),
+        o.n_check
+    );
+    println!(
+        "         convergence on the problem of docs/method.md §10, {on}, levels {}; kappa 1.3, cubic spline",
         lv.join(",")
     );
-    let total = schemes.len() * (2 + ratios.len() * angles.len());
+    let total = schemes.len() * (2 + ratios.len() * angles.len() * distributions.len());
     let pb = if o.quiet {
         ProgressBar::hidden()
     } else {
@@ -245,25 +275,20 @@ pub fn study(o: &StudyArgs) -> Result<()> {
     }
     let mut sweep: Vec<SweepRow> = Vec::new();
     for &s in &schemes {
-        for &ratio in &ratios {
-            for &angle in &angles {
-                pb.set_message(format!("sweep, {s}, ratio {ratio} at {angle} deg"));
-                sweep.push(sweep_point(
-                    s,
-                    ratio,
-                    angle,
-                    o.n_check,
-                    &o.levels,
-                    Distribution::Uniform,
-                )?);
-                pb.inc(1);
+        for &dist in distributions {
+            for &ratio in ratios {
+                for &angle in angles {
+                    pb.set_message(format!("sweep, {s}, {dist}, ratio {ratio} at {angle} deg"));
+                    sweep.push(sweep_point(s, ratio, angle, o.n_check, &o.levels, dist)?);
+                    pb.inc(1);
+                }
             }
         }
     }
     pb.finish_and_clear();
 
     print_rotated(&rotated, o.n_rotated);
-    print_sweep(&sweep, o.n_check, &lv);
+    print_sweep(&sweep, o.n_check, &lv, o.jitter);
     if let Some(path) = &o.json {
         let v = serde_json::json!({ "rotated": rotated, "sweep": sweep, "levels": o.levels, "n_check": o.n_check, "n_rotated": o.n_rotated });
         write_atomic(
@@ -273,6 +298,23 @@ pub fn study(o: &StudyArgs) -> Result<()> {
                 .as_bytes(),
         )?;
         println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Refuses ratios below 1 and angles that are not finite.
+fn check_sweep(o: &StudyArgs) -> Result<()> {
+    if let Some(r) = o.ratios.iter().find(|r| !(r.is_finite() && **r >= 1.0)) {
+        anyhow::bail!(anisph::Error::parameter(
+            "ratios",
+            format!("{r} is not an anisotropy ratio (a finite number >= 1)")
+        ));
+    }
+    if let Some(a) = o.angles.iter().find(|a| !a.is_finite()) {
+        anyhow::bail!(anisph::Error::parameter(
+            "angles",
+            format!("{a} is not an angle in degrees")
+        ));
     }
     Ok(())
 }
@@ -303,15 +345,24 @@ fn print_rotated(rotated: &[RotatedRow], n_rotated: usize) {
 }
 
 /// The anisotropy sweep's table.
-fn print_sweep(sweep: &[SweepRow], n_check: usize, lv: &[String]) {
+fn print_sweep(sweep: &[SweepRow], n_check: usize, lv: &[String], with_particles: bool) {
+    // the particles' column only when the sweep runs on more than the lattice
+    let particles = |label: &str| {
+        if with_particles {
+            format!(" {label:<7}")
+        } else {
+            String::new()
+        }
+    };
     println!(
         "\nAnisotropy sweep (monotonicity on n = {}, convergence over n = {}):",
         n_check,
         lv.join(",")
     );
     println!(
-        "{:<16} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>7} {:>7}",
+        "{:<16}{} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9} {:>9} {:>7} {:>9} {:>8} {:>7} {:>7}",
         "scheme",
+        particles("cloud"),
         "ratio",
         "angle",
         "Z",
@@ -328,8 +379,9 @@ fn print_sweep(sweep: &[SweepRow], n_check: usize, lv: &[String]) {
     for r in sweep {
         let m = &r.report;
         println!(
-            "{:<16} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9.1e} {:>9.1e} {:>7} {:>9} {:>8} {:>7} {:>7}",
+            "{:<16}{} {:>6} {:>5} {:>4} {:>6} {:>9} {:>9.1e} {:>9.1e} {:>7} {:>9} {:>8} {:>7} {:>7}",
             r.scheme,
+            particles(r.convergence.distribution.split('(').next().unwrap_or("")),
             r.ratio,
             r.angle,
             yes(m.z_matrix),

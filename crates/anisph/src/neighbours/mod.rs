@@ -4,10 +4,12 @@
 //! The list is also the sparsity pattern of the two-point operators.
 
 mod brute_force;
+mod buckets;
 mod cell_grid;
 mod scan;
 
 pub use brute_force::brute_force;
+pub use buckets::Buckets;
 pub use cell_grid::cell_grid;
 
 /// The candidate loop [`cell_grid`] runs here: `"avx512"`, `"avx2"` or `"scalar"` (the

@@ -21,9 +21,12 @@
 //! original minimal-stencil LP.
 //!
 //! Where the LP is infeasible (strong anisotropy, near boundaries) the candidate radius is
-//! widened by `widen_factor` up to `max_widenings` times; if still infeasible, the row falls
-//! back to the weighted least-squares (minimum $\sum_S w_S T_S^2$) stencil, which satisfies the
-//! moments but may have negative weights, and is **flagged**.
+//! widened by `widen_factor` up to `max_widenings` times, then the search continues in the
+//! tensor's metric (ellipses long along the strong direction, with the points where their
+//! rays leave a 2D box through a Dirichlet face: `Crossing`, docs/method.md §11); if still
+//! infeasible, the row falls back to the weighted least-squares (minimum
+//! $\sum_S w_S T_S^2$) stencil, which satisfies the moments but may have negative weights, and
+//! is **flagged**.
 //!
 //! # References
 //! B. Seibold, "Minimal positive stencils in meshfree finite difference methods for the Poisson
@@ -34,7 +37,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, SymTensor, Vector};
 use crate::kernel::Kernel;
 use crate::linalg::solve_small;
-use crate::neighbours::cell_grid;
+use crate::neighbours::{cell_grid, Buckets};
 use crate::operators::SphOperators;
 use crate::scheme::{Scheme, SchemeContext, StencilRow};
 use microlp::{ComparisonOp, OptimizationDirection, Problem, SolveOutcome};
@@ -51,6 +54,10 @@ pub struct SeiboldParams {
     pub max_widenings: usize,
     /// Weight of $\sum|$third moments$|$ in the objective (default 10; 0 = Seibold's LP).
     pub third_moment_penalty: f64,
+    /// Widenings of the search in the tensor's metric after the balls (default 12: long
+    /// semi-axis from 1.5 up to 130 × the SPH radius while the LP has at most 800
+    /// candidates; 0 = the balls only).
+    pub metric_widenings: usize,
 }
 
 impl Default for SeiboldParams {
@@ -60,6 +67,7 @@ impl Default for SeiboldParams {
             widen_factor: 1.5,
             max_widenings: 3,
             third_moment_penalty: 10.0,
+            metric_widenings: 12,
         }
     }
 }
@@ -72,7 +80,8 @@ type SparseRow = (Vec<u32>, Vec<f64>);
 pub enum StencilStatus {
     /// Not an unknown: no row.
     None,
-    /// A positive stencil, after this many widenings (0 = the SPH neighbourhood).
+    /// A positive stencil, after this many widenings (0 = the SPH neighbourhood; above
+    /// `max_widenings`, in the tensor's metric).
     Positive(u8),
     /// No positive stencil within the widest radius: least-squares fallback (flagged).
     LeastSquares,
@@ -112,11 +121,6 @@ impl Seibold {
         }
         let cloud = ops.cloud;
         let dx = |i: usize| cloud.spacing_of(i);
-        // a graded cloud's list is searched at the largest radius: each row widens its own
-        let r0 = |i: usize| match cloud.smoothing_lengths {
-            Some(_) => ops.kernel.support() * cloud.smoothing_length_of(i),
-            None => ops.neighbours.radius(),
-        };
         let first: Vec<Option<(Vec<u32>, Vec<f64>)>> = (0..cloud.len())
             .into_par_iter()
             .map(|i| {
@@ -148,52 +152,12 @@ impl Seibold {
                 params,
             });
         }
-        let rmax = ops.neighbours.radius() * params.widen_factor.powi(params.max_widenings as i32);
-        let wide = cell_grid(&cloud.positions, rmax);
+        let search = WideSearch::new(ops, mobility, divergence, &params);
         let results: Vec<(usize, Result<(StencilStatus, SparseRow)>)> = pending
             .par_iter()
             .map(|&i| {
-                let x = &cloud.positions;
-                for step in 1..=params.max_widenings {
-                    let r = r0(i) * params.widen_factor.powi(step as i32);
-                    let cand: Vec<u32> = wide
-                        .row(i)
-                        .iter()
-                        .copied()
-                        .filter(|&j| norm(&sub(&x[j as usize], &x[i])) < r)
-                        .collect();
-                    if let Some(s) = positive_stencil(
-                        ops,
-                        i,
-                        &cand,
-                        &mobility[i],
-                        &divergence[i],
-                        dx(i),
-                        &params,
-                    ) {
-                        return (i, Ok((StencilStatus::Positive(step as u8), s)));
-                    }
-                }
-                let widest = r0(i) * params.widen_factor.powi(params.max_widenings as i32);
-                let cand: Vec<u32> = wide
-                    .row(i)
-                    .iter()
-                    .copied()
-                    .filter(|&j| {
-                        cloud.smoothing_lengths.is_none()
-                            || norm(&sub(&x[j as usize], &x[i])) < widest
-                    })
-                    .collect();
-                let ls = least_squares_stencil(
-                    ops,
-                    i,
-                    &cand,
-                    &mobility[i],
-                    &divergence[i],
-                    dx(i),
-                    params.weight_power,
-                );
-                (i, ls.map(|s| (StencilStatus::LeastSquares, s)))
+                let found = search.in_balls(i).or_else(|| search.in_metric(i));
+                (i, found.map_or_else(|| search.least_squares(i), Ok))
             })
             .collect();
         for (i, r) in results {
@@ -225,6 +189,286 @@ impl Seibold {
     }
 }
 
+/// Most candidates of a metric stage's linear programme; a row that would need more keeps its
+/// least-squares stencil (flagged).
+const MAX_METRIC_CANDIDATES: usize = 800;
+
+/// A point where a ray from a row leaves a 2D box through a Dirichlet face, standing for the
+/// face's two Dirichlet particles around it: its datum is their linear interpolation, with
+/// non-negative shares, so a positive weight there keeps the row positive (and the LP's
+/// moments use the point's exact offset). Rows next to the boundary need such points at
+/// strong anisotropy: the arms of their stencils, long along the strong direction, end
+/// outside the box.
+struct Crossing<const D: usize> {
+    offset: Vector<D>,
+    /// The two particles and their shares (summing to 1).
+    ends: [(u32, f64); 2],
+}
+
+impl<const D: usize> Crossing<D> {
+    fn key(&self) -> (u32, f64) {
+        (self.ends[0].0, self.ends[0].1)
+    }
+}
+
+/// The searches for the rows whose SPH neighbourhood has no positive stencil.
+struct WideSearch<'a, const D: usize> {
+    ops: &'a SphOperators<'a, D>,
+    mobility: &'a [SymTensor<D>],
+    divergence: &'a [Vector<D>],
+    params: &'a SeiboldParams,
+    /// Every pair within the widest ball.
+    wide: crate::neighbours::NeighbourList,
+    /// The particles in cubes of the support, for the ellipsoids.
+    buckets: Buckets<D>,
+}
+
+impl<'a, const D: usize> WideSearch<'a, D> {
+    fn new(
+        ops: &'a SphOperators<'a, D>,
+        mobility: &'a [SymTensor<D>],
+        divergence: &'a [Vector<D>],
+        params: &'a SeiboldParams,
+    ) -> Self {
+        let x = &ops.cloud.positions;
+        let rmax = ops.neighbours.radius() * params.widen_factor.powi(params.max_widenings as i32);
+        Self {
+            ops,
+            mobility,
+            divergence,
+            params,
+            wide: cell_grid(x, rmax),
+            buckets: Buckets::new(x, ops.neighbours.radius()),
+        }
+    }
+
+    /// The SPH search radius at particle `i` (a graded cloud's list is searched at the
+    /// largest radius: each row widens its own).
+    fn r0(&self, i: usize) -> f64 {
+        let cloud = self.ops.cloud;
+        match cloud.smoothing_lengths {
+            Some(_) => self.ops.kernel.support() * cloud.smoothing_length_of(i),
+            None => self.ops.neighbours.radius(),
+        }
+    }
+
+    fn stencil(&self, i: usize, cand: &[u32]) -> Option<SparseRow> {
+        let dx = self.ops.cloud.spacing_of(i);
+        let (m, div) = (&self.mobility[i], &self.divergence[i]);
+        positive_stencil(self.ops, i, cand, m, div, dx, self.params)
+    }
+
+    /// The candidates of row `i` within `radius` (all of the widest ball for `None`).
+    fn ball(&self, i: usize, radius: Option<f64>) -> Vec<u32> {
+        let x = &self.ops.cloud.positions;
+        let row = self.wide.row(i).iter().copied();
+        row.filter(|&j| radius.is_none_or(|r| norm(&sub(&x[j as usize], &x[i])) < r))
+            .collect()
+    }
+
+    /// Balls of growing radius: `widen_factor` times the last, `max_widenings` times.
+    fn in_balls(&self, i: usize) -> Option<(StencilStatus, SparseRow)> {
+        let p = self.params;
+        (1..=p.max_widenings).find_map(|step| {
+            let cand = self.ball(i, Some(self.r0(i) * p.widen_factor.powi(step as i32)));
+            let s = self.stencil(i, &cand)?;
+            Some((StencilStatus::Positive(step as u8), s))
+        })
+    }
+
+    /// Ellipsoids $\{y : y^T (M/\lambda_{\max})^{-1} y < R^2\}$ around particle `i`, with
+    /// the SPH neighbourhood: long along the strong direction of $M(r_i)$ and thin across it,
+    /// where a strongly anisotropic tensor's positive stencil has its points, and the
+    /// boundary crossings of the ellipse's directions. $R$ starts at `widen_factor` times the
+    /// SPH radius and grows by `widen_factor`, `metric_widenings` times, until the programme
+    /// would have more than [`MAX_METRIC_CANDIDATES`] candidates.
+    fn in_metric(&self, i: usize) -> Option<(StencilStatus, SparseRow)> {
+        let p = self.params;
+        let m = self.mobility[i].matrix();
+        let top = self.mobility[i]
+            .eigenvalues()
+            .into_iter()
+            .fold(0.0, f64::max);
+        let inv = crate::geometry::inverse(m)?;
+        let x = &self.ops.cloud.positions;
+        // y^T (M / lambda_max)^-1 y
+        let metric = |y: &Vector<D>| {
+            let pairs = (0..D).flat_map(|a| (0..D).map(move |b| (a, b)));
+            top * pairs.map(|(a, b)| y[a] * inv[a][b] * y[b]).sum::<f64>()
+        };
+        let mut near = Vec::new();
+        for step in 1..=p.metric_widenings {
+            let r = self.r0(i) * p.widen_factor.powi(step as i32);
+            let half: Vector<D> = std::array::from_fn(|k| r * (m[k][k] / top).sqrt());
+            near.clear();
+            let lo = std::array::from_fn(|k| x[i][k] - half[k]);
+            let hi = std::array::from_fn(|k| x[i][k] + half[k]);
+            self.buckets.near_box(&lo, &hi, &mut near);
+            let inside = |j: u32| j as usize != i && metric(&sub(&x[j as usize], &x[i])) < r * r;
+            let mut cand: Vec<u32> = near.iter().copied().filter(|&j| inside(j)).collect();
+            cand.extend_from_slice(self.ops.neighbours.row(i));
+            cand.sort_unstable();
+            cand.dedup();
+            let crossings = self.crossings(i, &cand, r, &|y: &Vector<D>| metric(y) < r * r);
+            if cand.len() + crossings.len() > MAX_METRIC_CANDIDATES {
+                return None;
+            }
+            if let Some(s) = self.stencil_with_crossings(i, &cand, &crossings) {
+                let step = (p.max_widenings + step).min(u8::MAX as usize) as u8;
+                return Some((StencilStatus::Positive(step), s));
+            }
+        }
+        None
+    }
+
+    /// The positive stencil of row `i` on the particles `cand` and the points `crossings`,
+    /// each crossing's weight shared by its two Dirichlet particles.
+    fn stencil_with_crossings(
+        &self,
+        i: usize,
+        cand: &[u32],
+        crossings: &[Crossing<D>],
+    ) -> Option<SparseRow> {
+        let mut offsets: Vec<Vector<D>> = cand
+            .iter()
+            .map(|&j| self.ops.offset(i, j as usize))
+            .collect();
+        offsets.extend(crossings.iter().map(|c| c.offset));
+        let dx = self.ops.cloud.spacing_of(i);
+        let (m, div) = (&self.mobility[i], &self.divergence[i]);
+        let t = positive_weights(&offsets, m, div, dx, self.params)?;
+        let (on_particles, on_crossings) = t.split_at(cand.len());
+        let mut entries: Vec<(u32, f64)> = cand
+            .iter()
+            .copied()
+            .zip(on_particles.iter().copied())
+            .collect();
+        for (c, &w) in crossings.iter().zip(on_crossings) {
+            entries.extend(c.ends.iter().map(|&(j, share)| (j, w * share)));
+        }
+        entries.retain(|&(_, w)| w > 0.0);
+        entries.sort_by_key(|&(j, _)| j);
+        let mut row: SparseRow = (Vec::new(), Vec::new());
+        for (j, w) in entries {
+            match row.0.last() {
+                Some(&last) if last == j => *row.1.last_mut().expect("a weight per column") += w,
+                _ => {
+                    row.0.push(j);
+                    row.1.push(w);
+                }
+            }
+        }
+        Some(row)
+    }
+
+    /// Where the rays from particle `i` leave a 2D box through a Dirichlet face
+    /// ([`Crossing`]): the rays through the candidates, both ways, and along the lattice
+    /// vectors of spacing Δx within the ellipse (`in_ellipse`, long semi-axis `r`), so that a
+    /// row near a corner, whose ellipse the walls cut on both sides, still has the directions
+    /// it needs. None in 3D or on a shaped cloud.
+    fn crossings(
+        &self,
+        i: usize,
+        cand: &[u32],
+        r: f64,
+        in_ellipse: &dyn Fn(&Vector<D>) -> bool,
+    ) -> Vec<Crossing<D>> {
+        let cloud = self.ops.cloud;
+        if D != 2 || cloud.surface.is_some() {
+            return Vec::new();
+        }
+        let dx = cloud.spacing_of(i);
+        let reach = (r / dx).ceil() as i64;
+        let lattice = (-reach..=reach)
+            .flat_map(|a| (-reach..=reach).map(move |b| (a, b)))
+            .map(|(a, b)| std::array::from_fn(|k| dx * [a, b][k] as f64))
+            .filter(|y: &Vector<D>| in_ellipse(y));
+        let through = cand.iter().flat_map(|&j| {
+            let y = self.ops.offset(i, j as usize);
+            [y, y.map(|v| -v)]
+        });
+        let mut found: Vec<Crossing<D>> = through
+            .chain(lattice)
+            .filter_map(|y| self.crossing(i, &y))
+            .collect();
+        found.sort_by(|a, b| {
+            a.key()
+                .partial_cmp(&b.key())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        found.dedup_by(|a, b| {
+            let same_point = (0..D).all(|k| (a.offset[k] - b.offset[k]).abs() < 1e-12);
+            a.ends[0].0 == b.ends[0].0 && same_point
+        });
+        found
+    }
+
+    /// Where the ray from particle `i` along `y` leaves the box, if it does so within `y`
+    /// and through a Dirichlet face.
+    fn crossing(&self, i: usize, y: &Vector<D>) -> Option<Crossing<D>> {
+        let cloud = self.ops.cloud;
+        let (x, b) = (&cloud.positions[i], &cloud.domain);
+        // the fraction of y at which each axis reaches its wall; the first wall is crossed
+        let (t, face) = (0..D)
+            .filter(|&k| y[k] != 0.0)
+            .map(|k| {
+                let (wall, face) = if y[k] > 0.0 {
+                    (b.max[k], 2 * k + 1)
+                } else {
+                    (b.min[k], 2 * k)
+                };
+                ((wall - x[k]) / y[k], face)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
+        if !(t > 1e-9 && t < 1.0) {
+            return None;
+        }
+        let offset: Vector<D> = std::array::from_fn(|k| t * y[k]);
+        let at: Vector<D> = std::array::from_fn(|k| x[k] + offset[k]);
+        let along = 1 - face / 2; // the face's tangent axis (2D)
+        let h = 2.0 * cloud.spacing_of(i);
+        let mut near = Vec::new();
+        let lo = std::array::from_fn(|k| at[k] - h);
+        let hi = std::array::from_fn(|k| at[k] + h);
+        self.buckets.near_box(&lo, &hi, &mut near);
+        let on_face = |j: &u32| {
+            let j = *j as usize;
+            cloud.faces[j] & (1 << face) != 0 && cloud.kinds[j] == ParticleKind::Dirichlet
+        };
+        let coord = |j: u32| cloud.positions[j as usize][along];
+        let face_particles = near.iter().copied().filter(on_face);
+        let below = face_particles
+            .clone()
+            .filter(|&j| coord(j) <= at[along])
+            .max_by(|&a, &b| coord(a).total_cmp(&coord(b)))?;
+        let above = face_particles
+            .filter(|&j| coord(j) >= at[along])
+            .min_by(|&a, &b| coord(a).total_cmp(&coord(b)))?;
+        let gap = coord(above) - coord(below);
+        let share = if gap > 0.0 {
+            (coord(above) - at[along]) / gap
+        } else {
+            1.0
+        };
+        Some(Crossing {
+            offset,
+            ends: [(below, share), (above, 1.0 - share)],
+        })
+    }
+
+    /// The least-squares stencil on the widest ball (flagged).
+    fn least_squares(&self, i: usize) -> Result<(StencilStatus, SparseRow)> {
+        let p = self.params;
+        let graded = self.ops.cloud.smoothing_lengths.is_some();
+        let widest = self.r0(i) * p.widen_factor.powi(p.max_widenings as i32);
+        let cand = self.ball(i, graded.then_some(widest));
+        let dx = self.ops.cloud.spacing_of(i);
+        let (m, div) = (&self.mobility[i], &self.divergence[i]);
+        let ls = least_squares_stencil(self.ops, i, &cand, m, div, dx, p.weight_power);
+        ls.map(|s| (StencilStatus::LeastSquares, s))
+    }
+}
+
 impl<const D: usize> Scheme<D> for Seibold {
     fn add_row(&self, _ctx: &SchemeContext<'_, D>, i: usize, row: &mut StencilRow) {
         let (cols, vals) = &self.rows[i];
@@ -240,19 +484,14 @@ impl<const D: usize> Scheme<D> for Seibold {
 /// The moment matrix (rows: constraints, columns: candidates) in units of $\Delta x$, and the
 /// right-hand side, for stencil weights $T' = T \Delta x^2$.
 fn moments<const D: usize>(
-    ops: &SphOperators<'_, D>,
-    i: usize,
-    cand: &[u32],
+    offsets: &[Vector<D>],
     m: &SymTensor<D>,
     div: &Vector<D>,
     dx: f64,
 ) -> Moments<D> {
-    let y: Vec<Vector<D>> = cand
+    let y: Vec<Vector<D>> = offsets
         .iter()
-        .map(|&j| {
-            let x = ops.offset(i, j as usize);
-            std::array::from_fn(|k| x[k] / dx)
-        })
+        .map(|x| std::array::from_fn(|k| x[k] / dx))
         .collect();
     let mut rows = Vec::new();
     let mut rhs = Vec::new();
@@ -291,6 +530,7 @@ fn moments_hold(rows: &[Vec<f64>], rhs: &[f64], t: &[f64], scale: f64) -> bool {
     })
 }
 
+/// The positive stencil of particle `i` on the candidate particles `cand`, if the LP has one.
 fn positive_stencil<const D: usize>(
     ops: &SphOperators<'_, D>,
     i: usize,
@@ -300,7 +540,21 @@ fn positive_stencil<const D: usize>(
     dx: f64,
     params: &SeiboldParams,
 ) -> Option<(Vec<u32>, Vec<f64>)> {
-    if cand.is_empty() {
+    let offsets: Vec<Vector<D>> = cand.iter().map(|&j| ops.offset(i, j as usize)).collect();
+    let t = positive_weights(&offsets, m, div, dx, params)?;
+    let kept = cand.iter().zip(&t).filter(|(_, w)| **w > 0.0);
+    Some(kept.map(|(&j, &w)| (j, w)).unzip())
+}
+
+/// The weights $T_S \ge 0$ of the LP on the candidate offsets $x_S$, if it is feasible.
+fn positive_weights<const D: usize>(
+    offsets: &[Vector<D>],
+    m: &SymTensor<D>,
+    div: &Vector<D>,
+    dx: f64,
+    params: &SeiboldParams,
+) -> Option<Vec<f64>> {
+    if offsets.is_empty() {
         return None;
     }
     let Moments {
@@ -308,7 +562,7 @@ fn positive_stencil<const D: usize>(
         rhs,
         radius,
         offsets: y,
-    } = moments(ops, i, cand, m, div, dx);
+    } = moments(offsets, m, div, dx);
     let mut lp = Problem::new(OptimizationDirection::Minimize);
     let vars: Vec<_> = radius
         .iter()
@@ -358,14 +612,7 @@ fn positive_stencil<const D: usize>(
     if !moments_hold(&rows, &rhs, &t, scale) {
         return None;
     }
-    let (mut cols, mut vals) = (Vec::new(), Vec::new());
-    for (&j, &w) in cand.iter().zip(&t) {
-        if w > 0.0 {
-            cols.push(j);
-            vals.push(w / (dx * dx));
-        }
-    }
-    Some((cols, vals))
+    Some(t.iter().map(|w| w / (dx * dx)).collect())
 }
 
 fn least_squares_stencil<const D: usize>(
@@ -377,9 +624,10 @@ fn least_squares_stencil<const D: usize>(
     dx: f64,
     q: f64,
 ) -> Result<(Vec<u32>, Vec<f64>)> {
+    let offsets: Vec<Vector<D>> = cand.iter().map(|&j| ops.offset(i, j as usize)).collect();
     let Moments {
         rows, rhs, radius, ..
-    } = moments(ops, i, cand, m, div, dx);
+    } = moments(&offsets, m, div, dx);
     // minimise sum w T^2 s.t. C T = r:  T = W^-1 C^T (C W^-1 C^T)^-1 r
     let winv: Vec<f64> = radius.iter().map(|r| 1.0 / r.powf(q).max(1e-300)).collect();
     let k = rows.len();
