@@ -290,3 +290,44 @@ fn seibold_is_an_m_matrix_at_ratios_1e3_and_1e4_rotated_on_lattice_and_jitter() 
     let r = with_discretisation(&s, 16, |d| analyse(d, &MonotoneParams::default())).unwrap();
     assert!(r.infeasible_rows > 100, "{} rows", r.infeasible_rows);
 }
+
+#[test]
+fn seibold_is_an_m_matrix_at_ratio_1e3_rotated_in_3d() {
+    // M = Q diag(1, 1e-3, 1e-3) Q^T, Q = Rz(30 deg) Ry(30 deg): one strong direction off every
+    // axis; the balls alone leave every row without a positive stencil
+    let (s, c) = 30f64.to_radians().sin_cos();
+    let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+    let ry = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]];
+    let q: [[f64; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| rz[i][k] * ry[k][j]).sum()));
+    let l = [1.0, 1e-3, 1e-3];
+    let m: [[f64; 3]; 3] = std::array::from_fn(|i| {
+        std::array::from_fn(|j| (0..3).map(|k| q[i][k] * l[k] * q[j][k]).sum())
+    });
+    let t: [[String; 3]; 3] =
+        std::array::from_fn(|r| std::array::from_fn(|c| format!("{:.17e}", m[r][c])));
+    let refs: [[&str; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| t[r][c].as_str()));
+    let p = Problem::<3>::manufactured("sin(x)*sinh(y) + z^2", &refs).unwrap();
+    let jitter = Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 7,
+    };
+    for dist in [Distribution::Uniform, jitter] {
+        let mut s = Setup {
+            scheme: SchemeKind::Seibold,
+            distribution: dist,
+            ..Setup::new(p.clone())
+        };
+        let r = with_discretisation(&s, 8, |d| analyse(d, &MonotoneParams::default())).unwrap();
+        assert_eq!(r.infeasible_rows, 0, "{dist}");
+        assert!(r.z_matrix && r.m_matrix_certificate == Some(true), "{dist}");
+        assert_eq!(r.inverse_negative_entries, Some(0), "{dist}");
+        assert!(
+            r.dmp_max_violation <= 1e-12 && r.source_undershoot <= 1e-12,
+            "{dist}"
+        );
+        s.seibold.metric_widenings = 0;
+        let r = with_discretisation(&s, 8, |d| analyse(d, &MonotoneParams::default())).unwrap();
+        assert_eq!(r.infeasible_rows, 343, "{dist}: the balls alone");
+    }
+}

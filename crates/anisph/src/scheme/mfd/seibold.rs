@@ -23,7 +23,7 @@
 //! Where the LP is infeasible (strong anisotropy, near boundaries) the candidate radius is
 //! widened by `widen_factor` up to `max_widenings` times, then the search continues in the
 //! tensor's metric (ellipses long along the strong direction, with the points where their
-//! rays leave a 2D box through a Dirichlet face: `Crossing`, docs/method.md §11); if still
+//! rays leave a box through a Dirichlet face: `Crossing`, docs/method.md §11); if still
 //! infeasible, the row falls back to the weighted least-squares (minimum
 //! $\sum_S w_S T_S^2$) stencil, which satisfies the moments but may have negative weights, and
 //! is **flagged**.
@@ -193,16 +193,16 @@ impl Seibold {
 /// least-squares stencil (flagged).
 const MAX_METRIC_CANDIDATES: usize = 800;
 
-/// A point where a ray from a row leaves a 2D box through a Dirichlet face, standing for the
-/// face's two Dirichlet particles around it: its datum is their linear interpolation, with
-/// non-negative shares, so a positive weight there keeps the row positive (and the LP's
+/// A point where a ray from a row leaves a box through a Dirichlet face, standing for the
+/// face's Dirichlet particles around it (a segment's two in 2D, a triangle's three in 3D): its
+/// datum is their linear (barycentric) interpolation, with non-negative shares, so a positive weight there keeps the row positive (and the LP's
 /// moments use the point's exact offset). Rows next to the boundary need such points at
 /// strong anisotropy: the arms of their stencils, long along the strong direction, end
 /// outside the box.
 struct Crossing<const D: usize> {
     offset: Vector<D>,
-    /// The two particles and their shares (summing to 1).
-    ends: [(u32, f64); 2],
+    /// The particles (two in 2D, a triangle in 3D) and their shares (summing to 1).
+    ends: [(u32, f64); D],
 }
 
 impl<const D: usize> Crossing<D> {
@@ -361,11 +361,11 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         Some(row)
     }
 
-    /// Where the rays from particle `i` leave a 2D box through a Dirichlet face
+    /// Where the rays from particle `i` leave a box through a Dirichlet face
     /// ([`Crossing`]): the rays through the candidates, both ways, and along the lattice
     /// vectors of spacing Δx within the ellipse (`in_ellipse`, long semi-axis `r`), so that a
     /// row near a corner, whose ellipse the walls cut on both sides, still has the directions
-    /// it needs. None in 3D or on a shaped cloud.
+    /// it needs. None on a shaped cloud.
     fn crossings(
         &self,
         i: usize,
@@ -374,14 +374,14 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         in_ellipse: &dyn Fn(&Vector<D>) -> bool,
     ) -> Vec<Crossing<D>> {
         let cloud = self.ops.cloud;
-        if D != 2 || cloud.surface.is_some() {
+        if cloud.surface.is_some() {
             return Vec::new();
         }
         let dx = cloud.spacing_of(i);
         let reach = (r / dx).ceil() as i64;
-        let lattice = (-reach..=reach)
-            .flat_map(|a| (-reach..=reach).map(move |b| (a, b)))
-            .map(|(a, b)| std::array::from_fn(|k| dx * [a, b][k] as f64))
+        let side = 2 * reach + 1;
+        let lattice = (0..side.pow(D as u32))
+            .map(|n| std::array::from_fn(|k| dx * ((n / side.pow(k as u32)) % side - reach) as f64))
             .filter(|y: &Vector<D>| in_ellipse(y));
         let through = cand.iter().flat_map(|&j| {
             let y = self.ops.offset(i, j as usize);
@@ -425,35 +425,42 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         }
         let offset: Vector<D> = std::array::from_fn(|k| t * y[k]);
         let at: Vector<D> = std::array::from_fn(|k| x[k] + offset[k]);
-        let along = 1 - face / 2; // the face's tangent axis (2D)
-        let h = 2.0 * cloud.spacing_of(i);
+        let ends = self.face_ends(&at, face, cloud.spacing_of(i))?;
+        Some(Crossing { offset, ends })
+    }
+
+    /// The Dirichlet particles of box face `face` whose segment (2D) or triangle (3D) holds
+    /// the point `at` of the face, with `at`'s barycentric shares (non-negative, summing to
+    /// 1); of the simplices of the nearest face particles that hold it, the one whose
+    /// farthest corner is nearest. `dx`: the spacing there.
+    fn face_ends(&self, at: &Vector<D>, face: usize, dx: f64) -> Option<[(u32, f64); D]> {
+        let cloud = self.ops.cloud;
         let mut near = Vec::new();
-        let lo = std::array::from_fn(|k| at[k] - h);
-        let hi = std::array::from_fn(|k| at[k] + h);
+        let lo = std::array::from_fn(|k| at[k] - 2.0 * dx);
+        let hi = std::array::from_fn(|k| at[k] + 2.0 * dx);
         self.buckets.near_box(&lo, &hi, &mut near);
-        let on_face = |j: &u32| {
-            let j = *j as usize;
+        near.retain(|&j| {
+            let j = j as usize;
             cloud.faces[j] & (1 << face) != 0 && cloud.kinds[j] == ParticleKind::Dirichlet
-        };
-        let coord = |j: u32| cloud.positions[j as usize][along];
-        let face_particles = near.iter().copied().filter(on_face);
-        let below = face_particles
-            .clone()
-            .filter(|&j| coord(j) <= at[along])
-            .max_by(|&a, &b| coord(a).total_cmp(&coord(b)))?;
-        let above = face_particles
-            .filter(|&j| coord(j) >= at[along])
-            .min_by(|&a, &b| coord(a).total_cmp(&coord(b)))?;
-        let gap = coord(above) - coord(below);
-        let share = if gap > 0.0 {
-            (coord(above) - at[along]) / gap
-        } else {
-            1.0
-        };
-        Some(Crossing {
-            offset,
-            ends: [(below, share), (above, 1.0 - share)],
-        })
+        });
+        let dist = |j: u32| norm(&sub(&cloud.positions[j as usize], at));
+        near.sort_by(|&a, &b| dist(a).total_cmp(&dist(b)).then(a.cmp(&b)));
+        near.truncate(8);
+        // the face's tangent axes; a simplex is D of the particles
+        let along: Vec<usize> = (0..D).filter(|&k| k != face / 2).collect();
+        let mut best: Option<(f64, [(u32, f64); D])> = None;
+        for corners in simplices::<D>(near.len()) {
+            let ids: [u32; D] = std::array::from_fn(|c| near[corners[c]]);
+            let Some(shares) = barycentric(&ids.map(|j| cloud.positions[j as usize]), at, &along)
+            else {
+                continue;
+            };
+            let size = ids.iter().map(|&j| dist(j)).fold(0.0, f64::max);
+            if best.as_ref().is_none_or(|(s, _)| size < *s) {
+                best = Some((size, std::array::from_fn(|c| (ids[c], shares[c]))));
+            }
+        }
+        best.map(|(_, ends)| ends)
     }
 
     /// The least-squares stencil on the widest ball (flagged).
@@ -467,6 +474,51 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         let ls = least_squares_stencil(self.ops, i, &cand, m, div, dx, p.weight_power);
         ls.map(|s| (StencilStatus::LeastSquares, s))
     }
+}
+
+/// Every choice of `D` indices out of `0..n`, increasing.
+fn simplices<const D: usize>(n: usize) -> Vec<[usize; D]> {
+    let mut all = Vec::new();
+    let mut c: [usize; D] = std::array::from_fn(|k| k);
+    if n < D {
+        return all;
+    }
+    loop {
+        all.push(c);
+        // the last index that can still grow, then the ones after it reset
+        let Some(k) = (0..D).rev().find(|&k| c[k] < n - D + k) else {
+            return all;
+        };
+        c[k] += 1;
+        for l in k + 1..D {
+            c[l] = c[l - 1] + 1;
+        }
+    }
+}
+
+/// The barycentric coordinates of `at` in the simplex `corners` of a face, in the face's
+/// coordinates `along` (D − 1 of them), if `at` lies in it (shares ≥ −1e-12, clamped and
+/// renormalised) and the simplex is not degenerate.
+fn barycentric<const D: usize>(
+    corners: &[Vector<D>; D],
+    at: &Vector<D>,
+    along: &[usize],
+) -> Option<[f64; D]> {
+    // sum_c l_c (corner_c - corner_0) = at - corner_0 over the face's coordinates, c >= 1
+    let edges: Vec<Vec<f64>> = along
+        .iter()
+        .map(|&k| (1..D).map(|c| corners[c][k] - corners[0][k]).collect())
+        .collect();
+    let rhs: Vec<f64> = along.iter().map(|&k| at[k] - corners[0][k]).collect();
+    let l = solve_small(edges, rhs)?;
+    let first = 1.0 - l.iter().sum::<f64>();
+    let shares: [f64; D] = std::array::from_fn(|c| if c == 0 { first } else { l[c - 1] });
+    if shares.iter().any(|&w| w.is_nan() || w < -1e-12) {
+        return None;
+    }
+    let clamped = shares.map(|w| w.max(0.0));
+    let total: f64 = clamped.iter().sum();
+    Some(clamped.map(|w| w / total))
 }
 
 impl<const D: usize> Scheme<D> for Seibold {
