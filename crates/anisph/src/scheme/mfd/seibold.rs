@@ -309,7 +309,10 @@ impl<'a, const D: usize> WideSearch<'a, D> {
             cand.extend_from_slice(self.ops.neighbours.row(i));
             cand.sort_unstable();
             cand.dedup();
-            let crossings = self.crossings(i, &cand, r, &|y: &Vector<D>| metric(y) < r * r);
+            if cand.len() > MAX_METRIC_CANDIDATES {
+                return None;
+            }
+            let crossings = self.crossings(i, &cand, &half, &|y: &Vector<D>| metric(y) < r * r);
             if cand.len() + crossings.len() > MAX_METRIC_CANDIDATES {
                 return None;
             }
@@ -363,14 +366,14 @@ impl<'a, const D: usize> WideSearch<'a, D> {
 
     /// Where the rays from particle `i` leave a box through a Dirichlet face
     /// ([`Crossing`]): the rays through the candidates, both ways, and along the lattice
-    /// vectors of spacing Δx within the ellipse (`in_ellipse`, long semi-axis `r`), so that a
-    /// row near a corner, whose ellipse the walls cut on both sides, still has the directions
-    /// it needs. None on a shaped cloud.
+    /// vectors of spacing Δx within the ellipse (`in_ellipse`, inside the box of half-widths
+    /// `half`), so that a row near a corner, whose ellipse the walls cut on both sides, still
+    /// has the directions it needs. None on a shaped cloud.
     fn crossings(
         &self,
         i: usize,
         cand: &[u32],
-        r: f64,
+        half: &Vector<D>,
         in_ellipse: &dyn Fn(&Vector<D>) -> bool,
     ) -> Vec<Crossing<D>> {
         let cloud = self.ops.cloud;
@@ -378,10 +381,14 @@ impl<'a, const D: usize> WideSearch<'a, D> {
             return Vec::new();
         }
         let dx = cloud.spacing_of(i);
-        let reach = (r / dx).ceil() as i64;
-        let side = 2 * reach + 1;
-        let lattice = (0..side.pow(D as u32))
-            .map(|n| std::array::from_fn(|k| dx * ((n / side.pow(k as u32)) % side - reach) as f64))
+        let reach: [i64; D] = std::array::from_fn(|k| (half[k] / dx).ceil() as i64);
+        let side: [i64; D] = reach.map(|r| 2 * r + 1);
+        let count: i64 = side.iter().product();
+        let lattice = (0..count)
+            .map(move |n| {
+                let stride = |k: usize| side[..k].iter().product::<i64>();
+                std::array::from_fn(|k| dx * ((n / stride(k)) % side[k] - reach[k]) as f64)
+            })
             .filter(|y: &Vector<D>| in_ellipse(y));
         let through = cand.iter().flat_map(|&j| {
             let y = self.ops.offset(i, j as usize);
