@@ -19,7 +19,7 @@ fn setup(problem: Problem<2>, scheme: SchemeKind, distribution: Distribution) ->
     }
 }
 
-fn tensor_strings(m: [[f64; 2]; 2]) -> [[String; 2]; 2] {
+fn tensor_strings<const D: usize>(m: [[f64; D]; D]) -> [[String; D]; D] {
     std::array::from_fn(|r| std::array::from_fn(|c| format!("{:.17e}", m[r][c])))
 }
 
@@ -304,8 +304,7 @@ fn seibold_is_an_m_matrix_at_ratio_1e3_rotated_in_3d() {
     let m: [[f64; 3]; 3] = std::array::from_fn(|i| {
         std::array::from_fn(|j| (0..3).map(|k| q[i][k] * l[k] * q[j][k]).sum())
     });
-    let t: [[String; 3]; 3] =
-        std::array::from_fn(|r| std::array::from_fn(|c| format!("{:.17e}", m[r][c])));
+    let t = tensor_strings(m);
     let refs: [[&str; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| t[r][c].as_str()));
     let p = Problem::<3>::manufactured("sin(x)*sinh(y) + z^2", &refs).unwrap();
     let jitter = Distribution::Jitter {

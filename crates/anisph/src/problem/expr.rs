@@ -582,6 +582,15 @@ impl Compiled {
         values[self.outputs[0] as usize]
     }
 
+    /// Every expression's value at `x` into `out` (one per expression), the steps' values
+    /// kept in `values`.
+    pub fn eval_all_in(&self, x: &[f64], values: &mut Vec<f64>, out: &mut [f64]) {
+        self.run(x, values);
+        for (r, &o) in out.iter_mut().zip(&self.outputs) {
+            *r = values[o as usize];
+        }
+    }
+
     /// Every step's value at `x` into `values`.
     fn run(&self, x: &[f64], values: &mut Vec<f64>) {
         values.clear();
@@ -589,15 +598,6 @@ impl Compiled {
             let r = op.apply(values, x);
             values.push(r);
         }
-    }
-
-    /// The values at every point, in parallel (the same bits as [`Compiled::eval`] at each).
-    pub fn eval_at<const D: usize>(&self, points: &[[f64; D]]) -> Vec<f64> {
-        use rayon::prelude::*;
-        points
-            .par_iter()
-            .map_init(Vec::new, |values, p| self.eval_in(p, values))
-            .collect()
     }
 
     /// Every expression's values at every point, one column per expression, in parallel
@@ -609,10 +609,7 @@ impl Compiled {
         rows.par_chunks_mut(k.max(1))
             .zip(points)
             .for_each_init(Vec::new, |values, (row, p)| {
-                self.run(p, values);
-                for (r, &o) in row.iter_mut().zip(&self.outputs) {
-                    *r = values[o as usize];
-                }
+                self.eval_all_in(p, values, row)
             });
         (0..k)
             .into_par_iter()

@@ -26,15 +26,14 @@ fn tensors_at<const D: usize>(
     })
 }
 
-/// The vector whose components are `components` at every point, in parallel.
-pub(crate) fn vectors_at<const D: usize>(
-    components: &[Compiled; D],
-    points: &[Point<D>],
-) -> Vec<[f64; D]> {
+/// The `D` outputs of `program` as a vector at every point, in parallel.
+fn vectors_at<const D: usize>(program: &Compiled, points: &[Point<D>]) -> Vec<[f64; D]> {
     points
         .par_iter()
         .map_init(Vec::new, |values, p| {
-            std::array::from_fn(|k| components[k].eval_in(p, values))
+            let mut v = [0.0; D];
+            program.eval_all_in(p, values, &mut v);
+            v
         })
         .collect()
 }
@@ -157,12 +156,12 @@ impl<const D: usize> TensorField<D> {
                 Ok(v.clone())
             }
             TensorField::Formula(e) => {
-                let e: [[Compiled; D]; D] =
-                    std::array::from_fn(|r| std::array::from_fn(|c| e[r][c].compile()));
+                // the D^2 entries in one program, row-major
+                let entries: Vec<&Expr> = e.iter().flatten().collect();
+                let program = Compiled::joint(&entries);
                 tensors_at(points, |i, p, values| {
-                    let m: Matrix<D> = std::array::from_fn(|r| {
-                        std::array::from_fn(|c| e[r][c].eval_in(p, values))
-                    });
+                    let mut m: Matrix<D> = [[0.0; D]; D];
+                    program.eval_all_in(p, values, m.as_flattened_mut());
                     SymTensor::new(m, i, p)
                 })
             }
@@ -198,10 +197,11 @@ impl<const D: usize> TensorField<D> {
             TensorField::Constant(_) => Some(vec![[0.0; D]; points.len()]),
             TensorField::Values(_) | TensorField::Grid(_) | TensorField::Lognormal { .. } => None,
             TensorField::Formula(e) => {
-                let div: [Compiled; D] = std::array::from_fn(|j| {
-                    Expr::sum((0..D).map(|i| e[i][j].derivative(i))).compile()
-                });
-                Some(vectors_at(&div, points))
+                let div: Vec<Expr> = (0..D)
+                    .map(|j| Expr::sum((0..D).map(|i| e[i][j].derivative(i))))
+                    .collect();
+                let program = Compiled::joint(&div.iter().collect::<Vec<_>>());
+                Some(vectors_at(&program, points))
             }
         }
     }

@@ -128,7 +128,16 @@ impl Seibold {
                     return Some((Vec::new(), Vec::new()));
                 }
                 let cand: Vec<u32> = ops.neighbours.row(i).to_vec();
-                positive_stencil(ops, i, &cand, &mobility[i], &divergence[i], dx(i), &params)
+                positive_stencil(
+                    ops,
+                    i,
+                    &cand,
+                    &[],
+                    &mobility[i],
+                    &divergence[i],
+                    dx(i),
+                    &params,
+                )
             })
             .collect();
         let mut status: Vec<StencilStatus> = (0..cloud.len())
@@ -205,12 +214,6 @@ struct Crossing<const D: usize> {
     ends: [(u32, f64); D],
 }
 
-impl<const D: usize> Crossing<D> {
-    fn key(&self) -> (u32, f64) {
-        (self.ends[0].0, self.ends[0].1)
-    }
-}
-
 /// The searches for the rows whose SPH neighbourhood has no positive stencil.
 struct WideSearch<'a, const D: usize> {
     ops: &'a SphOperators<'a, D>,
@@ -252,10 +255,10 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         }
     }
 
-    fn stencil(&self, i: usize, cand: &[u32]) -> Option<SparseRow> {
+    fn stencil(&self, i: usize, cand: &[u32], crossings: &[Crossing<D>]) -> Option<SparseRow> {
         let dx = self.ops.cloud.spacing_of(i);
         let (m, div) = (&self.mobility[i], &self.divergence[i]);
-        positive_stencil(self.ops, i, cand, m, div, dx, self.params)
+        positive_stencil(self.ops, i, cand, crossings, m, div, dx, self.params)
     }
 
     /// The candidates of row `i` within `radius` (all of the widest ball for `None`).
@@ -271,7 +274,7 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         let p = self.params;
         (1..=p.max_widenings).find_map(|step| {
             let cand = self.ball(i, Some(self.r0(i) * p.widen_factor.powi(step as i32)));
-            let s = self.stencil(i, &cand)?;
+            let s = self.stencil(i, &cand, &[])?;
             Some((StencilStatus::Positive(step as u8), s))
         })
     }
@@ -304,7 +307,8 @@ impl<'a, const D: usize> WideSearch<'a, D> {
             let lo = std::array::from_fn(|k| x[i][k] - half[k]);
             let hi = std::array::from_fn(|k| x[i][k] + half[k]);
             self.buckets.near_box(&lo, &hi, &mut near);
-            let inside = |j: u32| j as usize != i && metric(&sub(&x[j as usize], &x[i])) < r * r;
+            let in_ellipse = |y: &Vector<D>| metric(y) < r * r;
+            let inside = |j: u32| j as usize != i && in_ellipse(&sub(&x[j as usize], &x[i]));
             let mut cand: Vec<u32> = near.iter().copied().filter(|&j| inside(j)).collect();
             cand.extend_from_slice(self.ops.neighbours.row(i));
             cand.sort_unstable();
@@ -312,56 +316,16 @@ impl<'a, const D: usize> WideSearch<'a, D> {
             if cand.len() > MAX_METRIC_CANDIDATES {
                 return None;
             }
-            let crossings = self.crossings(i, &cand, &half, &|y: &Vector<D>| metric(y) < r * r);
+            let crossings = self.crossings(i, &cand, &half, &in_ellipse);
             if cand.len() + crossings.len() > MAX_METRIC_CANDIDATES {
                 return None;
             }
-            if let Some(s) = self.stencil_with_crossings(i, &cand, &crossings) {
+            if let Some(s) = self.stencil(i, &cand, &crossings) {
                 let step = (p.max_widenings + step).min(u8::MAX as usize) as u8;
                 return Some((StencilStatus::Positive(step), s));
             }
         }
         None
-    }
-
-    /// The positive stencil of row `i` on the particles `cand` and the points `crossings`,
-    /// each crossing's weight shared by its two Dirichlet particles.
-    fn stencil_with_crossings(
-        &self,
-        i: usize,
-        cand: &[u32],
-        crossings: &[Crossing<D>],
-    ) -> Option<SparseRow> {
-        let mut offsets: Vec<Vector<D>> = cand
-            .iter()
-            .map(|&j| self.ops.offset(i, j as usize))
-            .collect();
-        offsets.extend(crossings.iter().map(|c| c.offset));
-        let dx = self.ops.cloud.spacing_of(i);
-        let (m, div) = (&self.mobility[i], &self.divergence[i]);
-        let t = positive_weights(&offsets, m, div, dx, self.params)?;
-        let (on_particles, on_crossings) = t.split_at(cand.len());
-        let mut entries: Vec<(u32, f64)> = cand
-            .iter()
-            .copied()
-            .zip(on_particles.iter().copied())
-            .collect();
-        for (c, &w) in crossings.iter().zip(on_crossings) {
-            entries.extend(c.ends.iter().map(|&(j, share)| (j, w * share)));
-        }
-        entries.retain(|&(_, w)| w > 0.0);
-        entries.sort_by_key(|&(j, _)| j);
-        let mut row: SparseRow = (Vec::new(), Vec::new());
-        for (j, w) in entries {
-            match row.0.last() {
-                Some(&last) if last == j => *row.1.last_mut().expect("a weight per column") += w,
-                _ => {
-                    row.0.push(j);
-                    row.1.push(w);
-                }
-            }
-        }
-        Some(row)
     }
 
     /// Where the rays from particle `i` leave a box through a Dirichlet face
@@ -394,25 +358,40 @@ impl<'a, const D: usize> WideSearch<'a, D> {
             let y = self.ops.offset(i, j as usize);
             [y, y.map(|v| -v)]
         });
-        let mut found: Vec<Crossing<D>> = through
+        // collinear directions (y, 2y, the lattice vector equal to a particle's offset) reach
+        // the same point: each point's face particles are looked up once
+        let mut points: Vec<(Vector<D>, usize)> = through
             .chain(lattice)
-            .filter_map(|y| self.crossing(i, &y))
+            .filter_map(|y| self.wall_point(i, &y))
+            .collect();
+        let lexicographic = |a: &Vector<D>, b: &Vector<D>| {
+            (0..D)
+                .map(|k| a[k].total_cmp(&b[k]))
+                .find(|o| o.is_ne())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        };
+        points.sort_by(|a, b| lexicographic(&a.0, &b.0));
+        points.dedup_by(|a, b| (0..D).all(|k| (a.0[k] - b.0[k]).abs() < 1e-12));
+        let at = |offset: &Vector<D>| std::array::from_fn(|k| cloud.positions[i][k] + offset[k]);
+        let mut found: Vec<Crossing<D>> = points
+            .into_iter()
+            .filter_map(|(offset, face)| {
+                let ends = self.face_ends(&at(&offset), face, dx)?;
+                Some(Crossing { offset, ends })
+            })
             .collect();
         found.sort_by(|a, b| {
-            a.key()
-                .partial_cmp(&b.key())
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        found.dedup_by(|a, b| {
-            let same_point = (0..D).all(|k| (a.offset[k] - b.offset[k]).abs() < 1e-12);
-            a.ends[0].0 == b.ends[0].0 && same_point
+            a.ends[0]
+                .0
+                .cmp(&b.ends[0].0)
+                .then(a.ends[0].1.total_cmp(&b.ends[0].1))
         });
         found
     }
 
-    /// Where the ray from particle `i` along `y` leaves the box, if it does so within `y`
-    /// and through a Dirichlet face.
-    fn crossing(&self, i: usize, y: &Vector<D>) -> Option<Crossing<D>> {
+    /// Where the ray from particle `i` along `y` leaves the box, if it does so within `y`:
+    /// the offset of that point from the particle and the face it is on.
+    fn wall_point(&self, i: usize, y: &Vector<D>) -> Option<(Vector<D>, usize)> {
         let cloud = self.ops.cloud;
         let (x, b) = (&cloud.positions[i], &cloud.domain);
         // the fraction of y at which each axis reaches its wall; the first wall is crossed
@@ -430,10 +409,7 @@ impl<'a, const D: usize> WideSearch<'a, D> {
         if !(t > 1e-9 && t < 1.0) {
             return None;
         }
-        let offset: Vector<D> = std::array::from_fn(|k| t * y[k]);
-        let at: Vector<D> = std::array::from_fn(|k| x[k] + offset[k]);
-        let ends = self.face_ends(&at, face, cloud.spacing_of(i))?;
-        Some(Crossing { offset, ends })
+        Some((std::array::from_fn(|k| t * y[k]), face))
     }
 
     /// The Dirichlet particles of box face `face` whose segment (2D) or triangle (3D) holds
@@ -589,20 +565,44 @@ fn moments_hold(rows: &[Vec<f64>], rhs: &[f64], t: &[f64], scale: f64) -> bool {
     })
 }
 
-/// The positive stencil of particle `i` on the candidate particles `cand`, if the LP has one.
+/// The positive stencil of particle `i` on the candidate particles `cand` and the points
+/// `crossings`, if the LP has one; a crossing's weight goes to its particles by their shares.
+#[allow(clippy::too_many_arguments)]
 fn positive_stencil<const D: usize>(
     ops: &SphOperators<'_, D>,
     i: usize,
     cand: &[u32],
+    crossings: &[Crossing<D>],
     m: &SymTensor<D>,
     div: &Vector<D>,
     dx: f64,
     params: &SeiboldParams,
 ) -> Option<(Vec<u32>, Vec<f64>)> {
-    let offsets: Vec<Vector<D>> = cand.iter().map(|&j| ops.offset(i, j as usize)).collect();
+    let mut offsets: Vec<Vector<D>> = cand.iter().map(|&j| ops.offset(i, j as usize)).collect();
+    offsets.extend(crossings.iter().map(|c| c.offset));
     let t = positive_weights(&offsets, m, div, dx, params)?;
-    let kept = cand.iter().zip(&t).filter(|(_, w)| **w > 0.0);
-    Some(kept.map(|(&j, &w)| (j, w)).unzip())
+    let (on_particles, on_crossings) = t.split_at(cand.len());
+    let mut entries: Vec<(u32, f64)> = cand
+        .iter()
+        .copied()
+        .zip(on_particles.iter().copied())
+        .collect();
+    for (c, &w) in crossings.iter().zip(on_crossings) {
+        entries.extend(c.ends.iter().map(|&(j, share)| (j, w * share)));
+    }
+    entries.retain(|&(_, w)| w > 0.0);
+    entries.sort_by_key(|&(j, _)| j);
+    let mut row: SparseRow = (Vec::new(), Vec::new());
+    for (j, w) in entries {
+        match row.0.last() {
+            Some(&last) if last == j => *row.1.last_mut().expect("a weight per column") += w,
+            _ => {
+                row.0.push(j);
+                row.1.push(w);
+            }
+        }
+    }
+    Some(row)
 }
 
 /// The weights $T_S \ge 0$ of the LP on the candidate offsets $x_S$, if it is feasible.
