@@ -2248,3 +2248,149 @@ fn study_monotone_sweeps_the_ratios_angles_and_clouds_asked_for() {
         assert!(named, "{err}");
     }
 }
+
+/// `--limiter afc` (and `[scheme] limiter`): `solve` reports the Picard steps, `monotone` the
+/// flux-corrected checks (monotone where the linear scheme is not), `study monotone` its
+/// columns; a bad value and a pure-Neumann case are input errors naming the key.
+#[test]
+fn the_afc_limiter_is_reported_by_solve_monotone_and_the_sweep() {
+    let rotated = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../cases/rotated_aniso_2d.toml"
+    );
+    let d = scratch("afc");
+    let json = d.join("solve.json");
+    let out = anisph(&[
+        "solve",
+        rotated,
+        "--n",
+        "12",
+        "--limiter",
+        "afc",
+        "--no-output",
+        "--no-monotone",
+        "-v",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("limiter afc:") && stdout.contains("Picard steps"),
+        "{stdout}"
+    );
+    let level = &read_json(&json)["level"];
+    assert!(
+        level["limiter"]["picard_iterations"].as_u64().unwrap() >= 2,
+        "{level}"
+    );
+    assert!(
+        level["limiter"]["residual"].as_f64().unwrap() <= 1e-10,
+        "{level}"
+    );
+    for (limiter, verdict) in [("none", "NOT monotone"), ("afc", "=> monotone")] {
+        let json = d.join(format!("monotone-{limiter}.json"));
+        let out = anisph(&[
+            "monotone",
+            rotated,
+            "--n",
+            "12",
+            "--limiter",
+            limiter,
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert_ok(&out);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains(verdict), "{limiter}: {stdout}");
+        let limited = &read_json(&json)["limited"];
+        match limiter {
+            "afc" => assert_eq!(
+                limited["source_undershoot"].as_f64(),
+                Some(0.0),
+                "{limited}"
+            ),
+            _ => assert!(limited.is_null(), "{limited}"),
+        }
+    }
+    // the case key, and a bad value of it
+    let case = d.join("limited.toml");
+    let text = std::fs::read_to_string(rotated).unwrap();
+    std::fs::write(
+        &case,
+        text.replace("[scheme]", "[scheme]\nlimiter = \"afc\""),
+    )
+    .unwrap();
+    let out = anisph(&[
+        "solve",
+        case.to_str().unwrap(),
+        "--n",
+        "10",
+        "--no-output",
+        "-v",
+    ]);
+    assert_ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("limiter afc:"));
+    std::fs::write(
+        &case,
+        text.replace("[scheme]", "[scheme]\nlimiter = \"bogus\""),
+    )
+    .unwrap();
+    let out = anisph(&["solve", case.to_str().unwrap(), "--no-output"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("`bogus`, expected `none` or `afc`"));
+    let neumann = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../cases/pure_neumann_2d.toml"
+    );
+    let out = anisph(&[
+        "solve",
+        neumann,
+        "--n",
+        "8",
+        "--limiter",
+        "afc",
+        "--no-output",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("scheme.limiter"));
+    // the sweep
+    let json = d.join("sweep.json");
+    let out = anisph(&[
+        "study",
+        "monotone",
+        "--scheme",
+        "brookshaw",
+        "--ratios",
+        "100",
+        "--angles",
+        "30",
+        "--levels",
+        "8,16",
+        "--n-check",
+        "8",
+        "--n-rotated",
+        "8",
+        "--limiter",
+        "afc",
+        "-q",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("limiter afc") && stdout.contains("afc:"),
+        "{stdout}"
+    );
+    let sweep = &read_json(&json)["sweep"][0]["report"];
+    assert!(
+        sweep["positive_offdiagonals"].as_u64().unwrap() > 0,
+        "{sweep}"
+    );
+    assert_eq!(
+        sweep["limited"]["source_undershoot"].as_f64(),
+        Some(0.0),
+        "{sweep}"
+    );
+}

@@ -165,6 +165,20 @@ def test_results_are_what_a_user_reads():
     assert set(KIND for KIND in r.fields["kind"]) == {0, 1, 2}
 
 
+def test_the_afc_limiter_equals_the_cli(tmp_path):
+    """limiter="afc" on the rotated 1000:1 case: Python = CLI to the bit, Picard steps and all,
+    and the flux-corrected pressure has no undershoot (the linear one has)."""
+    case = CASES / "rotated_aniso_2d.toml"
+    out = tmp_path / "solve.json"
+    cli("solve", str(case), "--n", "16", "--limiter", "afc", "--no-output", "--no-monotone", "--json", str(out))
+    theirs = json.loads(out.read_text())["level"]
+    ours = anisph.Case.from_toml(case).solve(n=16, limiter="afc")
+    assert ours.level["limiter"]["picard_iterations"] == theirs["limiter"]["picard_iterations"] >= 2
+    assert ours.level["limiter"]["residual"] == theirs["limiter"]["residual"]
+    assert ours.p.min() >= 0.0
+    assert anisph.Case.from_toml(case).solve(n=16).p.min() < -1e-5
+
+
 def test_studies_equal_the_cli(tmp_path):
     case = CASES / "neumann_2d.toml"
     out = tmp_path / "study.json"

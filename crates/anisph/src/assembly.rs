@@ -498,7 +498,7 @@ fn push_restricted(
 
 /// The unknowns of `cloud` (ascending) and each particle's position among them
 /// (`u32::MAX` for a Dirichlet particle).
-fn unknown_index<const D: usize>(cloud: &ParticleCloud<D>) -> (Vec<usize>, Vec<u32>) {
+pub(crate) fn unknown_index<const D: usize>(cloud: &ParticleCloud<D>) -> (Vec<usize>, Vec<u32>) {
     let unknowns = cloud.unknowns();
     let mut index = vec![u32::MAX; cloud.len()];
     for (k, &i) in unknowns.iter().enumerate() {

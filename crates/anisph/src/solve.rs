@@ -18,9 +18,13 @@
 //! for every plan. The words "spherical" and "deviatoric" belong here and to the schemes;
 //! `linalg` knows operators, preconditioners and matrices.
 
+mod limiter;
+
+pub use limiter::{Limiter, LimiterParams, LimiterReport, UnrestrictedSystem};
+
 use crate::assembly::{
-    assemble, assemble_factored, grounded, is_pure_neumann, two_point_nnz, Discretisation,
-    LinearSystem, NeumannParts,
+    assemble, assemble_factored, base_rhs, grounded, is_pure_neumann, system_rows, two_point_nnz,
+    Discretisation, LinearSystem, NeumannParts,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{
@@ -125,6 +129,9 @@ pub struct SolveOptions {
     pub amg_matrix: AmgMatrix,
     /// How the deviatoric part is applied where the AMG is built from the spherical part.
     pub deviatoric: DeviatoricForm,
+    /// The monotone fall-back (`[scheme] limiter`): with [`Limiter::Afc`] the system is solved
+    /// as the flux-corrected nonlinear one (its own plan: the whole system assembled).
+    pub limiter: Limiter,
 }
 
 impl SolveOptions {
@@ -168,6 +175,9 @@ pub struct Solved {
     pub info: SolveInfo,
     /// The deviatoric part was applied factored.
     pub factored: bool,
+    /// The limiter's report, where the system was solved flux-corrected; `system.matrix` is
+    /// then the last Picard step's M-matrix $B(p)$, with $B(p)\,p = b$.
+    pub limiter: Option<LimiterReport>,
 }
 
 /// Solves the discretised system with `solver` and `options` (see the module).
@@ -193,6 +203,9 @@ pub fn solve<const D: usize>(
             )
     };
     let pure_neumann = is_pure_neumann(d.cloud, d.problem);
+    if options.limiter == Limiter::Afc {
+        return solve_limited(d, solver, pure_neumann);
+    }
     if deviatoric && !pure_neumann && options.deviatoric == DeviatoricForm::Factored {
         // `auto` decides on the spherical part's size, counted before anything is assembled
         let nnz = if solver.is_auto() {
@@ -239,6 +252,7 @@ pub fn solve<const D: usize>(
             solution,
             info,
             factored: false,
+            limiter: None,
         });
     }
     let (spherical, seconds) = match spherical_amg(solver.method_for(&system.matrix)) {
@@ -257,6 +271,52 @@ pub fn solve<const D: usize>(
         solution,
         info,
         factored: false,
+        limiter: None,
+    })
+}
+
+/// The limited plan: the scheme's rows assembled over all particles, solved flux-corrected
+/// ([`UnrestrictedSystem::solve`]).
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for a pure-Neumann problem (its bordered system has no maximum
+/// principle to keep); the limiter's and the linear solver's errors.
+fn solve_limited<const D: usize>(
+    d: &Discretisation<'_, D>,
+    solver: SolverKind,
+    pure_neumann: bool,
+) -> Result<Solved> {
+    if pure_neumann {
+        return Err(Error::parameter(
+            "scheme.limiter",
+            "needs a Dirichlet or Robin part of the boundary: a pure-Neumann solution is fixed only up to a constant, and its bordered system has no maximum principle to keep",
+        ));
+    }
+    let (cloud, problem) = (d.cloud, d.problem);
+    if cloud.unknowns().len() == cloud.len() && problem.boundary.rows.is_empty() {
+        return Err(Error::NoDirichlet);
+    }
+    let rows = system_rows(
+        &d.scheme,
+        d.ctx,
+        cloud,
+        &problem.mobility,
+        &problem.boundary.rows,
+    );
+    let base = base_rhs(cloud, problem);
+    let unrestricted = UnrestrictedSystem {
+        rows: &rows,
+        cloud,
+        base: &base,
+        dirichlet: &problem.dirichlet,
+    };
+    let (system, solution, info, report) = unrestricted.solve(solver, &LimiterParams::default())?;
+    Ok(Solved {
+        system,
+        solution,
+        info,
+        factored: false,
+        limiter: Some(report),
     })
 }
 
@@ -284,6 +344,7 @@ fn solve_factored<const D: usize>(d: &Discretisation<'_, D>, solver: SolverKind)
             solution: x,
             info,
             factored: true,
+            limiter: None,
         }),
         Err(e) if solver.is_auto() => {
             drop(f);
@@ -300,6 +361,7 @@ fn solve_factored<const D: usize>(d: &Discretisation<'_, D>, solver: SolverKind)
                 solution: x,
                 info,
                 factored: false,
+                limiter: None,
             })
         }
         Err(e) => Err(e),

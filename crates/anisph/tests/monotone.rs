@@ -10,6 +10,7 @@ use anisph::assembly::operator;
 use anisph::cloud::Distribution;
 use anisph::problem::Problem;
 use anisph::scheme::SchemeKind;
+use anisph::solve::Limiter;
 
 fn setup(problem: Problem<2>, scheme: SchemeKind, distribution: Distribution) -> Setup<2> {
     Setup {
@@ -67,7 +68,14 @@ fn brookshaw_and_cleary_monaghan_are_m_matrices_for_scalar_mobility() {
 
 #[test]
 fn full_scheme_is_flagged_non_monotone_at_1000_to_1_with_the_undershoot_measured() {
-    let r = rotated_test(SchemeKind::LukyanovVuik, Distribution::Uniform, 20, 1000.0).unwrap();
+    let r = rotated_test(
+        SchemeKind::LukyanovVuik,
+        Distribution::Uniform,
+        20,
+        1000.0,
+        anisph::solve::Limiter::None,
+    )
+    .unwrap();
     assert!(!r.report.is_monotone());
     assert!(!r.report.z_matrix);
     assert!(r.report.inverse_negative_entries.unwrap() > 0);
@@ -291,22 +299,28 @@ fn seibold_is_an_m_matrix_at_ratios_1e3_and_1e4_rotated_on_lattice_and_jitter() 
     assert!(r.infeasible_rows > 100, "{} rows", r.infeasible_rows);
 }
 
-#[test]
-fn seibold_is_an_m_matrix_at_ratio_1e3_rotated_in_3d() {
-    // M = Q diag(1, 1e-3, 1e-3) Q^T, Q = Rz(30 deg) Ry(30 deg): one strong direction off every
-    // axis; the balls alone leave every row without a positive stencil
+/// The 3D problem with `exact` and $M = Q\,\mathrm{diag}(1, r^{-1}, r^{-1})\,Q^T$,
+/// $Q = R_z(30°) R_y(30°)$.
+fn rotated_3d(ratio: f64, exact: &str) -> Problem<3> {
     let (s, c) = 30f64.to_radians().sin_cos();
     let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
     let ry = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]];
     let q: [[f64; 3]; 3] =
         std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| rz[i][k] * ry[k][j]).sum()));
-    let l = [1.0, 1e-3, 1e-3];
+    let l = [1.0, 1.0 / ratio, 1.0 / ratio];
     let m: [[f64; 3]; 3] = std::array::from_fn(|i| {
         std::array::from_fn(|j| (0..3).map(|k| q[i][k] * l[k] * q[j][k]).sum())
     });
     let t = tensor_strings(m);
     let refs: [[&str; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| t[r][c].as_str()));
-    let p = Problem::<3>::manufactured("sin(x)*sinh(y) + z^2", &refs).unwrap();
+    Problem::<3>::manufactured(exact, &refs).unwrap()
+}
+
+#[test]
+fn seibold_is_an_m_matrix_at_ratio_1e3_rotated_in_3d() {
+    // M = Q diag(1, 1e-3, 1e-3) Q^T, Q = Rz(30 deg) Ry(30 deg): one strong direction off every
+    // axis; the balls alone leave every row without a positive stencil
+    let p = rotated_3d(1000.0, "sin(x)*sinh(y) + z^2");
     let jitter = Distribution::Jitter {
         amplitude: 0.3,
         seed: 7,
@@ -328,5 +342,166 @@ fn seibold_is_an_m_matrix_at_ratio_1e3_rotated_in_3d() {
         s.seibold.metric_widenings = 0;
         let r = with_discretisation(&s, 8, |d| analyse(d, &MonotoneParams::default())).unwrap();
         assert_eq!(r.infeasible_rows, 343, "{dist}: the balls alone");
+    }
+}
+
+/// The direction-turning tensor of `cases/rotating_aniso_2d.toml`:
+/// $(1 + x) R(t)\,\mathrm{diag}(1, 10^{-3}) R(t)^T$, $t = \pi/6 + xy/2$.
+fn turning_problem() -> Problem<2> {
+    let t = "(pi/6 + 0.5*x*y)";
+    let (c2, s2) = (format!("cos{t}^2"), format!("sin{t}^2"));
+    let cs = format!("(1 + x)*(1 - 1e-3)*cos{t}*sin{t}");
+    let xx = format!("(1 + x)*({c2} + 1e-3*{s2})");
+    let yy = format!("(1 + x)*({s2} + 1e-3*{c2})");
+    Problem::manufactured(deck::EXACT, &[[&xx, &cs], [&cs, &yy]]).unwrap()
+}
+
+fn limited(mut s: Setup<2>) -> Setup<2> {
+    s.solve_options.limiter = Limiter::Afc;
+    s
+}
+
+/// The flux-corrected solve (`limiter = "afc"`) keeps the maximum principle where the linear
+/// schemes lose it: the SPH schemes at 1000:1 rotated 30°, and seibold where the tensor's
+/// direction turns at 1000:1 (rows without a positive stencil); lattice and jitter 0.3.
+#[test]
+fn the_afc_limiter_keeps_the_maximum_principle_where_the_linear_schemes_lose_it() {
+    let rotated_1e3 = problem(rotated(1000.0, 30.0));
+    let cases = [
+        (SchemeKind::LukyanovVuik, rotated_1e3.clone()),
+        (SchemeKind::Brookshaw, rotated_1e3),
+        (SchemeKind::Seibold, turning_problem()),
+    ];
+    let params = MonotoneParams {
+        limiter: Limiter::Afc,
+        ..MonotoneParams::default()
+    };
+    for (scheme, p) in cases {
+        for dist in [
+            Distribution::Uniform,
+            Distribution::Jitter {
+                amplitude: 0.3,
+                seed: 7,
+            },
+        ] {
+            let s = setup(p.clone(), scheme, dist);
+            let r = with_discretisation(&s, 16, |d| analyse(d, &params)).unwrap();
+            let l = r.limited.expect("the limited checks ran");
+            println!(
+                "{scheme} {dist}: linear undershoot {:.2e}; afc: {} rows, DMP {:.1e}, source {:.1e}, Picard {} / {}",
+                r.source_undershoot,
+                l.rows_with_negative_couplings,
+                l.dmp_max_violation,
+                l.source_undershoot,
+                l.dmp_picard_iterations,
+                l.source_picard_iterations
+            );
+            // the linear scheme undershoots (so the test can fail), the limited one does not
+            assert!(r.source_undershoot > 1e-3, "{scheme} {dist}");
+            assert!(l.rows_with_negative_couplings > 0, "{scheme} {dist}");
+            assert!(l.dmp_max_violation <= 1e-12, "{scheme} {dist}: {l:?}");
+            assert!(l.source_undershoot <= 1e-12, "{scheme} {dist}: {l:?}");
+            assert!(r.is_monotone(), "{scheme} {dist}");
+        }
+    }
+}
+
+/// Where nothing is negative (seibold, constant tensor at 100:1: an M-matrix) the limiter
+/// changes nothing: one Picard step, the linear solution.
+#[test]
+fn the_afc_limiter_leaves_an_m_matrix_scheme_alone() {
+    let s = setup(
+        problem(rotated(100.0, 22.5)),
+        SchemeKind::Seibold,
+        Distribution::Uniform,
+    );
+    let plain = run_levels(&s, &[20], |_| {}).unwrap();
+    let afc = run_levels(&limited(s), &[20], |_| {}).unwrap();
+    let report = afc[0].limiter.as_ref().unwrap();
+    assert_eq!(report.rows_with_negative_couplings, 0);
+    assert_eq!(report.picard_iterations, 1);
+    let rel = (afc[0].err_p - plain[0].err_p).abs() / plain[0].err_p;
+    assert!(rel < 1e-9, "{} vs {}", afc[0].err_p, plain[0].err_p);
+}
+
+/// The limiter keeps the order where it cuts fluxes: lv-tensor with the quadratic gradient (the
+/// scheme that is second order on jitter at this anisotropy without the limiter) at 1000:1
+/// rotated 30° on a solution with an interior peak (rows limited at the solution on every
+/// level), and seibold with the quadratic gradient on the turning tensor; lattice and jitter
+/// 0.3.
+#[test]
+fn the_afc_limiter_keeps_second_order_at_1000_to_1() {
+    let m = tensor_strings(rotated(1000.0, 30.0));
+    let refs: [[&str; 2]; 2] = std::array::from_fn(|r| std::array::from_fn(|c| m[r][c].as_str()));
+    let peak = Problem::manufactured("sin(pi*x)*sin(pi*y) + 0.5*x*y", &refs).unwrap();
+    for dist in [
+        Distribution::Uniform,
+        Distribution::Jitter {
+            amplitude: 0.3,
+            seed: 7,
+        },
+    ] {
+        let mut lv = limited(setup(peak.clone(), SchemeKind::LvTensor, dist));
+        lv.gradient = anisph::operators::GradientKind::Quadratic;
+        let mut seibold = limited(setup(turning_problem(), SchemeKind::Seibold, dist));
+        seibold.gradient = anisph::operators::GradientKind::Quadratic;
+        for (name, s, must_limit) in [("lv-tensor", lv, true), ("seibold", seibold, false)] {
+            let levels = run_levels(&s, &[20, 40, 80], |_| {}).unwrap();
+            let limited_rows: Vec<usize> = (levels.iter())
+                .map(|l| l.limiter.as_ref().unwrap().limited_rows)
+                .collect();
+            let row = StudyRow::new(name.into(), dist.to_string(), levels);
+            let (ap, au) = (row.alpha_p.unwrap(), row.alpha_u.unwrap());
+            println!(
+                "{name} {dist}: alpha_p {ap:.2}, alpha_u {au:.2}, limited rows {limited_rows:?}"
+            );
+            if must_limit {
+                assert!(limited_rows.iter().all(|&k| k > 0), "{name} {dist}");
+            }
+            assert!(ap >= 1.8 && au >= 1.5, "{name} {dist}: {ap} {au}");
+        }
+    }
+}
+
+/// In 3D at 1000:1 (`cases/rotated_aniso_3d.toml`'s tensor): lv-tensor with the quadratic
+/// gradient undershoots; with the limiter it keeps the maximum principle on the lattice and on
+/// jitter 0.3 (n = 8), and converges with α_p ≥ 1.7, α_u ≥ 1.5 over n = 12–24 (lattice).
+#[test]
+fn the_afc_limiter_keeps_the_maximum_principle_and_the_order_in_3d() {
+    let p = rotated_3d(1000.0, "sin(pi*x)*cosh(y) + x*y^2 + z^2");
+    let params = MonotoneParams {
+        limiter: Limiter::Afc,
+        ..MonotoneParams::default()
+    };
+    let jitter = Distribution::Jitter {
+        amplitude: 0.3,
+        seed: 7,
+    };
+    for dist in [Distribution::Uniform, jitter] {
+        let mut s = Setup {
+            scheme: SchemeKind::LvTensor,
+            distribution: dist,
+            ..Setup::new(p.clone())
+        };
+        s.gradient = anisph::operators::GradientKind::Quadratic;
+        s.solve_options.limiter = Limiter::Afc;
+        let r = with_discretisation(&s, 8, |d| analyse(d, &params)).unwrap();
+        let l = r.limited.unwrap();
+        assert!(
+            r.source_undershoot > 1e-3,
+            "{dist}: {}",
+            r.source_undershoot
+        );
+        assert!(
+            l.dmp_max_violation <= 1e-12 && l.source_undershoot <= 1e-12,
+            "{dist}: {l:?}"
+        );
+        if dist == Distribution::Uniform {
+            let levels = run_levels(&s, &[12, 16, 20, 24], |_| {}).unwrap();
+            let row = StudyRow::new("3D".into(), dist.to_string(), levels);
+            let (ap, au) = (row.alpha_p.unwrap(), row.alpha_u.unwrap());
+            println!("3D {dist}: alpha_p {ap:.2}, alpha_u {au:.2}");
+            assert!(ap >= 1.7 && au >= 1.5, "{ap} {au}");
+        }
     }
 }

@@ -23,6 +23,10 @@ pub struct Choices {
     /// Gradient of the velocity and the deviatoric part: corrected (default) or quadratic.
     #[arg(long)]
     pub gradient: Option<anisph::operators::GradientKind>,
+    /// Monotone fall-back: none (default, or the case's) or afc (flux-corrected, nonlinear:
+    /// a discrete maximum principle for every scheme).
+    #[arg(long)]
+    pub limiter: Option<anisph::solve::Limiter>,
     /// kappa = h/dx; default 1.3, or the case's.
     #[arg(long, allow_negative_numbers = true)]
     pub kappa: Option<f64>,
@@ -64,6 +68,9 @@ impl Choices {
         case.scheme = self.scheme.unwrap_or(case.scheme);
         case.kernel = self.kernel.unwrap_or(case.kernel);
         case.gradient = self.gradient.unwrap_or(case.gradient);
+        if let Some(l) = self.limiter {
+            case.solve_options.limiter = l;
+        }
         if self.kappa.is_none() {
             warn_kappa(case.kappa);
         }

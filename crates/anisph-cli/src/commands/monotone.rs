@@ -2,7 +2,7 @@
 //! monotonicity studies (rotated anisotropy test, anisotropy sweep).
 
 use anisph::analysis::monotone::{analyse, MonotoneParams, MonotoneReport};
-use anisph::analysis::sweep::{rotated_test, sweep_point, RotatedRow, SweepRow};
+use anisph::analysis::sweep::{rotated_test, sweep_point, RotatedRow, SweepChoices, SweepRow};
 use anisph::analysis::with_discretisation;
 use anisph::cloud::Distribution;
 use anisph::io::{write_atomic, Case};
@@ -71,6 +71,11 @@ pub fn print_report(r: &MonotoneReport) {
     }
     println!("  DMP test (g = 0, p_D in [0,1])   overshoot {:.2e}, undershoot {:.2e} (0: within the data range)", r.dmp_overshoot.max(0.0), r.dmp_undershoot.max(0.0));
     println!("  point source at the centre       undershoot {:.2e} of max p (p_D = 0; negative p violates g >= 0 => p >= 0)", r.source_undershoot);
+    if let Some(l) = &r.limited {
+        println!("  with the afc limiter             {} rows with negative couplings limited (the nonlinear scheme's maximum principle):", l.rows_with_negative_couplings);
+        println!("    DMP test                       violation {:.2e} ({} Picard steps, {} rows limited at the solution)", l.dmp_max_violation, l.dmp_picard_iterations, l.dmp_limited_rows);
+        println!("    point source                   undershoot {:.2e} ({} Picard steps, {} rows limited at the solution)", l.source_undershoot, l.source_picard_iterations, l.source_limited_rows);
+    }
     println!(
         "  Dirichlet couplings < 0          {}",
         r.negative_boundary_couplings
@@ -135,7 +140,10 @@ pub fn run(args: &MonotoneArgs) -> Result<()> {
         case.kappa,
         case.particles_label()
     );
-    let params = MonotoneParams::default();
+    let params = MonotoneParams {
+        limiter: case.solve_options.limiter,
+        ..MonotoneParams::default()
+    };
     println!(
         "  (dense inverse up to {} unknowns; DMP seed {}; eta threshold {:.0e}; tolerance {:.0e}; solver {})",
         params.inverse_limit,
@@ -195,6 +203,14 @@ pub struct StudyArgs {
     /// Run the sweep on jittered particles (eps 0.3, seed 7) too, not only on the lattice.
     #[arg(long)]
     jitter: bool,
+    /// Monotone fall-back of every run: none (default) or afc (flux-corrected; the DMP
+    /// columns are then the nonlinear scheme's, with its Picard steps).
+    #[arg(long, default_value = "none")]
+    limiter: anisph::solve::Limiter,
+    /// Gradient of the sweep's runs (velocity and deviatoric part): corrected (default) or
+    /// quadratic.
+    #[arg(long, default_value = "corrected")]
+    gradient: anisph::operators::GradientKind,
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -252,8 +268,10 @@ pub fn study(o: &StudyArgs) -> Result<()> {
         o.n_check
     );
     println!(
-        "         convergence on the problem of docs/method.md §10, {on}, levels {}; kappa 1.3, cubic spline",
-        lv.join(",")
+        "         convergence on the problem of docs/method.md §10, {on}, levels {}; kappa 1.3, cubic spline, gradient {}, limiter {}",
+        lv.join(","),
+        o.gradient,
+        o.limiter
     );
     let total = schemes.len() * (2 + ratios.len() * angles.len() * distributions.len());
     let pb = if o.quiet {
@@ -269,7 +287,7 @@ pub fn study(o: &StudyArgs) -> Result<()> {
     for &s in &schemes {
         for dist in [Distribution::Uniform, jitter] {
             pb.set_message(format!("rotated test, {s}, {dist}"));
-            rotated.push(rotated_test(s, dist, o.n_rotated, 1000.0)?);
+            rotated.push(rotated_test(s, dist, o.n_rotated, 1000.0, o.limiter)?);
             pb.inc(1);
         }
     }
@@ -279,7 +297,18 @@ pub fn study(o: &StudyArgs) -> Result<()> {
             for &ratio in ratios {
                 for &angle in angles {
                     pb.set_message(format!("sweep, {s}, {dist}, ratio {ratio} at {angle} deg"));
-                    sweep.push(sweep_point(s, ratio, angle, o.n_check, &o.levels, dist)?);
+                    sweep.push(sweep_point(
+                        s,
+                        ratio,
+                        angle,
+                        o.n_check,
+                        &o.levels,
+                        SweepChoices {
+                            distribution: dist,
+                            limiter: o.limiter,
+                            gradient: o.gradient,
+                        },
+                    )?);
                     pb.inc(1);
                 }
             }
@@ -376,6 +405,10 @@ fn print_sweep(sweep: &[SweepRow], n_check: usize, lv: &[String], with_particles
         "alpha_p",
         "alpha_u"
     );
+    let limited = sweep.iter().any(|r| r.report.limited.is_some());
+    if limited {
+        println!("  afc: rows with negative couplings (limited); DMP violation and point-source undershoot of the flux-corrected solves on n = {n_check}; Picard steps of those two / the most of a convergence level");
+    }
     for r in sweep {
         let m = &r.report;
         println!(
@@ -402,5 +435,22 @@ fn print_sweep(sweep: &[SweepRow], n_check: usize, lv: &[String], with_particles
                 .alpha_u
                 .map_or("-".to_string(), |a| format!("{a:.2}")),
         );
+        if let Some(l) = &m.limited {
+            let level_steps = (r.convergence.levels.iter())
+                .filter_map(|l| l.limiter.as_ref().map(|x| x.picard_iterations))
+                .max()
+                .unwrap_or(0);
+            println!(
+                "{:<16}{}   afc: {:>4} rows, DMP viol {:.1e}, pt-src u {:.1e}, Picard {} {} / {}",
+                "",
+                particles(""),
+                l.rows_with_negative_couplings,
+                l.dmp_max_violation,
+                l.source_undershoot,
+                l.dmp_picard_iterations,
+                l.source_picard_iterations,
+                level_steps
+            );
+        }
     }
 }

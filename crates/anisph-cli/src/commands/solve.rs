@@ -149,7 +149,11 @@ fn solve<const D: usize>(
             None
         } else {
             phases.phase("monotonicity analysis");
-            Some(analyse(d, &MonotoneParams::default()).map(|mut m| {
+            let params = MonotoneParams {
+                limiter: setup.solve_options.limiter,
+                ..MonotoneParams::default()
+            };
+            Some(analyse(d, &params).map(|mut m| {
                 if let Some(order) = &setup.input_order {
                     // the particle as numbered in the point file
                     m.worst_positive_particle =
@@ -367,6 +371,12 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         r.solve.iterations,
         r.solve.residual.abs()
     );
+    if let Some(l) = &r.limiter {
+        println!(
+            "  limiter afc: {} Picard steps to a relative residual {:.2e}; {} rows with negative couplings, {} limited at the solution",
+            l.picard_iterations, l.residual, l.rows_with_negative_couplings, l.limited_rows
+        );
+    }
     let t: Vec<String> = times.iter().map(|(n, s)| format!("{n} {s:.3} s")).collect();
     println!(
         "  time: {} (solver set-up {:.3} s, solve {:.3} s)",

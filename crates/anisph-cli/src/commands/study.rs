@@ -213,7 +213,10 @@ fn run_rows<const D: usize>(
                 "{tensor} {distribution}: monotonicity at n={}",
                 levels[0]
             ));
-            let params = anisph::analysis::monotone::MonotoneParams::default();
+            let params = anisph::analysis::monotone::MonotoneParams {
+                limiter: setup.solve_options.limiter,
+                ..Default::default()
+            };
             let m = anisph::analysis::with_discretisation(&setup, levels[0], |d| {
                 anisph::analysis::monotone::analyse(d, &params)
             })?;

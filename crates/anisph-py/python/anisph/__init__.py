@@ -119,6 +119,7 @@ _RUN_KEYS = {
     "scheme": ("scheme", "name"),
     "kernel": ("scheme", "kernel"),
     "gradient": ("scheme", "gradient"),
+    "limiter": ("scheme", "limiter"),
     "solver": ("solver", "name"),
     "preconditioner": ("solver", "preconditioner"),
     "rtol": ("solver", "tolerance"),
@@ -596,7 +597,8 @@ def _problem_tables(cloud: Cloud, problem: Problem, options: Mapping[str, Any]) 
 
 
 def discretise(cloud: Cloud, problem: Problem, **options: Any) -> Discretisation:
-    """``problem`` on ``cloud``. Options: scheme, kernel, gradient, kappa (h = kappa dx),
+    """``problem`` on ``cloud``. Options: scheme, kernel, gradient, limiter ("afc": the
+    flux-corrected, monotone solve), kappa (h = kappa dx),
     solver, rtol, preconditioner, max_iterations, restart, deviatoric, amg_matrix (the case
     file's keys), and incomplete_support="allow" (interior particles with a cut kernel
     support are meant: a free surface).

@@ -289,6 +289,9 @@ pub struct LevelResult {
     pub err_u_max: f64,
     /// The linear solve.
     pub solve: SolveInfo,
+    /// The flux limiter's report (`[scheme] limiter = "afc"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limiter: Option<crate::solve::LimiterReport>,
     /// For a pure-Neumann problem: the compatibility of its data.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub neumann: Option<NeumannReport>,
@@ -449,6 +452,7 @@ pub fn solve_discretisation<const D: usize>(
             solution: x,
             info: solve,
             factored,
+            limiter,
         } = crate::solve::solve(d, solver, options)?;
         let pressure = system.scatter(&x, &sampled.dirichlet);
         let compatibility = system.neumann.map(|c| NeumannReport {
@@ -501,6 +505,7 @@ pub fn solve_discretisation<const D: usize>(
             err_p_max,
             err_u_max,
             solve,
+            limiter,
             neumann: compatibility,
             medium: MediumStats::of(&sampled.mobility),
             interfaces: d.ctx.interface_gradient.as_ref().map(|g| g.report),

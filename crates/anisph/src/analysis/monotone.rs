@@ -11,6 +11,7 @@ use crate::linalg::dense_inverse;
 use crate::linalg::{CsrMatrix, KrylovParams, SolveInfo, SolverKind};
 use crate::problem::FluxRow;
 use crate::scheme::{sph::TwoStepDeviatoric, Scheme, SphericalPart};
+use crate::solve::{Limiter, LimiterParams, UnrestrictedSystem};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -32,6 +33,9 @@ pub struct MonotoneParams {
     /// non-zeros, where the LU took 70 s for 10⁵ particles of the deck's full scheme.
     #[serde(serialize_with = "label")]
     pub solver: SolverKind,
+    /// With [`Limiter::Afc`], item 7 is also run through the flux-corrected solve
+    /// ([`MonotoneReport::limited`]), which is what a solve with that limiter computes.
+    pub limiter: Limiter,
 }
 
 fn label<S: serde::Serializer>(s: &SolverKind, ser: S) -> std::result::Result<S::Ok, S::Error> {
@@ -51,6 +55,7 @@ impl Default for MonotoneParams {
                     ..KrylovParams::default()
                 },
             },
+            limiter: Limiter::None,
         }
     }
 }
@@ -72,6 +77,26 @@ pub struct Bouchon {
     pub spherical_positive_offdiagonals: usize,
     /// For a Z-matrix $A_S$: does $A_S u = 1$ have $u > 0$? Null if $A_S$ is not a Z-matrix.
     pub spherical_m_matrix: Option<bool>,
+}
+
+/// Item 7 by the flux-corrected solve ([`Limiter::Afc`]): the maximum principle the nonlinear
+/// scheme keeps, with the Picard steps each test took.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct LimitedChecks {
+    /// Rows with a negative coupling, which the limiter treats.
+    pub rows_with_negative_couplings: usize,
+    /// The random-data test ($g = 0$): as [`MonotoneReport::dmp_max_violation`].
+    pub dmp_max_violation: f64,
+    /// Its Picard steps.
+    pub dmp_picard_iterations: usize,
+    /// Rows limited at its solution.
+    pub dmp_limited_rows: usize,
+    /// The point source: as [`MonotoneReport::source_undershoot`].
+    pub source_undershoot: f64,
+    /// Its Picard steps.
+    pub source_picard_iterations: usize,
+    /// Rows limited at its solution.
+    pub source_limited_rows: usize,
 }
 
 /// Per-particle flags (particle-indexed; false at Dirichlet particles).
@@ -133,6 +158,8 @@ pub struct MonotoneReport {
     pub negative_boundary_couplings: usize,
     /// Item 8 (schemes with a deviatoric part, anisotropic $M$).
     pub bouchon: Option<Bouchon>,
+    /// Item 7 by the flux-corrected solve, where [`MonotoneParams::limiter`] asks for it.
+    pub limited: Option<LimitedChecks>,
     /// Seibold rows without a positive stencil.
     pub infeasible_rows: usize,
     /// Seibold rows that needed a wider neighbourhood.
@@ -147,8 +174,12 @@ pub struct MonotoneReport {
 
 impl MonotoneReport {
     /// True if every check says monotone: an M-matrix (when Z), no negative inverse entries
-    /// (when computed) and no DMP violation.
+    /// (when computed) and no DMP violation; with the limiter, its DMP tests (the nonlinear
+    /// scheme is monotone through its limiter, whatever its linear matrix).
     pub fn is_monotone(&self) -> bool {
+        if let Some(l) = &self.limited {
+            return l.dmp_max_violation <= 1e-10 && l.source_undershoot <= 1e-10;
+        }
         self.m_matrix_certificate != Some(false)
             && self.inverse_negative_entries.is_none_or(|n| n == 0)
             && self.dmp_max_violation <= 1e-10
@@ -181,6 +212,11 @@ impl MonotoneReport {
                 String::new()
             },
         ) + &if self.solves.is_empty() { String::new() } else { format!(" (solves: {})", self.solves) }
+            + &self.limited.map_or(String::new(), |l| format!(
+                "; with the afc limiter ({} rows with negative couplings): DMP violation {:.2e}, point-source undershoot {:.2e} ({} and {} Picard steps)",
+                l.rows_with_negative_couplings, l.dmp_max_violation, l.source_undershoot,
+                l.dmp_picard_iterations, l.source_picard_iterations
+            ))
     }
 }
 
@@ -252,6 +288,9 @@ pub fn analyse<const D: usize>(
     let (over, under) = dmp_violation(cloud, &pd, &x, &sys.unknowns, &mut flags);
     let source_undershoot = source_undershoot(cloud, &sys.unknowns, &mut solves, &mut flags)?;
     let solves = solves.finish();
+    let limited = (params.limiter == Limiter::Afc)
+        .then(|| limited_checks(d, &l, &pd, params.solver))
+        .transpose()?;
     // item 8
     let bouchon = spherical
         .as_ref()
@@ -280,6 +319,7 @@ pub fn analyse<const D: usize>(
         source_undershoot,
         negative_boundary_couplings: sums.negative_boundary_couplings,
         bouchon,
+        limited,
         infeasible_rows,
         widened_rows,
         solves,
@@ -450,17 +490,7 @@ fn source_undershoot<const D: usize>(
     if n == 0 {
         return Ok(0.0);
     }
-    let centre: [f64; D] =
-        std::array::from_fn(|k| 0.5 * (cloud.domain.min[k] + cloud.domain.max[k]));
-    let distance = |r: usize| {
-        crate::geometry::norm(&crate::geometry::sub(
-            &cloud.positions[unknowns[r]],
-            &centre,
-        ))
-    };
-    let c = (0..n)
-        .min_by(|&r, &q| distance(r).total_cmp(&distance(q)))
-        .unwrap_or(0);
+    let c = centre_unknown(cloud, unknowns);
     let mut e = vec![0.0; n];
     e[c] = 1.0;
     let y = solves.solve(&e)?;
@@ -472,6 +502,65 @@ fn source_undershoot<const D: usize>(
         }
     }
     Ok((-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE))
+}
+
+/// Item 7 by the flux-corrected solve of the rows `l`: random data `pd` with $g = 0$, and the
+/// unit source at the unknown nearest the centre with $p_D = 0$.
+fn limited_checks<const D: usize>(
+    d: &Discretisation<'_, D>,
+    l: &CsrMatrix,
+    pd: &[f64],
+    solver: SolverKind,
+) -> Result<LimitedChecks> {
+    let cloud = d.cloud;
+    let zero = vec![0.0; cloud.len()];
+    let solve = |base: &[f64], dirichlet: &[f64]| {
+        let system = UnrestrictedSystem {
+            rows: l,
+            cloud,
+            base,
+            dirichlet,
+        };
+        system.solve(solver, &LimiterParams::default())
+    };
+    let (sys, x, _, dmp) = solve(&zero, pd)?;
+    let mut scratch = ParticleFlags {
+        dmp_violation: vec![false; cloud.len()],
+        ..ParticleFlags::default()
+    };
+    let (over, under) = dmp_violation(cloud, pd, &x, &sys.unknowns, &mut scratch);
+    let mut e = zero.clone();
+    e[sys.unknowns[centre_unknown(cloud, &sys.unknowns)]] = 1.0;
+    let (_, y, _, source) = solve(&e, &zero)?;
+    let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
+    Ok(LimitedChecks {
+        rows_with_negative_couplings: dmp.rows_with_negative_couplings,
+        dmp_max_violation: over.max(under).max(0.0),
+        dmp_picard_iterations: dmp.picard_iterations,
+        dmp_limited_rows: dmp.limited_rows,
+        source_undershoot: (-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE),
+        source_picard_iterations: source.picard_iterations,
+        source_limited_rows: source.limited_rows,
+    })
+}
+
+/// The position among `unknowns` of the unknown nearest the centre of the domain's box.
+fn centre_unknown<const D: usize>(
+    cloud: &crate::cloud::ParticleCloud<D>,
+    unknowns: &[usize],
+) -> usize {
+    let centre: [f64; D] =
+        std::array::from_fn(|k| 0.5 * (cloud.domain.min[k] + cloud.domain.max[k]));
+    let distance = |r: usize| {
+        crate::geometry::norm(&crate::geometry::sub(
+            &cloud.positions[unknowns[r]],
+            &centre,
+        ))
+    };
+    (0..unknowns.len())
+        .min_by(|&r, &q| distance(r).total_cmp(&distance(q)))
+        .unwrap_or(0)
 }
 
 /// Seibold's rows without a positive stencil (flagged) and those that needed a wider

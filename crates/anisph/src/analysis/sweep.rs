@@ -7,9 +7,10 @@ use super::{deck, with_discretisation, Setup};
 use crate::cloud::Distribution;
 use crate::error::Result;
 use crate::geometry::SymTensor;
-use crate::linalg::{LinearSolver, SolverKind};
+use crate::linalg::SolverKind;
 use crate::problem::{expr::Expr, Problem, ScalarField, TensorField};
 use crate::scheme::SchemeKind;
+use crate::solve::{Limiter, SolveOptions};
 use serde::Serialize;
 
 /// $R(\theta)\,\mathrm{diag}(1, 1/\text{ratio})\,R(\theta)^T$.
@@ -83,14 +84,22 @@ pub fn rotated_test(
     distribution: Distribution,
     n: usize,
     ratio: f64,
+    limiter: Limiter,
 ) -> Result<RotatedRow> {
     let s = setup(rotated_problem(ratio, 30.0)?, scheme, distribution, 1.3);
     with_discretisation(&s, n, |d| {
-        let sys = crate::assembly::assemble(&d.scheme, d.ctx, d.cloud, d.problem, 0.0)?;
-        let (x, _) = SolverKind::Direct.solve(&sys.matrix, &sys.rhs)?;
+        let options = SolveOptions {
+            limiter,
+            ..SolveOptions::default()
+        };
+        let x = crate::solve::solve(d, SolverKind::Direct, options)?.solution;
         let min_p = x.iter().cloned().fold(f64::INFINITY, f64::min);
         let max_p = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let report = analyse(d, &MonotoneParams::default())?;
+        let params = MonotoneParams {
+            limiter,
+            ..MonotoneParams::default()
+        };
+        let report = analyse(d, &params)?;
         Ok(RotatedRow {
             scheme: scheme.to_string(),
             distribution: distribution.to_string(),
@@ -121,6 +130,17 @@ pub struct SweepRow {
     pub convergence: StudyRow,
 }
 
+/// What a sweep point runs on besides its tensor: the particles, the limiter and the gradient.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepChoices {
+    /// The particles.
+    pub distribution: Distribution,
+    /// The monotone fall-back of the checks and of the convergence levels.
+    pub limiter: Limiter,
+    /// The gradient of the velocity and of the deviatoric part.
+    pub gradient: crate::operators::GradientKind,
+}
+
 /// Runs one sweep point: monotonicity at `n_check`, convergence over `levels`.
 ///
 /// # Errors
@@ -131,8 +151,13 @@ pub fn sweep_point(
     angle: f64,
     n_check: usize,
     levels: &[usize],
-    distribution: Distribution,
+    choices: SweepChoices,
 ) -> Result<SweepRow> {
+    let SweepChoices {
+        distribution,
+        limiter,
+        gradient,
+    } = choices;
     let m = tensor_formulas(rotated(ratio, angle));
     let refs: [[&str; 2]; 2] = std::array::from_fn(|r| std::array::from_fn(|c| m[r][c].as_str()));
     let s = setup(
@@ -141,7 +166,14 @@ pub fn sweep_point(
         distribution,
         1.3,
     );
-    let report = with_discretisation(&s, n_check, |d| analyse(d, &MonotoneParams::default()))?;
+    let mut s = s;
+    s.solve_options.limiter = limiter;
+    s.gradient = gradient;
+    let params = MonotoneParams {
+        limiter,
+        ..MonotoneParams::default()
+    };
+    let report = with_discretisation(&s, n_check, |d| analyse(d, &params))?;
     let convergence = StudyRow::new(
         format!("ratio {ratio} at {angle} deg"),
         distribution.to_string(),

@@ -331,7 +331,8 @@ impl Case {
                 .or(file_parts.as_deref()),
             has_exact,
         )?;
-        let (solver, solve_options, solve_keys) = sections::solver(&at, &raw.solver)?;
+        let (solver, mut solve_options, solve_keys) = sections::solver(&at, &raw.solver)?;
+        solve_options.limiter = raw.scheme.limiter;
         let case = Case {
             source: source.to_string(),
             dimension: d,

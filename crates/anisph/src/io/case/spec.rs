@@ -202,6 +202,8 @@ pub(super) struct SchemeSpec {
     pub(super) kernel: KernelKind,
     #[serde(default)]
     pub(super) gradient: crate::operators::GradientKind,
+    #[serde(default)]
+    pub(super) limiter: crate::solve::Limiter,
 }
 
 #[derive(Debug, Deserialize)]
