@@ -99,6 +99,14 @@ fn solve<C: Communicator>(world: &C, command: Command) -> Result<()> {
         check_serial,
     } = command;
     let mut case = anisph::io::Case::from_path(&path)?;
+    if case.solve_options.limiter != anisph::solve::Limiter::None {
+        // refused rather than solved without it: the answer would not be the one asked for
+        return Err(anisph::Error::parameter(
+            "scheme.limiter",
+            "the distributed solve has no flux limiter: solve the case with `anisph solve` on one machine, or drop the key",
+        )
+        .into());
+    }
     case.scheme = scheme.unwrap_or(case.scheme);
     case.gradient = gradient.unwrap_or(case.gradient);
     let options = run::Options {

@@ -161,26 +161,26 @@ fn every_rank_count_gives_the_serial_matrix_solution_and_errors() {
 
 #[test]
 fn what_is_not_distributed_is_refused_with_exit_code_2() {
-    let case = format!("{}/../../cases/deck_2d.toml", env!("CARGO_MANIFEST_DIR"));
-    for args in [vec!["--scheme", "seibold"], vec![]] {
+    let case = |name: &str| format!("{}/../../cases/{name}", env!("CARGO_MANIFEST_DIR"));
+    let refused: [(String, &[&str], &str); 3] = [
+        (
+            case("deck_2d.toml"),
+            &["--scheme", "seibold"],
+            "seibold is not distributed",
+        ),
+        (case("pure_neumann_2d.toml"), &[], "pure-Neumann"),
+        // a case asking for the flux limiter, which the distributed solve does not have
+        (case("rotated_aniso_3d.toml"), &[], "scheme.limiter"),
+    ];
+    for (file, args, expected) in refused {
         let Some(mut c) = mpirun(2) else { return };
-        let pure = format!(
-            "{}/../../cases/pure_neumann_2d.toml",
-            env!("CARGO_MANIFEST_DIR")
-        );
-        let file = if args.is_empty() { &pure } else { &case };
         let o = c
-            .args(["solve", file, "--n", "16"])
-            .args(&args)
+            .args(["solve", &file, "--n", "8"])
+            .args(args)
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{file} {args:?}: {err}");
-        let expected = if args.is_empty() {
-            "pure-Neumann"
-        } else {
-            "seibold is not distributed"
-        };
         assert!(err.contains(expected), "{err}");
     }
 }
