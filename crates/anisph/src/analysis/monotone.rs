@@ -495,13 +495,19 @@ fn source_undershoot<const D: usize>(
     e[c] = 1.0;
     let y = solves.solve(&e)?;
     let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
     for (r, &v) in y.iter().enumerate() {
         if v < -1e-10 * ymax.abs() {
             flags.dmp_violation[unknowns[r]] = true;
         }
     }
-    Ok((-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE))
+    Ok(undershoot(&y))
+}
+
+/// $\max(-\min y, 0) / |\max y|$: the point-source test's figure.
+fn undershoot(y: &[f64]) -> f64 {
+    let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
+    (-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE)
 }
 
 /// Item 7 by the flux-corrected solve of the rows `l`: random data `pd` with $g = 0$, and the
@@ -532,14 +538,12 @@ fn limited_checks<const D: usize>(
     let mut e = zero.clone();
     e[sys.unknowns[centre_unknown(cloud, &sys.unknowns)]] = 1.0;
     let (_, y, _, source) = solve(&e, &zero)?;
-    let ymax = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let ymin = y.iter().cloned().fold(f64::INFINITY, f64::min);
     Ok(LimitedChecks {
         rows_with_negative_couplings: dmp.rows_with_negative_couplings,
         dmp_max_violation: over.max(under).max(0.0),
         dmp_picard_iterations: dmp.picard_iterations,
         dmp_limited_rows: dmp.limited_rows,
-        source_undershoot: (-ymin).max(0.0) / ymax.abs().max(f64::MIN_POSITIVE),
+        source_undershoot: undershoot(&y),
         source_picard_iterations: source.picard_iterations,
         source_limited_rows: source.limited_rows,
     })

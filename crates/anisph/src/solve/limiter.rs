@@ -153,27 +153,17 @@ fn limited_row(i: usize, c: &[u32], v: &[f64], x: &[f64], out: &mut Vec<f64>) ->
     let kept_minus = s.p_minus.max(-s.q * mean(s.fall, s.w_down));
     let limited = kept_plus < s.p_plus * (1.0 - 1e-12) || kept_minus > s.p_minus * (1.0 - 1e-12);
     // carried by the couplings to the higher (lower) columns, in proportion to |w| times the
-    // difference (by the extreme's column alone where those are all zero)
-    let share = |kept: f64, total: f64| if total > 0.0 { kept / total } else { 0.0 };
-    let (up, down) = (share(kept_plus, s.rise), share(-kept_minus, s.fall));
-    let at_max = match s.rise > 0.0 || s.x_max <= xi {
-        true => 0.0,
-        false => kept_plus / (s.x_max - xi),
-    };
-    let at_min = match s.fall > 0.0 || s.x_min >= xi {
-        true => 0.0,
-        false => kept_minus / (s.x_min - xi),
-    };
+    // difference (where those weigh nothing, the bound kept nothing)
+    let (up, down) = (mean(kept_plus, s.rise), mean(-kept_minus, s.fall));
     out.clear();
-    for (k, (&j, &w)) in c.iter().zip(v).enumerate() {
+    for (&j, &w) in c.iter().zip(v) {
         let j = j as usize;
-        let extreme = (k == s.k_max) as u8 as f64 * at_max + (k == s.k_min) as u8 as f64 * at_min;
         let b = if j == i {
-            s.row_sum + s.positive + up * s.w_up + down * s.w_down + at_max + at_min
+            s.row_sum + s.positive + up * s.w_up + down * s.w_down
         } else if x[j] > xi {
-            -w.max(0.0) - up * w.abs() - extreme
+            -w.max(0.0) - up * w.abs()
         } else if x[j] < xi {
-            -w.max(0.0) - down * w.abs() - extreme
+            -w.max(0.0) - down * w.abs()
         } else {
             -w.max(0.0)
         };
@@ -199,11 +189,6 @@ struct RowSums {
     /// $\sum |w|$ over the higher and over the lower columns.
     w_up: f64,
     w_down: f64,
-    /// The extremes over the row's columns (with $x_I$) and their positions in the row.
-    x_max: f64,
-    x_min: f64,
-    k_max: usize,
-    k_min: usize,
     /// A negative coupling of more than 1e-12 of the diagonal.
     negative: bool,
 }
@@ -221,10 +206,6 @@ impl RowSums {
             fall: 0.0,
             w_up: 0.0,
             w_down: 0.0,
-            x_max: xi,
-            x_min: xi,
-            k_max: usize::MAX,
-            k_min: usize::MAX,
             negative: false,
         };
         let diag = c
@@ -232,7 +213,7 @@ impl RowSums {
             .zip(v)
             .find(|(&j, _)| j as usize == i)
             .map_or(0.0, |(_, &w)| -w);
-        for (k, (&j, &w)) in c.iter().zip(v).enumerate() {
+        for (&j, &w) in c.iter().zip(v) {
             let (j, a) = (j as usize, w.abs());
             if j == i {
                 continue;
@@ -251,12 +232,6 @@ impl RowSums {
                 (s.rise, s.w_up) = (s.rise + a * (x[j] - xi), s.w_up + a);
             } else if x[j] < xi {
                 (s.fall, s.w_down) = (s.fall + a * (xi - x[j]), s.w_down + a);
-            }
-            if x[j] > s.x_max {
-                (s.x_max, s.k_max) = (x[j], k);
-            }
-            if x[j] < s.x_min {
-                (s.x_min, s.k_min) = (x[j], k);
             }
         }
         s
