@@ -25,6 +25,7 @@ use super::CsrMatrix;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 use std::borrow::Cow;
+use std::sync::Mutex;
 
 /// Parameters of the AMG set-up.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -72,6 +73,20 @@ pub struct Amg<'a> {
     coarse: Cow<'a, CsrMatrix>,
     coarse_inverse: Vec<f64>,
     params: AmgParams,
+    /// The cycle's vectors, allocated once (a cycle runs at a time).
+    scratch: Mutex<Vec<LevelScratch>>,
+}
+
+/// One level's vectors of the cycle.
+#[derive(Debug)]
+struct LevelScratch {
+    /// $b - A x$ after the pre-smoothing.
+    residual: Vec<f64>,
+    /// The iterate before a hybrid sweep (empty where the sweep is sequential).
+    before: Vec<f64>,
+    /// The restricted residual and the coarse correction.
+    coarse_b: Vec<f64>,
+    coarse_x: Vec<f64>,
 }
 
 impl Amg<'static> {
@@ -124,11 +139,29 @@ impl<'a> Amg<'a> {
                 current.nrows()
             ),
         })?;
+        let scratch = (levels.iter().enumerate())
+            .map(|(k, l)| {
+                let (n, nc) = (l.a.nrows(), l.p.ncols());
+                let hybrid =
+                    params.smoother_blocks > 1 && n >= params.smoother_blocks * MIN_BLOCK_ROWS;
+                debug_assert_eq!(
+                    nc,
+                    levels.get(k + 1).map_or(current.nrows(), |c| c.a.nrows())
+                );
+                LevelScratch {
+                    residual: vec![0.0; n],
+                    before: if hybrid { vec![0.0; n] } else { Vec::new() },
+                    coarse_b: vec![0.0; nc],
+                    coarse_x: vec![0.0; nc],
+                }
+            })
+            .collect();
         Ok(Self {
             levels,
             coarse: current,
             coarse_inverse,
             params: *params,
+            scratch: Mutex::new(scratch),
         })
     }
 
@@ -165,7 +198,8 @@ impl<'a> Amg<'a> {
         levels + (self.coarse.nrows() * self.coarse.nrows() * 8) as f64
     }
 
-    fn cycle(&self, k: usize, b: &[f64], x: &mut [f64]) {
+    /// One V-cycle on level `k` from $x = 0$; `scratch` holds the vectors of levels `k..`.
+    fn cycle(&self, k: usize, b: &[f64], x: &mut [f64], scratch: &mut [LevelScratch]) {
         if k == self.levels.len() {
             let n = b.len();
             for (i, xi) in x.iter_mut().enumerate() {
@@ -174,26 +208,36 @@ impl<'a> Amg<'a> {
             return;
         }
         let l = &self.levels[k];
+        let (own, coarser) = scratch.split_first_mut().expect("one scratch per level");
+        let blocks = self.params.smoother_blocks;
         x.iter_mut().for_each(|v| *v = 0.0);
-        for _ in 0..self.params.sweeps {
-            gauss_seidel(&l.a, &l.diag, b, x, false, self.params.smoother_blocks);
+        for sweep in 0..self.params.sweeps {
+            let from_zero = sweep == 0;
+            gauss_seidel(
+                &l.a,
+                &l.diag,
+                b,
+                x,
+                false,
+                blocks,
+                &mut own.before,
+                from_zero,
+            );
         }
-        let ax = l.a.mul_vec(x);
-        let res: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
-        let bc = l.r.mul_vec(&res);
-        let mut xc = vec![0.0; bc.len()];
-        self.cycle(k + 1, &bc, &mut xc);
-        let corr = l.p.mul_vec(&xc);
-        x.iter_mut().zip(&corr).for_each(|(x, c)| *x += c);
+        l.a.residual_into(x, b, &mut own.residual);
+        l.r.mul_vec_into(&own.residual, &mut own.coarse_b);
+        self.cycle(k + 1, &own.coarse_b, &mut own.coarse_x, coarser);
+        l.p.mul_add_into(&own.coarse_x, x);
         for _ in 0..self.params.sweeps {
-            gauss_seidel(&l.a, &l.diag, b, x, true, self.params.smoother_blocks);
+            gauss_seidel(&l.a, &l.diag, b, x, true, blocks, &mut own.before, false);
         }
     }
 }
 
 impl super::base::Preconditioner for Amg<'_> {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
-        self.cycle(0, r, z);
+        let mut scratch = self.scratch.lock().unwrap_or_else(|e| e.into_inner());
+        self.cycle(0, r, z, &mut scratch);
     }
 }
 
@@ -201,7 +245,10 @@ impl super::base::Preconditioner for Amg<'_> {
 const MIN_BLOCK_ROWS: usize = 4096;
 
 /// One Gauss–Seidel sweep (backward: last row first); hybrid over `blocks` fixed blocks of rows
-/// where the matrix has at least `blocks` × [`MIN_BLOCK_ROWS`] rows (see the module notes).
+/// where the matrix has at least `blocks` × [`MIN_BLOCK_ROWS`] rows (see the module notes),
+/// with `before` (as long as `x`) holding the other blocks' values. `from_zero`: `x` is zero on
+/// entry, so the other blocks' values are zero and need no copy.
+#[allow(clippy::too_many_arguments)]
 fn gauss_seidel(
     a: &CsrMatrix,
     diag: &[f64],
@@ -209,42 +256,68 @@ fn gauss_seidel(
     x: &mut [f64],
     backward: bool,
     blocks: usize,
+    before: &mut [f64],
+    from_zero: bool,
 ) {
     let n = a.nrows();
-    // the rows lo.. of x are `own`; every other value is read from `others`
-    let sweep = |lo: usize, own: &mut [f64], others: &[f64]| {
-        let len = own.len();
-        let mut step = |r: usize| {
-            let i = lo + r;
-            let (c, v) = a.row_streamed(i, backward);
-            let mut s = b[i];
-            for (&j, &aij) in c.iter().zip(v) {
-                let j = j as usize;
-                if j != i {
-                    let xj = match j.wrapping_sub(lo) {
-                        q if q < len => own[q],
-                        _ => others[j],
-                    };
-                    s -= aij * xj;
-                }
-            }
-            own[r] = s / diag[i];
-        };
-        if backward {
-            (0..len).rev().for_each(&mut step);
+    let sweep = |lo: usize, own: &mut [f64], outside: &[f64]| {
+        if outside.is_empty() {
+            sweep_block(a, diag, b, lo, own, backward, |_| 0.0);
         } else {
-            (0..len).for_each(&mut step);
+            sweep_block(a, diag, b, lo, own, backward, |j| outside[j]);
         }
     };
     if blocks <= 1 || n < blocks * MIN_BLOCK_ROWS {
         sweep(0, x, &[]);
         return;
     }
-    let before = x.to_vec();
     let len = n.div_ceil(blocks);
+    let before: &[f64] = match from_zero {
+        true => &[],
+        false => {
+            before.copy_from_slice(x);
+            before
+        }
+    };
     x.par_chunks_mut(len)
         .enumerate()
-        .for_each(|(k, own)| sweep(k * len, own, &before));
+        .for_each(|(k, own)| sweep(k * len, own, before));
+}
+
+/// The Gauss–Seidel sweep of the rows `lo..` that `own` holds, every other value being
+/// `outside(j)`.
+#[inline(always)]
+fn sweep_block(
+    a: &CsrMatrix,
+    diag: &[f64],
+    b: &[f64],
+    lo: usize,
+    own: &mut [f64],
+    backward: bool,
+    outside: impl Fn(usize) -> f64,
+) {
+    let len = own.len();
+    let mut step = |r: usize| {
+        let i = lo + r;
+        let (c, v) = a.row_streamed(i, backward);
+        let mut s = b[i];
+        for (&j, &aij) in c.iter().zip(v) {
+            let j = j as usize;
+            if j != i {
+                let xj = match j.wrapping_sub(lo) {
+                    q if q < len => own[q],
+                    _ => outside(j),
+                };
+                s -= aij * xj;
+            }
+        }
+        own[r] = s / diag[i];
+    };
+    if backward {
+        (0..len).rev().for_each(&mut step);
+    } else {
+        (0..len).for_each(&mut step);
+    }
 }
 
 /// The filtered matrix: the diagonal and the strong entries
@@ -533,6 +606,12 @@ mod tests {
         CsrMatrix::from_rows(rows, m * m)
     }
 
+    /// A sweep with its own copy buffer, `x` not assumed zero.
+    fn sweep(a: &CsrMatrix, diag: &[f64], b: &[f64], x: &mut [f64], backward: bool, blocks: usize) {
+        let mut before = vec![0.0; x.len()];
+        gauss_seidel(a, diag, b, x, backward, blocks, &mut before, false);
+    }
+
     /// The hybrid sweep by its definition: block by block, own rows updated in order, the
     /// other blocks' values from before the sweep.
     fn by_definition(a: &CsrMatrix, b: &[f64], x: &mut [f64], backward: bool, blocks: usize) {
@@ -585,22 +664,37 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .unwrap()
-                    .install(|| gauss_seidel(&a, &diag, &b, &mut x, backward, 16));
+                    .install(|| sweep(&a, &diag, &b, &mut x, backward, 16));
                 assert_eq!(x, want, "{threads} threads, backward {backward}");
             }
             // one block is plain Gauss–Seidel
             let (mut plain, mut want1) = (start.clone(), start.clone());
-            gauss_seidel(&a, &diag, &b, &mut plain, backward, 1);
+            sweep(&a, &diag, &b, &mut plain, backward, 1);
             by_definition(&a, &b, &mut want1, backward, 1);
             assert_eq!(plain, want1);
             assert_ne!(plain, want, "the hybrid sweep differs from the plain one");
+            // from zero, the sweep that skips the copy is the sweep from a zero start
+            let mut from_zero = vec![0.0; n];
+            let (mut want0, mut unused) = (vec![0.0; n], vec![f64::NAN; n]);
+            by_definition(&a, &b, &mut want0, backward, 16);
+            gauss_seidel(
+                &a,
+                &diag,
+                &b,
+                &mut from_zero,
+                backward,
+                16,
+                &mut unused,
+                true,
+            );
+            assert_eq!(from_zero, want0, "from zero, backward {backward}");
         }
         // as a smoother it loses little: 10 symmetric sweeps each
         let (mut hybrid, mut plain) = (vec![0.0; n], vec![0.0; n]);
         for _ in 0..10 {
             for backward in [false, true] {
-                gauss_seidel(&a, &diag, &b, &mut hybrid, backward, 16);
-                gauss_seidel(&a, &diag, &b, &mut plain, backward, 1);
+                sweep(&a, &diag, &b, &mut hybrid, backward, 16);
+                sweep(&a, &diag, &b, &mut plain, backward, 1);
             }
         }
         let (r0, rh, rp) = (

@@ -417,25 +417,38 @@ impl CsrMatrix {
     /// # Panics
     /// If the lengths do not match.
     pub fn mul_vec_into(&self, x: &[f64], y: &mut [f64]) {
+        self.rows_into(x, y, |_, _, ax| ax);
+    }
+
+    /// $y \mathrel{+}= Ax$ (the prolongation of a multigrid correction), as
+    /// [`CsrMatrix::mul_vec_into`].
+    ///
+    /// # Panics
+    /// If the lengths do not match.
+    pub fn mul_add_into(&self, x: &[f64], y: &mut [f64]) {
+        self.rows_into(x, y, |_, y, ax| y + ax);
+    }
+
+    /// $r = b - Ax$ in one pass, as [`CsrMatrix::mul_vec_into`].
+    ///
+    /// # Panics
+    /// If the lengths do not match.
+    pub fn residual_into(&self, x: &[f64], b: &[f64], r: &mut [f64]) {
+        assert_eq!(b.len(), self.nrows, "residual: length of b");
+        self.rows_into(x, r, |i, _, ax| b[i] - ax);
+    }
+
+    /// `y[i] = f(i, y[i], (A x)_i)` for every row, parallel over blocks of rows.
+    #[inline(always)]
+    fn rows_into(&self, x: &[f64], y: &mut [f64], f: impl Fn(usize, f64, f64) -> f64 + Sync) {
         assert_eq!(x.len(), self.ncols, "mul_vec: length of x");
         assert_eq!(y.len(), self.nrows, "mul_vec: length of y");
         const BLOCK: usize = 512;
         y.par_chunks_mut(BLOCK).enumerate().for_each(|(b, yb)| {
             for (k, yi) in yb.iter_mut().enumerate() {
-                let (c, v) = self.row_streamed(b * BLOCK + k, false);
-                let mut acc = [0.0; 4];
-                let (c4, v4) = (c.chunks_exact(4), v.chunks_exact(4));
-                let (cr, vr) = (c4.remainder(), v4.remainder());
-                for (cc, vv) in c4.zip(v4) {
-                    acc[0] += vv[0] * x[cc[0] as usize];
-                    acc[1] += vv[1] * x[cc[1] as usize];
-                    acc[2] += vv[2] * x[cc[2] as usize];
-                    acc[3] += vv[3] * x[cc[3] as usize];
-                }
-                for (&j, &a) in cr.iter().zip(vr) {
-                    acc[0] += a * x[j as usize];
-                }
-                *yi = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+                let i = b * BLOCK + k;
+                let (c, v) = self.row_streamed(i, false);
+                *yi = f(i, *yi, row_dot(c, v, x));
             }
         });
     }
@@ -447,6 +460,25 @@ impl CsrMatrix {
             c.iter().zip(v).map(move |(&j, &a)| (i, j as usize, a))
         })
     }
+}
+
+/// $\sum_k v_k x_{c_k}$ with four accumulators in a fixed order: the rows are 20–70 long, and
+/// one accumulator would make the add latency, not memory, the limit.
+#[inline(always)]
+pub(crate) fn row_dot(c: &[u32], v: &[f64], x: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (c4, v4) = (c.chunks_exact(4), v.chunks_exact(4));
+    let (cr, vr) = (c4.remainder(), v4.remainder());
+    for (cc, vv) in c4.zip(v4) {
+        acc[0] += vv[0] * x[cc[0] as usize];
+        acc[1] += vv[1] * x[cc[1] as usize];
+        acc[2] += vv[2] * x[cc[2] as usize];
+        acc[3] += vv[3] * x[cc[3] as usize];
+    }
+    for (&j, &a) in cr.iter().zip(vr) {
+        acc[0] += a * x[j as usize];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 #[cfg(test)]

@@ -302,6 +302,8 @@ impl<const D: usize> UnrestrictedSystem<'_, D> {
         // the iterate is a plain step's solution (not a mixture): only such is returned
         let mut plain = true;
         loop {
+            // each step may be an LU solve, which does not poll for an interrupt itself
+            crate::error::check_interrupt()?;
             let step = self.linearised(&x, &unknowns, &index);
             let scale = step.system.rhs.iter().map(|b| b * b).sum::<f64>().sqrt();
             let scale = scale.max(f64::MIN_POSITIVE);
