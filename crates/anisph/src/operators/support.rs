@@ -133,9 +133,9 @@ pub fn check_support_of<const D: usize>(
 /// The sum of a full support: the 90th percentile of the cloud's sums (on a small cloud most
 /// particles are near a boundary, so the median is not a full support).
 fn full_support_sum(sums: &[f64]) -> f64 {
-    let mut sorted = sums.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    sorted[(sorted.len() * 9 / 10).min(sorted.len() - 1)]
+    let mut sums = sums.to_vec();
+    let k = (sums.len() * 9 / 10).min(sums.len() - 1);
+    *sums.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// No neighbour of `i` within 60° of $-$`moment` (its first moment), the direction in which its
@@ -158,7 +158,8 @@ fn has_an_empty_side<const D: usize>(
     })
 }
 
-/// One component in the graph of the neighbour pairs (union-find).
+/// One component in the graph of the neighbour pairs (union-find; every set's root is its
+/// smallest particle, so a row's root is found once and follows its unions).
 fn check_connected<const D: usize>(
     cloud: &ParticleCloud<D>,
     neighbours: &NeighbourList,
@@ -173,10 +174,12 @@ fn check_connected<const D: usize>(
         i
     }
     for i in 0..n {
+        let mut a = root(&mut parent, i);
         for &j in neighbours.row(i) {
-            let (a, b) = (root(&mut parent, i), root(&mut parent, j as usize));
+            let b = root(&mut parent, j as usize);
             if a != b {
                 parent[a.max(b)] = a.min(b);
+                a = a.min(b);
             }
         }
     }
@@ -219,6 +222,35 @@ mod tests {
             .filter(|&i| cloud.kinds[i] == ParticleKind::Interior)
             .map(|i| sums[i] / full)
             .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn clusters_numbered_across_each_other_are_counted_and_named() {
+        // three clusters, their particles interleaved in the numbering: {0, 2, 5}, {1, 4},
+        // {3, 6, 7}; the smallest one is named by its first particle
+        let xs = [0.0, 10.0, 0.1, 20.0, 10.1, 0.2, 20.1, 20.2];
+        let mut cloud = lattice(&Aabb::<1>::unit(), xs.len() - 1, 1.3, Distribution::Uniform)
+            .expect("a lattice");
+        assert_eq!(cloud.len(), xs.len());
+        cloud.positions = xs.iter().map(|&x| [x]).collect();
+        let nl = crate::neighbours::brute_force(&cloud.positions, 0.15);
+        match check_connected(&cloud, &nl) {
+            Err(Error::DisconnectedCloud {
+                sizes, particle, ..
+            }) => assert_eq!((sizes, particle), (vec![3, 3, 2], 1)),
+            other => panic!("expected three clusters, got {other:?}"),
+        }
+        cloud.positions[1] = [0.3];
+        cloud.positions[4] = [20.3];
+        let nl = crate::neighbours::brute_force(&cloud.positions, 0.15);
+        assert!(matches!(
+            check_connected(&cloud, &nl),
+            Err(Error::DisconnectedCloud { ref sizes, .. }) if sizes == &vec![4, 4]
+        ));
+        let joined: Vec<f64> = (0..8).map(|i| i as f64 * 0.1).collect();
+        cloud.positions = joined.iter().map(|&x| [x]).collect();
+        let nl = crate::neighbours::brute_force(&cloud.positions, 0.15);
+        assert!(check_connected(&cloud, &nl).is_ok());
     }
 
     #[test]
