@@ -142,8 +142,7 @@ impl<'a> Amg<'a> {
         let scratch = (levels.iter().enumerate())
             .map(|(k, l)| {
                 let (n, nc) = (l.a.nrows(), l.p.ncols());
-                let hybrid =
-                    params.smoother_blocks > 1 && n >= params.smoother_blocks * MIN_BLOCK_ROWS;
+                let hybrid = is_hybrid(n, params.smoother_blocks);
                 debug_assert_eq!(
                     nc,
                     levels.get(k + 1).map_or(current.nrows(), |c| c.a.nrows())
@@ -244,6 +243,11 @@ impl super::base::Preconditioner for Amg<'_> {
 /// Rows per block at least, for the hybrid sweep.
 const MIN_BLOCK_ROWS: usize = 4096;
 
+/// Whether the sweep over `n` rows is hybrid over `blocks` blocks.
+fn is_hybrid(n: usize, blocks: usize) -> bool {
+    blocks > 1 && n >= blocks * MIN_BLOCK_ROWS
+}
+
 /// One Gauss–Seidel sweep (backward: last row first); hybrid over `blocks` fixed blocks of rows
 /// where the matrix has at least `blocks` × [`MIN_BLOCK_ROWS`] rows (see the module notes),
 /// with `before` (as long as `x`) holding the other blocks' values. `from_zero`: `x` is zero on
@@ -267,7 +271,7 @@ fn gauss_seidel(
             sweep_block(a, diag, b, lo, own, backward, |j| outside[j]);
         }
     };
-    if blocks <= 1 || n < blocks * MIN_BLOCK_ROWS {
+    if !is_hybrid(n, blocks) {
         sweep(0, x, &[]);
         return;
     }
