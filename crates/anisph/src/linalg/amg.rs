@@ -264,25 +264,21 @@ fn gauss_seidel(
     from_zero: bool,
 ) {
     let n = a.nrows();
-    let sweep = |lo: usize, own: &mut [f64], outside: &[f64]| {
-        if outside.is_empty() {
-            sweep_block(a, diag, b, lo, own, backward, |_| 0.0);
-        } else {
-            sweep_block(a, diag, b, lo, own, backward, |j| outside[j]);
-        }
+    // the other blocks' values: `before`, or zeros (`None`)
+    let sweep = |lo: usize, own: &mut [f64], outside: Option<&[f64]>| match outside {
+        None => sweep_block(a, diag, b, lo, own, backward, |_| 0.0),
+        Some(o) => sweep_block(a, diag, b, lo, own, backward, |j| o[j]),
     };
     if !is_hybrid(n, blocks) {
-        sweep(0, x, &[]);
+        // one block: no row is outside it
+        sweep(0, x, None);
         return;
     }
     let len = n.div_ceil(blocks);
-    let before: &[f64] = match from_zero {
-        true => &[],
-        false => {
-            before.copy_from_slice(x);
-            before
-        }
-    };
+    let before = (!from_zero).then(|| {
+        before.copy_from_slice(x);
+        &*before
+    });
     x.par_chunks_mut(len)
         .enumerate()
         .for_each(|(k, own)| sweep(k * len, own, before));

@@ -465,7 +465,7 @@ impl CsrMatrix {
 /// $\sum_k v_k x_{c_k}$ with four accumulators in a fixed order: the rows are 20–70 long, and
 /// one accumulator would make the add latency, not memory, the limit.
 #[inline(always)]
-pub(crate) fn row_dot(c: &[u32], v: &[f64], x: &[f64]) -> f64 {
+fn row_dot(c: &[u32], v: &[f64], x: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
     let (c4, v4) = (c.chunks_exact(4), v.chunks_exact(4));
     let (cr, vr) = (c4.remainder(), v4.remainder());
